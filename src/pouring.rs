@@ -45,7 +45,9 @@ pub struct PourGeometry {
     pub fill_volume_m3: f64,
     /// Gravitational acceleration (m/s²).
     pub gravity_m_s2: f64,
-    /// Side the stream leaves towards: −1 pours towards −y, +1 towards +y.
+    /// Side the stream leaves towards: −1 pours towards −y, +1 towards +y. The default
+    /// +1 has the neck turn back towards the arm's side (+y): the wrist must travel past
+    /// the glass before tilting, so a tilt that is not timed with the approach spills.
     pub pour_direction: f64,
     /// Largest tilt the model accepts; larger tilts are hard-limited to it (rad).
     pub max_tilt_rad: f64,
@@ -69,7 +71,7 @@ impl PourGeometry {
             neck_radius_m: 0.012,
             fill_volume_m3: 190e-6,
             gravity_m_s2: 9.81,
-            pour_direction: -1.0,
+            pour_direction: 1.0,
             max_tilt_rad: std::f64::consts::PI,
         }
     }
