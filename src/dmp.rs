@@ -272,12 +272,7 @@ impl Basis {
     /// (Theodorou et al. 2010, RAS Appendix note 2): at sample `t` the weights are
     /// `ω + ε_{l(t)} e_{l(t)}`, so each kernel's noise value is held for as long as that
     /// kernel leads.
-    pub fn forcing_leading_noise_into(
-        &self,
-        weights: &[f64],
-        noise: &[f64],
-        out: &mut [f64],
-    ) -> Result<(), DmpError> {
+    pub fn forcing_leading_noise_into(&self, weights: &[f64], noise: &[f64], out: &mut [f64]) -> Result<(), DmpError> {
         self.check_lengths(weights, out)?;
         if noise.len() != self.kernels {
             return Err(DmpError::Length { what: "noise", got: noise.len(), expected: self.kernels });
@@ -334,11 +329,7 @@ impl DmpState {
             Order::Second => Self { v: tau * velocity, y: position, q: position },
             Order::Third => {
                 let h = params.filter_h;
-                Self {
-                    v: tau * velocity + tau * tau / h * acceleration,
-                    y: position + tau / h * velocity,
-                    q: position,
-                }
+                Self { v: tau * velocity + tau * tau / h * acceleration, y: position + tau / h * velocity, q: position }
             }
         }
     }
@@ -537,11 +528,8 @@ impl Rollout {
             None => basis.forcing_into(weights, &mut self.forcing)?,
             Some(eps) => basis.forcing_leading_noise_into(weights, eps, &mut self.forcing)?,
         }
-        let track = self.tracks.get_mut(index).ok_or(DmpError::Length {
-            what: "DOF index",
-            got: index,
-            expected: 0,
-        })?;
+        let track =
+            self.tracks.get_mut(index).ok_or(DmpError::Length { what: "DOF index", got: index, expected: 0 })?;
         integrate(params, start, goal, &self.forcing, track)
     }
 
@@ -555,11 +543,8 @@ impl Rollout {
         goal: f64,
         forcing: &[f64],
     ) -> Result<DmpState, DmpError> {
-        let track = self.tracks.get_mut(index).ok_or(DmpError::Length {
-            what: "DOF index",
-            got: index,
-            expected: 0,
-        })?;
+        let track =
+            self.tracks.get_mut(index).ok_or(DmpError::Length { what: "DOF index", got: index, expected: 0 })?;
         integrate(params, start, goal, forcing, track)
     }
 }
@@ -814,7 +799,12 @@ mod tests {
         assert!(matches!(set.rollout(), Err(DmpError::Length { .. })));
         let set = DmpSet {
             params: p,
-            dofs: vec![DofSpec { name: "y".into(), start: DmpState::at_rest(0.0), goal: f64::NAN, weights: vec![0.0; 15] }],
+            dofs: vec![DofSpec {
+                name: "y".into(),
+                start: DmpState::at_rest(0.0),
+                goal: f64::NAN,
+                weights: vec![0.0; 15],
+            }],
         };
         assert!(matches!(set.rollout(), Err(DmpError::NonFinite { .. })));
     }

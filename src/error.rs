@@ -34,11 +34,7 @@ pub fn non_negative(name: &'static str, value: f64) -> Result<f64, ParamError> {
 
 /// Checks that `value` is finite.
 pub fn finite(name: &'static str, value: f64) -> Result<f64, ParamError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(ParamError { name, value, expected: "a finite number" })
-    }
+    if value.is_finite() { Ok(value) } else { Err(ParamError { name, value, expected: "a finite number" }) }
 }
 
 /// Checks that a count is at least `min`.
@@ -46,10 +42,6 @@ pub fn count_at_least(name: &'static str, value: usize, min: usize) -> Result<us
     if value >= min {
         Ok(value)
     } else {
-        Err(ParamError {
-            name,
-            value: value as f64,
-            expected: if min <= 1 { "at least 1" } else { "at least 2" },
-        })
+        Err(ParamError { name, value: value as f64, expected: if min <= 1 { "at least 1" } else { "at least 2" } })
     }
 }

@@ -84,8 +84,11 @@ pub enum LfdError {
 /// Minimum number of samples of a demonstration (enough for third derivatives).
 pub const MIN_SAMPLES: usize = 5;
 
+/// Velocity, acceleration and jerk of a sampled series.
+pub type Derivatives = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// Velocity, acceleration and jerk of uniformly sampled `pos` with spacing `dt_s`.
-pub fn derivatives(pos: &[f64], dt_s: f64) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>), LfdError> {
+pub fn derivatives(pos: &[f64], dt_s: f64) -> Result<Derivatives, LfdError> {
     crate::error::positive("dt_s", dt_s)?;
     check_samples(pos)?;
     let vel = gradient(pos, dt_s);
@@ -121,9 +124,7 @@ pub fn target_forcing(params: &DmpParams, pos: &[f64], goal: f64) -> Result<Vec<
     let (vel, acc, jerk) = derivatives(pos, params.dt_s)?;
     let (k, d, tau) = (params.k, params.d, params.tau_s);
     Ok(match params.order {
-        Order::Second => (0..pos.len())
-            .map(|i| tau * tau * acc[i] + d * tau * vel[i] + k * (pos[i] - goal))
-            .collect(),
+        Order::Second => (0..pos.len()).map(|i| tau * tau * acc[i] + d * tau * vel[i] + k * (pos[i] - goal)).collect(),
         Order::Third => {
             let h = params.filter_h;
             (0..pos.len())
@@ -214,7 +215,11 @@ pub struct FittedDof {
 pub fn fit_dof(params: &DmpParams, name: &str, pos: &[f64], method: FitMethod) -> Result<FittedDof, LfdError> {
     check_samples(pos)?;
     if params.steps != pos.len() {
-        return Err(LfdError::Mismatched { what: "params.steps vs demonstration samples", a: params.steps, b: pos.len() });
+        return Err(LfdError::Mismatched {
+            what: "params.steps vs demonstration samples",
+            a: params.steps,
+            b: pos.len(),
+        });
     }
     let basis = Basis::new(params)?;
     let goal = pos[pos.len() - 1];

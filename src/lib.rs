@@ -26,6 +26,7 @@
 
 pub mod dmp;
 pub mod error;
+pub mod experiments;
 pub mod lfd;
 pub mod pouring;
 pub mod rng;

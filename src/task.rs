@@ -239,7 +239,15 @@ impl Evaluator {
     pub fn roll(&mut self, shape: &TrialShape<'_>) -> Result<(), TaskError> {
         for i in 0..DOFS {
             let start = DmpState::at_rest(self.task.start[i]);
-            self.rollout.run_dof(&self.task.dmp, &self.basis, i, start, shape.goal[i], shape.weights[i], shape.noise[i])?;
+            self.rollout.run_dof(
+                &self.task.dmp,
+                &self.basis,
+                i,
+                start,
+                shape.goal[i],
+                shape.weights[i],
+                shape.noise[i],
+            )?;
         }
         Ok(())
     }

@@ -1,1 +1,151 @@
-fn main() {}
+//! `pourlab` — the lab tool's command line.
+//!
+//! Subcommands run the papers' experiments, fit demonstrations and (in later issues)
+//! the operator's GUI/TUI sessions. All numerics live in the `pourlab` core crate; this
+//! binary only reads and writes files, draws figures and spreads runs over threads.
+
+mod demo;
+mod fig2;
+mod plot;
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result, bail};
+use clap::{Parser, Subcommand, ValueEnum};
+use pourlab::dmp::Order;
+use pourlab::lfd::FitMethod;
+
+#[derive(Parser)]
+#[command(
+    name = "pourlab",
+    version,
+    about = "Teach a robot arm to pour: DMPs, PI²/NAC shape learning, VFA goal learning"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run one of the papers' experiments and write its CSV and PNG.
+    Experiment {
+        /// Experiment name.
+        name: ExperimentName,
+        /// Number of independent runs (experiments with runs).
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Seed of the whole experiment.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output directory (created if missing).
+        #[arg(long, default_value = "out")]
+        out: PathBuf,
+    },
+    /// Fit one DMP per column of a demonstration CSV (columns t,y,z,phi).
+    FitDemo {
+        /// Demonstration CSV.
+        demo: PathBuf,
+        /// DMP order.
+        #[arg(long, default_value = "2", value_parser = ["2", "3"])]
+        order: String,
+        /// Number of kernels L.
+        #[arg(long, default_value_t = 15)]
+        kernels: usize,
+        /// Regression method.
+        #[arg(long, value_enum, default_value_t = Method::Ls)]
+        method: Method,
+        /// Temporal scaling τ in seconds.
+        #[arg(long, default_value_t = 1.0)]
+        tau: f64,
+        /// Kernel width σ_D (default: 0.6 × centre spacing, Table 1's ratio).
+        #[arg(long)]
+        sigma_d: Option<f64>,
+        /// Output RON file of the DMP set.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Integrate a DMP set (RON) and write the trajectory as CSV.
+    Rollout {
+        /// DMP set written by `fit-demo`.
+        file: PathBuf,
+        /// Output CSV (t and one column per DOF).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ExperimentName {
+    Fig2,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum Method {
+    /// Global least squares (SVD).
+    Ls,
+    /// Recursive least squares.
+    Rls,
+    /// Locally weighted regression.
+    Lwr,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        None => {
+            println!("pourlab {} — the operator GUI/TUI arrive with later issues.", env!("CARGO_PKG_VERSION"));
+            println!("Running `pourlab experiment fig2 --out out` as a demo:\n");
+            run_experiment(ExperimentName::Fig2, None, 1, PathBuf::from("out"))
+        }
+        Some(Command::Experiment { name, runs, seed, out }) => run_experiment(name, runs, seed, out),
+        Some(Command::FitDemo { demo, order, kernels, method, tau, sigma_d, out }) => {
+            let order = if order == "3" { Order::Third } else { Order::Second };
+            let method = match method {
+                Method::Ls => FitMethod::LeastSquares,
+                Method::Rls => FitMethod::recursive(),
+                Method::Lwr => FitMethod::LocallyWeighted,
+            };
+            let d = demo::read_demo(&demo)?;
+            let report = demo::fit(&d, &demo::FitOptions { order, kernels, method, tau_s: tau, sigma_d })?;
+            if let Some(note) = &report.resampled {
+                println!("note: {note}");
+            }
+            for (name, rms) in &report.rms {
+                println!("{name}: reproduction RMS error {rms:.6}");
+            }
+            demo::write_set(&out, &report.set)?;
+            println!(
+                "wrote {} ({} DOFs, {} kernels, {} samples)",
+                out.display(),
+                report.set.dofs.len(),
+                kernels,
+                d.t.len()
+            );
+            Ok(())
+        }
+        Some(Command::Rollout { file, out }) => {
+            let set = demo::read_set(&file)?;
+            let n = demo::rollout(&set, &out)?;
+            println!("wrote {} ({n} samples)", out.display());
+            Ok(())
+        }
+    }
+}
+
+fn run_experiment(name: ExperimentName, runs: Option<usize>, _seed: u64, out: PathBuf) -> Result<()> {
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    match name {
+        ExperimentName::Fig2 => {
+            if runs.is_some() {
+                bail!("fig2 is deterministic and has no runs; drop --runs");
+            }
+            let s = fig2::run(&out)?;
+            for (order, jump) in s.jumps {
+                println!("order {order}: largest acceleration jump at the join {jump:.4} 1/s²");
+            }
+            println!("wrote {}/fig2.csv and {}/fig2.png", out.display(), out.display());
+        }
+    }
+    Ok(())
+}

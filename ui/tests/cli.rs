@@ -1,0 +1,116 @@
+//! End-to-end tests of the `pourlab` binary: files written, numbers printed, bad input
+//! reported with line and column.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn pourlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pourlab")).args(args).output().expect("binary runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn fig2_writes_csv_and_png_and_reports_jumps() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = pourlab(&["experiment", "fig2", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let jump = |order: &str| -> f64 {
+        let line = text.lines().find(|l| l.starts_with(&format!("order {order}:"))).expect("jump line");
+        line.split_whitespace().rev().nth(1).unwrap().parse().unwrap()
+    };
+    assert!(jump("2") > 10.0 * jump("3"), "{text}");
+    let csv = std::fs::read_to_string(dir.path().join("fig2.csv")).unwrap();
+    assert_eq!(csv.lines().next().unwrap(), "t,order,position,velocity,acceleration");
+    assert_eq!(csv.lines().filter(|l| l.contains(",2,")).count(), 200);
+    assert_eq!(csv.lines().filter(|l| l.contains(",3,")).count(), 200);
+    let png = std::fs::read(dir.path().join("fig2.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn fit_demo_then_rollout_reproduces_the_shipped_demonstration() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/../sessions/demo-human.csv");
+    let ron = dir.path().join("dmp.ron");
+    for order in ["2", "3"] {
+        for method in ["ls", "rls", "lwr"] {
+            let o = pourlab(&[
+                "fit-demo",
+                demo,
+                "--order",
+                order,
+                "--kernels",
+                "15",
+                "--method",
+                method,
+                "--tau",
+                "2",
+                "--out",
+                ron.to_str().unwrap(),
+            ]);
+            assert!(o.status.success(), "{}", stderr(&o));
+            let text = stdout(&o);
+            assert!(text.contains("resampled"), "jittered timestamps are reported: {text}");
+            for col in ["y", "z", "phi"] {
+                let line = text.lines().find(|l| l.starts_with(&format!("{col}:"))).unwrap();
+                let rms: f64 = line.split_whitespace().last().unwrap().parse().unwrap();
+                assert!(rms < 0.05, "{order} {method} {col}: {rms}");
+            }
+        }
+    }
+    let traj = dir.path().join("traj.csv");
+    let o = pourlab(&["rollout", ron.to_str().unwrap(), "--out", traj.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let csv = std::fs::read_to_string(&traj).unwrap();
+    assert_eq!(csv.lines().next().unwrap(), "t,y,z,phi");
+    assert_eq!(csv.lines().count(), 301);
+}
+
+#[test]
+fn bad_demonstrations_are_reported_with_line_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("x.ron");
+    let out = out.to_str().unwrap();
+    let cases = [
+        ("empty.csv", "", "first column must be `t`"),
+        ("header.csv", "t\n0\n1\n2\n3\n4\n", "no DOF columns"),
+        ("short.csv", "t,y\n0,1\n1,2\n", "at least 5"),
+        ("nan.csv", "t,y\n0,1\n1,2\n2,x\n3,1\n4,1\n", "line 4, column `y`: `x` is not a number"),
+        ("inf.csv", "t,y\n0,1\n1,inf\n2,1\n3,1\n4,1\n", "line 3, column `y`: inf is not finite"),
+        ("time.csv", "t,y\n0,1\n1,2\n1,3\n3,1\n4,1\n", "line 4: time 1 s does not come after"),
+        ("fields.csv", "t,y,z\n0,1,1\n1,2\n", "line 3"),
+    ];
+    for (name, text, expected) in cases {
+        let path = write(dir.path(), name, text);
+        let o = pourlab(&["fit-demo", &path, "--out", out]);
+        assert!(!o.status.success(), "{name} accepted");
+        let err = stderr(&o);
+        assert!(err.contains(expected), "{name}: expected `{expected}` in:\n{err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+}
+
+#[test]
+fn corrupt_dmp_file_names_line_and_column() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = write(dir.path(), "bad.ron", "(\n  params: (k: 36.0,\n  dofs: [oops]\n");
+    let o = pourlab(&["rollout", &path, "--out", dir.path().join("t.csv").to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(err.contains("bad.ron:") && err.contains(':'), "{err}");
+    assert!(err.chars().any(|c| c.is_ascii_digit()), "{err}");
+}
