@@ -19,6 +19,7 @@ fn rollout_and_pour(c: &mut Criterion) {
                 goal: black_box([-0.27, 0.04, 2.2]),
                 weights: [&w, &w, &w],
                 noise: [None, None, Some(&noise)],
+                accel_noise: [None; 3],
             };
             black_box(ev.evaluate(&shape).unwrap())
         })
@@ -31,6 +32,7 @@ fn rollout_and_pour(c: &mut Criterion) {
                 goal: black_box([-0.27, 0.04, 2.2]),
                 weights: [&w, &w, &w],
                 noise: [None, None, Some(&noise)],
+                accel_noise: [None; 3],
             };
             black_box(ev.evaluate(&shape).unwrap())
         })

@@ -53,7 +53,8 @@ fn main() {
         }
     };
     let eval = |ev: &mut Evaluator, goal: [f64; 3], phi_w: &[f64]| {
-        ev.evaluate(&TrialShape { goal, weights: [&ZERO, &ZERO, phi_w], noise: [None; 3] }).expect("valid trial")
+        ev.evaluate(&TrialShape { goal, weights: [&ZERO, &ZERO, phi_w], noise: [None; 3], accel_noise: [None; 3] })
+            .expect("valid trial")
     };
     let c = eval(&mut ev, task.initial_goal, &ZERO);
     let p = ev.pour();
@@ -104,7 +105,8 @@ fn cem(task: &PourTask, iters: usize) -> (f64, Vec<f64>) {
             .map(|_| {
                 let x: Vec<f64> = (0..dim).map(|i| mean[i] + rng::normal(&mut rng, sd[i])).collect();
                 let goal = task.workspace.clamp([x[15], x[16], task.initial_goal[2]]);
-                let shape = TrialShape { goal, weights: [&ZERO, &ZERO, &x[..15]], noise: [None; 3] };
+                let shape =
+                    TrialShape { goal, weights: [&ZERO, &ZERO, &x[..15]], noise: [None; 3], accel_noise: [None; 3] };
                 (ev.evaluate(&shape).expect("valid trial"), x)
             })
             .collect();

@@ -524,9 +524,39 @@ impl Rollout {
         weights: &[f64],
         noise: Option<&[f64]>,
     ) -> Result<DmpState, DmpError> {
+        self.run_dof_perturbed(params, basis, index, start, goal, weights, noise, None)
+    }
+
+    /// Like [`Rollout::run_dof`], additionally with per-sample noise `accel_noise` (length
+    /// `T`) added to the acceleration `v̇` (the exploration of NAC, RAS Appendix): the
+    /// forcing becomes `f_t + τ ξ_t`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_dof_perturbed(
+        &mut self,
+        params: &DmpParams,
+        basis: &Basis,
+        index: usize,
+        start: DmpState,
+        goal: f64,
+        weights: &[f64],
+        noise: Option<&[f64]>,
+        accel_noise: Option<&[f64]>,
+    ) -> Result<DmpState, DmpError> {
         match noise {
             None => basis.forcing_into(weights, &mut self.forcing)?,
             Some(eps) => basis.forcing_leading_noise_into(weights, eps, &mut self.forcing)?,
+        }
+        if let Some(xi) = accel_noise {
+            if xi.len() != self.forcing.len() {
+                return Err(DmpError::Length {
+                    what: "acceleration noise",
+                    got: xi.len(),
+                    expected: self.forcing.len(),
+                });
+            }
+            for (f, x) in self.forcing.iter_mut().zip(xi) {
+                *f += params.tau_s * x;
+            }
         }
         let track =
             self.tracks.get_mut(index).ok_or(DmpError::Length { what: "DOF index", got: index, expected: 0 })?;

@@ -184,6 +184,15 @@ pub struct TrialShape<'a> {
     pub weights: [&'a [f64]; DOFS],
     /// Leading-kernel noise per DOF (length `L` each), if any.
     pub noise: [Option<&'a [f64]>; DOFS],
+    /// Per-sample acceleration noise per DOF (length `T` each), if any (NAC).
+    pub accel_noise: [Option<&'a [f64]>; DOFS],
+}
+
+impl<'a> TrialShape<'a> {
+    /// Goals and weights without any noise.
+    pub fn plain(goal: [f64; DOFS], weights: [&'a [f64]; DOFS]) -> Self {
+        Self { goal, weights, noise: [None; DOFS], accel_noise: [None; DOFS] }
+    }
 }
 
 /// Reusable buffers and the basis for evaluating trials of one task.

@@ -8,7 +8,9 @@ const ZERO: [f64; 15] = [0.0; 15];
 
 fn evaluate(task: &PourTask, goal: [f64; 3], phi_weights: &[f64]) -> (f64, f64, f64, f64) {
     let mut ev = Evaluator::new(task).unwrap();
-    let cost = ev.evaluate(&TrialShape { goal, weights: [&ZERO, &ZERO, phi_weights], noise: [None; 3] }).unwrap();
+    let cost = ev
+        .evaluate(&TrialShape { goal, weights: [&ZERO, &ZERO, phi_weights], noise: [None; 3], accel_noise: [None; 3] })
+        .unwrap();
     let p = ev.pour();
     (cost, p.total_spill(), p.total_target(), p.remaining)
 }
@@ -34,7 +36,12 @@ fn best_goal_with_zero_weights_still_costs_at_least_half() {
         for iz in 0..=30 {
             let gy = ws.y_m.min + ws.y_m.width() * iy as f64 / 30.0;
             let gz = ws.z_m.min + ws.z_m.width() * iz as f64 / 30.0;
-            let shape = TrialShape { goal: [gy, gz, task.initial_goal[2]], weights: [&ZERO; 3], noise: [None; 3] };
+            let shape = TrialShape {
+                goal: [gy, gz, task.initial_goal[2]],
+                weights: [&ZERO; 3],
+                noise: [None; 3],
+                accel_noise: [None; 3],
+            };
             best = best.min(ev.evaluate(&shape).unwrap());
         }
     }

@@ -1,0 +1,194 @@
+//! Learners: value-function goal learning and shape learning of DMP weights.
+//!
+//! * [`vfa`] — goal learning with value-function approximation (RAS §2.4.1,
+//!   Humanoids §III.B–D), in 2-D or 3-D goal spaces.
+//! * Shape learners behind one interface, [`ShapeLearner`], all fed the same
+//!   [`CostTrace`] of a trial: [`pi2`] (RAS Appendix), [`nac`] (episodic NAC with a
+//!   time-variant baseline and learning-rate probing), [`power`] (PoWER, Kober & Peters
+//!   2009) and [`pibb`] (PI^BB, a black-box baseline: reward-weighted averaging of
+//!   perturbations of the whole weight vector).
+//! * [`schedule`] — the combined goal + shape procedure (RAS §2.4.3, Fig. 3) as a
+//!   trial-by-trial state machine: ask it for the next trial, run the trial anywhere
+//!   (pouring model, simulated or real robot), report the outcome.
+//!
+//! Every learner is deterministic given its inputs; noise is drawn only from the
+//! [`Rng`](crate::rng::Rng) passed in. Degenerate input (all costs equal, a single
+//! trial, a NaN cost, a singular matrix) leaves a learner unchanged or returns a typed
+//! [`LearnError`] — never NaN weights, never a panic.
+
+pub mod nac;
+pub mod pi2;
+pub mod pibb;
+pub mod power;
+pub mod schedule;
+pub mod vfa;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::dmp::Basis;
+use crate::error::ParamError;
+use crate::pouring::CostTrace;
+use crate::rng::Rng;
+
+/// Errors of a learning update.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum LearnError {
+    /// A trial's cost contains NaN or infinity (for example from a bad reading).
+    #[error("trial {trial} has a non-finite cost; the update was skipped")]
+    NonFiniteCost {
+        /// Index of the trial within the epoch.
+        trial: usize,
+    },
+    /// A trial's cost has a different number of steps than the basis.
+    #[error("trial {trial} has {got} cost steps, expected {expected}")]
+    CostLength {
+        /// Index of the trial within the epoch.
+        trial: usize,
+        /// Steps in the cost.
+        got: usize,
+        /// Steps of the basis.
+        expected: usize,
+    },
+    /// A matrix needed by the update is singular beyond repair.
+    #[error("{0}: matrix is singular; the update was skipped")]
+    Singular(&'static str),
+    /// The update produced non-finite weights; it was discarded.
+    #[error("the update produced non-finite weights; it was discarded")]
+    NonFiniteUpdate,
+    /// A parameter is invalid.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// A call came in the wrong order (e.g. a probe before the gradient).
+    #[error("learner protocol: {0}")]
+    Protocol(&'static str),
+}
+
+/// The shape-learning method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Method {
+    /// Policy improvement with path integrals.
+    Pi2,
+    /// Natural actor-critic.
+    Nac,
+    /// Policy learning by weighting exploration with the returns.
+    Power,
+    /// Black-box PI (reward-weighted averaging of whole-vector perturbations).
+    PiBB,
+}
+
+impl Method {
+    /// Short name used in files (`pi2`, `nac`, `power`, `pibb`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Pi2 => "pi2",
+            Method::Nac => "nac",
+            Method::Power => "power",
+            Method::PiBB => "pibb",
+        }
+    }
+}
+
+/// How an exploration trial perturbs a DMP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Perturbation {
+    /// No noise.
+    None,
+    /// Noise on the leading kernel only, one value per kernel, held while it leads
+    /// (PI², PoWER).
+    LeadingKernel(Vec<f64>),
+    /// Noise added to every weight, constant over the trial (PI^BB).
+    Weights(Vec<f64>),
+    /// Noise on the acceleration at every sample (NAC), length `T`.
+    Acceleration(Vec<f64>),
+}
+
+/// Trials of one epoch for a shape learner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EpochLayout {
+    /// Exploration trials `K`.
+    pub explore: usize,
+    /// Learning-rate probing trials `D` (NAC); 0 otherwise.
+    pub probe: usize,
+    /// Whether the epoch ends with a noise-free test trial (PI²-like learners).
+    pub test: bool,
+}
+
+/// One shape learner for the weights of one DMP.
+///
+/// The protocol of an epoch: `explore` + `observe_explore` for each of the
+/// `layout().explore` trials; then `end_exploration` (PI²: the update; NAC: the natural
+/// gradient); then, if `layout().probe > 0`, `probe_weights(d)` + `observe_probe` for each
+/// probing trial and `end_probing`; then `end_epoch` (annealing). A trial whose outcome
+/// is missing (a rejected reading) is observed as `None` and is left out of the update.
+pub trait ShapeLearner: Send {
+    /// Which method this is.
+    fn method(&self) -> Method;
+    /// The current noise-free weights.
+    fn weights(&self) -> &[f64];
+    /// Replaces the weights (start from a demonstration, relearning).
+    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError>;
+    /// Trials of an epoch.
+    fn layout(&self) -> EpochLayout;
+    /// Draws the perturbation of the next exploration trial of a `steps`-sample movement.
+    fn explore(&mut self, rng: &mut Rng, steps: usize) -> Perturbation;
+    /// Reports the outcome of the last exploration trial (`None`: no valid reading).
+    fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>);
+    /// Ends the exploration stage: updates the weights (PI²-like) or computes the
+    /// gradient (NAC). On error the weights are unchanged.
+    fn end_exploration(&mut self, basis: &Basis) -> Result<(), LearnError>;
+    /// Weights of probing trial `d` (NAC), or `None` when the learner does not probe.
+    fn probe_weights(&self, d: usize) -> Option<Vec<f64>> {
+        let _ = d;
+        None
+    }
+    /// Reports the outcome of probing trial `d`.
+    fn observe_probe(&mut self, d: usize, cost: Option<&CostTrace>) {
+        let _ = (d, cost);
+    }
+    /// Ends the probing stage: commits the best learning rate. Returns the index of the
+    /// probe whose cost stands as the epoch's test cost.
+    fn end_probing(&mut self) -> Result<Option<usize>, LearnError> {
+        Ok(None)
+    }
+    /// Ends the epoch (annealing of noise / learning rate).
+    fn end_epoch(&mut self);
+    /// Current exploration noise level (σ_P, σ_N, …) for display.
+    fn noise_level(&self) -> f64;
+}
+
+/// Checks a trial's cost for finiteness and length.
+pub(crate) fn check_cost(trial: usize, cost: &CostTrace, steps: usize) -> Result<(), LearnError> {
+    if cost.per_step.len() != steps {
+        return Err(LearnError::CostLength { trial, got: cost.per_step.len(), expected: steps });
+    }
+    if !cost.terminal.is_finite() || cost.per_step.iter().any(|q| !q.is_finite()) {
+        return Err(LearnError::NonFiniteCost { trial });
+    }
+    Ok(())
+}
+
+/// Min–max exponentiated probabilities of RAS Appendix step 3:
+/// `P_k ∝ exp(−c (S_k − min S) / (max S − min S))`, normalised over `k`.
+///
+/// Returns `None` when all `S_k` are equal (no information) — the caller then makes no
+/// update for that time step.
+pub fn minmax_probabilities(s: &[f64], c: f64, out: &mut Vec<f64>) -> Option<()> {
+    let (lo, hi) = s.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let range = hi - lo;
+    if !(range > 0.0) || !range.is_finite() || range <= 1e-12 * hi.abs().max(lo.abs()) {
+        return None;
+    }
+    out.clear();
+    out.extend(s.iter().map(|v| (-c * (v - lo) / range).exp()));
+    let sum: f64 = out.iter().sum();
+    for p in out.iter_mut() {
+        *p /= sum;
+    }
+    Some(())
+}
+
+/// Checks that every value is finite.
+pub(crate) fn all_finite(v: &[f64]) -> bool {
+    v.iter().all(|x| x.is_finite())
+}

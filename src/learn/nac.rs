@@ -1,0 +1,386 @@
+//! Episodic natural actor-critic with a time-variant baseline (Peters & Schaal 2008), with
+//! the RAS Appendix's learning-rate probing and independent annealing of σ_N.
+//!
+//! Exploration: the weights are used as they are and noise `ξ_{k,t} ~ N(0, σ_N²)` is
+//! added to the acceleration `v̇` at every sample. The policy is `v̇ ~ N(v̄, σ_N²)`, so the
+//! log-policy derivative with respect to `ω_l` is `δ_{k,t,l} = ξ_{k,t}/σ_N² · a_{t,l}/τ`
+//! with `a_t` the basis row (σ_N is annealed independently, not learned, as in RAS).
+//!
+//! Update (Appendix steps 1–11; `η_{k,t} = Σ_{j≤t} δ_{k,j}`, rewards `r_{k,t} = −q_{k,t}`
+//! with the terminal cost in the last step, so NAC optimises the same cost as PI²):
+//!
+//! ```text
+//! F = Σ_k Σ_t η_{k,t} η_{k,t}ᵀ          g = Σ_k Σ_t η_{k,t} r_{k,t}
+//! H = [Σ_k η_{k,t}]_t  (L × T)          ϑ_t = Σ_k r_{k,t}
+//! Q = K⁻¹ (I + Hᵀ (K F − H Hᵀ)⁻¹ H)     b = Q (ϑ − Hᵀ F⁻¹ g)
+//! g_NG = F⁻¹ (g − H b)
+//! ```
+//!
+//! This closed form is the least-squares solution of the baseline regression
+//! `r_{k,t} ≈ η_{k,t}ᵀ w + b_t` (tested against a direct solve). The RAS Appendix prints
+//! averages for F, g, ϑ and `η δᵀ` in step 2; with those the closed form of steps 9–11 is
+//! no longer that regression's solution, so we follow Peters & Schaal's sums and `η ηᵀ`.
+//! Inverses are SVD pseudo-inverses: a singular F gives a minimum-norm gradient, never a
+//! panic.
+//!
+//! Probing: `D` noise-free trials with `ω + γ_d g_NG`, `γ_d` evenly spaced over
+//! `[γ_min, γ_max]` = [0.1, 1]; the best (lowest cost) is committed and stands as the
+//! epoch's test trial. Then `σ_N ← 0.85 σ_N`.
+
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost};
+use crate::dmp::{Basis, DmpParams};
+use crate::error;
+use crate::pouring::CostTrace;
+use crate::rng::{self, Rng};
+
+/// NAC parameters (RAS Table 1: K = 7, D = 10, σ_N = 10, decay 0.85, γ_N ∈ [0.1, 1]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct NacConfig {
+    /// Initial σ_N.
+    pub sigma: f64,
+    /// Factor applied to σ_N after each gradient.
+    pub sigma_decay: f64,
+    /// Exploration trials K.
+    pub trials: usize,
+    /// Probing trials D.
+    pub probes: usize,
+    /// Smallest probed learning rate.
+    pub gamma_min: f64,
+    /// Largest probed learning rate.
+    pub gamma_max: f64,
+    /// Relative singular-value cut-off of the pseudo-inverses.
+    pub pinv_eps: f64,
+}
+
+impl Default for NacConfig {
+    fn default() -> Self {
+        Self { sigma: 10.0, sigma_decay: 0.85, trials: 7, probes: 10, gamma_min: 0.1, gamma_max: 1.0, pinv_eps: 1e-10 }
+    }
+}
+
+impl NacConfig {
+    /// Checks every value.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        error::positive("sigma", self.sigma)?;
+        error::positive("sigma_decay", self.sigma_decay)?;
+        error::count_at_least("trials", self.trials, 1)?;
+        error::count_at_least("probes", self.probes, 1)?;
+        error::positive("gamma_min", self.gamma_min)?;
+        error::positive("gamma_max", self.gamma_max)?;
+        error::positive("pinv_eps", self.pinv_eps)?;
+        Ok(())
+    }
+
+    /// Learning rate of probe `d`.
+    pub fn probe_gamma(&self, d: usize) -> f64 {
+        if self.probes <= 1 {
+            return self.gamma_max;
+        }
+        self.gamma_min + (self.gamma_max - self.gamma_min) * d as f64 / (self.probes - 1) as f64
+    }
+}
+
+/// The NAC learner for one DMP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Nac {
+    cfg: NacConfig,
+    tau_s: f64,
+    weights: Vec<f64>,
+    sigma: f64,
+    explored: Vec<(Vec<f64>, CostTrace)>,
+    gradient: Option<Vec<f64>>,
+    probe_costs: Vec<Option<f64>>,
+}
+
+impl Nac {
+    /// A learner for a DMP with parameters `dmp` starting from `weights`.
+    pub fn new(cfg: NacConfig, dmp: &DmpParams, weights: Vec<f64>) -> Result<Self, LearnError> {
+        cfg.validate()?;
+        if !all_finite(&weights) {
+            return Err(LearnError::NonFiniteUpdate);
+        }
+        Ok(Self {
+            sigma: cfg.sigma,
+            tau_s: dmp.tau_s,
+            cfg,
+            weights,
+            explored: Vec::new(),
+            gradient: None,
+            probe_costs: Vec::new(),
+        })
+    }
+
+    /// The last natural gradient, if computed this epoch.
+    pub fn gradient(&self) -> Option<&[f64]> {
+        self.gradient.as_deref()
+    }
+
+    /// Cumulative log-policy derivatives `η_{k,t}` (row-major `T × L`) of one trial.
+    pub fn eligibility(basis: &Basis, noise: &[f64], sigma: f64, tau_s: f64) -> Vec<f64> {
+        let (t_count, l_count) = (basis.steps(), basis.kernels());
+        let mut eta = vec![0.0; t_count * l_count];
+        let mut acc = vec![0.0; l_count];
+        for t in 0..t_count {
+            let scale = noise[t] / (sigma * sigma) / tau_s;
+            for (l, a) in basis.activation(t).iter().enumerate() {
+                acc[l] += scale * a;
+            }
+            eta[t * l_count..(t + 1) * l_count].copy_from_slice(&acc);
+        }
+        eta
+    }
+
+    /// Rewards `r_t = −q_t`, terminal cost in the last step.
+    pub fn rewards(cost: &CostTrace) -> Vec<f64> {
+        let mut r: Vec<f64> = cost.per_step.iter().map(|q| -q).collect();
+        if let Some(last) = r.last_mut() {
+            *last -= cost.terminal;
+        }
+        r
+    }
+
+    /// Steps 1–11: the natural gradient from eligibilities `eta[k]` (`T × L` each) and
+    /// rewards `rewards[k]` (length `T` each).
+    pub fn natural_gradient(eta: &[Vec<f64>], rewards: &[Vec<f64>], l_count: usize, pinv_eps: f64) -> Result<Vec<f64>, LearnError> {
+        let k_count = eta.len();
+        if k_count == 0 || rewards.len() != k_count {
+            return Err(LearnError::Protocol("natural gradient needs one reward series per trial"));
+        }
+        let t_count = rewards[0].len();
+        let mut f = DMatrix::<f64>::zeros(l_count, l_count);
+        let mut g = DVector::<f64>::zeros(l_count);
+        let mut h = DMatrix::<f64>::zeros(l_count, t_count);
+        let mut theta = DVector::<f64>::zeros(t_count);
+        for (e, r) in eta.iter().zip(rewards) {
+            for t in 0..t_count {
+                let row = DVector::from_column_slice(&e[t * l_count..(t + 1) * l_count]);
+                f.ger(1.0, &row, &row, 1.0);
+                g.axpy(r[t], &row, 1.0);
+                let mut col = h.column_mut(t);
+                col += &row;
+                theta[t] += r[t];
+            }
+        }
+        let pinv = |m: DMatrix<f64>, what: &'static str| -> Result<DMatrix<f64>, LearnError> {
+            let scale = m.amax().max(f64::MIN_POSITIVE);
+            m.pseudo_inverse(pinv_eps * scale).map_err(|_| LearnError::Singular(what))
+        };
+        let f_inv = pinv(f.clone(), "Fisher matrix F")?;
+        let kf_hh = &f * k_count as f64 - &h * h.transpose();
+        let inner = pinv(kf_hh, "K F − H Hᵀ")?;
+        let q = (DMatrix::<f64>::identity(t_count, t_count) + h.transpose() * inner * &h) / k_count as f64;
+        let f_inv_g = &f_inv * &g;
+        let b = &q * (&theta - h.transpose() * &f_inv_g);
+        let g_ng = &f_inv * (&g - &h * &b);
+        let out: Vec<f64> = g_ng.iter().copied().collect();
+        if !all_finite(&out) {
+            return Err(LearnError::NonFiniteUpdate);
+        }
+        Ok(out)
+    }
+}
+
+impl ShapeLearner for Nac {
+    fn method(&self) -> Method {
+        Method::Nac
+    }
+
+    fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
+        if weights.len() != self.weights.len() || !all_finite(weights) {
+            return Err(LearnError::Protocol("weights of wrong length or non-finite"));
+        }
+        self.weights.copy_from_slice(weights);
+        Ok(())
+    }
+
+    fn layout(&self) -> EpochLayout {
+        EpochLayout { explore: self.cfg.trials, probe: self.cfg.probes, test: false }
+    }
+
+    fn explore(&mut self, rng: &mut Rng, steps: usize) -> Perturbation {
+        Perturbation::acceleration(rng, self.sigma, steps)
+    }
+
+    fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {
+        if let (Perturbation::Acceleration(xi), Some(cost)) = (perturbation, cost) {
+            self.explored.push((xi.clone(), cost.clone()));
+        }
+    }
+
+    fn end_exploration(&mut self, basis: &Basis) -> Result<(), LearnError> {
+        self.gradient = None;
+        self.probe_costs = vec![None; self.cfg.probes];
+        let explored = std::mem::take(&mut self.explored);
+        let steps = basis.steps();
+        let mut eta = Vec::with_capacity(explored.len());
+        let mut rewards = Vec::with_capacity(explored.len());
+        for (k, (xi, cost)) in explored.iter().enumerate() {
+            check_cost(k, cost, steps)?;
+            if xi.len() != steps {
+                return Err(LearnError::Protocol("acceleration noise of wrong length"));
+            }
+            eta.push(Self::eligibility(basis, xi, self.sigma, self.tau_s));
+            rewards.push(Self::rewards(cost));
+        }
+        let result = if explored.len() < 2 {
+            Ok(None)
+        } else {
+            Self::natural_gradient(&eta, &rewards, basis.kernels(), self.cfg.pinv_eps).map(Some)
+        };
+        // σ_N is annealed after the gradient whatever happened (RAS Appendix step c)
+        self.sigma *= self.cfg.sigma_decay;
+        self.gradient = result?;
+        Ok(())
+    }
+
+    fn probe_weights(&self, d: usize) -> Option<Vec<f64>> {
+        let gamma = self.cfg.probe_gamma(d);
+        Some(match &self.gradient {
+            Some(g) => self.weights.iter().zip(g).map(|(w, gi)| w + gamma * gi).collect(),
+            None => self.weights.clone(),
+        })
+    }
+
+    fn observe_probe(&mut self, d: usize, cost: Option<&CostTrace>) {
+        if let Some(slot) = self.probe_costs.get_mut(d) {
+            *slot = cost.map(CostTrace::total).filter(|c| c.is_finite());
+        }
+    }
+
+    fn end_probing(&mut self) -> Result<Option<usize>, LearnError> {
+        let best = self
+            .probe_costs
+            .iter()
+            .enumerate()
+            .filter_map(|(d, c)| c.map(|c| (d, c)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(d, _)| d);
+        if let (Some(d), Some(_)) = (best, &self.gradient)
+            && let Some(w) = self.probe_weights(d)
+        {
+            self.weights = w;
+        }
+        self.gradient = None;
+        Ok(best)
+    }
+
+    fn end_epoch(&mut self) {}
+
+    fn noise_level(&self) -> f64 {
+        self.sigma
+    }
+}
+
+impl Perturbation {
+    /// An `Acceleration` perturbation of length `steps` with `N(0, σ²)` draws.
+    pub fn acceleration(rng: &mut Rng, sigma: f64, steps: usize) -> Perturbation {
+        Perturbation::Acceleration((0..steps).map(|_| rng::normal(rng, sigma)).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tiny_basis() -> Basis {
+        let p = DmpParams { kernels: 3, steps: 4, sigma_d: 0.05, alpha: 20.0, dt_s: 0.01, ..DmpParams::simulation() };
+        Basis::new(&p).unwrap()
+    }
+
+    /// The closed form of steps 9–11 equals the least-squares solution of
+    /// `r_{k,t} ≈ η_{k,t}ᵀ w + b_t`, solved directly as one (L + T)-dimensional system.
+    #[test]
+    fn natural_gradient_equals_direct_regression_solve() {
+        let b = tiny_basis();
+        let noises = [[1.0, -0.5, 0.3, 2.0], [-0.7, 0.2, 1.1, -0.4], [0.4, 0.9, -1.3, 0.6]];
+        let costs = [[0.1, 0.0, 0.2, 0.3], [0.0, 0.4, 0.1, 0.0], [0.3, 0.1, 0.0, 0.2]];
+        let (t_count, l_count) = (4, 3);
+        let eta: Vec<Vec<f64>> = noises.iter().map(|n| Nac::eligibility(&b, n, 1.0, 1.0)).collect();
+        let rewards: Vec<Vec<f64>> = costs.iter().map(|c| c.iter().map(|q| -q).collect()).collect();
+        let g_ng = Nac::natural_gradient(&eta, &rewards, l_count, 1e-12).unwrap();
+        // direct: rows [η_{k,t}ᵀ, e_tᵀ], targets r_{k,t}
+        let mut a = DMatrix::<f64>::zeros(3 * t_count, l_count + t_count);
+        let mut y = DVector::<f64>::zeros(3 * t_count);
+        for k in 0..3 {
+            for t in 0..t_count {
+                let row = k * t_count + t;
+                for l in 0..l_count {
+                    a[(row, l)] = eta[k][t * l_count + l];
+                }
+                a[(row, l_count + t)] = 1.0;
+                y[row] = rewards[k][t];
+            }
+        }
+        let sol = a.svd(true, true).solve(&y, 1e-12).unwrap();
+        for l in 0..l_count {
+            assert!((g_ng[l] - sol[l]).abs() < 1e-8 * sol[l].abs().max(1.0), "{g_ng:?} vs {sol}");
+        }
+    }
+
+    #[test]
+    fn eligibility_is_cumulative_log_derivative() {
+        let b = tiny_basis();
+        let eta = Nac::eligibility(&b, &[2.0, 0.0, 0.0, 0.0], 2.0, 1.0);
+        // δ_0 = ξ_0/σ² · a_0 = 0.5 a_0, then constant
+        for l in 0..3 {
+            assert!((eta[l] - 0.5 * b.activation(0)[l]).abs() < 1e-15);
+            assert!((eta[9 + l] - eta[l]).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn singular_fisher_gives_minimum_norm_gradient_not_panic() {
+        let b = tiny_basis();
+        // zero noise: η = 0, F = 0
+        let eta = vec![Nac::eligibility(&b, &[0.0; 4], 1.0, 1.0); 3];
+        let rewards = vec![vec![-0.1; 4]; 3];
+        let g = Nac::natural_gradient(&eta, &rewards, 3, 1e-10).unwrap();
+        assert!(g.iter().all(|v| v.is_finite()));
+        assert!(g.iter().all(|v| v.abs() < 1e-12));
+    }
+
+    #[test]
+    fn probing_commits_best_learning_rate_and_anneals_sigma() {
+        let b = tiny_basis();
+        let p = DmpParams { kernels: 3, steps: 4, ..DmpParams::simulation() };
+        let mut nac = Nac::new(NacConfig { probes: 3, ..NacConfig::default() }, &p, vec![0.0; 3]).unwrap();
+        let mut rng = rng::seeded(3);
+        for k in 0..3 {
+            let pert = Perturbation::acceleration(&mut rng, 10.0, 4);
+            let cost = CostTrace { per_step: vec![0.1 * k as f64; 4], terminal: 0.0 };
+            nac.observe_explore(&pert, Some(&cost));
+        }
+        nac.end_exploration(&b).unwrap();
+        assert!((nac.noise_level() - 8.5).abs() < 1e-12);
+        let g = nac.gradient().unwrap().to_vec();
+        // probe 1 (γ = 0.55) is best
+        for (d, c) in [(0, 0.5), (1, 0.1), (2, 0.3)] {
+            nac.observe_probe(d, Some(&CostTrace { per_step: vec![c; 4], terminal: 0.0 }));
+        }
+        assert_eq!(nac.end_probing().unwrap(), Some(1));
+        for (w, gi) in nac.weights().iter().zip(&g) {
+            assert!((w - 0.55 * gi).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn nan_cost_is_a_typed_error_and_weights_stay() {
+        let b = tiny_basis();
+        let p = DmpParams { kernels: 3, steps: 4, ..DmpParams::simulation() };
+        let mut nac = Nac::new(NacConfig::default(), &p, vec![1.0; 3]).unwrap();
+        let mut rng = rng::seeded(3);
+        nac.observe_explore(&Perturbation::acceleration(&mut rng, 10.0, 4), Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }));
+        nac.observe_explore(&Perturbation::acceleration(&mut rng, 10.0, 4), Some(&CostTrace { per_step: vec![f64::NAN; 4], terminal: 0.0 }));
+        assert!(matches!(nac.end_exploration(&b), Err(LearnError::NonFiniteCost { .. })));
+        assert_eq!(nac.end_probing().unwrap(), None);
+        assert_eq!(nac.weights(), &[1.0; 3]);
+    }
+}

@@ -1,0 +1,330 @@
+//! PI² — policy improvement with path integrals, exactly as in the RAS Appendix.
+//!
+//! Exploration: for trial `k` draw `ε_k ∈ ℝ^L` from `N(0, σ_P²)`; at sample `t` only the
+//! leading kernel `l(t)` is perturbed, `ε_{k,t} = ε_{k,l(t)} e_{l(t)}`, so each kernel's
+//! noise value is held over its extent (note 2).
+//!
+//! Update, for every trial `k` and sample `t`:
+//! 1. `M_{k,t} = R⁻¹ ψ_t ψ_tᵀ / (ψ_tᵀ R⁻¹ ψ_t)`;
+//! 2. `S_{k,t} = q_term + Σ_{j≥t} q_{k,j} + ½ Σ_{j=t+1}^{T−1} (ω + M_{k,t} ε_{k,t})ᵀ R (ω + M_{k,t} ε_{k,t})`
+//!    (as printed: the summand does not depend on `j`, so it is `(T−1−t)` times the
+//!    quadratic form);
+//! 3. `P_{k,t} = exp(−c (S_{k,t} − min_k S)/(max_k S − min_k S))` normalised over `k`,
+//!    `c = 10`;
+//! 4. `δω_t = Σ_k P_{k,t} M_{k,t} ε_{k,t}`;
+//! 5. `δω = Σ_t (T − t) δω_t / Σ_t (T − t)`;
+//! 6. `ω ← ω + γ_P δω`.
+//!
+//! `R = r·I` with `r = 10⁻⁹` (Table 1). A time step at which the task costs-to-go of all
+//! trials are equal carries no information and contributes `δω_t = 0` (otherwise the
+//! min–max normalisation would blow the 10⁻⁹ control term up to full weight); an epoch with fewer than two valid
+//! trials makes no update.
+
+use serde::{Deserialize, Serialize};
+
+use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
+use crate::dmp::Basis;
+use crate::error;
+use crate::pouring::CostTrace;
+use crate::rng::{self, Rng};
+
+/// PI² parameters (RAS Table 1 defaults: σ_P = 30, γ_P = 10 (opt.), R = 10⁻⁹, K = 7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Pi2Config {
+    /// Standard deviation of the exploration noise σ_P.
+    pub sigma: f64,
+    /// Learning rate γ_P.
+    pub gamma: f64,
+    /// Diagonal element of the control penalty R.
+    pub control_penalty: f64,
+    /// Exponent constant `c` of the min–max probabilities.
+    pub c: f64,
+    /// Exploration trials per epoch `K`.
+    pub trials: usize,
+    /// Factor applied to γ_P after every epoch (1 = constant; RAS Fig. 7C uses 0.85).
+    pub gamma_decay: f64,
+    /// Factor applied to σ_P after every epoch (1 = constant; RAS Fig. 7D uses 0.85).
+    pub sigma_decay: f64,
+}
+
+impl Default for Pi2Config {
+    fn default() -> Self {
+        Self { sigma: 30.0, gamma: 10.0, control_penalty: 1e-9, c: 10.0, trials: 7, gamma_decay: 1.0, sigma_decay: 1.0 }
+    }
+}
+
+impl Pi2Config {
+    /// Checks every value.
+    pub fn validate(&self) -> Result<(), LearnError> {
+        error::non_negative("sigma", self.sigma)?;
+        error::non_negative("gamma", self.gamma)?;
+        error::non_negative("control_penalty", self.control_penalty)?;
+        error::positive("c", self.c)?;
+        error::count_at_least("trials", self.trials, 1)?;
+        error::positive("gamma_decay", self.gamma_decay)?;
+        error::positive("sigma_decay", self.sigma_decay)?;
+        Ok(())
+    }
+}
+
+/// One exploration trial as PI² remembers it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Pi2Trial {
+    /// Noise per kernel `ε_k`.
+    pub noise: Vec<f64>,
+    /// Its cost.
+    pub cost: CostTrace,
+}
+
+/// The PI² shape learner for one DMP.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Pi2 {
+    cfg: Pi2Config,
+    weights: Vec<f64>,
+    sigma: f64,
+    gamma: f64,
+    trials: Vec<Pi2Trial>,
+}
+
+impl Pi2 {
+    /// A learner starting from `weights`.
+    pub fn new(cfg: Pi2Config, weights: Vec<f64>) -> Result<Self, LearnError> {
+        cfg.validate()?;
+        if !all_finite(&weights) {
+            return Err(LearnError::NonFiniteUpdate);
+        }
+        Ok(Self { sigma: cfg.sigma, gamma: cfg.gamma, cfg, weights, trials: Vec::new() })
+    }
+
+    /// Current learning rate γ_P.
+    pub fn gamma(&self) -> f64 {
+        self.gamma
+    }
+
+    /// The PI² update direction `δω` for the given trials (steps 1–5), or `None` when the
+    /// trials carry no information (fewer than two, or all costs equal).
+    pub fn delta(basis: &Basis, weights: &[f64], trials: &[Pi2Trial], cfg: &Pi2Config) -> Result<Option<Vec<f64>>, LearnError> {
+        let (t_count, l_count) = (basis.steps(), basis.kernels());
+        for (k, tr) in trials.iter().enumerate() {
+            check_cost(k, &tr.cost, t_count)?;
+            if tr.noise.len() != l_count || !all_finite(&tr.noise) {
+                return Err(LearnError::Protocol("noise vector of wrong length or non-finite"));
+            }
+        }
+        if trials.len() < 2 {
+            return Ok(None);
+        }
+        let k_count = trials.len();
+        // cost-to-go Σ_{j≥t} q_{k,j} + q_term, by reverse cumulative sums
+        let mut to_go = vec![0.0; k_count * t_count];
+        for (k, tr) in trials.iter().enumerate() {
+            let mut acc = tr.cost.terminal;
+            for t in (0..t_count).rev() {
+                acc += tr.cost.per_step[t];
+                to_go[k * t_count + t] = acc;
+            }
+        }
+        let r = cfg.control_penalty;
+        let leading = basis.leading();
+        let mut s = vec![0.0; k_count];
+        let mut p = Vec::with_capacity(k_count);
+        let mut m_eps = vec![0.0; k_count * l_count];
+        let mut delta = vec![0.0; l_count];
+        let mut informative = false;
+        let mut weight_sum = 0.0;
+        for t in 0..t_count {
+            let psi = basis.activation(t);
+            let psi_sq: f64 = psi.iter().map(|v| v * v).sum();
+            let lead = leading[t];
+            for (k, tr) in trials.iter().enumerate() {
+                // M_{k,t} ε_{k,t} = ψ_t (ψ_tᵀ ε_{k,t}) / (ψ_tᵀ ψ_t)   (R = r I cancels)
+                let proj = if psi_sq > 0.0 { psi[lead] * tr.noise[lead] / psi_sq } else { 0.0 };
+                let row = &mut m_eps[k * l_count..(k + 1) * l_count];
+                let mut quad = 0.0;
+                for l in 0..l_count {
+                    row[l] = psi[l] * proj;
+                    let u = weights[l] + row[l];
+                    quad += u * u * r;
+                }
+                s[k] = to_go[k * t_count + t] + 0.5 * (t_count - 1 - t) as f64 * quad;
+            }
+            let time_weight = (t_count - t) as f64;
+            weight_sum += time_weight;
+            // no information at t when the task costs-to-go of all trials are equal
+            // (the tiny control term alone must not decide, min–max would magnify it)
+            let (lo, hi) = (0..k_count)
+                .map(|k| to_go[k * t_count + t])
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+            if hi - lo <= 1e-12 * hi.abs().max(lo.abs()) || minmax_probabilities(&s, cfg.c, &mut p).is_none() {
+                continue;
+            }
+            informative = true;
+            for k in 0..k_count {
+                let row = &m_eps[k * l_count..(k + 1) * l_count];
+                for l in 0..l_count {
+                    delta[l] += time_weight * p[k] * row[l];
+                }
+            }
+        }
+        if !informative {
+            return Ok(None);
+        }
+        for d in &mut delta {
+            *d /= weight_sum;
+        }
+        Ok(Some(delta))
+    }
+}
+
+impl ShapeLearner for Pi2 {
+    fn method(&self) -> Method {
+        Method::Pi2
+    }
+
+    fn weights(&self) -> &[f64] {
+        &self.weights
+    }
+
+    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
+        if weights.len() != self.weights.len() || !all_finite(weights) {
+            return Err(LearnError::Protocol("weights of wrong length or non-finite"));
+        }
+        self.weights.copy_from_slice(weights);
+        Ok(())
+    }
+
+    fn layout(&self) -> EpochLayout {
+        EpochLayout { explore: self.cfg.trials, probe: 0, test: true }
+    }
+
+    fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
+        Perturbation::LeadingKernel((0..self.weights.len()).map(|_| rng::normal(rng, self.sigma)).collect())
+    }
+
+    fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {
+        if let (Perturbation::LeadingKernel(noise), Some(cost)) = (perturbation, cost) {
+            self.trials.push(Pi2Trial { noise: noise.clone(), cost: cost.clone() });
+        }
+    }
+
+    fn end_exploration(&mut self, basis: &Basis) -> Result<(), LearnError> {
+        let trials = std::mem::take(&mut self.trials);
+        let cfg = Pi2Config { gamma: self.gamma, ..self.cfg.clone() };
+        if let Some(delta) = Self::delta(basis, &self.weights, &trials, &cfg)? {
+            let new: Vec<f64> = self.weights.iter().zip(&delta).map(|(w, d)| w + self.gamma * d).collect();
+            if !all_finite(&new) {
+                return Err(LearnError::NonFiniteUpdate);
+            }
+            self.weights = new;
+        }
+        Ok(())
+    }
+
+    fn end_epoch(&mut self) {
+        self.gamma *= self.cfg.gamma_decay;
+        self.sigma *= self.cfg.sigma_decay;
+    }
+
+    fn noise_level(&self) -> f64 {
+        self.sigma
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dmp::DmpParams;
+
+    /// 3 kernels, 4 steps, widely separated centres: the activation rows are (almost)
+    /// one-hot, so M ε is the leading kernel's noise and every number can be followed by
+    /// hand.
+    fn tiny_basis() -> Basis {
+        let p = DmpParams { kernels: 3, steps: 4, sigma_d: 1e-4, alpha: 20.0, dt_s: 0.01, ..DmpParams::simulation() };
+        Basis::new(&p).unwrap()
+    }
+
+    fn trial(noise: [f64; 3], per_step: [f64; 4], terminal: f64) -> Pi2Trial {
+        Pi2Trial { noise: noise.to_vec(), cost: CostTrace { per_step: per_step.to_vec(), terminal } }
+    }
+
+    #[test]
+    fn probabilities_and_update_match_hand_computation() {
+        let b = tiny_basis();
+        // phase 1, 0.8, 0.64, 0.512 against centres 1, 0.741, 0.549
+        assert_eq!(b.leading(), &[0, 1, 2, 2]);
+        // trial A cheap, trial B expensive, at every time step
+        let trials = vec![trial([1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 0.0], 0.0), trial([-1.0, -2.0, -3.0], [1.0, 0.0, 0.0, 0.0], 1.0)];
+        let cfg = Pi2Config { control_penalty: 0.0, ..Pi2Config::default() };
+        let d = Pi2::delta(&b, &[0.0; 3], &trials, &cfg).unwrap().unwrap();
+        // S_A = 0 at every t, S_B = 2, 1, 1, 1 → P_A = 1/(1+e^-10), P_B = e^-10/(1+e^-10)
+        let pa = 1.0 / (1.0 + (-10.0f64).exp());
+        let pb = 1.0 - pa;
+        // δω_t (leading kernel l(t)): ε_A,l P_A + ε_B,l P_B = ε_l (P_A − P_B)
+        let q = pa - pb;
+        // time weights T − t = 4, 3, 2, 1 (sum 10): kernel 0 at t=0, 1 at t=1, 2 at t=2,3
+        let expected = [4.0 * 1.0 * q / 10.0, 3.0 * 2.0 * q / 10.0, (2.0 + 1.0) * 3.0 * q / 10.0];
+        for (got, want) in d.iter().zip(&expected) {
+            assert!((got - want).abs() < 1e-9, "{d:?} vs {expected:?}");
+        }
+        // learning rate: ω ← ω + γ δω
+        let mut l = Pi2::new(Pi2Config { gamma: 2.0, ..cfg }, vec![0.0; 3]).unwrap();
+        for t in &trials {
+            l.observe_explore(&Perturbation::LeadingKernel(t.noise.clone()), Some(&t.cost));
+        }
+        l.end_exploration(&b).unwrap();
+        for (w, e) in l.weights().iter().zip(&expected) {
+            assert!((w - 2.0 * e).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn control_cost_enters_s_as_written() {
+        // R = 1: S_{k,t} = to_go + ½ (T−1−t) (ω + Mε)ᵀ R (ω + Mε). Trial B (noise 5) is
+        // cheaper by 0.1 in task cost but pays ½ (T−1−t) · 25 for its perturbation, so A
+        // wins at t = 0, 1, 2 and B only at t = 3, where T−1−t = 0.
+        let b = tiny_basis();
+        let trials = vec![trial([0.0; 3], [0.0; 4], 1.0), trial([5.0; 3], [0.0; 4], 0.9)];
+        let cfg = Pi2Config { control_penalty: 1.0, ..Pi2Config::default() };
+        let d = Pi2::delta(&b, &[0.0; 3], &trials, &cfg).unwrap().unwrap();
+        let pa = 1.0 / (1.0 + (-10.0f64).exp());
+        let pb = 1.0 - pa;
+        let expected = [4.0 * 5.0 * pb / 10.0, 3.0 * 5.0 * pb / 10.0, (2.0 * 5.0 * pb + 1.0 * 5.0 * pa) / 10.0];
+        for (got, want) in d.iter().zip(&expected) {
+            assert!((got - want).abs() < 1e-9, "{d:?} vs {expected:?}");
+        }
+    }
+
+    #[test]
+    fn degenerate_epochs_leave_weights_unchanged() {
+        let b = tiny_basis();
+        let mut l = Pi2::new(Pi2Config::default(), vec![1.0, 2.0, 3.0]).unwrap();
+        // all costs equal
+        for n in [1.0, -1.0, 3.0] {
+            l.observe_explore(&Perturbation::LeadingKernel(vec![n; 3]), Some(&CostTrace { per_step: vec![0.5; 4], terminal: 0.0 }));
+        }
+        l.end_exploration(&b).unwrap();
+        assert_eq!(l.weights(), &[1.0, 2.0, 3.0]);
+        // one trial
+        l.observe_explore(&Perturbation::LeadingKernel(vec![9.0; 3]), Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }));
+        l.end_exploration(&b).unwrap();
+        assert_eq!(l.weights(), &[1.0, 2.0, 3.0]);
+        // NaN cost: typed error, weights unchanged
+        l.observe_explore(&Perturbation::LeadingKernel(vec![1.0; 3]), Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }));
+        l.observe_explore(&Perturbation::LeadingKernel(vec![1.0; 3]), Some(&CostTrace { per_step: vec![f64::NAN; 4], terminal: 0.0 }));
+        assert!(matches!(l.end_exploration(&b), Err(LearnError::NonFiniteCost { trial: 1 })));
+        assert_eq!(l.weights(), &[1.0, 2.0, 3.0]);
+        // rejected readings (None) are left out
+        l.observe_explore(&Perturbation::LeadingKernel(vec![1.0; 3]), None);
+        l.end_exploration(&b).unwrap();
+        assert_eq!(l.weights(), &[1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn annealing_multiplies_gamma_and_sigma() {
+        let mut l = Pi2::new(Pi2Config { gamma_decay: 0.85, sigma_decay: 0.5, ..Pi2Config::default() }, vec![0.0; 3]).unwrap();
+        l.end_epoch();
+        assert!((l.gamma() - 8.5).abs() < 1e-12);
+        assert!((l.noise_level() - 15.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,746 @@
+//! The combined goal + shape learning procedure (RAS §2.4.3, Fig. 3) as a trial-by-trial
+//! state machine.
+//!
+//! An epoch is `K` exploration trials, then (PI², PoWER, PI^BB) the shape update and one
+//! noise-free test trial, or (NAC) the natural gradient and `D` learning-rate probing
+//! trials whose best stands as the test. In every exploration trial the goal comes from
+//! the VFA learner (updated after each trial) and the weights carry exploration noise;
+//! goal learning stops after `goal_epochs`, after which the goal stays at the best one.
+//!
+//! Use: [`Schedule::plan`] gives the next trial (the same one until it is reported),
+//! run it anywhere, then [`Schedule::report`] its outcome — or `None` when the reading
+//! was rejected, in which case the trial is excluded from learning and recorded as a gap.
+//! The randomness of trial `n` comes from `rng::stream(seed, run, n)`, so the plan of a
+//! trial depends only on the seed, the run, and the outcomes reported before it.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::nac::{Nac, NacConfig};
+use super::pi2::{Pi2, Pi2Config};
+use super::pibb::{PiBB, PiBBConfig};
+use super::power::{Power, PowerConfig};
+use super::vfa::{GoalDim, Vfa, VfaConfig};
+use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner};
+use crate::dmp::Basis;
+use crate::error::ParamError;
+use crate::pouring::CostTrace;
+use crate::rng;
+use crate::task::{DOFS, PourTask, TaskError, TrialShape};
+
+/// What is learned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Mode {
+    /// Goals of y, z (VFA, 2-D) and the shape of φ, in the same trials (RAS Fig. 4A).
+    #[default]
+    Combined,
+    /// Goals first for `goal_epochs`, then the shape only (RAS Fig. 5 row 6).
+    GoalThenShape,
+    /// Shape of φ only, goals fixed (RAS Fig. 6).
+    ShapeOnly,
+    /// Goals of y, z only, weights fixed (Humanoids).
+    GoalOnly,
+    /// Goals and weights of all three DMPs (VFA 3-D; RAS Fig. 4C, Fig. 5 row 8).
+    Redundant,
+}
+
+/// The shape learner and its parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ShapeConfig {
+    /// PI².
+    Pi2(Pi2Config),
+    /// NAC.
+    Nac(NacConfig),
+    /// PoWER.
+    Power(PowerConfig),
+    /// PI^BB.
+    PiBB(PiBBConfig),
+}
+
+impl Default for ShapeConfig {
+    fn default() -> Self {
+        ShapeConfig::Pi2(Pi2Config::default())
+    }
+}
+
+impl ShapeConfig {
+    /// The method.
+    pub fn method(&self) -> Method {
+        match self {
+            ShapeConfig::Pi2(_) => Method::Pi2,
+            ShapeConfig::Nac(_) => Method::Nac,
+            ShapeConfig::Power(_) => Method::Power,
+            ShapeConfig::PiBB(_) => Method::PiBB,
+        }
+    }
+
+    fn with_sigma(&self, sigma: f64) -> ShapeConfig {
+        match self {
+            ShapeConfig::Pi2(c) => ShapeConfig::Pi2(Pi2Config { sigma, ..c.clone() }),
+            ShapeConfig::Nac(c) => ShapeConfig::Nac(NacConfig { sigma, ..c.clone() }),
+            ShapeConfig::Power(c) => ShapeConfig::Power(PowerConfig { sigma, ..c.clone() }),
+            ShapeConfig::PiBB(c) => ShapeConfig::PiBB(PiBBConfig { sigma, ..c.clone() }),
+        }
+    }
+
+    fn sigma(&self) -> f64 {
+        match self {
+            ShapeConfig::Pi2(c) => c.sigma,
+            ShapeConfig::Nac(c) => c.sigma,
+            ShapeConfig::Power(c) => c.sigma,
+            ShapeConfig::PiBB(c) => c.sigma,
+        }
+    }
+}
+
+/// Everything that defines one learning run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ScheduleConfig {
+    /// The task (DMPs, start, initial goals, workspace, geometry).
+    pub task: PourTask,
+    /// What is learned.
+    pub mode: Mode,
+    /// Shape learner.
+    pub shape: ShapeConfig,
+    /// Number of epochs.
+    pub epochs: usize,
+    /// Epochs with goal learning (Combined: 6; GoalThenShape: the goal-only epochs).
+    pub goal_epochs: usize,
+    /// Exploration trials per epoch when no shape learner sets it (goal-only epochs).
+    pub explore_trials: usize,
+    /// VFA parameters (2-D); the 3-D variant uses `vfa3`.
+    pub vfa: VfaConfig,
+    /// VFA parameters of the redundant set-up (3-D).
+    pub vfa3: VfaConfig,
+    /// Scale of the φ goal in the 3-D VFA (m per rad).
+    pub phi_goal_scale: f64,
+    /// Exploration σ per DOF in the redundant set-up (RAS §3.2: 3, 3, 30).
+    pub redundant_sigma: [f64; DOFS],
+    /// Initial weights per DOF (zero, or from a demonstration).
+    pub initial_weights: [Vec<f64>; DOFS],
+}
+
+impl Default for ScheduleConfig {
+    fn default() -> Self {
+        let task = PourTask::simulation();
+        let l = task.dmp.kernels;
+        Self {
+            task,
+            mode: Mode::Combined,
+            shape: ShapeConfig::default(),
+            epochs: 9,
+            goal_epochs: 6,
+            explore_trials: 7,
+            vfa: VfaConfig::default(),
+            vfa3: VfaConfig::three_d(),
+            phi_goal_scale: 0.1,
+            redundant_sigma: [3.0, 3.0, 30.0],
+            initial_weights: [vec![0.0; l], vec![0.0; l], vec![0.0; l]],
+        }
+    }
+}
+
+/// Errors of the schedule.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum ScheduleError {
+    /// Invalid configuration.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// Invalid task.
+    #[error(transparent)]
+    Task(#[from] TaskError),
+    /// Invalid learner configuration.
+    #[error(transparent)]
+    Learn(#[from] LearnError),
+    /// `report` without a planned trial, or after the last epoch.
+    #[error("no trial is pending")]
+    NothingPending,
+}
+
+/// Where a trial sits in its epoch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Stage {
+    /// Exploration trial `k` (noise on goal and/or weights).
+    Explore(usize),
+    /// Learning-rate probing trial `d` (NAC).
+    Probe(usize),
+    /// Noise-free test trial.
+    Test,
+}
+
+impl Stage {
+    /// `explore`, `probe` or `test`.
+    pub fn kind(self) -> &'static str {
+        match self {
+            Stage::Explore(_) => "explore",
+            Stage::Probe(_) => "probe",
+            Stage::Test => "test",
+        }
+    }
+}
+
+/// A trial to run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialPlan {
+    /// Global trial index (0-based).
+    pub index: usize,
+    /// Epoch (0-based).
+    pub epoch: usize,
+    /// Stage within the epoch.
+    pub stage: Stage,
+    /// Goals (y, z, φ).
+    pub goal: [f64; DOFS],
+    /// Weights per DOF (including constant weight perturbations).
+    pub weights: [Vec<f64>; DOFS],
+    /// Perturbation per DOF as the learner drew it.
+    pub perturbation: [Perturbation; DOFS],
+}
+
+impl TrialPlan {
+    /// The trial in the form the [`Evaluator`](crate::task::Evaluator) runs.
+    pub fn shape(&self) -> TrialShape<'_> {
+        fn leading(p: &Perturbation) -> Option<&[f64]> {
+            match p {
+                Perturbation::LeadingKernel(v) => Some(v.as_slice()),
+                _ => None,
+            }
+        }
+        fn accel(p: &Perturbation) -> Option<&[f64]> {
+            match p {
+                Perturbation::Acceleration(v) => Some(v.as_slice()),
+                _ => None,
+            }
+        }
+        TrialShape {
+            goal: self.goal,
+            weights: [&self.weights[0], &self.weights[1], &self.weights[2]],
+            noise: [leading(&self.perturbation[0]), leading(&self.perturbation[1]), leading(&self.perturbation[2])],
+            accel_noise: [accel(&self.perturbation[0]), accel(&self.perturbation[1]), accel(&self.perturbation[2])],
+        }
+    }
+
+    /// True for a noise-free trial that measures the current performance.
+    pub fn is_test(&self) -> bool {
+        self.stage == Stage::Test
+    }
+}
+
+/// What a trial produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialOutcome {
+    /// Cost of the trial (per step + terminal).
+    pub cost: CostTrace,
+    /// Reward of the goal learner: amount poured into the glass.
+    pub reward: f64,
+}
+
+/// The record of one trial.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrialRecord {
+    /// Global index.
+    pub index: usize,
+    /// Epoch.
+    pub epoch: usize,
+    /// Stage.
+    pub stage: Stage,
+    /// Goal used.
+    pub goal: [f64; DOFS],
+    /// Total cost; `None` when the outcome was rejected.
+    pub cost: Option<f64>,
+    /// Reward; `None` when rejected.
+    pub reward: Option<f64>,
+}
+
+/// A learner of the schedule: one of the shape learners, behind [`ShapeLearner`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum AnyShapeLearner {
+    /// PI².
+    Pi2(Pi2),
+    /// NAC.
+    Nac(Nac),
+    /// PoWER.
+    Power(Power),
+    /// PI^BB.
+    PiBB(PiBB),
+}
+
+impl AnyShapeLearner {
+    fn inner(&self) -> &dyn ShapeLearner {
+        match self {
+            AnyShapeLearner::Pi2(l) => l,
+            AnyShapeLearner::Nac(l) => l,
+            AnyShapeLearner::Power(l) => l,
+            AnyShapeLearner::PiBB(l) => l,
+        }
+    }
+
+    fn inner_mut(&mut self) -> &mut dyn ShapeLearner {
+        match self {
+            AnyShapeLearner::Pi2(l) => l,
+            AnyShapeLearner::Nac(l) => l,
+            AnyShapeLearner::Power(l) => l,
+            AnyShapeLearner::PiBB(l) => l,
+        }
+    }
+
+    fn new(cfg: &ShapeConfig, task: &PourTask, weights: Vec<f64>) -> Result<Self, LearnError> {
+        Ok(match cfg {
+            ShapeConfig::Pi2(c) => AnyShapeLearner::Pi2(Pi2::new(c.clone(), weights)?),
+            ShapeConfig::Nac(c) => AnyShapeLearner::Nac(Nac::new(c.clone(), &task.dmp, weights)?),
+            ShapeConfig::Power(c) => AnyShapeLearner::Power(Power::new(c.clone(), weights)?),
+            ShapeConfig::PiBB(c) => AnyShapeLearner::PiBB(PiBB::new(c.clone(), weights)?),
+        })
+    }
+}
+
+impl ShapeLearner for AnyShapeLearner {
+    fn method(&self) -> Method {
+        self.inner().method()
+    }
+    fn weights(&self) -> &[f64] {
+        self.inner().weights()
+    }
+    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
+        self.inner_mut().set_weights(weights)
+    }
+    fn layout(&self) -> EpochLayout {
+        self.inner().layout()
+    }
+    fn explore(&mut self, rng: &mut rng::Rng, steps: usize) -> Perturbation {
+        self.inner_mut().explore(rng, steps)
+    }
+    fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {
+        self.inner_mut().observe_explore(perturbation, cost)
+    }
+    fn end_exploration(&mut self, basis: &Basis) -> Result<(), LearnError> {
+        self.inner_mut().end_exploration(basis)
+    }
+    fn probe_weights(&self, d: usize) -> Option<Vec<f64>> {
+        self.inner().probe_weights(d)
+    }
+    fn observe_probe(&mut self, d: usize, cost: Option<&CostTrace>) {
+        self.inner_mut().observe_probe(d, cost)
+    }
+    fn end_probing(&mut self) -> Result<Option<usize>, LearnError> {
+        self.inner_mut().end_probing()
+    }
+    fn end_epoch(&mut self) {
+        self.inner_mut().end_epoch()
+    }
+    fn noise_level(&self) -> f64 {
+        self.inner().noise_level()
+    }
+}
+
+/// Result of reporting a trial.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Reported {
+    /// Set when this trial completed an epoch: the epoch's test cost (`None` if the test
+    /// reading was rejected or no probe was valid).
+    pub epoch_done: Option<(usize, Option<f64>)>,
+    /// Updates that were skipped, with the reason.
+    pub skipped: Vec<LearnError>,
+}
+
+/// The learning run's complete state (serialisable).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Schedule {
+    cfg: ScheduleConfig,
+    seed: u64,
+    run: u64,
+    vfa: Option<Vfa>,
+    /// `(dof, learner)` pairs.
+    shape: Vec<(usize, AnyShapeLearner)>,
+    /// Weights of DOFs without a shape learner.
+    fixed_weights: [Vec<f64>; DOFS],
+    /// Goal used when the goal is not learned (or no longer).
+    fixed_goal: [f64; DOFS],
+    epoch: usize,
+    /// Position within the epoch: explore trials done, probes done, test done.
+    explored: usize,
+    probed: usize,
+    next_index: usize,
+    pending: Option<TrialPlan>,
+    probe_costs: Vec<Option<f64>>,
+    epoch_tests: Vec<Option<f64>>,
+    history: Vec<TrialRecord>,
+}
+
+impl Schedule {
+    /// A new run with seed `seed`, run number `run`.
+    pub fn new(cfg: ScheduleConfig, seed: u64, run: u64) -> Result<Self, ScheduleError> {
+        cfg.task.validate()?;
+        crate::error::count_at_least("epochs", cfg.epochs, 1)?;
+        crate::error::count_at_least("explore_trials", cfg.explore_trials, 1)?;
+        crate::error::positive("phi_goal_scale", cfg.phi_goal_scale)?;
+        let l = cfg.task.dmp.kernels;
+        for w in &cfg.initial_weights {
+            if w.len() != l {
+                return Err(ScheduleError::Param(ParamError {
+                    name: "initial_weights",
+                    value: w.len() as f64,
+                    expected: "one weight per kernel",
+                }));
+            }
+        }
+        let ws = cfg.task.workspace;
+        let goal0 = ws.clamp(cfg.task.initial_goal);
+        let vfa = match cfg.mode {
+            Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly => Some(Vfa::new(
+                cfg.vfa.clone(),
+                vec![GoalDim { range: ws.y_m, scale: 1.0 }, GoalDim { range: ws.z_m, scale: 1.0 }],
+                &goal0[..2],
+            )?),
+            Mode::Redundant => Some(Vfa::new(
+                cfg.vfa3.clone(),
+                vec![
+                    GoalDim { range: ws.y_m, scale: 1.0 },
+                    GoalDim { range: ws.z_m, scale: 1.0 },
+                    GoalDim { range: ws.phi_rad, scale: cfg.phi_goal_scale },
+                ],
+                &goal0,
+            )?),
+            Mode::ShapeOnly => None,
+        };
+        let dofs: Vec<usize> = match cfg.mode {
+            Mode::Combined | Mode::GoalThenShape | Mode::ShapeOnly => vec![2],
+            Mode::Redundant => vec![0, 1, 2],
+            Mode::GoalOnly => vec![],
+        };
+        let mut shape = Vec::new();
+        for dof in dofs {
+            let c = if cfg.mode == Mode::Redundant {
+                let ratio = cfg.redundant_sigma[dof] / cfg.redundant_sigma[2].max(f64::MIN_POSITIVE);
+                cfg.shape.with_sigma(cfg.shape.sigma() * ratio)
+            } else {
+                cfg.shape.clone()
+            };
+            shape.push((dof, AnyShapeLearner::new(&c, &cfg.task, cfg.initial_weights[dof].clone())?));
+        }
+        Ok(Self {
+            fixed_weights: cfg.initial_weights.clone(),
+            fixed_goal: goal0,
+            seed,
+            run,
+            vfa,
+            shape,
+            epoch: 0,
+            explored: 0,
+            probed: 0,
+            next_index: 0,
+            pending: None,
+            probe_costs: Vec::new(),
+            epoch_tests: Vec::new(),
+            history: Vec::new(),
+            cfg,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ScheduleConfig {
+        &self.cfg
+    }
+
+    /// True once every epoch has finished.
+    pub fn is_done(&self) -> bool {
+        self.epoch >= self.cfg.epochs
+    }
+
+    /// Current epoch (0-based).
+    pub fn epoch(&self) -> usize {
+        self.epoch
+    }
+
+    /// Every trial reported so far.
+    pub fn history(&self) -> &[TrialRecord] {
+        &self.history
+    }
+
+    /// Test cost of every finished epoch.
+    pub fn epoch_tests(&self) -> &[Option<f64>] {
+        &self.epoch_tests
+    }
+
+    /// The goal learner, if goals are learned.
+    pub fn vfa(&self) -> Option<&Vfa> {
+        self.vfa.as_ref()
+    }
+
+    /// The shape learners with the DOF each one shapes.
+    pub fn shape_learners(&self) -> &[(usize, AnyShapeLearner)] {
+        &self.shape
+    }
+
+    /// Current noise-free weights of every DOF.
+    pub fn weights(&self) -> [Vec<f64>; DOFS] {
+        let mut w = self.fixed_weights.clone();
+        for (dof, l) in &self.shape {
+            w[*dof] = l.weights().to_vec();
+        }
+        w
+    }
+
+    /// The best current goal (what a test trial uses).
+    pub fn best_goal(&self) -> [f64; DOFS] {
+        let mut g = self.fixed_goal;
+        if self.goal_active()
+            && let Some(v) = &self.vfa
+        {
+            for (gi, b) in g.iter_mut().zip(v.best()) {
+                *gi = b;
+            }
+        }
+        g
+    }
+
+    fn goal_active(&self) -> bool {
+        self.vfa.is_some() && self.epoch < self.cfg.goal_epochs
+    }
+
+    fn shape_active(&self) -> bool {
+        !self.shape.is_empty() && !(self.cfg.mode == Mode::GoalThenShape && self.epoch < self.cfg.goal_epochs)
+    }
+
+    fn layout(&self) -> EpochLayout {
+        match self.shape.first() {
+            Some((_, l)) if self.shape_active() => l.layout(),
+            _ => EpochLayout { explore: self.cfg.explore_trials, probe: 0, test: true },
+        }
+    }
+
+    /// The next trial to run (the same plan until it is reported), or `None` when done.
+    pub fn plan(&mut self) -> Option<&TrialPlan> {
+        if self.is_done() {
+            return None;
+        }
+        if self.pending.is_none() {
+            let plan = self.make_plan();
+            self.pending = Some(plan);
+        }
+        self.pending.as_ref()
+    }
+
+    fn make_plan(&mut self) -> TrialPlan {
+        let layout = self.layout();
+        let index = self.next_index;
+        let mut rng = rng::stream(self.seed, self.run, index as u64);
+        let steps = self.cfg.task.dmp.steps;
+        let mut weights = self.weights();
+        let mut perturbation = [Perturbation::None, Perturbation::None, Perturbation::None];
+        let stage = if self.explored < layout.explore {
+            Stage::Explore(self.explored)
+        } else if self.probed < layout.probe {
+            Stage::Probe(self.probed)
+        } else {
+            Stage::Test
+        };
+        let goal = match stage {
+            Stage::Explore(_) if self.goal_active() => {
+                let mut g = self.fixed_goal;
+                if let Some(v) = &self.vfa {
+                    for (gi, c) in g.iter_mut().zip(v.current()) {
+                        *gi = *c;
+                    }
+                }
+                g
+            }
+            _ => self.best_goal(),
+        };
+        match stage {
+            Stage::Explore(_) if self.shape_active() => {
+                for (dof, l) in &mut self.shape {
+                    let p = l.explore(&mut rng, steps);
+                    if let Perturbation::Weights(eps) = &p {
+                        for (w, e) in weights[*dof].iter_mut().zip(eps) {
+                            *w += e;
+                        }
+                    }
+                    perturbation[*dof] = p;
+                }
+            }
+            Stage::Probe(d) => {
+                for (dof, l) in &self.shape {
+                    if let Some(w) = l.probe_weights(d) {
+                        weights[*dof] = w;
+                    }
+                }
+            }
+            _ => {}
+        }
+        TrialPlan { index, epoch: self.epoch, stage, goal, weights, perturbation }
+    }
+
+    /// Reports the outcome of the pending trial (`None`: rejected, excluded from learning).
+    pub fn report(&mut self, outcome: Option<&TrialOutcome>) -> Result<Reported, ScheduleError> {
+        let plan = self.pending.take().ok_or(ScheduleError::NothingPending)?;
+        let mut rep = Reported::default();
+        // a non-finite outcome is a rejected one: learners never see it
+        let outcome = outcome.filter(|o| o.reward.is_finite() && o.cost.total().is_finite());
+        self.history.push(TrialRecord {
+            index: plan.index,
+            epoch: plan.epoch,
+            stage: plan.stage,
+            goal: plan.goal,
+            cost: outcome.map(|o| o.cost.total()),
+            reward: outcome.map(|o| o.reward),
+        });
+        self.next_index += 1;
+        let layout = self.layout();
+        let basis = Basis::new(&self.cfg.task.dmp)?;
+        match plan.stage {
+            Stage::Explore(_) => {
+                if self.goal_active()
+                    && let (Some(v), Some(o)) = (&mut self.vfa, outcome)
+                {
+                    let dims = v.dims().len();
+                    let mut rng = rng::stream(self.seed ^ 0x5646_4100, self.run, plan.index as u64);
+                    v.observe(&plan.goal[..dims], o.reward, &mut rng);
+                }
+                if self.shape_active() {
+                    for (dof, l) in &mut self.shape {
+                        l.observe_explore(&plan.perturbation[*dof], outcome.map(|o| &o.cost));
+                    }
+                }
+                self.explored += 1;
+                if self.explored == layout.explore && self.shape_active() {
+                    for (_, l) in &mut self.shape {
+                        if let Err(e) = l.end_exploration(&basis) {
+                            rep.skipped.push(e);
+                        }
+                    }
+                    self.probe_costs = vec![None; layout.probe];
+                }
+            }
+            Stage::Probe(d) => {
+                for (_, l) in &mut self.shape {
+                    l.observe_probe(d, outcome.map(|o| &o.cost));
+                }
+                if let Some(slot) = self.probe_costs.get_mut(d) {
+                    *slot = outcome.map(|o| o.cost.total());
+                }
+                self.probed += 1;
+                if self.probed == layout.probe {
+                    let mut best = None;
+                    for (_, l) in &mut self.shape {
+                        match l.end_probing() {
+                            Ok(b) => best = best.or(b),
+                            Err(e) => rep.skipped.push(e),
+                        }
+                    }
+                    let test = best.and_then(|d| self.probe_costs.get(d).copied().flatten());
+                    self.finish_epoch(test, &mut rep);
+                }
+            }
+            Stage::Test => {
+                let test = outcome.map(|o| o.cost.total());
+                self.finish_epoch(test, &mut rep);
+            }
+        }
+        Ok(rep)
+    }
+
+    fn finish_epoch(&mut self, test: Option<f64>, rep: &mut Reported) {
+        let was_goal_active = self.goal_active();
+        if self.shape_active() {
+            for (_, l) in &mut self.shape {
+                l.end_epoch();
+            }
+        }
+        if was_goal_active && let Some(v) = &mut self.vfa {
+            v.end_epoch();
+            for (g, c) in self.fixed_goal.iter_mut().zip(v.current()) {
+                *g = *c;
+            }
+        }
+        self.epoch_tests.push(test);
+        rep.epoch_done = Some((self.epoch, test));
+        self.epoch += 1;
+        self.explored = 0;
+        self.probed = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::Evaluator;
+
+    fn run(cfg: ScheduleConfig, seed: u64) -> Schedule {
+        let mut s = Schedule::new(cfg, seed, 0).unwrap();
+        let mut ev = Evaluator::new(&s.config().task).unwrap();
+        while let Some(plan) = s.plan() {
+            let plan = plan.clone();
+            ev.evaluate(&plan.shape()).unwrap();
+            let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+            s.report(Some(&outcome)).unwrap();
+        }
+        s
+    }
+
+    #[test]
+    fn pi2_epoch_is_seven_explorations_and_one_test() {
+        let s = run(ScheduleConfig { epochs: 2, ..ScheduleConfig::default() }, 1);
+        let kinds: Vec<&str> = s.history().iter().map(|r| r.stage.kind()).collect();
+        assert_eq!(kinds.len(), 16);
+        assert_eq!(kinds.iter().filter(|k| **k == "test").count(), 2);
+        assert_eq!(kinds[7], "test");
+        assert_eq!(s.epoch_tests().len(), 2);
+    }
+
+    #[test]
+    fn nac_epoch_is_seven_explorations_and_ten_probes() {
+        let cfg = ScheduleConfig { epochs: 1, shape: ShapeConfig::Nac(NacConfig::default()), ..ScheduleConfig::default() };
+        let s = run(cfg, 1);
+        assert_eq!(s.history().len(), 17);
+        assert!(s.history()[7..].iter().all(|r| matches!(r.stage, Stage::Probe(_))));
+    }
+
+    #[test]
+    fn same_seed_same_run_different_seed_different_run() {
+        let a = run(ScheduleConfig { epochs: 2, ..ScheduleConfig::default() }, 4);
+        let b = run(ScheduleConfig { epochs: 2, ..ScheduleConfig::default() }, 4);
+        let c = run(ScheduleConfig { epochs: 2, ..ScheduleConfig::default() }, 5);
+        assert_eq!(a, b);
+        assert_ne!(a.history(), c.history());
+    }
+
+    #[test]
+    fn rejected_trials_are_gaps_and_do_not_break_learning() {
+        let mut s = Schedule::new(ScheduleConfig { epochs: 2, ..ScheduleConfig::default() }, 1, 0).unwrap();
+        let mut ev = Evaluator::new(&s.config().task).unwrap();
+        let mut n = 0;
+        while let Some(plan) = s.plan() {
+            let plan = plan.clone();
+            ev.evaluate(&plan.shape()).unwrap();
+            let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+            // every third reading rejected; one NaN reading
+            let o = if n % 3 == 0 {
+                None
+            } else if n == 4 {
+                Some(TrialOutcome { reward: f64::NAN, ..outcome })
+            } else {
+                Some(outcome)
+            };
+            s.report(o.as_ref()).unwrap();
+            n += 1;
+        }
+        // n % 3 == 0 for n in 0..16 (6 trials) plus the NaN reading
+        assert_eq!(s.history().iter().filter(|r| r.cost.is_none()).count(), 7);
+        assert!(s.weights().iter().flatten().all(|w| w.is_finite()));
+    }
+
+    #[test]
+    fn goal_only_keeps_weights_and_goal_stops_after_goal_epochs() {
+        let s = run(ScheduleConfig { mode: Mode::GoalOnly, epochs: 3, goal_epochs: 2, ..ScheduleConfig::default() }, 2);
+        assert!(s.weights().iter().flatten().all(|w| *w == 0.0));
+        let last_epoch: Vec<_> = s.history().iter().filter(|r| r.epoch == 2).map(|r| r.goal).collect();
+        assert!(last_epoch.windows(2).all(|w| w[0] == w[1]), "goal frozen in epoch 3");
+    }
+
+    #[test]
+    fn report_without_plan_is_an_error() {
+        let mut s = Schedule::new(ScheduleConfig::default(), 1, 0).unwrap();
+        assert_eq!(s.report(None), Err(ScheduleError::NothingPending));
+    }
+}
