@@ -51,6 +51,9 @@ pub struct PourGeometry {
     pub pour_direction: f64,
     /// Largest tilt the model accepts; larger tilts are hard-limited to it (rad).
     pub max_tilt_rad: f64,
+    /// Offset of the wrist's plane from the glass axis along x (m); 0 for the planar
+    /// RAS set-up, non-zero when the wrist also moves forward (Humanoids' HOAP-3).
+    pub glass_offset_x_m: f64,
 }
 
 impl Default for PourGeometry {
@@ -73,6 +76,7 @@ impl PourGeometry {
             gravity_m_s2: 9.81,
             pour_direction: 1.0,
             max_tilt_rad: std::f64::consts::PI,
+            glass_offset_x_m: 0.0,
         }
     }
 
@@ -86,6 +90,7 @@ impl PourGeometry {
         error::finite("glass_center_y_m", self.glass_center_y_m)?;
         error::positive("glass_radius_m", self.glass_radius_m)?;
         error::finite("glass_rim_z_m", self.glass_rim_z_m)?;
+        error::finite("glass_offset_x_m", self.glass_offset_x_m)?;
         error::positive("glass_height_m", self.glass_height_m)?;
         error::positive("bottle_radius_m", self.bottle_radius_m)?;
         error::positive("neck_radius_m", self.neck_radius_m)?;
@@ -147,9 +152,11 @@ impl PourGeometry {
         y_m + self.pour_direction * v0 * phi_rad.sin() * self.fall_time_s(z_m, v0, phi_rad)
     }
 
-    /// True when a stream crossing the rim height at `y_m` enters the glass.
+    /// True when a stream crossing the rim height at `y_m` enters the glass opening
+    /// (a disc of `glass_radius_m` around the glass axis, `glass_offset_x_m` away in x).
     pub fn lands_in_glass(&self, y_m: f64) -> bool {
-        (y_m - self.glass_center_y_m).abs() <= self.glass_radius_m
+        let dy = y_m - self.glass_center_y_m;
+        dy * dy + self.glass_offset_x_m * self.glass_offset_x_m <= self.glass_radius_m * self.glass_radius_m
     }
 }
 

@@ -156,9 +156,9 @@ impl PourTask {
 }
 
 /// Start pose of the simulated task: wrist at y = −0.10 m, z = 0.10 m, bottle upright.
-pub const SIM_START: [f64; DOFS] = [-0.10, 0.10, 0.0];
+pub const SIM_START: [f64; DOFS] = [-0.18, 0.10, 0.0];
 /// Initial goals of the simulated task (see README, "Pouring model geometry").
-pub const SIM_INITIAL_GOAL: [f64; DOFS] = [-0.15, 0.05, 2.2];
+pub const SIM_INITIAL_GOAL: [f64; DOFS] = [-0.28, -0.05, 2.6];
 
 /// Errors of evaluating a trial.
 #[derive(Debug, Clone, PartialEq, Error)]

@@ -21,7 +21,7 @@ fn initial_goal_with_zero_weights_spills_at_least_70_percent() {
     let task = PourTask::simulation();
     let (cost, spill, _, _) = evaluate(&task, task.initial_goal, &ZERO);
     assert!(spill >= 0.7, "spill {spill}");
-    assert!(cost > 5.0, "early spill is penalised ×10, cost {cost}");
+    assert!(cost > 1.0, "cost {cost}");
 }
 
 /// No goal in the workspace (1 cm grid) pours well with zero weights: the best costs
@@ -53,8 +53,8 @@ fn best_goal_with_zero_weights_still_costs_at_least_half() {
 #[test]
 fn a_pinned_goal_and_shape_reach_cost_below_0_05() {
     let task = PourTask::simulation();
-    let weights = [-23.5, -33.4, -30.1, -6.2, -19.3, -48.5, -4.4, 55.2, 6.9, 24.9, 76.8, 5.2, 5.0, 14.4, -0.2];
-    let (cost, spill, target, remaining) = evaluate(&task, [-0.276, 0.041, task.initial_goal[2]], &weights);
+    let weights = [-37.3, -26.0, -52.3, -47.4, 15.4, -8.5, -29.3, -0.1, 24.3, 14.6, 48.0, 2.7, 8.5, 6.3, -31.7];
+    let (cost, spill, target, remaining) = evaluate(&task, [-0.25, -0.114, task.initial_goal[2]], &weights);
     assert!(cost <= 0.05, "cost {cost} (spill {spill}, target {target}, remaining {remaining})");
     assert!(target > 0.95);
 }

@@ -3,3 +3,5 @@
 //! and spreading runs over threads is the binary's job (`pourlab-ui`).
 
 pub mod fig2;
+pub mod learning;
+pub mod summary;

@@ -176,7 +176,7 @@ pub(crate) fn check_cost(trial: usize, cost: &CostTrace, steps: usize) -> Result
 pub fn minmax_probabilities(s: &[f64], c: f64, out: &mut Vec<f64>) -> Option<()> {
     let (lo, hi) = s.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
     let range = hi - lo;
-    if !(range > 0.0) || !range.is_finite() || range <= 1e-12 * hi.abs().max(lo.abs()) {
+    if range.is_nan() || range <= 0.0 || !range.is_finite() || range <= 1e-12 * hi.abs().max(lo.abs()) {
         return None;
     }
     out.clear();

@@ -145,7 +145,12 @@ impl Nac {
 
     /// Steps 1–11: the natural gradient from eligibilities `eta[k]` (`T × L` each) and
     /// rewards `rewards[k]` (length `T` each).
-    pub fn natural_gradient(eta: &[Vec<f64>], rewards: &[Vec<f64>], l_count: usize, pinv_eps: f64) -> Result<Vec<f64>, LearnError> {
+    pub fn natural_gradient(
+        eta: &[Vec<f64>],
+        rewards: &[Vec<f64>],
+        l_count: usize,
+        pinv_eps: f64,
+    ) -> Result<Vec<f64>, LearnError> {
         let k_count = eta.len();
         if k_count == 0 || rewards.len() != k_count {
             return Err(LearnError::Protocol("natural gradient needs one reward series per trial"));
@@ -377,8 +382,14 @@ mod tests {
         let p = DmpParams { kernels: 3, steps: 4, ..DmpParams::simulation() };
         let mut nac = Nac::new(NacConfig::default(), &p, vec![1.0; 3]).unwrap();
         let mut rng = rng::seeded(3);
-        nac.observe_explore(&Perturbation::acceleration(&mut rng, 10.0, 4), Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }));
-        nac.observe_explore(&Perturbation::acceleration(&mut rng, 10.0, 4), Some(&CostTrace { per_step: vec![f64::NAN; 4], terminal: 0.0 }));
+        nac.observe_explore(
+            &Perturbation::acceleration(&mut rng, 10.0, 4),
+            Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }),
+        );
+        nac.observe_explore(
+            &Perturbation::acceleration(&mut rng, 10.0, 4),
+            Some(&CostTrace { per_step: vec![f64::NAN; 4], terminal: 0.0 }),
+        );
         assert!(matches!(nac.end_exploration(&b), Err(LearnError::NonFiniteCost { .. })));
         assert_eq!(nac.end_probing().unwrap(), None);
         assert_eq!(nac.weights(), &[1.0; 3]);

@@ -22,7 +22,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
+use super::{
+    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
+};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
@@ -104,7 +106,12 @@ impl Pi2 {
 
     /// The PI² update direction `δω` for the given trials (steps 1–5), or `None` when the
     /// trials carry no information (fewer than two, or all costs equal).
-    pub fn delta(basis: &Basis, weights: &[f64], trials: &[Pi2Trial], cfg: &Pi2Config) -> Result<Option<Vec<f64>>, LearnError> {
+    pub fn delta(
+        basis: &Basis,
+        weights: &[f64],
+        trials: &[Pi2Trial],
+        cfg: &Pi2Config,
+    ) -> Result<Option<Vec<f64>>, LearnError> {
         let (t_count, l_count) = (basis.steps(), basis.kernels());
         for (k, tr) in trials.iter().enumerate() {
             check_cost(k, &tr.cost, t_count)?;
@@ -254,7 +261,10 @@ mod tests {
         // phase 1, 0.8, 0.64, 0.512 against centres 1, 0.741, 0.549
         assert_eq!(b.leading(), &[0, 1, 2, 2]);
         // trial A cheap, trial B expensive, at every time step
-        let trials = vec![trial([1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 0.0], 0.0), trial([-1.0, -2.0, -3.0], [1.0, 0.0, 0.0, 0.0], 1.0)];
+        let trials = vec![
+            trial([1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 0.0], 0.0),
+            trial([-1.0, -2.0, -3.0], [1.0, 0.0, 0.0, 0.0], 1.0),
+        ];
         let cfg = Pi2Config { control_penalty: 0.0, ..Pi2Config::default() };
         let d = Pi2::delta(&b, &[0.0; 3], &trials, &cfg).unwrap().unwrap();
         // S_A = 0 at every t, S_B = 2, 1, 1, 1 → P_A = 1/(1+e^-10), P_B = e^-10/(1+e^-10)
@@ -301,17 +311,29 @@ mod tests {
         let mut l = Pi2::new(Pi2Config::default(), vec![1.0, 2.0, 3.0]).unwrap();
         // all costs equal
         for n in [1.0, -1.0, 3.0] {
-            l.observe_explore(&Perturbation::LeadingKernel(vec![n; 3]), Some(&CostTrace { per_step: vec![0.5; 4], terminal: 0.0 }));
+            l.observe_explore(
+                &Perturbation::LeadingKernel(vec![n; 3]),
+                Some(&CostTrace { per_step: vec![0.5; 4], terminal: 0.0 }),
+            );
         }
         l.end_exploration(&b).unwrap();
         assert_eq!(l.weights(), &[1.0, 2.0, 3.0]);
         // one trial
-        l.observe_explore(&Perturbation::LeadingKernel(vec![9.0; 3]), Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }));
+        l.observe_explore(
+            &Perturbation::LeadingKernel(vec![9.0; 3]),
+            Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }),
+        );
         l.end_exploration(&b).unwrap();
         assert_eq!(l.weights(), &[1.0, 2.0, 3.0]);
         // NaN cost: typed error, weights unchanged
-        l.observe_explore(&Perturbation::LeadingKernel(vec![1.0; 3]), Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }));
-        l.observe_explore(&Perturbation::LeadingKernel(vec![1.0; 3]), Some(&CostTrace { per_step: vec![f64::NAN; 4], terminal: 0.0 }));
+        l.observe_explore(
+            &Perturbation::LeadingKernel(vec![1.0; 3]),
+            Some(&CostTrace { per_step: vec![0.1; 4], terminal: 0.0 }),
+        );
+        l.observe_explore(
+            &Perturbation::LeadingKernel(vec![1.0; 3]),
+            Some(&CostTrace { per_step: vec![f64::NAN; 4], terminal: 0.0 }),
+        );
         assert!(matches!(l.end_exploration(&b), Err(LearnError::NonFiniteCost { trial: 1 })));
         assert_eq!(l.weights(), &[1.0, 2.0, 3.0]);
         // rejected readings (None) are left out
@@ -322,7 +344,8 @@ mod tests {
 
     #[test]
     fn annealing_multiplies_gamma_and_sigma() {
-        let mut l = Pi2::new(Pi2Config { gamma_decay: 0.85, sigma_decay: 0.5, ..Pi2Config::default() }, vec![0.0; 3]).unwrap();
+        let mut l =
+            Pi2::new(Pi2Config { gamma_decay: 0.85, sigma_decay: 0.5, ..Pi2Config::default() }, vec![0.0; 3]).unwrap();
         l.end_epoch();
         assert!((l.gamma() - 8.5).abs() < 1e-12);
         assert!((l.noise_level() - 15.0).abs() < 1e-12);

@@ -6,7 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
+use super::{
+    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
+};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;

@@ -18,7 +18,9 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
+use super::{
+    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
+};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;

@@ -499,7 +499,8 @@ impl Schedule {
     }
 
     fn shape_active(&self) -> bool {
-        !self.shape.is_empty() && !(self.cfg.mode == Mode::GoalThenShape && self.epoch < self.cfg.goal_epochs)
+        let goal_phase_only = self.cfg.mode == Mode::GoalThenShape && self.epoch < self.cfg.goal_epochs;
+        !self.shape.is_empty() && !goal_phase_only
     }
 
     fn layout(&self) -> EpochLayout {
@@ -690,7 +691,8 @@ mod tests {
 
     #[test]
     fn nac_epoch_is_seven_explorations_and_ten_probes() {
-        let cfg = ScheduleConfig { epochs: 1, shape: ShapeConfig::Nac(NacConfig::default()), ..ScheduleConfig::default() };
+        let cfg =
+            ScheduleConfig { epochs: 1, shape: ShapeConfig::Nac(NacConfig::default()), ..ScheduleConfig::default() };
         let s = run(cfg, 1);
         assert_eq!(s.history().len(), 17);
         assert!(s.history()[7..].iter().all(|r| matches!(r.stage, Stage::Probe(_))));

@@ -124,7 +124,11 @@ impl Vfa {
         cfg.validate()?;
         error::count_at_least("goal dimensions", dims.len(), 1)?;
         if start.len() != dims.len() {
-            return Err(ParamError { name: "start", value: start.len() as f64, expected: "one value per goal dimension" });
+            return Err(ParamError {
+                name: "start",
+                value: start.len() as f64,
+                expected: "one value per goal dimension",
+            });
         }
         for d in &dims {
             error::positive("scale", d.scale)?;
@@ -282,11 +286,7 @@ impl Vfa {
                 }
             }
             let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if norm > 1e-12 {
-                a.iter().map(|v| v / norm).collect()
-            } else {
-                random_unit(rng, d)
-            }
+            if norm > 1e-12 { a.iter().map(|v| v / norm).collect() } else { random_unit(rng, d) }
         };
         let next: Vec<f64> = goal
             .iter()
@@ -343,7 +343,10 @@ mod tests {
     use super::*;
 
     fn plane() -> Vec<GoalDim> {
-        vec![GoalDim { range: Range::new(-0.4, -0.1), scale: 1.0 }, GoalDim { range: Range::new(-0.15, 0.15), scale: 1.0 }]
+        vec![
+            GoalDim { range: Range::new(-0.4, -0.1), scale: 1.0 },
+            GoalDim { range: Range::new(-0.15, 0.15), scale: 1.0 },
+        ]
     }
 
     #[test]
@@ -416,7 +419,8 @@ mod tests {
     fn climbs_towards_higher_reward() {
         // reward peaks at (−0.3, 0.0); from (−0.15, 0.1) the learner gets closer
         let peak = [-0.3, 0.0];
-        let reward = |g: &[f64]| (-((g[0] - peak[0]).powi(2) + (g[1] - peak[1]).powi(2)) / (2.0 * 0.08f64.powi(2))).exp();
+        let reward =
+            |g: &[f64]| (-((g[0] - peak[0]).powi(2) + (g[1] - peak[1]).powi(2)) / (2.0 * 0.08f64.powi(2))).exp();
         let d0 = ((-0.15f64 + 0.3).powi(2) + 0.1f64.powi(2)).sqrt();
         let mut d: Vec<f64> = (0..10)
             .map(|seed| {

@@ -6,6 +6,7 @@
 
 mod demo;
 mod fig2;
+mod learning;
 mod plot;
 
 use std::path::PathBuf;
@@ -41,6 +42,9 @@ enum Command {
         /// Output directory (created if missing).
         #[arg(long, default_value = "out")]
         out: PathBuf,
+        /// Worker threads (default: all cores). Results do not depend on it.
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Fit one DMP per column of a demonstration CSV (columns t,y,z,phi).
     FitDemo {
@@ -77,7 +81,16 @@ enum Command {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum ExperimentName {
+    /// Humanoids Fig. 2: sequencing, 2nd vs 3rd order.
     Fig2,
+    /// RAS Fig. 4: combined and redundant learning curves, trajectories before/after.
+    Fig4,
+    /// RAS Fig. 5: test-cost histograms of 10 parameter rows after 3/6/9 epochs.
+    Fig5,
+    /// Humanoids goal-only learning on the HOAP-3 plane (eq. 13).
+    Hoap3,
+    /// Every shape learner on the combined task, same seeds.
+    Compare,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -98,7 +111,15 @@ fn main() -> Result<()> {
             println!("Running `pourlab experiment fig2 --out out` as a demo:\n");
             run_experiment(ExperimentName::Fig2, None, 1, PathBuf::from("out"))
         }
-        Some(Command::Experiment { name, runs, seed, out }) => run_experiment(name, runs, seed, out),
+        Some(Command::Experiment { name, runs, seed, out, threads }) => {
+            if let Some(n) = threads {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(n.max(1))
+                    .build_global()
+                    .context("setting up the worker threads")?;
+            }
+            run_experiment(name, runs, seed, out)
+        }
         Some(Command::FitDemo { demo, order, kernels, method, tau, sigma_d, out }) => {
             let order = if order == "3" { Order::Third } else { Order::Second };
             let method = match method {
@@ -133,7 +154,7 @@ fn main() -> Result<()> {
     }
 }
 
-fn run_experiment(name: ExperimentName, runs: Option<usize>, _seed: u64, out: PathBuf) -> Result<()> {
+fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: PathBuf) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     match name {
         ExperimentName::Fig2 => {
@@ -145,6 +166,22 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, _seed: u64, out: Pa
                 println!("order {order}: largest acceleration jump at the join {jump:.4} 1/s²");
             }
             println!("wrote {}/fig2.csv and {}/fig2.png", out.display(), out.display());
+        }
+        ExperimentName::Fig4 => {
+            print!("{}", learning::fig4(&out, runs.unwrap_or(1).max(1), seed)?);
+            println!("wrote {0}/fig4.csv, {0}/fig4_traj.csv and {0}/fig4.png", out.display());
+        }
+        ExperimentName::Fig5 => {
+            print!("{}", learning::fig5(&out, runs.unwrap_or(20).max(1), seed)?);
+            println!("wrote {0}/fig5.csv and {0}/fig5.png", out.display());
+        }
+        ExperimentName::Hoap3 => {
+            print!("{}", learning::hoap3(&out, runs.unwrap_or(20).max(1), seed)?);
+            println!("wrote {0}/hoap3.csv and {0}/hoap3.png", out.display());
+        }
+        ExperimentName::Compare => {
+            print!("{}", learning::compare(&out, runs.unwrap_or(20).max(1), seed)?);
+            println!("wrote {0}/compare.csv and {0}/compare.png", out.display());
         }
     }
     Ok(())

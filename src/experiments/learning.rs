@@ -1,0 +1,219 @@
+//! Learning experiments in the pouring model: one run = one [`Schedule`] driven to the
+//! end against the simulator. The figure definitions (fig4, fig5 rows, compare, hoap3)
+//! are configurations of the same runner.
+
+use serde::{Deserialize, Serialize};
+
+use crate::dmp::Track;
+use crate::learn::nac::NacConfig;
+use crate::learn::pi2::Pi2Config;
+use crate::learn::pibb::PiBBConfig;
+use crate::learn::power::PowerConfig;
+use crate::learn::schedule::{Mode, Schedule, ScheduleConfig, ScheduleError, ShapeConfig, TrialOutcome, TrialRecord};
+use crate::learn::vfa::VfaConfig;
+use crate::task::{DOFS, Evaluator, PourTask, TrialShape};
+
+/// Everything one run produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// Every trial, in order.
+    pub trials: Vec<TrialRecord>,
+    /// Test cost of each epoch (`None` = missing).
+    pub epoch_tests: Vec<Option<f64>>,
+    /// Noise-free trajectories (y, z, φ positions) before learning.
+    pub before: Vec<Track>,
+    /// Noise-free trajectories after learning (best goal, final weights).
+    pub after: Vec<Track>,
+    /// Final goal.
+    pub final_goal: [f64; DOFS],
+    /// Final weights.
+    pub final_weights: [Vec<f64>; DOFS],
+}
+
+/// Runs one learning run in the pouring model.
+pub fn run(cfg: &ScheduleConfig, seed: u64, run: u64) -> Result<RunResult, ScheduleError> {
+    let mut schedule = Schedule::new(cfg.clone(), seed, run)?;
+    let mut ev = Evaluator::new(&cfg.task)?;
+    let w0 = cfg.initial_weights.clone();
+    ev.roll(&TrialShape::plain(cfg.task.workspace.clamp(cfg.task.initial_goal), [&w0[0], &w0[1], &w0[2]]))?;
+    let before = ev.tracks().to_vec();
+    while let Some(plan) = schedule.plan() {
+        let plan = plan.clone();
+        ev.evaluate(&plan.shape())?;
+        let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+        schedule.report(Some(&outcome))?;
+    }
+    let final_goal = schedule.best_goal();
+    let final_weights = schedule.weights();
+    ev.roll(&TrialShape::plain(final_goal, [&final_weights[0], &final_weights[1], &final_weights[2]]))?;
+    Ok(RunResult {
+        trials: schedule.history().to_vec(),
+        epoch_tests: schedule.epoch_tests().to_vec(),
+        before,
+        after: ev.tracks().to_vec(),
+        final_goal,
+        final_weights,
+    })
+}
+
+/// PI² combined learning with σ_P and γ_P.
+pub fn pi2_combined(sigma: f64, gamma: f64) -> ScheduleConfig {
+    ScheduleConfig {
+        shape: ShapeConfig::Pi2(Pi2Config { sigma, gamma, ..Pi2Config::default() }),
+        ..ScheduleConfig::default()
+    }
+}
+
+/// One row of RAS Fig. 5 (rows 1–8 as in the paper, 9 = σ_P 10, 10 = γ_P 15).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fig5Row {
+    /// Row number.
+    pub row: usize,
+    /// Label naming the parameters.
+    pub label: String,
+    /// Configuration.
+    pub config: ScheduleConfig,
+    /// Epochs after which the histograms are taken.
+    pub snapshots: [usize; 3],
+}
+
+/// The ten rows of the fig5 experiment.
+pub fn fig5_rows() -> Vec<Fig5Row> {
+    let row = |row: usize, label: &str, config: ScheduleConfig| Fig5Row {
+        row,
+        label: label.into(),
+        config,
+        snapshots: [3, 6, 9],
+    };
+    vec![
+        row(1, "PI2 sigma=30 gamma=1", pi2_combined(30.0, 1.0)),
+        row(2, "PI2 sigma=80 gamma=1", pi2_combined(80.0, 1.0)),
+        row(3, "PI2 sigma=130 gamma=1", pi2_combined(130.0, 1.0)),
+        row(4, "PI2 sigma=30 gamma=3", pi2_combined(30.0, 3.0)),
+        row(5, "PI2 sigma=30 gamma=10", pi2_combined(30.0, 10.0)),
+        row(
+            6,
+            "goal then shape (4+5 epochs) sigma=30 gamma=10",
+            ScheduleConfig { mode: Mode::GoalThenShape, goal_epochs: 4, ..pi2_combined(30.0, 10.0) },
+        ),
+        Fig5Row {
+            row: 7,
+            label: "NAC sigma_N=10 gamma_N in [0.1,1]".into(),
+            config: ScheduleConfig {
+                shape: ShapeConfig::Nac(NacConfig::default()),
+                epochs: 6,
+                goal_epochs: 6,
+                ..ScheduleConfig::default()
+            },
+            snapshots: [2, 4, 6],
+        },
+        row(8, "redundant sigma=3/3/30 gamma=10", ScheduleConfig { mode: Mode::Redundant, ..pi2_combined(30.0, 10.0) }),
+        row(9, "PI2 sigma=10 gamma=1", pi2_combined(10.0, 1.0)),
+        row(10, "PI2 sigma=30 gamma=15", pi2_combined(30.0, 15.0)),
+    ]
+}
+
+/// fig4 panels: A = combined (goal y, z + shape φ), C = redundant.
+pub fn fig4_panels() -> Vec<(&'static str, ScheduleConfig)> {
+    vec![("A", pi2_combined(30.0, 10.0)), ("C", ScheduleConfig { mode: Mode::Redundant, ..pi2_combined(30.0, 10.0) })]
+}
+
+/// Shape learners compared on the combined task (same seeds).
+pub fn compare_methods() -> Vec<(&'static str, ScheduleConfig)> {
+    let base = ScheduleConfig::default();
+    vec![
+        ("pi2", pi2_combined(30.0, 10.0)),
+        ("nac", ScheduleConfig { shape: ShapeConfig::Nac(NacConfig::default()), epochs: 6, ..base.clone() }),
+        ("power", ScheduleConfig { shape: ShapeConfig::Power(PowerConfig::default()), ..base.clone() }),
+        ("pibb", ScheduleConfig { shape: ShapeConfig::PiBB(PiBBConfig::default()), ..base }),
+    ]
+}
+
+/// Humanoids 2009 goal-only learning: a fixed pouring movement from a start pose on the
+/// HOAP-3 plane of eq. 13; the learner explores `(x, y)` and the height follows
+/// `z = 0.5 ((x − 0.1) + (−0.14 − y)) + 0.01`. See [`hoap3_run`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hoap3Config {
+    /// Exploratory paths ("trials" in Humanoids).
+    pub trials: usize,
+    /// Pouring attempts per path.
+    pub attempts: usize,
+    /// VFA parameters (σ = 0.5 cm, N = 2000 as in Humanoids §III.B).
+    pub vfa: VfaConfig,
+    /// Start `(x, y)` (m).
+    pub start: [f64; 2],
+    /// Glass position `(x, y)` (m) in the robot frame.
+    pub glass: [f64; 2],
+    /// Range of x and y explored (m).
+    pub x_range: crate::task::Range,
+    /// Range of y.
+    pub y_range: crate::task::Range,
+}
+
+impl Default for Hoap3Config {
+    fn default() -> Self {
+        Self {
+            trials: 10,
+            attempts: 8,
+            vfa: VfaConfig { kernels: 2000, sigma_m: 0.005, step_m: 0.015, ..VfaConfig::default() },
+            start: [0.12, -0.12],
+            glass: [0.15, -0.18],
+            x_range: crate::task::Range::new(0.08, 0.22),
+            y_range: crate::task::Range::new(-0.26, -0.06),
+        }
+    }
+}
+
+/// Height of the HOAP-3 wrist on the plane of Humanoids eq. 13.
+pub fn hoap3_plane_z(x_m: f64, y_m: f64) -> f64 {
+    0.5 * ((x_m - 0.1) + (-0.14 - y_m)) + 0.01
+}
+
+/// One hoap3 run: rewards `[trial][attempt]` (fraction of the fill in the glass).
+///
+/// The robot pours with a fixed movement (zero weights, tilt to 2.4 rad) while its wrist
+/// stays at the goal; the stream leaves sideways along y (towards −y) and lands at the
+/// glass's x offset unchanged. The glass opening is a disc of radius 3.5 cm in (x, y).
+pub fn hoap3_run(cfg: &Hoap3Config, seed: u64, run: u64) -> Result<Vec<Vec<f64>>, ScheduleError> {
+    use crate::learn::vfa::{GoalDim, Vfa};
+    use crate::pouring::{PourGeometry, simulate_into};
+    let mut vfa = Vfa::new(
+        cfg.vfa.clone(),
+        vec![GoalDim { range: cfg.x_range, scale: 1.0 }, GoalDim { range: cfg.y_range, scale: 1.0 }],
+        &cfg.start,
+    )?;
+    let task = PourTask { initial_goal: [0.0, 0.0, 2.4], ..PourTask::simulation() };
+    let basis = crate::dmp::Basis::new(&task.dmp)?;
+    let mut rollout = crate::dmp::Rollout::new(&basis, 1);
+    let zero = vec![0.0; task.dmp.kernels];
+    rollout
+        .run_dof(&task.dmp, &basis, 0, crate::dmp::DmpState::at_rest(0.0), 2.4, &zero, None)
+        .map_err(crate::task::TaskError::from)?;
+    let phi = rollout.tracks[0].position.clone();
+    let mut trace = crate::pouring::PourTrace::default();
+    let mut out = Vec::with_capacity(cfg.trials);
+    for trial in 0..cfg.trials {
+        let mut rewards = Vec::with_capacity(cfg.attempts);
+        for attempt in 0..cfg.attempts {
+            let g = vfa.current().to_vec();
+            let z = hoap3_plane_z(g[0], g[1]);
+            let geom = PourGeometry {
+                glass_center_y_m: cfg.glass[1],
+                glass_offset_x_m: g[0] - cfg.glass[0],
+                glass_rim_z_m: -0.05,
+                pour_direction: -1.0,
+                ..PourGeometry::simulation()
+            };
+            let n = phi.len();
+            simulate_into(&geom, &vec![g[1]; n], &vec![z; n], &phi, task.dmp.dt_s, &mut trace)
+                .map_err(crate::task::TaskError::from)?;
+            let reward = trace.total_target();
+            let mut rng = crate::rng::stream(seed, run, (trial * cfg.attempts + attempt) as u64);
+            vfa.observe(&g, reward, &mut rng);
+            rewards.push(reward);
+        }
+        vfa.end_epoch();
+        out.push(rewards);
+    }
+    Ok(out)
+}
