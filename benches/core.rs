@@ -39,5 +39,48 @@ fn rollout_and_pour(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, rollout_and_pour);
+fn pi2_update(c: &mut Criterion) {
+    use pourlab::dmp::{Basis, DmpParams};
+    use pourlab::learn::pi2::{Pi2, Pi2Config, Pi2Trial};
+    use pourlab::pouring::CostTrace;
+    // K = 7 trials, T = 300 samples, L = 15 kernels (robot settings)
+    let p = DmpParams { steps: 300, kernels: 15, ..DmpParams::robot() };
+    let basis = Basis::new(&p).unwrap();
+    let mut rng = pourlab::rng::seeded(3);
+    let trials: Vec<Pi2Trial> = (0..7)
+        .map(|k| Pi2Trial {
+            noise: (0..15).map(|_| pourlab::rng::normal(&mut rng, 30.0)).collect(),
+            cost: CostTrace {
+                per_step: (0..300).map(|t| ((t * (k + 1)) % 17) as f64 * 1e-3).collect(),
+                terminal: 0.1 * k as f64,
+            },
+        })
+        .collect();
+    let cfg = Pi2Config::default();
+    let w = vec![0.0; 15];
+    c.bench_function("pi2_update_K7_T300_L15", |b| {
+        b.iter(|| black_box(Pi2::delta(&basis, &w, &trials, &cfg).unwrap()))
+    });
+}
+
+fn learning_runs(c: &mut Criterion) {
+    use pourlab::experiments::learning;
+    let cfg = learning::pi2_combined(30.0, 10.0);
+    c.bench_function("combined_run_pi2_9_epochs", |b| b.iter(|| black_box(learning::run(&cfg, 1, 0).unwrap())));
+    let rows = learning::fig5_rows();
+    let mut group = c.benchmark_group("fig5");
+    group.sample_size(10);
+    group.bench_function("fig5_grid_10_rows_x_20_runs_one_thread", |b| {
+        b.iter(|| {
+            for row in &rows {
+                for r in 0..20 {
+                    black_box(learning::run(&row.config, 1, r).unwrap());
+                }
+            }
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, rollout_and_pour, pi2_update, learning_runs);
 criterion_main!(benches);

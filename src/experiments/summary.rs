@@ -12,7 +12,11 @@ pub fn quartiles(values: &[f64]) -> (f64, f64, f64) {
     let q = |p: f64| {
         let pos = p * (v.len() - 1) as f64;
         let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-        v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+        if lo == hi || v[hi] == v[lo] || v[hi].is_infinite() {
+            if pos - lo as f64 > 0.0 { v[hi] } else { v[lo] }
+        } else {
+            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+        }
     };
     (q(0.25), q(0.5), q(0.75))
 }

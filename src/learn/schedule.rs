@@ -588,7 +588,6 @@ impl Schedule {
         });
         self.next_index += 1;
         let layout = self.layout();
-        let basis = Basis::new(&self.cfg.task.dmp)?;
         match plan.stage {
             Stage::Explore(_) => {
                 if self.goal_active()
@@ -605,6 +604,7 @@ impl Schedule {
                 }
                 self.explored += 1;
                 if self.explored == layout.explore && self.shape_active() {
+                    let basis = Basis::new(&self.cfg.task.dmp)?;
                     for (_, l) in &mut self.shape {
                         if let Err(e) = l.end_exploration(&basis) {
                             rep.skipped.push(e);

@@ -384,3 +384,43 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     )?;
     Ok(text)
 }
+
+/// Plain `pourlab`: one combined goal + shape learning run in the pouring model, one line
+/// per epoch, until the operator GUI/TUI exist.
+pub fn demo() -> Result<()> {
+    use pourlab::learn::ShapeLearner;
+    use pourlab::learn::schedule::{Schedule, TrialOutcome};
+    use pourlab::task::Evaluator;
+    println!("pourlab {} — demo: learning to pour in the simulated model", env!("CARGO_PKG_VERSION"));
+    println!("(combined VFA goal + PI² shape learning, σ_P = 30, γ_P = 10; RAS Fig. 4A)\n");
+    let cfg = learning::pi2_combined(30.0, 10.0);
+    let mut s = Schedule::new(cfg.clone(), 1, 0).map_err(|e| anyhow!("{e}"))?;
+    let mut ev = Evaluator::new(&cfg.task).map_err(|e| anyhow!("{e}"))?;
+    let pb = ProgressBar::new((cfg.epochs * (cfg.explore_trials + 1)) as u64);
+    pb.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} trials").unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    while let Some(plan) = s.plan() {
+        let plan = plan.clone();
+        ev.evaluate(&plan.shape()).map_err(|e| anyhow!("{e}"))?;
+        let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+        let rep = s.report(Some(&outcome)).map_err(|e| anyhow!("{e}"))?;
+        pb.inc(1);
+        if let Some((epoch, test)) = rep.epoch_done {
+            let g = s.best_goal();
+            let sigma = s.shape_learners().first().map(|(_, l)| l.noise_level()).unwrap_or(0.0);
+            pb.suspend(|| {
+                println!(
+                    "epoch {}: test cost {:.3}  goal y {:+.3} m z {:+.3} m  σ_P {sigma:.0}",
+                    epoch + 1,
+                    test.unwrap_or(f64::NAN),
+                    g[0],
+                    g[1]
+                )
+            });
+        }
+    }
+    pb.finish_and_clear();
+    println!("\nNext: `pourlab experiment fig5 --out out` (all rows of RAS Fig. 5), `pourlab --help`.");
+    Ok(())
+}

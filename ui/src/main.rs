@@ -106,11 +106,7 @@ enum Method {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None => {
-            println!("pourlab {} — the operator GUI/TUI arrive with later issues.", env!("CARGO_PKG_VERSION"));
-            println!("Running `pourlab experiment fig2 --out out` as a demo:\n");
-            run_experiment(ExperimentName::Fig2, None, 1, PathBuf::from("out"))
-        }
+        None => learning::demo(),
         Some(Command::Experiment { name, runs, seed, out, threads }) => {
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()

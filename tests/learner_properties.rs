@@ -1,0 +1,117 @@
+//! Degenerate input never produces NaN weights or a panic: random costs (including NaN,
+//! infinity and all-equal), single trials, zero noise (singular Fisher matrix).
+
+use pourlab::dmp::{Basis, DmpParams};
+use pourlab::learn::nac::{Nac, NacConfig};
+use pourlab::learn::pi2::{Pi2, Pi2Config};
+use pourlab::learn::pibb::{PiBB, PiBBConfig};
+use pourlab::learn::power::{Power, PowerConfig};
+use pourlab::learn::schedule::{Mode, Schedule, ScheduleConfig, ShapeConfig, TrialOutcome};
+use pourlab::learn::vfa::{GoalDim, Vfa, VfaConfig};
+use pourlab::learn::{Perturbation, ShapeLearner};
+use pourlab::pouring::CostTrace;
+use pourlab::rng;
+use pourlab::task::Range;
+use proptest::prelude::*;
+
+const T: usize = 12;
+
+fn cost_value() -> impl Strategy<Value = f64> {
+    prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(0.0), Just(1.0), 0.0..10.0f64]
+}
+
+fn costs() -> impl Strategy<Value = Vec<(Vec<f64>, f64, bool)>> {
+    proptest::collection::vec((proptest::collection::vec(cost_value(), T), cost_value(), any::<bool>()), 0..9)
+}
+
+fn basis() -> Basis {
+    Basis::new(&DmpParams { steps: T, kernels: 4, ..DmpParams::simulation() }).unwrap()
+}
+
+fn learners() -> Vec<Box<dyn ShapeLearner>> {
+    let p = DmpParams { steps: T, kernels: 4, ..DmpParams::simulation() };
+    let w = vec![0.5, -0.5, 1.0, 0.0];
+    vec![
+        Box::new(Pi2::new(Pi2Config::default(), w.clone()).unwrap()),
+        Box::new(Nac::new(NacConfig { probes: 3, ..NacConfig::default() }, &p, w.clone()).unwrap()),
+        Box::new(Power::new(PowerConfig::default(), w.clone()).unwrap()),
+        Box::new(PiBB::new(PiBBConfig::default(), w).unwrap()),
+    ]
+}
+
+proptest! {
+    #[test]
+    fn shape_learners_never_produce_nan_weights(trials in costs(), seed in any::<u64>(), zero_noise in any::<bool>()) {
+        let b = basis();
+        for mut l in learners() {
+            let before = l.weights().to_vec();
+            let mut rng = rng::seeded(seed);
+            for (per_step, terminal, rejected) in &trials {
+                let mut p = l.explore(&mut rng, T);
+                if zero_noise {
+                    p = match p {
+                        Perturbation::LeadingKernel(v) => Perturbation::LeadingKernel(vec![0.0; v.len()]),
+                        Perturbation::Weights(v) => Perturbation::Weights(vec![0.0; v.len()]),
+                        Perturbation::Acceleration(v) => Perturbation::Acceleration(vec![0.0; v.len()]),
+                        Perturbation::None => Perturbation::None,
+                    };
+                }
+                let c = CostTrace { per_step: per_step.clone(), terminal: *terminal };
+                l.observe_explore(&p, if *rejected { None } else { Some(&c) });
+            }
+            let result = l.end_exploration(&b);
+            for d in 0..l.layout().probe {
+                let c = CostTrace { per_step: vec![0.1 * d as f64; T], terminal: 0.0 };
+                l.observe_probe(d, Some(&c));
+            }
+            let _ = l.end_probing();
+            l.end_epoch();
+            prop_assert!(l.weights().iter().all(|w| w.is_finite()), "{:?}: {:?}", l.method(), l.weights());
+            if result.is_err() {
+                prop_assert_eq!(l.weights(), &before[..], "{:?} changed weights on error", l.method());
+            }
+        }
+    }
+
+    #[test]
+    fn vfa_stays_finite_and_in_bounds(rewards in proptest::collection::vec(cost_value(), 1..40), seed in any::<u64>()) {
+        let dims = vec![GoalDim { range: Range::new(-0.4, -0.1), scale: 1.0 }, GoalDim { range: Range::new(-0.15, 0.15), scale: 1.0 }];
+        let mut v = Vfa::new(VfaConfig::default(), dims.clone(), &[-0.2, 0.0]).unwrap();
+        let mut rng = rng::seeded(seed);
+        for (i, r) in rewards.iter().enumerate() {
+            let g = v.current().to_vec();
+            v.observe(&g, *r, &mut rng);
+            if i % 7 == 6 {
+                v.end_epoch();
+            }
+            prop_assert!(v.theta().iter().all(|t| t.is_finite()));
+            let c = v.current();
+            prop_assert!(dims[0].range.contains(c[0]) && dims[1].range.contains(c[1]));
+        }
+    }
+
+    #[test]
+    fn schedule_survives_any_outcome_sequence(
+        outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..60),
+        method in 0usize..4,
+        mode in 0usize..5,
+    ) {
+        let shape = match method {
+            0 => ShapeConfig::Pi2(Pi2Config::default()),
+            1 => ShapeConfig::Nac(NacConfig::default()),
+            2 => ShapeConfig::Power(PowerConfig::default()),
+            _ => ShapeConfig::PiBB(PiBBConfig::default()),
+        };
+        let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
+        let mut s = Schedule::new(ScheduleConfig { shape, mode, epochs: 3, ..ScheduleConfig::default() }, 1, 0).unwrap();
+        let steps = s.config().task.dmp.steps;
+        for o in &outcomes {
+            if s.plan().is_none() {
+                break;
+            }
+            let outcome = o.map(|c| TrialOutcome { cost: CostTrace { per_step: vec![c / steps as f64; steps], terminal: c }, reward: 1.0 - c / 10.0 });
+            s.report(outcome.as_ref()).unwrap();
+            prop_assert!(s.weights().iter().flatten().all(|w| w.is_finite()));
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! Acceptance of the learning experiments against the papers' findings (issue "Learners
+//! and the paper's experiments"). These run the real fig5 rows in the pouring model with
+//! the CLI's default seed, so the README's table and these assertions agree.
+
+use pourlab::experiments::learning::{self, Fig5Row, fig5_rows};
+
+const SEED: u64 = 1;
+const RUNS: u64 = 20;
+
+fn final_costs(row: &Fig5Row) -> Vec<f64> {
+    let last = row.snapshots[2];
+    (0..RUNS)
+        .map(|r| {
+            let res = learning::run(&row.config, SEED, r).expect("run completes");
+            res.epoch_tests[last - 1].expect("simulated readings are never missing")
+        })
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    0.5 * (v[v.len() / 2 - 1] + v[v.len() / 2])
+}
+
+fn row(n: usize) -> Fig5Row {
+    fig5_rows().into_iter().find(|r| r.row == n).expect("row exists")
+}
+
+/// RAS Fig. 5 row 5 (σ_P = 30, γ_P = 10, combined): after 9 epochs the median test cost is
+/// at most 0.1 and at least 18 of 20 runs are at most 0.5.
+#[test]
+fn fig5_row5_converges_to_near_zero_spill() {
+    let costs = final_costs(&row(5));
+    let good = costs.iter().filter(|c| **c <= 0.5).count();
+    let m = median(costs.clone());
+    assert!(m <= 0.1, "median {m}: {costs:?}");
+    assert!(good >= 18, "{good}/20 runs ≤ 0.5: {costs:?}");
+}
+
+/// RAS §3.1: NAC does not reach the stable convergence of PI² in the final epochs.
+#[test]
+fn nac_ends_worse_than_pi2() {
+    let nac = median(final_costs(&row(7)));
+    let pi2 = median(final_costs(&row(5)));
+    assert!(nac > 2.0 * pi2, "NAC {nac} vs PI² {pi2}");
+}
+
+/// RAS §3.1: goal and weight learning together beat goal first, then weights.
+#[test]
+fn combined_beats_goal_then_shape() {
+    let combined = median(final_costs(&row(5)));
+    let sequential = median(final_costs(&row(6)));
+    assert!(combined < sequential, "combined {combined} vs goal-then-shape {sequential}");
+}
+
+/// RAS §3.1: σ_P = 10 is stable but far from optimal.
+#[test]
+fn small_noise_learns_little() {
+    let small = median(final_costs(&row(9)));
+    assert!(small > 1.0, "σ_P = 10 reached {small}");
+}
