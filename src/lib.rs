@@ -31,6 +31,7 @@ pub mod learn;
 pub mod lfd;
 pub mod pouring;
 pub mod rng;
+pub mod session;
 pub mod task;
 
 pub use error::ParamError;

@@ -362,6 +362,9 @@ pub struct Schedule {
     probed: usize,
     next_index: usize,
     pending: Option<TrialPlan>,
+    /// Regeneration attempt of the pending plan (0 = first draw).
+    #[serde(default)]
+    pending_attempt: u32,
     probe_costs: Vec<Option<f64>>,
     epoch_tests: Vec<Option<f64>>,
     history: Vec<TrialRecord>,
@@ -430,6 +433,7 @@ impl Schedule {
             probed: 0,
             next_index: 0,
             pending: None,
+            pending_attempt: 0,
             probe_costs: Vec::new(),
             epoch_tests: Vec::new(),
             history: Vec::new(),
@@ -516,16 +520,38 @@ impl Schedule {
             return None;
         }
         if self.pending.is_none() {
-            let plan = self.make_plan();
+            let plan = self.make_plan(self.pending_attempt);
             self.pending = Some(plan);
         }
         self.pending.as_ref()
     }
 
-    fn make_plan(&mut self) -> TrialPlan {
+    /// The next trial drawn afresh as regeneration `attempt` (0 = the first draw): the
+    /// exploration noise comes from a stream that depends on the attempt too, so a
+    /// trajectory rejected by a safety check can be replaced by a new one that is still
+    /// reproducible. Goals and noise-free trials do not change with the attempt.
+    pub fn plan_attempt(&mut self, attempt: u32) -> Option<&TrialPlan> {
+        if self.is_done() {
+            return None;
+        }
+        if self.pending.is_none() || self.pending_attempt != attempt {
+            self.pending_attempt = attempt;
+            let plan = self.make_plan(attempt);
+            self.pending = Some(plan);
+        }
+        self.pending.as_ref()
+    }
+
+    /// Regeneration attempt of the pending plan.
+    pub fn pending_attempt(&self) -> u32 {
+        self.pending_attempt
+    }
+
+    fn make_plan(&mut self, attempt: u32) -> TrialPlan {
         let layout = self.layout();
         let index = self.next_index;
-        let mut rng = rng::stream(self.seed, self.run, index as u64);
+        let seed = if attempt == 0 { self.seed } else { self.seed ^ (0xA77E_4D00_0000_0000 | u64::from(attempt)) };
+        let mut rng = rng::stream(seed, self.run, index as u64);
         let steps = self.cfg.task.dmp.steps;
         let mut weights = self.weights();
         let mut perturbation = [Perturbation::None, Perturbation::None, Perturbation::None];
@@ -575,6 +601,7 @@ impl Schedule {
     /// Reports the outcome of the pending trial (`None`: rejected, excluded from learning).
     pub fn report(&mut self, outcome: Option<&TrialOutcome>) -> Result<Reported, ScheduleError> {
         let plan = self.pending.take().ok_or(ScheduleError::NothingPending)?;
+        self.pending_attempt = 0;
         let mut rep = Reported::default();
         // a non-finite outcome is a rejected one: learners never see it
         let outcome = outcome.filter(|o| o.reward.is_finite() && o.cost.total().is_finite());

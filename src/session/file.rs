@@ -1,0 +1,176 @@
+//! The RON session file.
+//!
+//! One file per session: format version, the full configuration, every completed trial
+//! (with raw readings, decisions, faults, tilt attempts, timestamps), trials that were
+//! interrupted, faults outside trials, and the learner snapshots per epoch. Trajectories
+//! are not stored: the seed, the configuration and the recorded outcomes regenerate every
+//! trial exactly (`Session::restore`), which keeps a 1000-trial file small.
+//!
+//! Compatibility: every struct is `#[serde(default)]`; [`FORMAT_VERSION`] is bumped when
+//! the meaning of a field changes and [`SessionFile::migrate`] upgrades older files.
+//! Version 1 files (no snapshots, no tilt attempts) load and are upgraded by replaying
+//! their trials. Parse errors name line and column; nothing panics on bad input.
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use super::config::SessionConfig;
+use super::machine::{Session, SessionError};
+use super::record::{EpochSnapshot, FaultRecord, SessionTrial};
+
+/// Current format version.
+pub const FORMAT_VERSION: u32 = 2;
+
+/// Whether the session was still going when saved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum SessionStatus {
+    /// More trials to go (resumable).
+    #[default]
+    Running,
+    /// All epochs done or aborted.
+    Finished,
+}
+
+/// The saved session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SessionFile {
+    /// Format version.
+    pub format_version: u32,
+    /// Session status at save time.
+    pub status: SessionStatus,
+    /// Session time of the save (s).
+    pub saved_at_s: f64,
+    /// Full configuration.
+    pub config: SessionConfig,
+    /// Completed trials, in order.
+    pub trials: Vec<SessionTrial>,
+    /// Trials that did not finish (abort, kill).
+    pub interrupted: Vec<SessionTrial>,
+    /// Faults outside any trial.
+    pub session_faults: Vec<FaultRecord>,
+    /// Learner state after every epoch.
+    pub snapshots: Vec<EpochSnapshot>,
+}
+
+impl Default for SessionFile {
+    fn default() -> Self {
+        Self {
+            format_version: FORMAT_VERSION,
+            status: SessionStatus::Running,
+            saved_at_s: 0.0,
+            config: SessionConfig::default(),
+            trials: Vec::new(),
+            interrupted: Vec::new(),
+            session_faults: Vec::new(),
+            snapshots: Vec::new(),
+        }
+    }
+}
+
+/// Errors of reading a session file.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FileError {
+    /// Not valid RON for a session (truncated, corrupt, wrong types).
+    #[error("line {line}, column {column}: {message}")]
+    Parse {
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// Written by a newer pourlab.
+    #[error("format version {found} is newer than this pourlab understands ({FORMAT_VERSION})")]
+    TooNew {
+        /// Version in the file.
+        found: u32,
+    },
+    /// Parsed, but does not replay.
+    #[error(transparent)]
+    Session(#[from] SessionError),
+    /// Serialisation failed.
+    #[error("could not serialise the session: {0}")]
+    Serialize(String),
+}
+
+impl SessionFile {
+    /// Parses a session file (any supported version) and migrates it to the current one.
+    pub fn from_ron(text: &str) -> Result<Self, FileError> {
+        let mut file: SessionFile = ron::from_str(text).map_err(|e| FileError::Parse {
+            line: e.span.start.line,
+            column: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+        if file.format_version > FORMAT_VERSION {
+            return Err(FileError::TooNew { found: file.format_version });
+        }
+        file.migrate()?;
+        Ok(file)
+    }
+
+    /// Serialises as pretty RON (stable: the same file always gives the same text).
+    pub fn to_ron(&self) -> Result<String, FileError> {
+        let cfg = ron::ser::PrettyConfig::new().depth_limit(4).indentor(" ".to_string());
+        ron::ser::to_string_pretty(self, cfg).map_err(|e| FileError::Serialize(e.to_string()))
+    }
+
+    /// Upgrades an older format in place.
+    pub fn migrate(&mut self) -> Result<(), FileError> {
+        if self.format_version < 2 {
+            // v1 had no snapshots: rebuild them by replaying the trials.
+            let s = Session::restore(self.config.clone(), self.trials.clone(), self.interrupted.clone(), self.session_faults.clone())?;
+            self.snapshots = s.snapshots().to_vec();
+            self.format_version = 2;
+        }
+        Ok(())
+    }
+
+    /// Rebuilds the session; checks that the stored snapshots match the replay.
+    pub fn restore(&self) -> Result<Session, FileError> {
+        let s = Session::restore(self.config.clone(), self.trials.clone(), self.interrupted.clone(), self.session_faults.clone())?;
+        if s.snapshots().len() < self.snapshots.len() {
+            return Err(SessionError::Inconsistent(format!(
+                "{} snapshots stored, the trials give {}",
+                self.snapshots.len(),
+                s.snapshots().len()
+            ))
+            .into());
+        }
+        for (stored, replayed) in self.snapshots.iter().zip(s.snapshots()) {
+            if stored != replayed {
+                return Err(SessionError::Inconsistent(format!(
+                    "learner snapshot of epoch {} does not match the replayed trials",
+                    stored.epoch + 1
+                ))
+                .into());
+            }
+        }
+        Ok(s)
+    }
+}
+
+impl Session {
+    /// The session as a file, to save at session time `now_s`.
+    pub fn to_file(&self, now_s: f64) -> SessionFile {
+        let mut interrupted = self.interrupted().to_vec();
+        if let Some(c) = self.current() {
+            interrupted.push(c.clone());
+        }
+        SessionFile {
+            format_version: FORMAT_VERSION,
+            status: if self.state() == super::machine::State::Finished {
+                SessionStatus::Finished
+            } else {
+                SessionStatus::Running
+            },
+            saved_at_s: now_s,
+            config: self.config().clone(),
+            trials: self.trials().to_vec(),
+            interrupted,
+            session_faults: self.session_faults().to_vec(),
+            snapshots: self.snapshots().to_vec(),
+        }
+    }
+}
