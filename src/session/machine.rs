@@ -371,6 +371,11 @@ impl Session {
         &self.cfg
     }
 
+    /// Latest session time seen (s).
+    pub fn now_s(&self) -> f64 {
+        self.now_s
+    }
+
     /// Current state.
     pub fn state(&self) -> State {
         self.state

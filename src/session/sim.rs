@@ -166,9 +166,9 @@ impl<'a> Harness<'a> {
     pub fn new(session: Session, operator: Box<Operator<'a>>) -> Self {
         let devices = SimDevices::new(session.config());
         Self {
+            now_s: session.now_s(),
             session,
             devices,
-            now_s: 0.0,
             log: Vec::new(),
             saves: Vec::new(),
             save_hook: None,

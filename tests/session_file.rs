@@ -1,0 +1,115 @@
+//! The RON session file: round trip, previous format version, bad files.
+
+use pourlab::session::config::{Policy, SessionConfig};
+use pourlab::session::file::{FORMAT_VERSION, FileError, SessionFile};
+use pourlab::session::machine::{Event, OperatorEvent, Session, State};
+use pourlab::session::sim::{Harness, headless_operator};
+
+fn finished_file() -> SessionFile {
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 2;
+    finished_file_with(cfg)
+}
+
+/// Version 1 had no tilt check: its sessions are today's with the check switched off.
+fn v1_like_config() -> SessionConfig {
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 2;
+    cfg.tilt.min_mean_rad = 0.0;
+    cfg
+}
+
+fn finished_file_with(cfg: SessionConfig) -> SessionFile {
+    let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
+    h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
+    h.run(1_000_000);
+    assert_eq!(h.session.state(), State::Finished);
+    h.saves.last().unwrap().1.clone()
+}
+
+#[test]
+fn save_load_save_is_byte_identical() {
+    let file = finished_file();
+    let a = file.to_ron().unwrap();
+    let loaded = SessionFile::from_ron(&a).unwrap();
+    assert_eq!(loaded, file);
+    assert_eq!(loaded.to_ron().unwrap(), a);
+    assert_eq!(loaded.restore().unwrap().digest(), file.restore().unwrap().digest());
+}
+
+const V1_FIXTURE: &str = include_str!("fixtures/session-v1.ron");
+
+/// A file of format version 1 (no learner snapshots, no tilt attempts) still loads: the
+/// migration rebuilds the snapshots by replaying the trials.
+#[test]
+fn previous_format_version_loads_and_migrates() {
+    assert!(V1_FIXTURE.contains("format_version: 1"));
+    assert!(!V1_FIXTURE.contains("snapshots"));
+    let file = SessionFile::from_ron(V1_FIXTURE).unwrap();
+    assert_eq!(file.format_version, FORMAT_VERSION);
+    assert_eq!(file.snapshots.len(), 2, "one snapshot per epoch, rebuilt");
+    let session = file.restore().unwrap();
+    assert_eq!(session.trials().len(), 16);
+    assert_eq!(session.digest(), finished_file_with(v1_like_config()).restore().unwrap().digest(), "same session as today's format");
+}
+
+/// Regenerates the v1 fixture from today's format (run with `--ignored` after a change
+/// that is meant to keep v1 compatible; the fixture is then committed).
+#[test]
+#[ignore]
+fn write_v1_fixture() {
+    let file = finished_file_with(v1_like_config());
+    let mut text = file.to_ron().unwrap().replace(&format!("format_version: {FORMAT_VERSION}"), "format_version: 1");
+    // v1 had neither snapshots nor tilt attempts
+    let start = text.find("snapshots:").unwrap();
+    let end = text[start..].find("\n)").map(|e| start + e).unwrap();
+    text.replace_range(start..end, "");
+    let mut out = String::new();
+    let mut skipping = 0usize;
+    for line in text.lines() {
+        if line.trim_start().starts_with("tilt_attempts:") {
+            skipping = if line.trim_end().ends_with("[],") || line.trim_end().ends_with("),],") { 0 } else { 1 };
+            if line.contains(']') {
+                skipping = 0;
+            }
+            continue;
+        }
+        if skipping > 0 {
+            if line.trim_start().starts_with("],") {
+                skipping = 0;
+            }
+            continue;
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    std::fs::write(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/session-v1.ron"), out).unwrap();
+}
+
+#[test]
+fn truncated_and_corrupt_files_name_line_and_column() {
+    let text = finished_file().to_ron().unwrap();
+    let truncated = &text[..text.len() / 2];
+    match SessionFile::from_ron(truncated) {
+        Err(FileError::Parse { line, column, message }) => {
+            assert!(line > 1 && column >= 1, "{line}:{column} {message}");
+        }
+        other => panic!("truncated file gave {other:?}"),
+    }
+    let corrupt = text.replacen("fill_g: 190.0", "fill_g: \"lots\"", 1);
+    match SessionFile::from_ron(&corrupt) {
+        Err(FileError::Parse { line, .. }) => {
+            let expected = text.lines().position(|l| l.contains("fill_g")).unwrap() + 1;
+            assert_eq!(line, expected);
+        }
+        other => panic!("corrupt file gave {other:?}"),
+    }
+    assert!(matches!(SessionFile::from_ron(""), Err(FileError::Parse { .. })));
+    let newer = text.replacen(&format!("format_version: {FORMAT_VERSION}"), "format_version: 99", 1);
+    assert!(matches!(SessionFile::from_ron(&newer), Err(FileError::TooNew { found: 99 })));
+    // a file whose records were edited no longer replays to its snapshots
+    let edited = text.replacen("accepted_g: Some(", "accepted_g: Some(1", 1);
+    if let Ok(f) = SessionFile::from_ron(&edited) {
+        assert!(f.restore().is_err(), "tampered outcomes must be detected");
+    }
+}
