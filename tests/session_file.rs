@@ -50,7 +50,11 @@ fn previous_format_version_loads_and_migrates() {
     assert_eq!(file.snapshots.len(), 2, "one snapshot per epoch, rebuilt");
     let session = file.restore().unwrap();
     assert_eq!(session.trials().len(), 16);
-    assert_eq!(session.digest(), finished_file_with(v1_like_config()).restore().unwrap().digest(), "same session as today's format");
+    assert_eq!(
+        session.digest(),
+        finished_file_with(v1_like_config()).restore().unwrap().digest(),
+        "same session as today's format"
+    );
 }
 
 /// Regenerates the v1 fixture from today's format (run with `--ignored` after a change

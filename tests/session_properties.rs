@@ -15,7 +15,8 @@ fn event() -> impl Strategy<Value = Event> {
         Just(Event::Operator(OperatorEvent::AcceptReading)),
         Just(Event::Operator(OperatorEvent::RejectReading)),
         Just(Event::Operator(OperatorEvent::RetryReading)),
-        prop_oneof![Just(f64::NAN), Just(-1.0), 0.0..300.0f64].prop_map(|g| Event::Operator(OperatorEvent::EnterReading { grams: g })),
+        prop_oneof![Just(f64::NAN), Just(-1.0), 0.0..300.0f64]
+            .prop_map(|g| Event::Operator(OperatorEvent::EnterReading { grams: g })),
         Just(Event::Operator(OperatorEvent::SkipTrial)),
         Just(Event::Operator(OperatorEvent::RetryTrial)),
         Just(Event::Robot(RobotEvent::Accepted)),
@@ -25,8 +26,9 @@ fn event() -> impl Strategy<Value = Event> {
         Just(Event::Robot(RobotEvent::EStop)),
         Just(Event::Robot(RobotEvent::Disconnected)),
         Just(Event::Scale(ScaleEvent::Tared)),
-        prop_oneof![Just(f64::NAN), Just(f64::INFINITY), -50.0..400.0f64]
-            .prop_flat_map(|g| any::<bool>().prop_map(move |s| Event::Scale(ScaleEvent::Reading { grams: g, stable: s }))),
+        prop_oneof![Just(f64::NAN), Just(f64::INFINITY), -50.0..400.0f64].prop_flat_map(
+            |g| any::<bool>().prop_map(move |s| Event::Scale(ScaleEvent::Reading { grams: g, stable: s }))
+        ),
         Just(Event::Scale(ScaleEvent::Error { message: "ES".into() })),
         Just(Event::Scale(ScaleEvent::Timeout)),
         Just(Event::Deadline),

@@ -55,14 +55,23 @@ fn clean_session_runs_every_trial_and_saves_after_each() {
     assert_eq!(h.session.snapshots().len(), 2);
 }
 
-fn interactive(cfg: SessionConfig, op: impl FnMut(&Prompt, &Session) -> Option<OperatorEvent> + 'static) -> Harness<'static> {
+fn interactive(
+    cfg: SessionConfig,
+    op: impl FnMut(&Prompt, &Session) -> Option<OperatorEvent> + 'static,
+) -> Harness<'static> {
     let mut h = Harness::new(Session::new(cfg).unwrap(), Box::new(op));
     h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
     h
 }
 
 fn ask_policy() -> Policy {
-    Policy { auto_accept: false, on_flagged: FlaggedPolicy::Ask, max_reading_retries: 2, auto_prepare: true, auto_retry_faults: 0 }
+    Policy {
+        auto_accept: false,
+        on_flagged: FlaggedPolicy::Ask,
+        max_reading_retries: 2,
+        auto_prepare: true,
+        auto_retry_faults: 0,
+    }
 }
 
 /// Every motion command comes after an accepted upload, never while faulted or reading.
@@ -109,7 +118,11 @@ fn operator_retries_a_reading_then_accepts() {
     let mut seen = std::collections::HashSet::new();
     let mut h = interactive(cfg, move |p, _| match p {
         Prompt::DecideReading { trial, .. } => {
-            if seen.insert(*trial) { Some(OperatorEvent::RetryReading) } else { Some(OperatorEvent::AcceptReading) }
+            if seen.insert(*trial) {
+                Some(OperatorEvent::RetryReading)
+            } else {
+                Some(OperatorEvent::AcceptReading)
+            }
         }
         _ => None,
     });
@@ -266,7 +279,10 @@ fn pause_holds_before_the_next_trial_and_resume_continues() {
     h.run(100_000);
     assert_eq!(h.session.trials().len(), 1, "the running trial finished");
     assert_eq!(h.session.state(), State::Idle);
-    assert!(matches!(commands(&h).iter().rev().find(|c| matches!(c, Command::Prompt(_))), Some(Command::Prompt(Prompt::Paused))));
+    assert!(matches!(
+        commands(&h).iter().rev().find(|c| matches!(c, Command::Prompt(_))),
+        Some(Command::Prompt(Prompt::Paused))
+    ));
     let motions = commands(&h).iter().filter(|c| matches!(c, Command::StartMotion { .. })).count();
     h.run(100);
     assert_eq!(commands(&h).iter().filter(|c| matches!(c, Command::StartMotion { .. })).count(), motions);

@@ -133,7 +133,13 @@ pub struct Policy {
 
 impl Default for Policy {
     fn default() -> Self {
-        Self { auto_accept: false, on_flagged: FlaggedPolicy::Ask, max_reading_retries: 2, auto_prepare: false, auto_retry_faults: 0 }
+        Self {
+            auto_accept: false,
+            on_flagged: FlaggedPolicy::Ask,
+            max_reading_retries: 2,
+            auto_prepare: false,
+            auto_retry_faults: 0,
+        }
     }
 }
 

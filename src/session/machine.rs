@@ -332,12 +332,14 @@ impl Session {
         let mut s = Self::new(cfg)?;
         for t in trials {
             let attempt = t.executed_attempt();
-            let plan = s
-                .schedule
-                .plan_attempt(attempt)
-                .ok_or_else(|| SessionError::Inconsistent(format!("trial {} is past the end of the session", t.index)))?;
+            let plan = s.schedule.plan_attempt(attempt).ok_or_else(|| {
+                SessionError::Inconsistent(format!("trial {} is past the end of the session", t.index))
+            })?;
             if plan.index != t.index {
-                return Err(SessionError::Inconsistent(format!("trial {} recorded where trial {} is due", t.index, plan.index)));
+                return Err(SessionError::Inconsistent(format!(
+                    "trial {} recorded where trial {} is due",
+                    t.index, plan.index
+                )));
             }
             on_trial(plan, &t);
             let outcome = s.outcome_of(&t);
@@ -436,7 +438,8 @@ impl Session {
         if now_s.is_finite() {
             self.now_s = self.now_s.max(now_s);
         }
-        let unexpected = |s: &Self, e: &Event| Err(SessionError::Unexpected { event: format!("{e:?}"), state: s.state });
+        let unexpected =
+            |s: &Self, e: &Event| Err(SessionError::Unexpected { event: format!("{e:?}"), state: s.state });
         use Event as E;
         use OperatorEvent as O;
         match (&event, self.state) {
@@ -505,11 +508,15 @@ impl Session {
                 self.request_reading();
                 Ok(())
             }
-            (E::Scale(ScaleEvent::Reading { grams, stable }), State::Reading) => self.on_reading(Some(*grams), *stable, None),
+            (E::Scale(ScaleEvent::Reading { grams, stable }), State::Reading) => {
+                self.on_reading(Some(*grams), *stable, None)
+            }
             (E::Scale(ScaleEvent::Error { message }), State::Reading) => {
                 self.on_reading(None, false, Some(format!("scale error: {message}")))
             }
-            (E::Scale(ScaleEvent::Timeout), State::Reading) => self.on_reading(None, false, Some("scale timeout".into())),
+            (E::Scale(ScaleEvent::Timeout), State::Reading) => {
+                self.on_reading(None, false, Some("scale timeout".into()))
+            }
             (E::Operator(O::AcceptReading), State::Deciding) => {
                 match self.last_reading_value() {
                     Some(g) => {
@@ -683,9 +690,10 @@ impl Session {
         if v.require_stable && !stable {
             f.push(Flag::Unstable);
         }
-        let earlier = self.current.as_ref().and_then(|c| {
-            c.readings.iter().filter(|r| r.flags.is_empty()).filter_map(|r| r.grams).next_back()
-        });
+        let earlier = self
+            .current
+            .as_ref()
+            .and_then(|c| c.readings.iter().filter(|r| r.flags.is_empty()).filter_map(|r| r.grams).next_back());
         if let Some(e) = earlier
             && (e - grams).abs() > v.tolerance_g
         {

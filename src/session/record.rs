@@ -147,13 +147,7 @@ pub struct SessionTrial {
 impl SessionTrial {
     /// The regeneration attempt that was executed (the last one if none passed).
     pub fn executed_attempt(&self) -> u32 {
-        self.tilt_attempts
-            .iter()
-            .rev()
-            .find(|a| a.passed)
-            .or(self.tilt_attempts.last())
-            .map(|a| a.attempt)
-            .unwrap_or(0)
+        self.tilt_attempts.iter().rev().find(|a| a.passed).or(self.tilt_attempts.last()).map(|a| a.attempt).unwrap_or(0)
     }
 }
 

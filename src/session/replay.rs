@@ -88,7 +88,8 @@ impl Timeline {
             .and_then(|i| self.plans.get(i))
             .and_then(|p| trajectory_of(&mut self.evaluator, p, self.file.config.schedule.task.workspace.phi_rad).ok());
         let last_trial = n.checked_sub(1).map(|i| self.file.trials[i].index);
-        let snapshot = last_trial.and_then(|lt| self.file.snapshots.iter().rev().find(|s| s.after_trial <= lt).cloned());
+        let snapshot =
+            last_trial.and_then(|lt| self.file.snapshots.iter().rev().find(|s| s.after_trial <= lt).cloned());
         let goals = self.file.trials[..n].iter().map(|t| t.goal).collect();
         Frame { trials_done: n, costs, trajectory, snapshot, goals }
     }

@@ -11,7 +11,9 @@ use std::collections::BTreeMap;
 
 use super::config::SessionConfig;
 use super::file::SessionFile;
-use super::machine::{Command, Event, OperatorEvent, Prompt, RobotEvent, ScaleEvent, Session, SessionError, Trajectory};
+use super::machine::{
+    Command, Event, OperatorEvent, Prompt, RobotEvent, ScaleEvent, Session, SessionError, Trajectory,
+};
 use crate::pouring::{self, PourTrace};
 use crate::rng;
 
@@ -73,7 +75,10 @@ impl SimDevices {
                 };
                 let duration = traj.duration_s();
                 if first_run && self.cfg.sim.robot_fault_trials.contains(trial) {
-                    self.push(now_s + duration / 2.0, Event::Robot(RobotEvent::Fault { message: "servo alarm (simulated)".into() }));
+                    self.push(
+                        now_s + duration / 2.0,
+                        Event::Robot(RobotEvent::Fault { message: "servo alarm (simulated)".into() }),
+                    );
                     return;
                 }
                 let y: Vec<f64> = traj.samples.iter().map(|s| s[1]).collect();
@@ -102,8 +107,8 @@ impl SimDevices {
                 *n += 1;
                 let mut r = rng::stream(self.cfg.seed ^ SIM_STREAM, *trial as u64, k);
                 let noise = (rng::uniform(&mut r) * 2.0 - 1.0) * self.cfg.sim.noise_g;
-                let false_zero =
-                    self.cfg.sim.false_zero_one_in > 0 && rng::uniform(&mut r) < 1.0 / f64::from(self.cfg.sim.false_zero_one_in);
+                let false_zero = self.cfg.sim.false_zero_one_in > 0
+                    && rng::uniform(&mut r) < 1.0 / f64::from(self.cfg.sim.false_zero_one_in);
                 let grams = if false_zero { 0.0 } else { ((self.in_glass_g + noise).max(0.0) * 10.0).round() / 10.0 };
                 self.push(now_s + 1.0, Event::Scale(ScaleEvent::Reading { grams, stable: true }));
             }
@@ -132,6 +137,9 @@ impl SimDevices {
 /// What the scripted operator does with a prompt.
 pub type Operator<'a> = dyn FnMut(&Prompt, &Session) -> Option<OperatorEvent> + 'a;
 
+/// What is done with every saved file (write it to disk, print progress, …).
+pub type SaveHook<'a> = dyn FnMut(&SessionFile) + 'a;
+
 /// One step the harness logged.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Logged {
@@ -155,7 +163,7 @@ pub struct Harness<'a> {
     /// (kept only when no save hook is set).
     pub saves: Vec<(usize, SessionFile)>,
     /// Called with every saved file instead of keeping it.
-    pub save_hook: Option<Box<dyn FnMut(&SessionFile) + 'a>>,
+    pub save_hook: Option<Box<SaveHook<'a>>>,
     events_fed: usize,
     operator: Box<Operator<'a>>,
     pending_operator: Vec<OperatorEvent>,

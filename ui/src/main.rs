@@ -8,6 +8,7 @@ mod demo;
 mod fig2;
 mod learning;
 mod plot;
+mod session_cmd;
 
 use std::path::PathBuf;
 
@@ -69,6 +70,44 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Run a real-robot session (simulated devices with --sim), saving after every trial.
+    Run {
+        /// Session configuration (RON), for a new session.
+        #[arg(long, conflicts_with = "resume")]
+        config: Option<PathBuf>,
+        /// Continue a saved session (its configuration is inside).
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        /// Session file to write (default for --resume: the same file).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Use the simulated robot and scale (pouring model, ±10 g, false zeros).
+        #[arg(long)]
+        sim: bool,
+        /// Scale URL (serial:///dev/ttyUSB0 or tcp://host:port).
+        #[arg(long, conflicts_with = "sim")]
+        scale: Option<String>,
+        /// Robot bridge URL (tcp://host:port).
+        #[arg(long, conflicts_with = "sim")]
+        robot: Option<String>,
+        /// Accept valid readings without asking; flagged ones are retried, then rejected.
+        #[arg(long)]
+        auto_accept: bool,
+        /// Number of epochs (overrides the configuration).
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// Do not print a line per trial.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a session file and print a summary (and a stable digest of the learners).
+    CheckSession {
+        /// Session file.
+        file: PathBuf,
+        /// Print the digest of the final learner state.
+        #[arg(long)]
+        digest: bool,
+    },
     /// Integrate a DMP set (RON) and write the trajectory as CSV.
     Rollout {
         /// DMP set written by `fit-demo`.
@@ -106,7 +145,22 @@ enum Method {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None => learning::demo(),
+        None => session_cmd::demo(),
+        Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, quiet }) => {
+            session_cmd::run(session_cmd::RunOptions {
+                config,
+                resume,
+                out,
+                sim,
+                scale,
+                robot,
+                auto_accept,
+                epochs,
+                verbose: !quiet,
+            })?;
+            Ok(())
+        }
+        Some(Command::CheckSession { file, digest }) => session_cmd::check(&file, digest),
         Some(Command::Experiment { name, runs, seed, out, threads }) => {
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()

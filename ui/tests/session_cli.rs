@@ -1,0 +1,114 @@
+//! `pourlab run`, `run --resume` and `check-session` end to end.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use pourlab::session::file::{SessionFile, SessionStatus};
+
+fn pourlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pourlab")).args(args).output().expect("binary runs")
+}
+
+fn ok(o: &Output) -> String {
+    assert!(
+        o.status.success(),
+        "stderr: {}\nstdout: {}",
+        String::from_utf8_lossy(&o.stderr),
+        String::from_utf8_lossy(&o.stdout)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../sessions/sim-robot.ron");
+const EXAMPLE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../sessions/example-session.ron");
+
+fn digest_of(stdout: &str) -> String {
+    stdout
+        .split("digest ")
+        .nth(1)
+        .expect("a digest is printed")
+        .split(|c: char| !c.is_ascii_hexdigit())
+        .next()
+        .unwrap()
+        .to_string()
+}
+
+#[test]
+fn headless_run_prints_a_line_per_trial_and_check_session_agrees() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.ron");
+    let out_s = out.to_str().unwrap();
+    let text = ok(&pourlab(&["run", "--config", CONFIG, "--out", out_s, "--sim", "--auto-accept", "--epochs", "2"]));
+    assert_eq!(text.lines().filter(|l| l.starts_with("trial ")).count(), 16, "{text}");
+    let run_digest = digest_of(&text);
+    let check = ok(&pourlab(&["check-session", out_s, "--digest"]));
+    assert!(check.contains("trials 16"), "{check}");
+    assert_eq!(digest_of(&check), run_digest);
+}
+
+/// What a kill leaves behind — the autosave after some trial — resumes from the file
+/// alone and ends with the same learners as the uninterrupted run.
+#[test]
+fn resume_from_a_cut_file_matches_the_uninterrupted_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let full = dir.path().join("full.ron");
+    let text = ok(&pourlab(&[
+        "run",
+        "--config",
+        CONFIG,
+        "--out",
+        full.to_str().unwrap(),
+        "--sim",
+        "--auto-accept",
+        "--epochs",
+        "2",
+        "--quiet",
+    ]));
+    let full_digest = digest_of(&text);
+    let file = SessionFile::from_ron(&std::fs::read_to_string(&full).unwrap()).unwrap();
+    for keep in [0usize, 3, 7, 8, 13] {
+        let mut cut = file.clone();
+        cut.trials.truncate(keep);
+        cut.snapshots.retain(|s| s.after_trial < keep);
+        cut.status = SessionStatus::Running;
+        let path = dir.path().join(format!("cut{keep}.ron"));
+        std::fs::write(&path, cut.to_ron().unwrap()).unwrap();
+        let text = ok(&pourlab(&["run", "--resume", path.to_str().unwrap(), "--sim", "--auto-accept", "--quiet"]));
+        assert!(text.contains(&format!("after {keep} trials")), "{text}");
+        assert_eq!(digest_of(&text), full_digest, "resumed after {keep} trials");
+        // the resumed run saved into the same file
+        let resumed = SessionFile::from_ron(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(resumed.trials.len(), 16);
+        assert_eq!(resumed.status, SessionStatus::Finished);
+    }
+}
+
+#[test]
+fn shipped_example_session_replays_to_its_digest() {
+    let check = ok(&pourlab(&["check-session", EXAMPLE, "--digest"]));
+    assert!(check.contains("faults 1"), "{check}");
+    assert_eq!(digest_of(&check), "57409fd2c8c2beb5", "the example no longer replays to the recorded learners");
+}
+
+#[test]
+fn bad_session_files_and_options_give_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(EXAMPLE).unwrap();
+    let cut = dir.path().join("cut.ron");
+    std::fs::write(&cut, &text[..text.len() / 3]).unwrap();
+    let o = pourlab(&["check-session", cut.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("cut.ron: line ") && err.contains("column"), "{err}");
+    assert!(!err.contains("panicked"));
+    let o = pourlab(&["run", "--config", CONFIG, "--out", dir.path().join("x.ron").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--sim"));
+    let bad_cfg = dir.path().join("bad.ron");
+    std::fs::write(&bad_cfg, "(fill_g: -5.0)").unwrap();
+    let o = pourlab(&["run", "--config", bad_cfg.to_str().unwrap(), "--out", "x.ron", "--sim"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("fill_g"), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = pourlab(&["run", "--resume", EXAMPLE, "--sim"]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("finished"));
+    assert!(Path::new(EXAMPLE).exists(), "the shipped file was not touched");
+}
