@@ -82,5 +82,31 @@ fn learning_runs(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, rollout_and_pour, pi2_update, learning_runs);
+fn session_files(c: &mut Criterion) {
+    use pourlab::session::config::{Policy, SessionConfig};
+    use pourlab::session::file::SessionFile;
+    use pourlab::session::machine::{Event, OperatorEvent, Session};
+    use pourlab::session::sim::{Harness, headless_operator};
+    // a 1000-trial session (125 epochs of 7 + 1) against the simulated devices
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 125;
+    let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
+    h.save_hook = Some(Box::new(|_: &SessionFile| {}));
+    h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
+    h.run(usize::MAX);
+    let file = h.session.to_file(h.now_s);
+    assert_eq!(file.trials.len(), 1000);
+    let text = file.to_ron().unwrap();
+    eprintln!("1000-trial session file: {} bytes", text.len());
+    let mut group = c.benchmark_group("session_1000_trials");
+    group.sample_size(20);
+    group.bench_function("autosave_serialise", |b| b.iter(|| black_box(h.session.to_file(1.0).to_ron().unwrap())));
+    group.bench_function("load_parse", |b| b.iter(|| black_box(SessionFile::from_ron(&text).unwrap())));
+    group.bench_function("load_parse_and_restore_learners", |b| {
+        b.iter(|| black_box(SessionFile::from_ron(&text).unwrap().restore().unwrap()))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, rollout_and_pour, pi2_update, learning_runs, session_files);
 criterion_main!(benches);

@@ -4,4 +4,5 @@
 
 pub mod fig2;
 pub mod learning;
+pub mod robot;
 pub mod summary;

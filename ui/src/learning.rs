@@ -384,3 +384,111 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     )?;
     Ok(text)
 }
+
+/// `fig6` / `fig7` / `fig8`: the robot experiments through the session state machine.
+pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<String> {
+    use pourlab::experiments::robot::{self, RobotPanel};
+    let panels: Vec<RobotPanel> = match name {
+        "fig6" => robot::fig6(),
+        "fig7" => robot::fig7(),
+        _ => {
+            let demo_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sessions/demo-human.csv");
+            let demo = crate::demo::read_demo(&demo_path)
+                .or_else(|_| crate::demo::read_demo(Path::new("sessions/demo-human.csv")))
+                .context("reading the human demonstration sessions/demo-human.csv")?;
+            let steps = pourlab::session::config::robot_schedule().task.dmp.steps;
+            let cols: Vec<Vec<f64>> = demo
+                .columns
+                .iter()
+                .map(|c| pourlab::lfd::resample_uniform(&demo.t, c, steps).map(|(_, v)| v))
+                .collect::<Result<_, _>>()?;
+            let [y, z, phi]: [Vec<f64>; 3] =
+                cols.try_into().map_err(|_| anyhow!("the demonstration needs exactly the columns t,y,z,phi"))?;
+            robot::fig8(Some([y, z, phi]))?
+        }
+    };
+    let jobs: Vec<(usize, u64)> = (0..panels.len()).flat_map(|p| (0..runs as u64).map(move |r| (p, r))).collect();
+    let pb = progress(jobs.len(), name);
+    let results: Result<Vec<robot::PanelRun>> = jobs
+        .par_iter()
+        .map(|(p, r)| {
+            let res = robot::run_panel(&panels[*p], seed.wrapping_mul(7919).wrapping_add(*r))
+                .map_err(|e| anyhow!("panel {}: {e}", panels[*p].panel));
+            pb.inc(1);
+            res
+        })
+        .collect();
+    pb.finish_and_clear();
+    let results = results?;
+    let mut w = csv_writer(&out.join(format!("{name}.csv")))?;
+    w.write_record(["panel", "run", "trial", "epoch", "kind", "cost_g", "rejected"])?;
+    let mut text = String::new();
+    let mut curves: Vec<(String, Points, Points)> = Vec::new();
+    for (i, res) in results.iter().enumerate() {
+        let (p, r) = jobs[i];
+        let panel = &panels[p];
+        let mut epoch_offset = 0;
+        let mut stage_start = 0;
+        let mut all = Vec::new();
+        let mut tests = Vec::new();
+        for (s, len) in res.stage_lengths.iter().enumerate() {
+            let stage_trials = &res.trials[stage_start..stage_start + len];
+            for (k, t) in stage_trials.iter().enumerate() {
+                let n = stage_start + k + 1;
+                let kind = if t.stage.map(|s| s.kind()) == Some("test") { "test" } else { "explore" };
+                let cost = if robot::is_gap(t) { None } else { t.cost_g };
+                w.write_record([
+                    panel.panel.to_string(),
+                    r.to_string(),
+                    n.to_string(),
+                    (epoch_offset + t.epoch + 1).to_string(),
+                    kind.to_string(),
+                    fmt(cost),
+                    robot::is_gap(t).to_string(),
+                ])?;
+                all.push((n as f64, cost.unwrap_or(f64::NAN)));
+                if kind == "test" {
+                    tests.push((n as f64, cost.unwrap_or(f64::NAN)));
+                }
+            }
+            epoch_offset += stage_trials.iter().map(|t| t.epoch + 1).max().unwrap_or(0);
+            stage_start += len;
+            let _ = s;
+        }
+        if r == 0 {
+            let test_text: Vec<String> =
+                tests.iter().map(|(_, c)| if c.is_finite() { format!("{c:.0}") } else { "-".into() }).collect();
+            let gaps = res.trials.iter().filter(|t| robot::is_gap(t)).count();
+            writeln!(
+                text,
+                "{name} {}: {} — test cost per epoch (g) {} — {gaps} gaps from rejected readings",
+                panel.panel,
+                panel.label,
+                test_text.join(" ")
+            )?;
+            curves.push((format!("{}: {}", panel.panel, panel.label), all, tests));
+        }
+    }
+    w.flush()?;
+    let panels_fig: Vec<Panel<'_>> = curves
+        .iter()
+        .map(|(title, all, tests)| Panel {
+            title: title.clone(),
+            x_label: "trial".into(),
+            y_label: "spilled [g] (eq. 14)".into(),
+            series: vec![
+                Series {
+                    label: "all trials (gaps: rejected readings)".into(),
+                    points: all,
+                    color: COLORS[0],
+                    dots: false,
+                },
+                Series { label: "noise-free test".into(), points: tests, color: COLORS[1], dots: true },
+            ],
+        })
+        .collect();
+    let cols = if panels_fig.len() > 1 { 2 } else { 1 };
+    let rows = panels_fig.len().div_ceil(cols) as u32;
+    panels_png(&out.join(format!("{name}.png")), &panels_fig, cols, 700 * cols as u32, 380 * rows)?;
+    Ok(text)
+}

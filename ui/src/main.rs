@@ -126,6 +126,12 @@ enum ExperimentName {
     Fig4,
     /// RAS Fig. 5: test-cost histograms of 10 parameter rows after 3/6/9 epochs.
     Fig5,
+    /// RAS Fig. 6: simulated robot, shape only.
+    Fig6,
+    /// RAS Fig. 7: simulated robot, combined, with annealing (C, D).
+    Fig7,
+    /// RAS Fig. 8: simulated robot, relearning after a bottle change; start from a demonstration.
+    Fig8,
     /// Humanoids goal-only learning on the HOAP-3 plane (eq. 13).
     Hoap3,
     /// Every shape learner on the combined task, same seeds.
@@ -224,6 +230,15 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
         ExperimentName::Fig5 => {
             print!("{}", learning::fig5(&out, runs.unwrap_or(20).max(1), seed)?);
             println!("wrote {0}/fig5.csv and {0}/fig5.png", out.display());
+        }
+        ExperimentName::Fig6 | ExperimentName::Fig7 | ExperimentName::Fig8 => {
+            let n = match name {
+                ExperimentName::Fig6 => "fig6",
+                ExperimentName::Fig7 => "fig7",
+                _ => "fig8",
+            };
+            print!("{}", learning::robot_figure(&out, n, runs.unwrap_or(1).max(1), seed)?);
+            println!("wrote {0}/{n}.csv and {0}/{n}.png", out.display());
         }
         ExperimentName::Hoap3 => {
             print!("{}", learning::hoap3(&out, runs.unwrap_or(20).max(1), seed)?);

@@ -114,3 +114,22 @@ fn corrupt_dmp_file_names_line_and_column() {
     assert!(err.contains("bad.ron:") && err.contains(':'), "{err}");
     assert!(err.chars().any(|c| c.is_ascii_digit()), "{err}");
 }
+
+/// fig6–fig8 run through the session state machine; their CSV marks rejected readings.
+#[test]
+fn robot_figures_write_csv_with_gaps_and_png() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["fig6", "fig7", "fig8"] {
+        let o = pourlab(&["experiment", name, "--out", dir.path().to_str().unwrap()]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let csv = std::fs::read_to_string(dir.path().join(format!("{name}.csv"))).unwrap();
+        assert_eq!(csv.lines().next().unwrap(), "panel,run,trial,epoch,kind,cost_g,rejected");
+        for line in csv.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            assert_eq!(f.len(), 7, "{line}");
+            assert_eq!(f[5].is_empty(), f[6] == "true", "a gap has no cost and vice versa: {line}");
+        }
+        let png = std::fs::read(dir.path().join(format!("{name}.png"))).unwrap();
+        assert_eq!(&png[1..4], b"PNG");
+    }
+}

@@ -1,0 +1,160 @@
+//! The real-robot experiments of RAS §3.3 (Fig. 6–8), run through the session state
+//! machine against the simulated PA-10 and scale (T = 300, τ = 2, grams, scale noise
+//! ±10 g, one false zero in 20, tilt check), exactly as a real session would run.
+
+use crate::dmp::{DmpParams, Order};
+use crate::learn::pi2::Pi2Config;
+use crate::learn::schedule::{Mode, ShapeConfig};
+use crate::lfd::{self, FitMethod};
+use crate::session::config::{Policy, SessionConfig};
+use crate::session::machine::{Event, OperatorEvent, Session, SessionError, State};
+use crate::session::record::{SessionTrial, TrialStatus};
+use crate::session::sim::{Harness, headless_operator};
+use crate::task::DOFS;
+
+/// One panel of a robot figure.
+#[derive(Debug, Clone)]
+pub struct RobotPanel {
+    /// Panel letter.
+    pub panel: &'static str,
+    /// What it shows.
+    pub label: String,
+    /// Sessions run one after the other, each starting from the previous one's final
+    /// weights and goal when `chain` is set (relearning after a bottle change).
+    pub stages: Vec<SessionConfig>,
+    /// Start each stage from the previous stage's result.
+    pub chain: bool,
+}
+
+/// Everything a panel run produced.
+#[derive(Debug, Clone)]
+pub struct PanelRun {
+    /// Trials of every stage, in order.
+    pub trials: Vec<SessionTrial>,
+    /// Number of trials of each stage.
+    pub stage_lengths: Vec<usize>,
+}
+
+/// Runs the stages of a panel with session seed `seed`.
+pub fn run_panel(panel: &RobotPanel, seed: u64) -> Result<PanelRun, SessionError> {
+    let mut trials = Vec::new();
+    let mut stage_lengths = Vec::new();
+    let mut carry: Option<([f64; DOFS], [Vec<f64>; DOFS])> = None;
+    for stage in &panel.stages {
+        let mut cfg = stage.clone();
+        cfg.seed = seed.wrapping_add(cfg.seed);
+        if panel.chain
+            && let Some((goal, weights)) = carry.take()
+        {
+            cfg.schedule.task.initial_goal = goal;
+            cfg.schedule.initial_weights = weights;
+        }
+        let mut h = Harness::new(Session::new(cfg)?, headless_operator());
+        h.save_hook = Some(Box::new(|_| {}));
+        h.feed(Event::Operator(OperatorEvent::Start))?;
+        h.run(usize::MAX);
+        if h.session.state() != State::Finished {
+            return Err(SessionError::Inconsistent(format!(
+                "panel {} stopped in {:?}",
+                panel.panel,
+                h.session.state()
+            )));
+        }
+        carry = Some((h.session.schedule().best_goal(), h.session.schedule().weights()));
+        stage_lengths.push(h.session.trials().len());
+        trials.extend(h.session.trials().iter().cloned());
+    }
+    Ok(PanelRun { trials, stage_lengths })
+}
+
+fn robot_cfg(mode: Mode, sigma: f64, gamma: f64, gamma_decay: f64, sigma_decay: f64, epochs: usize) -> SessionConfig {
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.mode = mode;
+    cfg.schedule.epochs = epochs;
+    cfg.schedule.shape = ShapeConfig::Pi2(Pi2Config { sigma, gamma, gamma_decay, sigma_decay, ..Pi2Config::default() });
+    cfg
+}
+
+/// RAS Fig. 6: shape only, the goal set on purpose behind the glass (σ_P = 30, γ_P = 5).
+pub fn fig6() -> Vec<RobotPanel> {
+    let mut cfg = robot_cfg(Mode::ShapeOnly, 30.0, 5.0, 1.0, 1.0, 6);
+    cfg.schedule.task.initial_goal = [-0.27, -0.05, 2.44];
+    vec![RobotPanel {
+        panel: "A",
+        label: "shape only, goal behind the glass (σ 30, γ 5)".into(),
+        stages: vec![cfg],
+        chain: false,
+    }]
+}
+
+/// RAS Fig. 7: combined goal + shape; A, B constant σ_P = 30, γ_P = 5; C σ_P = 40,
+/// γ_P = 3 × 0.85 per epoch; D like C with σ_P × 0.85 per epoch too.
+pub fn fig7() -> Vec<RobotPanel> {
+    let mut b = robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9);
+    b.seed = 1000; // a second session with the same parameters
+    vec![
+        RobotPanel {
+            panel: "A",
+            label: "combined, σ 30, γ 5".into(),
+            stages: vec![robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9)],
+            chain: false,
+        },
+        RobotPanel {
+            panel: "B", label: "combined, σ 30, γ 5 (second session)".into(), stages: vec![b], chain: false
+        },
+        RobotPanel {
+            panel: "C",
+            label: "combined, σ 40, γ 3 × 0.85/epoch".into(),
+            stages: vec![robot_cfg(Mode::Combined, 40.0, 3.0, 0.85, 1.0, 9)],
+            chain: false,
+        },
+        RobotPanel {
+            panel: "D",
+            label: "like C, σ × 0.85/epoch too".into(),
+            stages: vec![robot_cfg(Mode::Combined, 40.0, 3.0, 0.85, 0.85, 9)],
+            chain: false,
+        },
+    ]
+}
+
+/// RAS Fig. 8: A relearning after a change to a bottle with a wider neck (learn 6 epochs
+/// with the regular bottle, then 4 with the new one, starting from what was learned);
+/// B start from weights fitted to a human demonstration (`demo_positions` per DOF,
+/// resampled to the robot's T = 300), σ_P = 40, γ_P = 3 × 0.85.
+///
+/// The shipped demonstration's wrist path (y, z) was recorded from another start pose
+/// than the task's, so only its tilt weights are used; replaying its y, z weights from
+/// the task's start pose costs 130–160 g and does not improve within 6 epochs.
+pub fn fig8(demo_positions: Option<[Vec<f64>; DOFS]>) -> Result<Vec<RobotPanel>, lfd::LfdError> {
+    let first = robot_cfg(Mode::Combined, 40.0, 3.0, 0.85, 1.0, 6);
+    let mut second = robot_cfg(Mode::Combined, 40.0, 3.0, 0.85, 1.0, 4);
+    second.schedule.task.geometry.neck_radius_m = 0.016;
+    second.seed = 2000;
+    let mut panels = vec![RobotPanel {
+        panel: "A",
+        label: "relearning after a bottle change (neck 1.2 → 1.6 cm)".into(),
+        stages: vec![first, second],
+        chain: true,
+    }];
+    if let Some(demo) = demo_positions {
+        let mut cfg = robot_cfg(Mode::Combined, 40.0, 3.0, 0.85, 1.0, 6);
+        let p = DmpParams { order: Order::Second, ..cfg.schedule.task.dmp.clone() };
+        for (i, pos) in demo.iter().enumerate().skip(2) {
+            // φ only: see the function's documentation
+            let fitted = lfd::fit_dof(&p, "demo", pos, FitMethod::LeastSquares)?;
+            cfg.schedule.initial_weights[i] = fitted.spec.weights;
+        }
+        panels.push(RobotPanel {
+            panel: "B",
+            label: "start from a human demonstration (regression)".into(),
+            stages: vec![cfg],
+            chain: false,
+        });
+    }
+    Ok(panels)
+}
+
+/// Whether a trial's cost is missing (rejected reading or skipped).
+pub fn is_gap(t: &SessionTrial) -> bool {
+    t.status != TrialStatus::Accepted
+}
