@@ -188,6 +188,31 @@ pub fn minmax_probabilities(s: &[f64], c: f64, out: &mut Vec<f64>) -> Option<()>
     Some(())
 }
 
+/// Replaces `current` by `new` (same length, finite), the shared `set_weights`.
+pub(crate) fn replace_weights(current: &mut [f64], new: &[f64]) -> Result<(), LearnError> {
+    if new.len() != current.len() || !all_finite(new) {
+        return Err(LearnError::Protocol("weights of wrong length or non-finite"));
+    }
+    current.copy_from_slice(new);
+    Ok(())
+}
+
+/// Costs-to-go `S_{k,t} = q_term + Σ_{j≥t} q_{k,j}` of every trial, row-major `K × T`
+/// (reverse cumulative sums), shared by PI² and PoWER.
+pub(crate) fn costs_to_go<'a>(costs: impl Iterator<Item = &'a CostTrace>, steps: usize) -> Vec<f64> {
+    let mut out = Vec::new();
+    for c in costs {
+        let start = out.len();
+        out.resize(start + steps, 0.0);
+        let mut acc = c.terminal;
+        for t in (0..steps).rev() {
+            acc += c.per_step[t];
+            out[start + t] = acc;
+        }
+    }
+    out
+}
+
 /// Checks that every value is finite.
 pub(crate) fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())

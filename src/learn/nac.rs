@@ -30,7 +30,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost};
+use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, replace_weights};
 use crate::dmp::{Basis, DmpParams};
 use crate::error;
 use crate::pouring::CostTrace;
@@ -199,11 +199,7 @@ impl ShapeLearner for Nac {
     }
 
     fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        if weights.len() != self.weights.len() || !all_finite(weights) {
-            return Err(LearnError::Protocol("weights of wrong length or non-finite"));
-        }
-        self.weights.copy_from_slice(weights);
-        Ok(())
+        replace_weights(&mut self.weights, weights)
     }
 
     fn layout(&self) -> EpochLayout {

@@ -24,6 +24,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{
     EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
+    replace_weights,
 };
 use crate::dmp::Basis;
 use crate::error;
@@ -124,14 +125,7 @@ impl Pi2 {
         }
         let k_count = trials.len();
         // cost-to-go Σ_{j≥t} q_{k,j} + q_term, by reverse cumulative sums
-        let mut to_go = vec![0.0; k_count * t_count];
-        for (k, tr) in trials.iter().enumerate() {
-            let mut acc = tr.cost.terminal;
-            for t in (0..t_count).rev() {
-                acc += tr.cost.per_step[t];
-                to_go[k * t_count + t] = acc;
-            }
-        }
+        let to_go = super::costs_to_go(trials.iter().map(|t| &t.cost), t_count);
         let r = cfg.control_penalty;
         let leading = basis.leading();
         let mut s = vec![0.0; k_count];
@@ -194,11 +188,7 @@ impl ShapeLearner for Pi2 {
     }
 
     fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        if weights.len() != self.weights.len() || !all_finite(weights) {
-            return Err(LearnError::Protocol("weights of wrong length or non-finite"));
-        }
-        self.weights.copy_from_slice(weights);
-        Ok(())
+        replace_weights(&mut self.weights, weights)
     }
 
     fn layout(&self) -> EpochLayout {

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{
     EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
+    replace_weights,
 };
 use crate::dmp::Basis;
 use crate::error;
@@ -68,11 +69,7 @@ impl ShapeLearner for PiBB {
     }
 
     fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        if weights.len() != self.weights.len() || !all_finite(weights) {
-            return Err(LearnError::Protocol("weights of wrong length or non-finite"));
-        }
-        self.weights.copy_from_slice(weights);
-        Ok(())
+        replace_weights(&mut self.weights, weights)
     }
 
     fn layout(&self) -> EpochLayout {

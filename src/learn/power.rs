@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::{
     EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
+    replace_weights,
 };
 use crate::dmp::Basis;
 use crate::error;
@@ -89,14 +90,7 @@ impl Power {
             return Ok(None);
         }
         let k_count = rollouts.len();
-        let mut to_go = vec![0.0; k_count * t_count];
-        for (k, r) in rollouts.iter().enumerate() {
-            let mut acc = r.cost.terminal;
-            for t in (0..t_count).rev() {
-                acc += r.cost.per_step[t];
-                to_go[k * t_count + t] = acc;
-            }
-        }
+        let to_go = super::costs_to_go(rollouts.iter().map(|r| &r.cost), t_count);
         let mut num = DVector::<f64>::zeros(l_count);
         let mut den = DMatrix::<f64>::zeros(l_count, l_count);
         let mut s = vec![0.0; k_count];
@@ -148,11 +142,7 @@ impl ShapeLearner for Power {
     }
 
     fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        if weights.len() != self.weights.len() || !all_finite(weights) {
-            return Err(LearnError::Protocol("weights of wrong length or non-finite"));
-        }
-        self.weights.copy_from_slice(weights);
-        Ok(())
+        replace_weights(&mut self.weights, weights)
     }
 
     fn layout(&self) -> EpochLayout {

@@ -120,26 +120,24 @@ impl SessionFile {
     pub fn migrate(&mut self) -> Result<(), FileError> {
         if self.format_version < 2 {
             // v1 had no snapshots: rebuild them by replaying the trials.
-            let s = Session::restore(
-                self.config.clone(),
-                self.trials.clone(),
-                self.interrupted.clone(),
-                self.session_faults.clone(),
-            )?;
-            self.snapshots = s.snapshots().to_vec();
+            self.snapshots = self.replay()?.snapshots().to_vec();
             self.format_version = 2;
         }
         Ok(())
     }
 
-    /// Rebuilds the session; checks that the stored snapshots match the replay.
-    pub fn restore(&self) -> Result<Session, FileError> {
-        let s = Session::restore(
+    fn replay(&self) -> Result<Session, SessionError> {
+        Session::restore(
             self.config.clone(),
             self.trials.clone(),
             self.interrupted.clone(),
             self.session_faults.clone(),
-        )?;
+        )
+    }
+
+    /// Rebuilds the session; checks that the stored snapshots match the replay.
+    pub fn restore(&self) -> Result<Session, FileError> {
+        let s = self.replay()?;
         if s.snapshots().len() < self.snapshots.len() {
             return Err(SessionError::Inconsistent(format!(
                 "{} snapshots stored, the trials give {}",
