@@ -230,7 +230,11 @@ impl Evaluator {
     pub fn evaluate(&mut self, shape: &TrialShape<'_>) -> Result<f64, TaskError> {
         self.roll(shape)?;
         let [y, z, phi] = &self.rollout.tracks[..] else {
-            unreachable!("Rollout::new(_, DOFS) holds exactly three tracks")
+            return Err(TaskError::Dmp(DmpError::Length {
+                what: "rollout tracks",
+                got: self.rollout.tracks.len(),
+                expected: DOFS,
+            }));
         };
         pouring::simulate_into(
             &self.task.geometry,

@@ -330,3 +330,26 @@ fn out_of_place_events_change_nothing() {
         assert_eq!(commands(&h).len(), before, "{e:?} produced commands");
     }
 }
+
+#[test]
+fn scale_error_asks_the_operator_and_a_missing_reading_cannot_be_accepted() {
+    let mut cfg = short_config();
+    cfg.policy = ask_policy();
+    let mut h = interactive(cfg, |_, _| None);
+    while h.session.state() != State::Reading {
+        assert!(h.run(1) > 0);
+    }
+    // the device's answer is replaced by an error
+    h.devices = pourlab::session::sim::SimDevices::new(h.session.config());
+    h.feed(Event::Scale(ScaleEvent::Error { message: "EL".into() })).unwrap();
+    assert_eq!(h.session.state(), State::Deciding);
+    let prompt = commands(&h).into_iter().rev().find_map(|c| if let Command::Prompt(p) = c { Some(p) } else { None });
+    assert!(matches!(prompt, Some(Prompt::DecideReading { grams: None, .. })), "{prompt:?}");
+    assert!(h.feed(Event::Operator(OperatorEvent::AcceptReading)).is_err(), "nothing to accept");
+    let cur = h.session.current().unwrap();
+    assert_eq!(cur.readings.len(), 1);
+    assert!(cur.readings[0].error.as_deref().unwrap().contains("EL"));
+    h.feed(Event::Operator(OperatorEvent::RetryReading)).unwrap();
+    assert_eq!(h.session.state(), State::Reading);
+    assert!(matches!(commands(&h).last(), Some(Command::RequestReading { .. })));
+}

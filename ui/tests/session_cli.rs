@@ -112,3 +112,36 @@ fn bad_session_files_and_options_give_clear_errors() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("finished"));
     assert!(Path::new(EXAMPLE).exists(), "the shipped file was not touched");
 }
+
+fn pourlab_with_stdin(args: &[&str], stdin: &str) -> Output {
+    use std::io::Write;
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pourlab"))
+        .args(args)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("binary runs");
+    child.stdin.take().unwrap().write_all(stdin.as_bytes()).unwrap();
+    child.wait_with_output().unwrap()
+}
+
+/// Without `--auto-accept` the terminal is the operator: Enter when the trial is
+/// prepared, `a` to accept a reading. End of input aborts; the file then resumes.
+#[test]
+fn terminal_operator_drives_a_session_and_end_of_input_aborts_resumably() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("op.ron");
+    let out_s = out.to_str().unwrap();
+    // 3 trials answered, then the input ends
+    let o =
+        pourlab_with_stdin(&["run", "--config", CONFIG, "--out", out_s, "--sim", "--epochs", "1"], "\na\n\na\n\n150\n");
+    let text = ok(&o);
+    assert!(text.contains("refill the bottle"), "{text}");
+    assert!(text.contains("stopped") || text.contains("finished"), "{text}");
+    let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(f.trials.len(), 3);
+    assert_eq!(f.trials[2].accepted_g, Some(150.0), "a typed number is a manual reading");
+    assert_eq!(f.status, SessionStatus::Finished, "end of input is an abort");
+    assert_eq!(f.interrupted.len(), 1);
+}
