@@ -163,7 +163,9 @@ impl Session {
     /// The session as a file, to save at session time `now_s`.
     pub fn to_file(&self, now_s: f64) -> SessionFile {
         let mut interrupted = self.interrupted().to_vec();
-        if let Some(c) = self.current() {
+        // a trial that got as far as moving the arm is part of the record even if the
+        // session dies now; one that was only planned is simply planned again on resume
+        if let Some(c) = self.current().filter(|_| self.in_flight_started()) {
             interrupted.push(c.clone());
         }
         SessionFile {

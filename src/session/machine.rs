@@ -383,6 +383,13 @@ impl Session {
         self.state
     }
 
+    /// True once the trial in flight has commanded the arm (upload or later), so that
+    /// stopping now leaves something worth recording.
+    pub fn in_flight_started(&self) -> bool {
+        self.current.as_ref().is_some_and(|c| !c.faults.is_empty() || !c.readings.is_empty())
+            || matches!(self.state, State::Uploading | State::Moving | State::Reading | State::Deciding | State::Faulted)
+    }
+
     /// True while a pause is requested.
     pub fn is_paused(&self) -> bool {
         self.paused
