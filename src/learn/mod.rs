@@ -12,7 +12,7 @@
 //!   (pouring model, simulated or real robot), report the outcome.
 //!
 //! Every learner is deterministic given its inputs; noise is drawn only from the
-//! [`Rng`](crate::rng::Rng) passed in. Degenerate input (all costs equal, a single
+//! [`Rng`] passed in. Degenerate input (all costs equal, a single
 //! trial, a NaN cost, a singular matrix) leaves a learner unchanged or returns a typed
 //! [`LearnError`] — never NaN weights, never a panic.
 

@@ -10,7 +10,7 @@
 //! * [`config`] — everything a session is configured with (saved inside its file).
 //! * [`record`] — what is recorded: every trial, raw reading, decision and fault.
 //! * [`machine`] — the state machine itself, with the tilt check and reading validation.
-//! * [`file`] — the RON session file: format version, migration, errors with line/column.
+//! * [`file`](mod@file) — the RON session file: format version, migration, errors with line/column.
 //! * [`sim`] — simulated devices (pouring model, scale noise, false zeros) and a harness
 //!   that pumps commands and events between a session and them, as quinn's test `Pair`.
 //! * [`replay`] — a timeline over a saved session for the GUI/TUI.
