@@ -11,7 +11,7 @@ fn event() -> impl Strategy<Value = Event> {
         Just(Event::Operator(OperatorEvent::Pause)),
         Just(Event::Operator(OperatorEvent::Resume)),
         Just(Event::Operator(OperatorEvent::Abort)),
-        Just(Event::Operator(OperatorEvent::Ready)),
+        Just(Event::Operator(OperatorEvent::BottleRefilled)),
         Just(Event::Operator(OperatorEvent::AcceptReading)),
         Just(Event::Operator(OperatorEvent::RejectReading)),
         Just(Event::Operator(OperatorEvent::RetryReading)),

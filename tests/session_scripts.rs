@@ -321,7 +321,7 @@ fn out_of_place_events_change_nothing() {
         Event::Scale(ScaleEvent::Reading { grams: 100.0, stable: true }),
         Event::Operator(OperatorEvent::AcceptReading),
         Event::Operator(OperatorEvent::RetryTrial),
-        Event::Operator(OperatorEvent::Ready),
+        Event::Operator(OperatorEvent::BottleRefilled),
         Event::Deadline,
     ] {
         let before = commands(&h).len();

@@ -4,7 +4,7 @@
 //! at any time, and every device failure leads to [`State::Faulted`]):
 //!
 //! ```text
-//! Idle ─Start→ (tilt check, regenerate) → Preparing ─Ready→ Taring ─Tared→ Uploading
+//! Idle ─Start→ (tilt check, regenerate) → Preparing ─BottleRefilled→ Taring ─Tared→ Uploading
 //!   ─Accepted→ Moving ─Done→ Reading ─Reading→ (validate) → Deciding ─Accept/Reject/…→
 //!   (report to learners, Save) → next trial
 //! ```
@@ -40,8 +40,9 @@ pub enum OperatorEvent {
     Resume,
     /// End the session now (motion is stopped).
     Abort,
-    /// Bottle refilled and glass emptied: the trial may start.
-    Ready,
+    /// Bottle refilled and glass emptied (the answer to `Prompt::PrepareTrial`): the trial
+    /// may start.
+    BottleRefilled,
     /// Accept the last reading.
     AcceptReading,
     /// Reject the trial's reading: the trial becomes a gap.
@@ -119,7 +120,7 @@ pub enum Event {
 /// What the operator is asked or told.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Prompt {
-    /// Refill the bottle, empty the glass, then confirm (`Ready`).
+    /// Refill the bottle, empty the glass, then confirm (`BottleRefilled`).
     PrepareTrial {
         /// Trial index.
         trial: usize,
@@ -387,7 +388,10 @@ impl Session {
     /// stopping now leaves something worth recording.
     pub fn in_flight_started(&self) -> bool {
         self.current.as_ref().is_some_and(|c| !c.faults.is_empty() || !c.readings.is_empty())
-            || matches!(self.state, State::Uploading | State::Moving | State::Reading | State::Deciding | State::Faulted)
+            || matches!(
+                self.state,
+                State::Uploading | State::Moving | State::Reading | State::Deciding | State::Faulted
+            )
     }
 
     /// True while a pause is requested.
@@ -483,7 +487,7 @@ impl Session {
                 self.fault("robot disconnected", "connection lost".into());
                 Ok(())
             }
-            (E::Operator(O::Ready), State::Preparing) => {
+            (E::Operator(O::BottleRefilled), State::Preparing) => {
                 self.tare();
                 Ok(())
             }
@@ -560,15 +564,24 @@ impl Session {
     // ---- transitions -------------------------------------------------------------------
 
     fn begin_trial(&mut self) -> Result<(), SessionError> {
+        // a trial given up by the tilt check is recorded and the next one planned, in a
+        // loop rather than by recursion (a long session of impossible tilts stays flat)
+        while self.plan_next_trial()? {}
+        Ok(())
+    }
+
+    /// Plans and starts the next trial. Returns `true` when that trial was given up at
+    /// once (tilt check) and the caller should plan another.
+    fn plan_next_trial(&mut self) -> Result<bool, SessionError> {
         self.deadline = None;
         if self.aborted || self.schedule.is_done() {
             self.finish_session();
-            return Ok(());
+            return Ok(false);
         }
         if self.paused {
             self.state = State::Idle;
             self.commands.push_back(Command::Prompt(Prompt::Paused));
-            return Ok(());
+            return Ok(false);
         }
         // tilt check: regenerate with fresh noise until the final third tilts enough
         let mut attempts = Vec::new();
@@ -578,7 +591,7 @@ impl Session {
         for attempt in 0..tilt.max_attempts {
             let Some(plan) = self.schedule.plan_attempt(attempt) else {
                 self.finish_session();
-                return Ok(());
+                return Ok(false);
             };
             let plan = plan.clone();
             let trajectory = trajectory_of(&mut self.evaluator, &plan, limit)?;
@@ -596,7 +609,7 @@ impl Session {
         let plan_ref = self.schedule.plan_attempt(attempts.last().map(|a| a.attempt).unwrap_or(0)).cloned();
         let Some(plan_any) = chosen.as_ref().map(|c| c.0.clone()).or(plan_ref) else {
             self.finish_session();
-            return Ok(());
+            return Ok(false);
         };
         self.current = Some(SessionTrial {
             index: plan_any.index,
@@ -613,13 +626,14 @@ impl Session {
                 let n = tilt.max_attempts;
                 self.commands.push_back(Command::Prompt(Prompt::TiltGivenUp { trial: plan_any.index, attempts: n }));
                 self.decide(Decision::Skip, DecidedBy::Policy);
-                self.finish_trial(TrialStatus::Skipped, None)
+                self.complete_trial(TrialStatus::Skipped, None)?;
+                Ok(true)
             }
             Some((plan, trajectory)) => {
                 self.plan = Some(plan);
                 self.trajectory = Some(trajectory);
                 self.prepare();
-                Ok(())
+                Ok(false)
             }
         }
     }
@@ -794,11 +808,20 @@ impl Session {
     }
 
     fn finish_trial(&mut self, status: TrialStatus, accepted_g: Option<f64>) -> Result<(), SessionError> {
-        self.deadline = None;
-        let Some(mut rec) = self.current.take() else {
+        if self.current.is_none() {
             // skip with no trial in flight (fault between trials)
             self.state = State::Idle;
             return if self.started && !self.paused { self.begin_trial() } else { Ok(()) };
+        }
+        self.complete_trial(status, accepted_g)?;
+        self.begin_trial()
+    }
+
+    /// Records the trial in flight, reports it to the learners and asks for a save.
+    fn complete_trial(&mut self, status: TrialStatus, accepted_g: Option<f64>) -> Result<(), SessionError> {
+        self.deadline = None;
+        let Some(mut rec) = self.current.take() else {
+            return Ok(());
         };
         rec.status = status;
         rec.accepted_g = accepted_g;
@@ -817,7 +840,7 @@ impl Session {
         self.plan = None;
         self.trajectory = None;
         self.commands.push_back(Command::Save);
-        self.begin_trial()
+        Ok(())
     }
 
     fn snapshot(&self, epoch: usize, after_trial: usize, test: Option<f64>) -> EpochSnapshot {

@@ -262,7 +262,7 @@ impl<'a> Harness<'a> {
 /// are decided by the session's policy.
 pub fn headless_operator() -> Box<Operator<'static>> {
     Box::new(|p: &Prompt, _s: &Session| match p {
-        Prompt::PrepareTrial { .. } => Some(OperatorEvent::Ready),
+        Prompt::PrepareTrial { .. } => Some(OperatorEvent::BottleRefilled),
         Prompt::Fault { .. } => Some(OperatorEvent::RetryTrial),
         Prompt::DecideReading { grams: Some(_), flags, .. } if flags.is_empty() => Some(OperatorEvent::AcceptReading),
         Prompt::DecideReading { .. } => Some(OperatorEvent::RejectReading),

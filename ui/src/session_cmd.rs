@@ -108,7 +108,7 @@ fn terminal_operator() -> Box<Operator<'static>> {
         Some(match (p, a) {
             (_, "q") => OperatorEvent::Abort,
             (_, "s") => OperatorEvent::SkipTrial,
-            (Prompt::PrepareTrial { .. }, _) => OperatorEvent::Ready,
+            (Prompt::PrepareTrial { .. }, _) => OperatorEvent::BottleRefilled,
             (Prompt::Fault { .. }, _) => OperatorEvent::RetryTrial,
             (_, "a") => OperatorEvent::AcceptReading,
             (_, "r") => OperatorEvent::RejectReading,
