@@ -129,6 +129,18 @@ pub fn compare_methods() -> Vec<(&'static str, ScheduleConfig)> {
     ]
 }
 
+/// Humanoids 2009 §III.D on the PA-10: goal-only learning of (y, z) in the pouring model
+/// with the Humanoids VFA (σ = 2.1 cm, N = 2000), 10 exploratory paths of 8 attempts.
+pub fn pa10_goal_only() -> ScheduleConfig {
+    ScheduleConfig {
+        mode: Mode::GoalOnly,
+        epochs: 10,
+        goal_epochs: 10,
+        vfa: VfaConfig { kernels: 2000, sigma_m: 0.021, ..VfaConfig::default() },
+        ..ScheduleConfig::default()
+    }
+}
+
 /// Humanoids 2009 goal-only learning: a fixed pouring movement from a start pose on the
 /// HOAP-3 plane of eq. 13; the learner explores `(x, y)` and the height follows
 /// `z = 0.5 ((x − 0.1) + (−0.14 − y)) + 0.01`. See [`hoap3_run`].

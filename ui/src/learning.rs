@@ -319,13 +319,51 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
             title: format!("Mean reward per exploratory path over {runs} runs"),
             x_label: "path (8 attempts)".into(),
             y_label: "mean reward".into(),
-            series: vec![Series { label: "mean".into(), points: &per_trial, color: COLORS[1], dots: false }],
+            series: vec![Series {
+                label: "HOAP-3 plane (eq. 13)".into(),
+                points: &per_trial,
+                color: COLORS[1],
+                dots: false,
+            }],
         },
     ];
+    // the PA-10 variant (Humanoids Fig. 7–8): goal-only learning of (y, z) in the pouring model
+    let pa10 = learning::pa10_goal_only();
+    let jobs: Vec<(ScheduleConfig, u64)> = (0..runs as u64).map(|r| (pa10.clone(), r)).collect();
+    let pa10_runs = run_jobs(&jobs, seed, "pa10")?;
+    let mut w = csv_writer(&out.join("hoap3_pa10.csv"))?;
+    w.write_record(["run", "trial", "attempt", "reward"])?;
+    let per_path = pa10.explore_trials + 1;
+    let mut pa10_means = vec![(0.0, 0usize); pa10.epochs];
+    for (r, res) in pa10_runs.iter().enumerate() {
+        for t in &res.trials {
+            let reward = t.reward.unwrap_or(f64::NAN);
+            w.write_record([
+                r.to_string(),
+                (t.epoch + 1).to_string(),
+                (t.index % per_path + 1).to_string(),
+                format!("{reward:.6}"),
+            ])?;
+            if reward.is_finite() {
+                pa10_means[t.epoch].0 += reward;
+                pa10_means[t.epoch].1 += 1;
+            }
+        }
+    }
+    w.flush()?;
+    let pa10_curve: Vec<(f64, f64)> =
+        pa10_means.iter().enumerate().map(|(e, (s, n))| ((e + 1) as f64, s / (*n).max(1) as f64)).collect();
+    let mut panels = panels.into_iter().collect::<Vec<_>>();
+    panels[1].series.push(Series {
+        label: "PA-10 y–z (pouring model)".into(),
+        points: &pa10_curve,
+        color: COLORS[2],
+        dots: false,
+    });
     panels_png(&out.join("hoap3.png"), &panels, 1, 900, 800)?;
     let mut text = String::new();
-    for (t, m) in &per_trial {
-        writeln!(text, "path {t:.0}: mean reward {m:.3}")?;
+    for ((t, m), (_, p)) in per_trial.iter().zip(&pa10_curve) {
+        writeln!(text, "path {t:.0}: mean reward HOAP-3 plane {m:.3}, PA-10 y–z {p:.3}")?;
     }
     Ok(text)
 }
