@@ -152,6 +152,25 @@ impl PourGeometry {
         y_m + self.pour_direction * v0 * phi_rad.sin() * self.fall_time_s(z_m, v0, phi_rad)
     }
 
+    /// The stream for a side view: `n` points `(y, z)` of the free-fall parabola from the
+    /// neck at `(y_m, z_m)` to the rim height, for volume `volume_m3` in the bottle at tilt
+    /// `phi_rad` (empty when nothing flows). The last point is [`Self::landing_y_m`].
+    pub fn stream_points(&self, y_m: f64, z_m: f64, volume_m3: f64, phi_rad: f64, n: usize) -> Vec<(f64, f64)> {
+        let phi = phi_rad.clamp(0.0, self.max_tilt_rad);
+        let v0 = self.exit_speed_m_s(volume_m3, phi);
+        if v0 <= 0.0 || n < 2 {
+            return Vec::new();
+        }
+        let t_end = self.fall_time_s(z_m, v0, phi);
+        let (vy, vz) = (self.pour_direction * v0 * phi.sin(), v0 * phi.cos());
+        (0..n)
+            .map(|i| {
+                let t = t_end * i as f64 / (n - 1) as f64;
+                (y_m + vy * t, z_m + vz * t - 0.5 * self.gravity_m_s2 * t * t)
+            })
+            .collect()
+    }
+
     /// True when a stream crossing the rim height at `y_m` enters the glass opening
     /// (a disc of `glass_radius_m` around the glass axis, `glass_offset_x_m` away in x).
     pub fn lands_in_glass(&self, y_m: f64) -> bool {
@@ -379,6 +398,21 @@ mod tests {
         assert!((t + 4.905 * t * t - 0.2).abs() < 1e-12);
         // neck below the rim: lands at once
         assert_eq!(g.fall_time_s(-0.3, 1.0, PI), 0.0);
+    }
+
+    #[test]
+    fn stream_points_run_from_the_neck_to_the_landing_point() {
+        let g = PourGeometry::simulation();
+        let (y, z, phi) = (-0.27, 0.0, 2.4);
+        let pts = g.stream_points(y, z, g.fill_volume_m3, phi, 20);
+        assert_eq!(pts.len(), 20);
+        assert_eq!(pts[0], (y, z));
+        let (ly, lz) = pts[19];
+        let v0 = g.exit_speed_m_s(g.fill_volume_m3, phi);
+        assert!((ly - g.landing_y_m(y, z, v0, phi)).abs() < 1e-12);
+        assert!((lz - g.glass_rim_z_m).abs() < 1e-9, "ends at the rim height: {lz}");
+        assert!(pts.windows(2).all(|w| w[1].1 < w[0].1), "falls all the way");
+        assert!(g.stream_points(y, z, g.fill_volume_m3, 1.0, 20).is_empty(), "no flow below π/2");
     }
 
     #[test]

@@ -328,6 +328,51 @@ impl Vfa {
     }
 }
 
+/// `V` and `∇V` sampled on a grid over the first two goal dimensions (y, z), for the
+/// value-function heat map and its vector field (Humanoids Fig. 5–7).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ValueField {
+    /// Grid coordinates along dimension 0 (m).
+    pub xs: Vec<f64>,
+    /// Grid coordinates along dimension 1 (m).
+    pub ys: Vec<f64>,
+    /// `V` at `(xs[i], ys[j])`, row-major by `j` (`values[j * xs.len() + i]`).
+    pub values: Vec<f64>,
+    /// `∇V` (first two components) at the same points.
+    pub gradients: Vec<[f64; 2]>,
+}
+
+impl Vfa {
+    /// Samples `V` and `∇V` on an `nx × ny` grid spanning the first two goal dimensions;
+    /// further dimensions are held at `rest` (e.g. the current φ goal of the 3-D learner).
+    pub fn field(&self, nx: usize, ny: usize, rest: &[f64]) -> ValueField {
+        let (nx, ny) = (nx.max(2), ny.max(2));
+        let span = |r: Range, n: usize| -> Vec<f64> {
+            (0..n).map(|i| if i == n - 1 { r.max } else { r.min + r.width() * i as f64 / (n - 1) as f64 }).collect()
+        };
+        let xs = span(self.dims[0].range, nx);
+        let ys = if self.dims.len() > 1 { span(self.dims[1].range, ny) } else { vec![0.0] };
+        let mut values = Vec::with_capacity(xs.len() * ys.len());
+        let mut gradients = Vec::with_capacity(xs.len() * ys.len());
+        let mut goal = vec![0.0; self.dims.len()];
+        for (i, g) in goal.iter_mut().enumerate().skip(2) {
+            *g = rest.get(i - 2).copied().unwrap_or(self.current[i]);
+        }
+        for y in &ys {
+            for x in &xs {
+                goal[0] = *x;
+                if goal.len() > 1 {
+                    goal[1] = *y;
+                }
+                values.push(self.value(&goal));
+                let g = self.gradient(&goal);
+                gradients.push([g[0], g.get(1).copied().unwrap_or(0.0)]);
+            }
+        }
+        ValueField { xs, ys, values, gradients }
+    }
+}
+
 fn random_unit(rng: &mut Rng, d: usize) -> Vec<f64> {
     loop {
         let v: Vec<f64> = (0..d).map(|_| rng::normal(rng, 1.0)).collect();
@@ -454,6 +499,25 @@ mod tests {
         assert!((c - 1.4).abs() < 1e-12 && (p - 0.45).abs() < 1e-12 && (step - 0.022).abs() < 1e-12);
         v.end_epoch();
         assert!((v.exploration().2 - 0.022 * 0.85).abs() < 1e-12);
+    }
+
+    #[test]
+    fn field_samples_value_and_gradient_on_a_grid() {
+        let mut v = Vfa::new(VfaConfig { random_p: 0.0, ..VfaConfig::default() }, plane(), &[-0.2, 0.0]).unwrap();
+        let mut rng = rng::seeded(1);
+        v.observe(&[-0.30, 0.0], 1.0, &mut rng);
+        let f = v.field(7, 5, &[]);
+        assert_eq!((f.xs.len(), f.ys.len(), f.values.len(), f.gradients.len()), (7, 5, 35, 35));
+        assert_eq!((f.xs[0], f.xs[6], f.ys[0], f.ys[4]), (-0.4, -0.1, -0.15, 0.15));
+        for (k, (val, grad)) in f.values.iter().zip(&f.gradients).enumerate() {
+            let (i, j) = (k % 7, k / 7);
+            assert_eq!(*val, v.value(&[f.xs[i], f.ys[j]]));
+            let g = v.gradient(&[f.xs[i], f.ys[j]]);
+            assert_eq!(*grad, [g[0], g[1]]);
+        }
+        // the arrow right of the rewarded goal points back to it (towards −y)
+        let k = 2 * 7 + 4; // (y = −0.25, z = 0)
+        assert!(f.gradients[k][0] < 0.0);
     }
 
     #[test]
