@@ -107,6 +107,12 @@ enum Command {
         /// Print the digest of the final learner state.
         #[arg(long)]
         digest: bool,
+        /// Also write every trial as CSV.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        /// Also draw the cost curve as PNG.
+        #[arg(long)]
+        png: Option<PathBuf>,
     },
     /// Integrate a DMP set (RON) and write the trajectory as CSV.
     Rollout {
@@ -166,7 +172,9 @@ fn main() -> Result<()> {
             })?;
             Ok(())
         }
-        Some(Command::CheckSession { file, digest }) => session_cmd::check(&file, digest),
+        Some(Command::CheckSession { file, digest, csv, png }) => {
+            session_cmd::check(&file, digest, csv.as_deref(), png.as_deref())
+        }
         Some(Command::Experiment { name, runs, seed, out, threads }) => {
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()

@@ -235,8 +235,76 @@ pub fn run(opts: RunOptions) -> Result<Session> {
     Ok(s)
 }
 
-/// `pourlab check-session FILE [--digest]`.
-pub fn check(path: &Path, digest: bool) -> Result<()> {
+/// Writes every trial of a session as CSV (one row per trial, gaps as empty cells).
+pub fn export_csv(f: &SessionFile, out: &Path) -> Result<()> {
+    let mut w = csv::Writer::from_path(out).with_context(|| format!("creating {}", out.display()))?;
+    w.write_record([
+        "trial",
+        "epoch",
+        "kind",
+        "status",
+        "goal_y_m",
+        "goal_z_m",
+        "goal_phi_rad",
+        "accepted_g",
+        "cost_g",
+        "readings",
+        "tilt_attempts",
+        "faults",
+        "started_s",
+        "finished_s",
+    ])?;
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
+    for t in &f.trials {
+        w.write_record([
+            (t.index + 1).to_string(),
+            (t.epoch + 1).to_string(),
+            t.stage.map(|s| s.kind()).unwrap_or("").to_string(),
+            format!("{:?}", t.status).to_lowercase(),
+            format!("{:.5}", t.goal[0]),
+            format!("{:.5}", t.goal[1]),
+            format!("{:.5}", t.goal[2]),
+            opt(t.accepted_g),
+            opt(t.cost_g),
+            t.readings.len().to_string(),
+            t.tilt_attempts.len().to_string(),
+            t.faults.len().to_string(),
+            format!("{:.3}", t.started_s),
+            format!("{:.3}", t.finished_s),
+        ])?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Draws the session's cost curve (gaps for rejected readings, tests as red dots).
+pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
+    use crate::plot::{COLORS, Panel, Series, panels_png};
+    let mut timeline = pourlab::session::replay::Timeline::new(f.clone()).map_err(|e| anyhow!("{e}"))?;
+    let frame = timeline.frame(usize::MAX);
+    let all: Vec<(f64, f64)> =
+        frame.costs.iter().map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
+    let tests: Vec<(f64, f64)> =
+        frame.costs.iter().filter(|c| c.test).map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
+    let panel = Panel {
+        title: format!("{} — spilled per trial", f.config.name),
+        x_label: "trial".into(),
+        y_label: "spilled [g] (eq. 14)".into(),
+        series: vec![
+            Series {
+                label: "all trials (gaps: rejected readings)".into(),
+                points: &all,
+                color: COLORS[0],
+                dots: false,
+            },
+            Series { label: "noise-free test".into(), points: &tests, color: COLORS[1], dots: true },
+        ],
+    };
+    panels_png(out, &[panel], 1, 900, 450)
+}
+
+/// `pourlab check-session FILE [--digest] [--csv OUT] [--png OUT]`.
+pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<&Path>) -> Result<()> {
     let f = read_session(path)?;
     let s = f.restore().map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let count = |st: TrialStatus| f.trials.iter().filter(|t| t.status == st).count();
@@ -261,6 +329,14 @@ pub fn check(path: &Path, digest: bool) -> Result<()> {
     println!("learner snapshots match the recorded trials");
     if digest {
         println!("digest {:016x}", s.digest());
+    }
+    if let Some(out) = csv_out {
+        export_csv(&f, out)?;
+        println!("wrote {}", out.display());
+    }
+    if let Some(out) = png_out {
+        export_png(&f, out)?;
+        println!("wrote {}", out.display());
     }
     Ok(())
 }

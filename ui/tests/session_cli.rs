@@ -84,10 +84,26 @@ fn resume_from_a_cut_file_matches_the_uninterrupted_run() {
 }
 
 #[test]
-fn shipped_example_session_replays_to_its_digest() {
-    let check = ok(&pourlab(&["check-session", EXAMPLE, "--digest"]));
+fn shipped_example_session_replays_to_its_digest_and_exports() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("trials.csv");
+    let png = dir.path().join("costs.png");
+    let check = ok(&pourlab(&[
+        "check-session",
+        EXAMPLE,
+        "--digest",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--png",
+        png.to_str().unwrap(),
+    ]));
     assert!(check.contains("faults 1"), "{check}");
     assert_eq!(digest_of(&check), "57409fd2c8c2beb5", "the example no longer replays to the recorded learners");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("trial,epoch,kind,status,goal_y_m"));
+    assert_eq!(text.lines().count(), 25);
+    assert_eq!(text.lines().nth(6).unwrap().split(',').nth(11), Some("1"), "trial 6 had the servo alarm");
+    assert_eq!(&std::fs::read(&png).unwrap()[1..4], b"PNG");
 }
 
 #[test]
