@@ -111,9 +111,12 @@ fn truncated_and_corrupt_files_name_line_and_column() {
     assert!(matches!(SessionFile::from_ron(""), Err(FileError::Parse { .. })));
     let newer = text.replacen(&format!("format_version: {FORMAT_VERSION}"), "format_version: 99", 1);
     assert!(matches!(SessionFile::from_ron(&newer), Err(FileError::TooNew { found: 99 })));
-    // a file whose records were edited no longer replays to its snapshots
+    // a file whose records were edited no longer replays to its snapshots or goals
     let edited = text.replacen("accepted_g: Some(", "accepted_g: Some(1", 1);
-    if let Ok(f) = SessionFile::from_ron(&edited) {
-        assert!(f.restore().is_err(), "tampered outcomes must be detected");
-    }
+    let f = SessionFile::from_ron(&edited).unwrap();
+    assert!(matches!(f.restore(), Err(FileError::Session(_))), "tampered outcomes must be detected");
+    let mut f = SessionFile::from_ron(&text).unwrap();
+    f.trials[3].goal[0] += 1e-6;
+    let err = f.restore().unwrap_err().to_string();
+    assert!(err.contains("trial 3") && err.contains("goal"), "{err}");
 }

@@ -342,6 +342,14 @@ impl Session {
                     t.index, plan.index
                 )));
             }
+            let same_goal = plan.goal.iter().zip(&t.goal).all(|(a, b)| a.to_bits() == b.to_bits());
+            if !same_goal || t.stage != Some(plan.stage) {
+                return Err(SessionError::Inconsistent(format!(
+                    "trial {} was recorded with goal {:?} ({:?}) but replays to {:?} ({:?}): \
+                     the file was edited, or written with another configuration",
+                    t.index, t.goal, t.stage, plan.goal, plan.stage
+                )));
+            }
             on_trial(plan, &t);
             let outcome = s.outcome_of(&t);
             let rep = s.schedule.report(outcome.as_ref())?;
