@@ -28,6 +28,8 @@ pub struct RunResult {
     pub final_goal: [f64; DOFS],
     /// Final weights.
     pub final_weights: [Vec<f64>; DOFS],
+    /// The goal learner at the end (value function, path of goals), if goals were learned.
+    pub vfa: Option<crate::learn::vfa::Vfa>,
 }
 
 /// Runs one learning run in the pouring model.
@@ -53,6 +55,7 @@ pub fn run(cfg: &ScheduleConfig, seed: u64, run: u64) -> Result<RunResult, Sched
         after: ev.tracks().to_vec(),
         final_goal,
         final_weights,
+        vfa: schedule.vfa().cloned(),
     })
 }
 

@@ -170,6 +170,68 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
     Ok(summary_text)
 }
 
+/// The value function as a heat map with its gradient field and the path of goals
+/// (Humanoids Fig. 5–7), from [`pourlab::learn::vfa::Vfa::field`].
+pub fn value_field_png(path: &Path, vfa: &pourlab::learn::vfa::Vfa, title: &str) -> Result<()> {
+    init_font();
+    let field = vfa.field(40, 40, &[]);
+    let (nx, ny) = (field.xs.len(), field.ys.len());
+    let (x0, x1) = (field.xs[0], field.xs[nx - 1]);
+    let (y0, y1) = (field.ys[0], field.ys[ny - 1]);
+    let vmax = field.values.iter().copied().fold(0.0f64, f64::max).max(1e-12);
+    let root = BitMapBackend::new(path, (900, 820)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(x0..x1, y0..y1)
+        .map_err(|e| anyhow!("{e}"))?;
+    chart.configure_mesh().x_desc("goal y [m]").y_desc("goal z [m]").draw().map_err(|e| anyhow!("{e}"))?;
+    let (dx, dy) = ((x1 - x0) / (nx - 1) as f64, (y1 - y0) / (ny - 1) as f64);
+    chart
+        .draw_series(field.values.iter().enumerate().map(|(k, v)| {
+            let (x, y) = (field.xs[k % nx], field.ys[k / nx]);
+            let u = (v / vmax).clamp(0.0, 1.0);
+            let color = RGBColor((255.0 - 200.0 * u) as u8, (255.0 - 120.0 * u) as u8, 255);
+            Rectangle::new([(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)], color.filled())
+        }))
+        .map_err(|e| anyhow!("{e}"))?;
+    // arrows on a coarser grid, scaled so the longest is one cell of that grid
+    let gmax = field.gradients.iter().map(|g| (g[0] * g[0] + g[1] * g[1]).sqrt()).fold(0.0f64, f64::max).max(1e-12);
+    let step = 4;
+    for j in (0..ny).step_by(step) {
+        for i in (0..nx).step_by(step) {
+            let g = field.gradients[j * nx + i];
+            let (x, y) = (field.xs[i], field.ys[j]);
+            let (ex, ey) = (x + g[0] / gmax * dx * step as f64 * 0.9, y + g[1] / gmax * dy * step as f64 * 0.9);
+            chart
+                .draw_series(std::iter::once(PathElement::new(vec![(x, y), (ex, ey)], COLORS[0].stroke_width(1))))
+                .map_err(|e| anyhow!("{e}"))?;
+            chart
+                .draw_series(std::iter::once(Circle::new((ex, ey), 2, COLORS[0].filled())))
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+    }
+    let goals: Vec<(f64, f64)> = vfa.path().iter().map(|g| (g[0], g.get(1).copied().unwrap_or(0.0))).collect();
+    // one element per segment: plotters' mitred joins spike where a thick polyline turns back
+    chart
+        .draw_series(goals.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], COLORS[1].stroke_width(2))))
+        .map_err(|e| anyhow!("{e}"))?
+        .label("goals tried")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[1].stroke_width(2)));
+    chart.draw_series(goals.iter().map(|p| Circle::new(*p, 3, COLORS[1].filled()))).map_err(|e| anyhow!("{e}"))?;
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
+    root.present().with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
 /// `fig5`: test-cost statistics of the ten rows after 3/6/9 epochs (NAC 2/4/6).
 pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let rows = learning::fig5_rows();
@@ -361,6 +423,13 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
         dots: false,
     });
     panels_png(&out.join("hoap3.png"), &panels, 1, 900, 800)?;
+    if let Some(vfa) = pa10_runs.first().and_then(|r| r.vfa.as_ref()) {
+        value_field_png(
+            &out.join("hoap3_field.png"),
+            vfa,
+            "PA-10 goal learning: value function V (blue), grad V (arrows), goals tried (run 0)",
+        )?;
+    }
     let mut text = String::new();
     for ((t, m), (_, p)) in per_trial.iter().zip(&pa10_curve) {
         writeln!(text, "path {t:.0}: mean reward HOAP-3 plane {m:.3}, PA-10 y–z {p:.3}")?;

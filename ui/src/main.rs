@@ -250,7 +250,7 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
         }
         ExperimentName::Hoap3 => {
             print!("{}", learning::hoap3(&out, runs.unwrap_or(20).max(1), seed)?);
-            println!("wrote {0}/hoap3.csv, {0}/hoap3_pa10.csv and {0}/hoap3.png", out.display());
+            println!("wrote {0}/hoap3.csv, {0}/hoap3_pa10.csv, {0}/hoap3.png and {0}/hoap3_field.png", out.display());
         }
         ExperimentName::Compare => {
             print!("{}", learning::compare(&out, runs.unwrap_or(20).max(1), seed)?);

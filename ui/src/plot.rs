@@ -110,19 +110,18 @@ pub fn panels_png(path: &Path, panels: &[Panel<'_>], cols: usize, width: u32, he
                     .label(s.label.as_str())
                     .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
             } else {
-                // split at NaN so that missing values show as gaps
-                let mut first = true;
-                for run in s.points.split(|p| !p.1.is_finite()).filter(|r| !r.is_empty()) {
-                    let drawn = chart
-                        .draw_series(LineSeries::new(run.iter().copied(), color.stroke_width(2)))
-                        .map_err(|e| anyhow!("{e}"))?;
-                    if first {
-                        drawn
-                            .label(s.label.as_str())
-                            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-                        first = false;
-                    }
-                }
+                // split at NaN so that missing values show as gaps; one element per segment,
+                // because plotters' mitred joins spike where a thick polyline turns back
+                let segments = s
+                    .points
+                    .split(|p| !p.1.is_finite())
+                    .flat_map(|run| run.windows(2))
+                    .map(|w| PathElement::new(vec![w[0], w[1]], color.stroke_width(2)));
+                chart
+                    .draw_series(segments)
+                    .map_err(|e| anyhow!("{e}"))?
+                    .label(s.label.as_str())
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
             }
         }
         chart
