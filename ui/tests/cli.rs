@@ -133,3 +133,18 @@ fn robot_figures_write_csv_with_gaps_and_png() {
         assert_eq!(&png[1..4], b"PNG");
     }
 }
+
+#[test]
+fn hoap3_writes_both_planes_and_the_value_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = pourlab(&["experiment", "hoap3", "--runs", "2", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for csv in ["hoap3.csv", "hoap3_pa10.csv"] {
+        let text = std::fs::read_to_string(dir.path().join(csv)).unwrap();
+        assert_eq!(text.lines().next().unwrap(), "run,trial,attempt,reward");
+        assert_eq!(text.lines().count(), 1 + 2 * 10 * 8, "{csv}: 2 runs × 10 paths × 8 attempts");
+    }
+    for png in ["hoap3.png", "hoap3_field.png"] {
+        assert_eq!(&std::fs::read(dir.path().join(png)).unwrap()[1..4], b"PNG");
+    }
+}
