@@ -197,6 +197,16 @@ pub(crate) fn replace_weights(current: &mut [f64], new: &[f64]) -> Result<(), Le
     Ok(())
 }
 
+/// `ω ← ω + γ δω`, refusing (and leaving ω unchanged) if the result is not finite.
+pub(crate) fn apply_step(weights: &mut Vec<f64>, delta: &[f64], gamma: f64) -> Result<(), LearnError> {
+    let new: Vec<f64> = weights.iter().zip(delta).map(|(w, d)| w + gamma * d).collect();
+    if new.len() != weights.len() || !all_finite(&new) {
+        return Err(LearnError::NonFiniteUpdate);
+    }
+    *weights = new;
+    Ok(())
+}
+
 /// Costs-to-go `S_{k,t} = q_term + Σ_{j≥t} q_{k,j}` of every trial, row-major `K × T`
 /// (reverse cumulative sums), shared by PI² and PoWER.
 pub(crate) fn costs_to_go<'a>(costs: impl Iterator<Item = &'a CostTrace>, steps: usize) -> Vec<f64> {

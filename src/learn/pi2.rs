@@ -208,14 +208,10 @@ impl ShapeLearner for Pi2 {
     fn end_exploration(&mut self, basis: &Basis) -> Result<(), LearnError> {
         let trials = std::mem::take(&mut self.trials);
         let cfg = Pi2Config { gamma: self.gamma, ..self.cfg.clone() };
-        if let Some(delta) = Self::delta(basis, &self.weights, &trials, &cfg)? {
-            let new: Vec<f64> = self.weights.iter().zip(&delta).map(|(w, d)| w + self.gamma * d).collect();
-            if !all_finite(&new) {
-                return Err(LearnError::NonFiniteUpdate);
-            }
-            self.weights = new;
+        match Self::delta(basis, &self.weights, &trials, &cfg)? {
+            Some(delta) => super::apply_step(&mut self.weights, &delta, self.gamma),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     fn end_epoch(&mut self) {

@@ -103,17 +103,13 @@ impl ShapeLearner for PiBB {
         if minmax_probabilities(&j, self.cfg.h, &mut p).is_none() {
             return Ok(());
         }
-        let mut new = self.weights.clone();
+        let mut delta = vec![0.0; self.weights.len()];
         for ((eps, _), pk) in trials.iter().zip(&p) {
-            for (w, e) in new.iter_mut().zip(eps) {
-                *w += pk * e;
+            for (d, e) in delta.iter_mut().zip(eps) {
+                *d += pk * e;
             }
         }
-        if !all_finite(&new) {
-            return Err(LearnError::NonFiniteUpdate);
-        }
-        self.weights = new;
-        Ok(())
+        super::apply_step(&mut self.weights, &delta, 1.0)
     }
 
     fn end_epoch(&mut self) {

@@ -170,14 +170,10 @@ impl ShapeLearner for Power {
         self.memory.sort_by(|a, b| a.cost.total().total_cmp(&b.cost.total()));
         self.memory.truncate(self.cfg.n_best);
         let selected: Vec<&Rollout> = self.memory.iter().collect();
-        if let Some(d) = Self::delta(basis, &self.weights, &selected, self.cfg.c)? {
-            let new: Vec<f64> = self.weights.iter().zip(&d).map(|(w, di)| w + self.cfg.gamma * di).collect();
-            if !all_finite(&new) {
-                return Err(LearnError::NonFiniteUpdate);
-            }
-            self.weights = new;
+        match Self::delta(basis, &self.weights, &selected, self.cfg.c)? {
+            Some(d) => super::apply_step(&mut self.weights, &d, self.cfg.gamma),
+            None => Ok(()),
         }
-        Ok(())
     }
 
     fn end_epoch(&mut self) {
