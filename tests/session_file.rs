@@ -120,3 +120,12 @@ fn truncated_and_corrupt_files_name_line_and_column() {
     let err = f.restore().unwrap_err().to_string();
     assert!(err.contains("trial 3") && err.contains("goal"), "{err}");
 }
+
+/// The shipped example is in today's format: loading and saving it changes nothing.
+#[test]
+fn shipped_example_is_current_and_round_trips() {
+    let text = include_str!("../sessions/example-session.ron");
+    let file = SessionFile::from_ron(text).unwrap();
+    assert_eq!(file.format_version, FORMAT_VERSION);
+    assert_eq!(file.to_ron().unwrap(), text.trim_end_matches('\n'));
+}

@@ -30,6 +30,8 @@ pub struct RunResult {
     pub final_weights: [Vec<f64>; DOFS],
     /// The goal learner at the end (value function, path of goals), if goals were learned.
     pub vfa: Option<crate::learn::vfa::Vfa>,
+    /// Learner updates that were skipped (degenerate epochs), with the reason.
+    pub skipped_updates: Vec<String>,
 }
 
 /// Runs one learning run in the pouring model.
@@ -39,11 +41,13 @@ pub fn run(cfg: &ScheduleConfig, seed: u64, run: u64) -> Result<RunResult, Sched
     let w0 = cfg.initial_weights.clone();
     ev.roll(&TrialShape::plain(cfg.task.workspace.clamp(cfg.task.initial_goal), [&w0[0], &w0[1], &w0[2]]))?;
     let before = ev.tracks().to_vec();
+    let mut skipped_updates = Vec::new();
     while let Some(plan) = schedule.plan() {
         let plan = plan.clone();
         ev.evaluate(&plan.shape())?;
         let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
-        schedule.report(Some(&outcome))?;
+        let rep = schedule.report(Some(&outcome))?;
+        skipped_updates.extend(rep.skipped.iter().map(|e| e.to_string()));
     }
     let final_goal = schedule.best_goal();
     let final_weights = schedule.weights();
@@ -56,6 +60,7 @@ pub fn run(cfg: &ScheduleConfig, seed: u64, run: u64) -> Result<RunResult, Sched
         final_goal,
         final_weights,
         vfa: schedule.vfa().cloned(),
+        skipped_updates,
     })
 }
 

@@ -839,6 +839,8 @@ impl Session {
         // the pending plan must be the one that ran (the attempt that passed the tilt check)
         self.schedule.plan_attempt(rec.executed_attempt());
         let rep = self.schedule.report(outcome.as_ref())?;
+        // a learner update that had to be skipped is part of the record
+        rec.learner_notes.extend(rep.skipped.iter().map(|e| e.to_string()));
         if let Some((epoch, test)) = rep.epoch_done {
             let snap = self.snapshot(epoch, rec.index, test);
             self.snapshots.push(snap);

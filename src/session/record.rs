@@ -138,6 +138,8 @@ pub struct SessionTrial {
     pub cost_g: Option<f64>,
     /// How it ended.
     pub status: TrialStatus,
+    /// Learner updates after this trial that were skipped, with the reason.
+    pub learner_notes: Vec<String>,
     /// Session time the trial started (s).
     pub started_s: f64,
     /// Session time it ended (s).

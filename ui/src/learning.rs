@@ -284,6 +284,13 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
         writeln!(text, "{} | {} | {} | {ok}/{} | {reach_text}", row.row, row.label, cells.join(" | "), rs.len())?;
     }
     histograms_png(&out.join("fig5.png"), &rows, &hist_panels)?;
+    let skipped: usize = results.iter().map(|r| r.skipped_updates.len()).sum();
+    if skipped > 0 {
+        writeln!(
+            text,
+            "note: {skipped} learner updates were skipped (degenerate epochs; see RunResult::skipped_updates)"
+        )?;
+    }
     Ok(text)
 }
 

@@ -69,6 +69,7 @@ pub fn trial_line(t: &SessionTrial) -> String {
     if !t.faults.is_empty() {
         notes.push(format!("{} fault(s)", t.faults.len()));
     }
+    notes.extend(t.learner_notes.iter().cloned());
     let notes = if notes.is_empty() { String::new() } else { format!("  [{}]", notes.join(", ")) };
     format!("trial {:3} (epoch {}, {stage:7}): {what}{notes}", t.index + 1, t.epoch + 1)
 }
