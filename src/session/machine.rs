@@ -483,18 +483,9 @@ impl Session {
                 self.paused = false;
                 self.begin_trial()
             }
-            (E::Robot(RobotEvent::Fault { message }), _) => {
-                self.fault("robot fault", message.clone());
-                Ok(())
-            }
-            (E::Robot(RobotEvent::EStop), _) => {
-                self.fault("e-stop", "emergency stop".into());
-                Ok(())
-            }
-            (E::Robot(RobotEvent::Disconnected), _) => {
-                self.fault("robot disconnected", "connection lost".into());
-                Ok(())
-            }
+            (E::Robot(RobotEvent::Fault { message }), _) => self.fault("robot fault", message.clone()),
+            (E::Robot(RobotEvent::EStop), _) => self.fault("e-stop", "emergency stop".into()),
+            (E::Robot(RobotEvent::Disconnected), _) => self.fault("robot disconnected", "connection lost".into()),
             (E::Operator(O::BottleRefilled), State::Preparing) => {
                 self.tare();
                 Ok(())
@@ -503,25 +494,17 @@ impl Session {
                 self.decide(Decision::Skip, DecidedBy::Operator);
                 self.finish_trial(TrialStatus::Skipped, None)
             }
-            (E::Scale(ScaleEvent::Tared), State::Taring) => {
-                self.upload();
-                Ok(())
-            }
+            (E::Scale(ScaleEvent::Tared), State::Taring) => self.upload(),
             (E::Scale(ScaleEvent::Error { message }), State::Taring) => {
-                self.fault("scale tare failed", message.clone());
-                Ok(())
+                self.fault("scale tare failed", message.clone())
             }
-            (E::Scale(ScaleEvent::Timeout), State::Taring) => {
-                self.fault("scale tare timeout", "no answer".into());
-                Ok(())
-            }
+            (E::Scale(ScaleEvent::Timeout), State::Taring) => self.fault("scale tare timeout", "no answer".into()),
             (E::Robot(RobotEvent::Accepted), State::Uploading) => {
                 self.start_motion();
                 Ok(())
             }
             (E::Robot(RobotEvent::Rejected { reason }), State::Uploading) => {
-                self.fault("trajectory refused", reason.clone());
-                Ok(())
+                self.fault("trajectory refused", reason.clone())
             }
             (E::Robot(RobotEvent::Done), State::Moving) => {
                 self.request_reading();
@@ -561,8 +544,7 @@ impl Session {
             }
             (E::Operator(O::RetryTrial), State::Faulted) => {
                 self.decide(Decision::RetryTrial, DecidedBy::Operator);
-                self.retry_trial();
-                Ok(())
+                self.retry_trial()
             }
             (E::Deadline, _) => self.on_deadline(),
             _ => unexpected(self, &event),
@@ -663,15 +645,15 @@ impl Session {
         self.commands.push_back(Command::TareScale);
     }
 
-    fn upload(&mut self) {
+    fn upload(&mut self) -> Result<(), SessionError> {
         let Some(trajectory) = self.trajectory.clone() else {
-            self.fault("internal", "no trajectory to upload".into());
-            return;
+            return self.fault("internal", "no trajectory to upload".into());
         };
         self.state = State::Uploading;
         self.deadline = Some(self.now_s + self.cfg.timeouts.upload_s);
         let trial = self.current_index();
         self.commands.push_back(Command::SendTrajectory { trial, trajectory });
+        Ok(())
     }
 
     fn start_motion(&mut self) {
@@ -696,9 +678,9 @@ impl Session {
         }
         self.deadline = None;
         match self.state {
-            State::Taring => self.fault("scale tare timeout", "no answer before the deadline".into()),
-            State::Uploading => self.fault("upload timeout", "the bridge did not accept in time".into()),
-            State::Moving => self.fault("motion timeout", "no completion before the deadline".into()),
+            State::Taring => return self.fault("scale tare timeout", "no answer before the deadline".into()),
+            State::Uploading => return self.fault("upload timeout", "the bridge did not accept in time".into()),
+            State::Moving => return self.fault("motion timeout", "no completion before the deadline".into()),
             State::Reading => return self.on_reading(None, false, Some("reading deadline passed".into())),
             _ => {}
         }
@@ -780,7 +762,7 @@ impl Session {
         }
     }
 
-    fn fault(&mut self, kind: &str, message: String) {
+    fn fault(&mut self, kind: &str, message: String) -> Result<(), SessionError> {
         let moving = matches!(self.state, State::Moving | State::Uploading);
         if moving {
             self.commands.push_back(Command::StopMotion);
@@ -796,23 +778,24 @@ impl Session {
         let retries = self.current.as_ref().map(|c| c.faults.len()).unwrap_or(usize::MAX);
         if self.current.is_some() && retries <= self.cfg.policy.auto_retry_faults as usize {
             self.decide(Decision::RetryTrial, DecidedBy::Policy);
-            self.retry_trial();
-            return;
+            return self.retry_trial();
         }
         self.commands.push_back(Command::Prompt(Prompt::Fault { trial, kind: kind.to_string(), message }));
+        Ok(())
     }
 
-    fn retry_trial(&mut self) {
+    fn retry_trial(&mut self) -> Result<(), SessionError> {
         if self.current.is_none() {
             // a fault between trials: just continue
             self.state = State::Idle;
             if self.started && !self.paused {
-                let _ = self.begin_trial();
+                return self.begin_trial();
             }
-            return;
+            return Ok(());
         }
         self.reading_retries = 0;
         self.prepare();
+        Ok(())
     }
 
     fn finish_trial(&mut self, status: TrialStatus, accepted_g: Option<f64>) -> Result<(), SessionError> {

@@ -545,7 +545,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
         let mut stage_start = 0;
         let mut all = Vec::new();
         let mut tests = Vec::new();
-        for (s, len) in res.stage_lengths.iter().enumerate() {
+        for len in &res.stage_lengths {
             let stage_trials = &res.trials[stage_start..stage_start + len];
             for (k, t) in stage_trials.iter().enumerate() {
                 let n = stage_start + k + 1;
@@ -567,7 +567,6 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
             }
             epoch_offset += stage_trials.iter().map(|t| t.epoch + 1).max().unwrap_or(0);
             stage_start += len;
-            let _ = s;
         }
         if r == 0 {
             let test_text: Vec<String> =

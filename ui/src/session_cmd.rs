@@ -362,6 +362,8 @@ pub fn demo() -> Result<()> {
     let out_hook = out.clone();
     let pb_hook = pb.clone();
     let mut epochs_printed = 0;
+    let save_error: std::rc::Rc<std::cell::RefCell<Option<anyhow::Error>>> = Default::default();
+    let err_hook = save_error.clone();
     h.save_hook = Some(Box::new(move |file: &SessionFile| {
         pb_hook.set_position(file.trials.len() as u64);
         for snap in &file.snapshots[epochs_printed..] {
@@ -380,11 +382,17 @@ pub fn demo() -> Result<()> {
             });
         }
         epochs_printed = file.snapshots.len();
-        let _ = file.to_ron().map_err(|e| anyhow!("{e}")).and_then(|t| write_atomic(&out_hook, &t));
+        if let Err(e) = file.to_ron().map_err(|e| anyhow!("{e}")).and_then(|t| write_atomic(&out_hook, &t)) {
+            err_hook.borrow_mut().get_or_insert(e);
+        }
     }));
     h.feed(Event::Operator(OperatorEvent::Start)).map_err(|e| anyhow!("{e}"))?;
     h.run(usize::MAX);
     pb.finish_and_clear();
+    drop(h.save_hook.take());
+    if let Some(e) = save_error.borrow_mut().take() {
+        return Err(e.context(format!("autosaving {}", out.display())));
+    }
     println!("\nsaved {} — replay with `pourlab check-session {}`", out.display(), out.display());
     println!(
         "next: `pourlab experiment fig5 --out out`, `pourlab run --config sessions/sim-robot.ron --out s.ron --sim --auto-accept`, `pourlab --help`"

@@ -161,3 +161,15 @@ fn terminal_operator_drives_a_session_and_end_of_input_aborts_resumably() {
     assert_eq!(f.status, SessionStatus::Finished, "end of input is an abort");
     assert_eq!(f.interrupted.len(), 1);
 }
+
+/// Plain `pourlab` (the README's run command) runs the demo session and saves it.
+#[test]
+fn plain_pourlab_runs_the_demo_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_pourlab")).current_dir(dir.path()).output().unwrap();
+    let text = ok(&o);
+    assert_eq!(text.lines().filter(|l| l.starts_with("epoch ")).count(), 4, "{text}");
+    let f = SessionFile::from_ron(&std::fs::read_to_string(dir.path().join("out/demo-session.ron")).unwrap()).unwrap();
+    assert_eq!(f.trials.len(), 32);
+    assert_eq!(f.status, SessionStatus::Finished);
+}
