@@ -256,6 +256,7 @@ pub fn simulate_into(
     out.reset(y_m.len());
     let fill = geom.fill_volume_m3;
     let capacity = geom.glass_capacity();
+    let (bottle_area, neck_area, g) = (geom.bottle_area_m2(), geom.neck_area_m2(), geom.gravity_m_s2);
     let mut volume = fill;
     let mut in_glass = 0.0;
     for t in 0..y_m.len() {
@@ -266,15 +267,22 @@ pub fn simulate_into(
             }
         }
         let phi = raw_phi.clamp(0.0, geom.max_tilt_rad);
-        let v0 = geom.exit_speed_m_s(volume, phi);
-        if v0 <= 0.0 || volume <= 0.0 {
+        // the same arithmetic as `exit_speed_m_s`, `fall_time_s` and `landing_y_m`, with
+        // cos φ and the areas computed once per step (bit-identical results, tested)
+        let cos_phi = phi.cos();
+        let head_m = volume / bottle_area * (-cos_phi);
+        if head_m <= 0.0 || volume <= 0.0 {
             out.landing_y_m[t] = f64::NAN;
             continue;
         }
-        let leaving = (geom.neck_area_m2() * v0 * dt_s).min(volume);
+        let v0 = (2.0 * g * head_m).sqrt();
+        let leaving = (neck_area * v0 * dt_s).min(volume);
         volume -= leaving;
         let frac = leaving / fill;
-        let land = geom.landing_y_m(y, z, v0, phi);
+        let fall_m = (z - geom.glass_rim_z_m).max(0.0);
+        let vc = v0 * cos_phi;
+        let t_fall = (vc + (vc * vc + 2.0 * g * fall_m).sqrt()) / g;
+        let land = y + geom.pour_direction * v0 * phi.sin() * t_fall;
         out.landing_y_m[t] = land;
         if geom.lands_in_glass(land) {
             let room = (capacity - in_glass).max(0.0);
@@ -426,6 +434,33 @@ mod tests {
         let total = tr.total_target() + tr.total_spill() + tr.remaining;
         assert!((total - 1.0).abs() < 1e-9, "{total}");
         assert!(tr.total_target() > 0.0 && tr.total_spill() > 0.0);
+    }
+
+    /// The simulation loop inlines the per-step formulas; they must agree bit for bit with
+    /// the documented methods.
+    #[test]
+    fn simulation_loop_agrees_with_the_geometry_methods() {
+        let g = PourGeometry::simulation();
+        let n = 300;
+        let y: Vec<f64> = (0..n).map(|i| -0.2 - 0.1 * (i as f64 * 0.03).sin()).collect();
+        let z: Vec<f64> = (0..n).map(|i| 0.05 * (i as f64 * 0.02).cos()).collect();
+        let phi: Vec<f64> = (0..n).map(|i| 3.2 * i as f64 / n as f64).collect();
+        let tr = simulate(&g, &y, &z, &phi, 0.01).unwrap();
+        let mut volume = g.fill_volume_m3;
+        for t in 0..n {
+            let p = phi[t].clamp(0.0, g.max_tilt_rad);
+            let v0 = g.exit_speed_m_s(volume, p);
+            if v0 <= 0.0 {
+                assert!(tr.landing_y_m[t].is_nan());
+                continue;
+            }
+            volume -= (g.neck_area_m2() * v0 * 0.01).min(volume);
+            assert_eq!(tr.landing_y_m[t].to_bits(), g.landing_y_m(y[t], z[t], v0, p).to_bits(), "step {t}");
+        }
+        assert_eq!(
+            (tr.remaining * g.fill_volume_m3).to_bits(),
+            (volume / g.fill_volume_m3 * g.fill_volume_m3).to_bits()
+        );
     }
 
     #[test]
