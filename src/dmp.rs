@@ -562,21 +562,6 @@ impl Rollout {
             self.tracks.get_mut(index).ok_or(DmpError::Length { what: "DOF index", got: index, expected: 0 })?;
         integrate(params, start, goal, &self.forcing, track)
     }
-
-    /// Integrates DOF `index` from an explicit per-sample forcing (e.g. with additive
-    /// acceleration noise already folded in: `f_t + τ ξ_t`).
-    pub fn run_dof_forcing(
-        &mut self,
-        params: &DmpParams,
-        index: usize,
-        start: DmpState,
-        goal: f64,
-        forcing: &[f64],
-    ) -> Result<DmpState, DmpError> {
-        let track =
-            self.tracks.get_mut(index).ok_or(DmpError::Length { what: "DOF index", got: index, expected: 0 })?;
-        integrate(params, start, goal, forcing, track)
-    }
 }
 
 /// Two primitives joined: the second starts from the full final state of the first.

@@ -223,6 +223,11 @@ pub(crate) fn costs_to_go<'a>(costs: impl Iterator<Item = &'a CostTrace>, steps:
     out
 }
 
+/// `len` independent draws from `N(0, σ²)`: the exploration noise of PI², PoWER, PI^BB.
+pub(crate) fn gaussian_vector(rng: &mut Rng, sigma: f64, len: usize) -> Vec<f64> {
+    (0..len).map(|_| crate::rng::normal(rng, sigma)).collect()
+}
+
 /// Checks that every value is finite.
 pub(crate) fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())

@@ -29,7 +29,7 @@ use super::{
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
-use crate::rng::{self, Rng};
+use crate::rng::Rng;
 
 /// PI² parameters (RAS Table 1 defaults: σ_P = 30, γ_P = 10 (opt.), R = 10⁻⁹, K = 7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -196,7 +196,7 @@ impl ShapeLearner for Pi2 {
     }
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
-        Perturbation::LeadingKernel((0..self.weights.len()).map(|_| rng::normal(rng, self.sigma)).collect())
+        Perturbation::LeadingKernel(super::gaussian_vector(rng, self.sigma, self.weights.len()))
     }
 
     fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {

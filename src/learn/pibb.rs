@@ -13,7 +13,7 @@ use super::{
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
-use crate::rng::{self, Rng};
+use crate::rng::Rng;
 
 /// PI^BB parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -77,7 +77,7 @@ impl ShapeLearner for PiBB {
     }
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
-        Perturbation::Weights((0..self.weights.len()).map(|_| rng::normal(rng, self.sigma)).collect())
+        Perturbation::Weights(super::gaussian_vector(rng, self.sigma, self.weights.len()))
     }
 
     fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {

@@ -25,7 +25,7 @@ use super::{
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
-use crate::rng::{self, Rng};
+use crate::rng::Rng;
 
 /// PoWER parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -150,7 +150,7 @@ impl ShapeLearner for Power {
     }
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
-        Perturbation::LeadingKernel((0..self.weights.len()).map(|_| rng::normal(rng, self.sigma)).collect())
+        Perturbation::LeadingKernel(super::gaussian_vector(rng, self.sigma, self.weights.len()))
     }
 
     fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {

@@ -275,7 +275,6 @@ pub struct Session {
     snapshots: Vec<EpochSnapshot>,
     current: Option<SessionTrial>,
     trajectory: Option<Trajectory>,
-    plan: Option<TrialPlan>,
     reading_retries: u32,
     now_s: f64,
 }
@@ -302,7 +301,6 @@ impl Session {
             snapshots: Vec::new(),
             current: None,
             trajectory: None,
-            plan: None,
             reading_retries: 0,
             now_s: 0.0,
         })
@@ -577,7 +575,8 @@ impl Session {
         let mut attempts = Vec::new();
         let tilt = self.cfg.tilt.clone();
         let limit = self.cfg.schedule.task.workspace.phi_rad;
-        let mut chosen: Option<(TrialPlan, Trajectory)> = None;
+        let mut last: Option<TrialPlan> = None;
+        let mut chosen: Option<Trajectory> = None;
         for attempt in 0..tilt.max_attempts {
             let Some(plan) = self.schedule.plan_attempt(attempt) else {
                 self.finish_session();
@@ -585,19 +584,19 @@ impl Session {
             };
             let plan = plan.clone();
             let trajectory = trajectory_of(&mut self.evaluator, &plan, limit)?;
-            let samples = trajectory.samples;
-            let dt = trajectory.dt_s;
-            let phi: Vec<f64> = samples.iter().map(|s| s[3]).collect();
+            let phi: Vec<f64> = trajectory.samples.iter().map(|s| s[3]).collect();
             let mean = tilt.tail_mean(&phi);
             let passed = mean >= tilt.min_mean_rad;
             attempts.push(TiltAttempt { attempt, tail_mean_rad: mean, passed });
+            last = Some(plan);
             if passed {
-                chosen = Some((plan, Trajectory { dt_s: dt, samples }));
+                chosen = Some(trajectory);
                 break;
             }
         }
-        let plan_ref = self.schedule.plan_attempt(attempts.last().map(|a| a.attempt).unwrap_or(0)).cloned();
-        let Some(plan_any) = chosen.as_ref().map(|c| c.0.clone()).or(plan_ref) else {
+        // the schedule's pending plan is the last attempt drawn: the one that passed, or
+        // the last one tried when the trial is given up
+        let Some(plan_any) = last else {
             self.finish_session();
             return Ok(false);
         };
@@ -619,8 +618,7 @@ impl Session {
                 self.complete_trial(TrialStatus::Skipped, None)?;
                 Ok(true)
             }
-            Some((plan, trajectory)) => {
-                self.plan = Some(plan);
+            Some(trajectory) => {
                 self.trajectory = Some(trajectory);
                 self.prepare();
                 Ok(false)
@@ -830,7 +828,6 @@ impl Session {
             self.commands.push_back(Command::LearnersUpdated { epoch, test_cost_g: test });
         }
         self.trials.push(rec);
-        self.plan = None;
         self.trajectory = None;
         self.commands.push_back(Command::Save);
         Ok(())
