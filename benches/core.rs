@@ -74,13 +74,14 @@ fn learning_runs(c: &mut Criterion) {
 fn session_files(c: &mut Criterion) {
     use pourlab::session::config::{Policy, SessionConfig};
     use pourlab::session::file::SessionFile;
-    use pourlab::session::machine::{Event, OperatorEvent, Session};
+    use pourlab::session::machine::Session;
+    use pourlab::session::protocol::{Event, OperatorEvent};
     use pourlab::session::sim::{Harness, headless_operator};
     // a 1000-trial session (125 epochs of 7 + 1) against the simulated devices
     let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
     cfg.schedule.epochs = 125;
     let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
-    h.save_hook = Some(Box::new(|_: &SessionFile| {}));
+    h.save_hook = Some(Box::new(|_: &SessionFile| Ok(())));
     h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
     h.run(usize::MAX);
     let file = h.session.to_file(h.now_s);
@@ -93,6 +94,17 @@ fn session_files(c: &mut Criterion) {
     group.bench_function("load_parse", |b| b.iter(|| black_box(SessionFile::from_ron(&text).unwrap())));
     group.bench_function("load_parse_and_restore_learners", |b| {
         b.iter(|| black_box(SessionFile::from_ron(&text).unwrap().restore().unwrap()))
+    });
+    // the view model both UIs draw, every frame: target ≤ 1 ms
+    group.bench_function("session_view", |b| b.iter(|| black_box(h.session.view())));
+    // the same with the value field recomputed (after every trial that changes the learners)
+    group.bench_function("session_view_with_new_value_field", |b| {
+        let mut k = 0u64;
+        b.iter(|| {
+            k += 1;
+            let opts = pourlab::session::view::ViewOptions { field_slice_phi_rad: Some(k as f64 * 1e-9), now_s: None };
+            black_box(h.session.view_with(&opts))
+        })
     });
     group.finish();
 }

@@ -2,7 +2,8 @@
 
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::file::{FORMAT_VERSION, FileError, SessionFile};
-use pourlab::session::machine::{Event, OperatorEvent, Session, State};
+use pourlab::session::machine::{Session, State};
+use pourlab::session::protocol::{Event, OperatorEvent};
 use pourlab::session::sim::{Harness, headless_operator};
 
 fn finished_file() -> SessionFile {
@@ -11,11 +12,54 @@ fn finished_file() -> SessionFile {
     finished_file_with(cfg)
 }
 
+const V2_FIXTURE: &str = include_str!("fixtures/session-v2.ron");
+
+/// A file of format version 2 (fault kinds as free text; written by pourlab before the
+/// session contract) loads through the migration and replays to the learners it had then.
+#[test]
+fn version_2_file_loads_through_the_migration() {
+    assert!(V2_FIXTURE.contains("format_version: 2"));
+    assert!(V2_FIXTURE.contains("kind: \"robot fault\""));
+    let file = SessionFile::from_ron(V2_FIXTURE).unwrap();
+    assert_eq!(file.format_version, FORMAT_VERSION);
+    let t = file.trials.iter().find(|t| !t.faults.is_empty()).unwrap();
+    assert_eq!(t.faults[0].kind, pourlab::session::fault::FaultKind::RobotFault);
+    let s = file.restore().unwrap();
+    assert_eq!(s.trials().len(), 16);
+    // the digest printed by the version-2 code that wrote the fixture
+    assert_eq!(format!("{:016x}", s.digest()), "b868f71339f74a53");
+    // an unknown fault kind is an error that names it
+    let bad = V2_FIXTURE.replacen("kind: \"robot fault\"", "kind: \"gremlins\"", 1);
+    let e = SessionFile::from_ron(&bad).unwrap_err().to_string();
+    assert!(e.contains("gremlins") && e.contains("unknown fault kind"), "{e}");
+}
+
+/// A version-2 file of an aborted session said `Finished`; it is `Aborted` (resumable) now.
+#[test]
+fn version_2_aborted_session_becomes_resumable() {
+    let text = V2_FIXTURE.replacen("status: Running", "status: Finished", 1);
+    let mut f = SessionFile::from_ron(&text).unwrap();
+    assert_eq!(f.status, pourlab::session::file::SessionStatus::Finished, "all epochs were done");
+    f.trials.truncate(10);
+    f.snapshots.truncate(1);
+    f.format_version = 2;
+    f.status = pourlab::session::file::SessionStatus::Finished;
+    f.migrate().unwrap();
+    assert_eq!(f.status, pourlab::session::file::SessionStatus::Aborted);
+}
+
 /// Version 1 had no tilt check: its sessions are today's with the check switched off.
 fn v1_like_config() -> SessionConfig {
     let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
     cfg.schedule.epochs = 2;
     cfg.tilt.min_mean_rad = 0.0;
+    // nor a safety gate
+    let wide = pourlab::task::Range::new(-1e9, 1e9);
+    cfg.safety.y_m = wide;
+    cfg.safety.z_m = wide;
+    cfg.safety.phi_rad = wide;
+    cfg.safety.max_speed = pourlab::session::safety::AxisLimits::new(1e9, 1e9, 1e9);
+    cfg.safety.max_accel = pourlab::session::safety::AxisLimits::new(1e9, 1e9, 1e9);
     cfg
 }
 
@@ -128,4 +172,17 @@ fn shipped_example_is_current_and_round_trips() {
     let file = SessionFile::from_ron(text).unwrap();
     assert_eq!(file.format_version, FORMAT_VERSION);
     assert_eq!(file.to_ron().unwrap(), text.trim_end_matches('\n'));
+}
+
+/// Regenerates `sessions/example-session.ron` with today's code from the configuration it
+/// holds (run with `--ignored` after a change of the format or of what a session does;
+/// then update the digest in the README and `ui/tests/session_cli.rs`).
+#[test]
+#[ignore]
+fn write_example_session() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/sessions/example-session.ron");
+    let old = SessionFile::from_ron(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let file = finished_file_with(old.config.clone());
+    std::fs::write(path, file.to_ron().unwrap() + "\n").unwrap();
+    println!("digest {:016x}", file.restore().unwrap().digest());
 }

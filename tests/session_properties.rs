@@ -1,45 +1,104 @@
-//! Random event sequences, in any order, never panic, and never make the session command
-//! motion while a fault is active or a reading is pending.
+//! Random event sequences, in any order and with right or wrong ids, never panic, never
+//! make the session command motion while a fault is active, a reading is pending, a save
+//! is unconfirmed or the last save failed — and `actions()` agrees with `handle()`.
 
 use pourlab::session::config::{Policy, SessionConfig};
-use pourlab::session::machine::{Command, Event, OperatorEvent, RobotEvent, ScaleEvent, Session, State};
+use pourlab::session::fault::FaultKind;
+use pourlab::session::machine::{Session, State};
+use pourlab::session::protocol::{
+    Action, Command, Event, OperatorEvent, PromptId, ReadMode, RequestId, RobotCommand, RobotEvent, ScaleEvent,
+    ShellEvent,
+};
+use pourlab::session::safety::Pose;
 use proptest::prelude::*;
 
-fn event() -> impl Strategy<Value = Event> {
+/// An event with a hole for an id: `right` takes the id in flight (or of the prompt in
+/// force), otherwise a wrong one.
+#[derive(Debug, Clone)]
+enum Template {
+    Op(OperatorEvent),
+    Answer(Action, f64),
+    Robot(u8, bool),
+    Scale(u8, f64, bool),
+    Saved(bool, bool),
+    Deadline,
+}
+
+fn template() -> impl Strategy<Value = Template> {
     prop_oneof![
-        Just(Event::Operator(OperatorEvent::Start)),
-        Just(Event::Operator(OperatorEvent::Pause)),
-        Just(Event::Operator(OperatorEvent::Resume)),
-        Just(Event::Operator(OperatorEvent::Abort)),
-        Just(Event::Operator(OperatorEvent::BottleRefilled)),
-        Just(Event::Operator(OperatorEvent::AcceptReading)),
-        Just(Event::Operator(OperatorEvent::RejectReading)),
-        Just(Event::Operator(OperatorEvent::RetryReading)),
-        prop_oneof![Just(f64::NAN), Just(-1.0), 0.0..300.0f64]
-            .prop_map(|g| Event::Operator(OperatorEvent::EnterReading { grams: g })),
-        Just(Event::Operator(OperatorEvent::SkipTrial)),
-        Just(Event::Operator(OperatorEvent::RetryTrial)),
-        Just(Event::Robot(RobotEvent::Accepted)),
-        Just(Event::Robot(RobotEvent::Rejected { reason: "limits".into() })),
-        Just(Event::Robot(RobotEvent::Done)),
-        Just(Event::Robot(RobotEvent::Fault { message: "servo".into() })),
-        Just(Event::Robot(RobotEvent::EStop)),
-        Just(Event::Robot(RobotEvent::Disconnected)),
-        Just(Event::Scale(ScaleEvent::Tared)),
-        prop_oneof![Just(f64::NAN), Just(f64::INFINITY), -50.0..400.0f64].prop_flat_map(
-            |g| any::<bool>().prop_map(move |s| Event::Scale(ScaleEvent::Reading { grams: g, stable: s }))
-        ),
-        Just(Event::Scale(ScaleEvent::Error { message: "ES".into() })),
-        Just(Event::Scale(ScaleEvent::Timeout)),
-        Just(Event::Deadline),
+        prop_oneof![
+            Just(OperatorEvent::Start),
+            Just(OperatorEvent::Pause),
+            Just(OperatorEvent::Resume),
+            Just(OperatorEvent::Stop),
+            Just(OperatorEvent::Abort),
+            Just(OperatorEvent::EStop),
+            Just(OperatorEvent::ResetEStop),
+        ]
+        .prop_map(Template::Op),
+        (proptest::sample::select(Action::ALL.to_vec()), prop_oneof![Just(f64::NAN), Just(-1.0), 0.0..400.0f64])
+            .prop_map(|(a, g)| Template::Answer(a, g)),
+        (0u8..12, any::<bool>()).prop_map(|(k, r)| Template::Robot(k, r)),
+        (0u8..7, prop_oneof![Just(f64::NAN), Just(f64::INFINITY), -50.0..400.0f64], any::<bool>())
+            .prop_map(|(k, g, r)| Template::Scale(k, g, r)),
+        (any::<bool>(), any::<bool>()).prop_map(|(ok, r)| Template::Saved(ok, r)),
+        Just(Template::Deadline),
     ]
 }
 
+fn build(t: &Template, s: &Session) -> Event {
+    let wrong = RequestId(987_654);
+    let pick = |right: bool, id: Option<RequestId>| if right { id.unwrap_or(wrong) } else { wrong };
+    let pose = Pose::new(-0.18, 0.10, 0.0);
+    match t {
+        Template::Op(op) => Event::Operator(op.clone()),
+        Template::Answer(a, g) => Event::Operator(a.event(s.prompt().map(|p| p.id).or(Some(PromptId(3))), *g)),
+        Template::Robot(k, right) => {
+            let id = pick(*right, s.robot_request());
+            Event::Robot(match k {
+                0 => RobotEvent::Connected { pose },
+                1 => RobotEvent::Ready,
+                2 => RobotEvent::Accepted { id },
+                3 => RobotEvent::Rejected { id, reason: "limits".into() },
+                4 => RobotEvent::Started { id },
+                5 => RobotEvent::Done { id, pose },
+                6 => RobotEvent::Stopped { id, pose },
+                7 => RobotEvent::Fault { id: Some(id), kind: FaultKind::RobotFault, message: "servo".into() },
+                8 => RobotEvent::Fault { id: None, kind: FaultKind::Watchdog, message: "heartbeat".into() },
+                9 => RobotEvent::EStop,
+                10 => RobotEvent::EStopReleased,
+                _ => RobotEvent::Disconnected,
+            })
+        }
+        Template::Scale(k, g, right) => {
+            let id = pick(*right, s.scale_request());
+            Event::Scale(match k {
+                0 => ScaleEvent::Tared { id, tare_g: 150.0 },
+                1 => ScaleEvent::Reading { id, grams: *g, stable: *g > 10.0, mode: ReadMode::Stable },
+                2 => ScaleEvent::OutOfRange { id, overload: *g > 0.0 },
+                3 => ScaleEvent::Error { id, message: "ES".into() },
+                4 => ScaleEvent::Timeout { id },
+                5 => ScaleEvent::Connected { device: "sim".into() },
+                _ => ScaleEvent::Disconnected,
+            })
+        }
+        Template::Saved(ok, right) => {
+            let id = pick(*right, s.save_request());
+            Event::Shell(if *ok {
+                ShellEvent::Saved { id }
+            } else {
+                ShellEvent::SaveFailed { id, message: "full".into() }
+            })
+        }
+        Template::Deadline => Event::Deadline,
+    }
+}
+
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 192, ..ProptestConfig::default() })]
     #[test]
-    fn random_events_never_panic_nor_move_while_faulted_or_reading(
-        events in proptest::collection::vec((event(), 0.0..20.0f64), 1..200),
+    fn random_events_never_move_while_faulted_reading_or_unsaved(
+        events in proptest::collection::vec((template(), 0.0..20.0f64), 1..250),
         headless in any::<bool>(),
     ) {
         let mut cfg = SessionConfig::default();
@@ -49,26 +108,81 @@ proptest! {
         }
         let mut s = Session::new(cfg).unwrap();
         let mut now = 0.0;
-        let mut fault_active = false;
-        for (e, dt) in events {
+        for (t, dt) in events {
             now += dt;
-            let before = s.state();
-            let _ = s.handle(e.clone(), now);
-            while let Some(c) = s.poll_command() {
-                if matches!(c, Command::SendTrajectory { .. } | Command::StartMotion { .. }) {
-                    prop_assert!(
-                        !matches!(before, State::Faulted | State::Reading | State::Deciding | State::Finished),
-                        "{c:?} after {e:?} in {before:?}"
-                    );
-                    prop_assert!(!fault_active || matches!(e, Event::Operator(OperatorEvent::RetryTrial)));
+            let e = build(&t, &s);
+            // what handle will do with an operator event is what actions() says now
+            let expect = match &e {
+                Event::Operator(op) => Some(s.allows(op.action())),
+                _ => None,
+            };
+            let valid_payload = match &e {
+                Event::Operator(OperatorEvent::Answer { answer: pourlab::session::protocol::Answer::EnterReading { grams }, .. }) => grams.is_finite() && *grams >= 0.0,
+                _ => true,
+            };
+            let listed = matches!(&e, Event::Operator(op) if s.actions().contains(&op.action()));
+            let r = s.handle(e.clone(), now);
+            if let Some(allowed) = expect {
+                prop_assert_eq!(listed, allowed);
+                if allowed && valid_payload {
+                    prop_assert!(r.is_ok(), "{:?} is listed in actions() but was refused: {:?}", e, r);
                 }
-                if matches!(c, Command::StartMotion { .. }) {
-                    prop_assert_eq!(&e, &Event::Robot(RobotEvent::Accepted));
-                    prop_assert_eq!(before, State::Uploading);
+                if !allowed {
+                    prop_assert!(r.as_ref().is_err_and(|e| e.is_refusal()), "{:?} is not in actions() but was taken", e);
                 }
             }
-            fault_active = s.state() == State::Faulted;
+            let mut motion = false;
+            while let Some(c) = s.poll_command() {
+                if c.is_motion() {
+                    motion = true;
+                }
+                if let Command::Robot(RobotCommand::Upload { trajectory, .. }) = &c {
+                    let l = &s.config().safety;
+                    prop_assert!(trajectory.samples().iter().all(|p| l.y_m.contains(p[1]) && l.z_m.contains(p[2]) && l.phi_rad.contains(p[3])));
+                }
+            }
+            if motion {
+                prop_assert!(s.fault().is_none(), "motion with an active fault after {e:?}");
+                prop_assert!(s.scale_request().is_none(), "motion while a reading is pending after {e:?}");
+                prop_assert!(!s.save_failed(), "motion after a failed save ({e:?})");
+                prop_assert!(s.save_request().is_none(), "motion before the save was confirmed ({e:?})");
+                prop_assert!(!matches!(s.state(), State::Faulted | State::Reading | State::Deciding | State::Finished | State::Aborted));
+            }
             prop_assert!(s.schedule().weights().iter().flatten().all(|w| w.is_finite()));
         }
     }
+}
+
+/// Every action `actions()` lists is accepted, from every state a scripted session goes
+/// through (and every other operator event is refused).
+#[test]
+fn listed_actions_are_accepted_along_a_whole_session() {
+    use pourlab::session::sim::{Harness, headless_operator};
+    let mut cfg = SessionConfig::default();
+    cfg.schedule.epochs = 1;
+    cfg.policy.auto_prepare = false;
+    cfg.sim.robot_fault_trials = vec![2];
+    let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
+    let mut checked = 0;
+    for _ in 0..400 {
+        for a in Action::ALL {
+            let mut probe = h.session.clone();
+            let ev = a.event(probe.prompt().map(|p| p.id), 120.0);
+            let r = probe.handle(Event::Operator(ev), h.now_s);
+            assert_eq!(r.is_ok(), h.session.allows(a), "{a:?} in {:?}: {r:?}", h.session.state());
+            checked += 1;
+        }
+        if h.session.state() == State::Idle && !h.session.is_paused() {
+            h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
+        }
+        if h.session.state() == State::Faulted {
+            let p = h.session.prompt().unwrap().clone();
+            h.feed(Event::Operator(p.answer(pourlab::session::protocol::Answer::RetryTrial))).unwrap();
+        }
+        if h.run(1) == 0 {
+            break;
+        }
+    }
+    assert!(checked > 1000);
+    assert_eq!(h.session.state(), State::Finished);
 }

@@ -4,7 +4,8 @@
 
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::file::SessionFile;
-use pourlab::session::machine::{Event, OperatorEvent, Session, State};
+use pourlab::session::machine::{Session, State};
+use pourlab::session::protocol::{Event, OperatorEvent};
 use pourlab::session::sim::{Harness, headless_operator};
 
 fn config() -> SessionConfig {
@@ -34,6 +35,7 @@ fn resume_from_every_cut_point_gives_the_same_learners() {
     let events = full.events_fed();
     assert!(events > 60, "the session is long enough to cut ({events} events)");
     assert!(full.session.trials().iter().any(|t| t.readings.len() > 1), "retries happened");
+    assert!(full.session.trials().iter().any(|t| !t.faults.is_empty()), "a fault happened");
     let mut resumed_from_files = 0;
     for cut in 0..=events {
         let saved = full.saves.iter().rev().find(|(n, _)| *n <= cut).map(|(_, f)| f.clone());
@@ -56,10 +58,10 @@ fn resume_from_every_cut_point_gives_the_same_learners() {
 #[test]
 fn resumed_session_keeps_every_record() {
     let full = run_to_end(Session::new(config()).unwrap());
-    let (_, mid) = &full.saves[6];
+    let (_, mid) = &full.saves[7];
+    let n = mid.trials.len();
+    assert!(n >= 6, "{n}");
     let resumed = run_to_end(SessionFile::from_ron(&mid.to_ron().unwrap()).unwrap().restore().unwrap());
-    // the first seven trials are exactly the recorded ones
-    assert_eq!(&resumed.session.trials()[..7], &mid.trials[..]);
-    // the trial that was in flight at the save is kept as interrupted
+    assert_eq!(&resumed.session.trials()[..n], &mid.trials[..]);
     assert_eq!(resumed.session.interrupted().len(), mid.interrupted.len());
 }

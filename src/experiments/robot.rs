@@ -7,7 +7,8 @@ use crate::learn::pi2::Pi2Config;
 use crate::learn::schedule::{Mode, ShapeConfig};
 use crate::lfd::{self, FitMethod};
 use crate::session::config::{Policy, SessionConfig};
-use crate::session::machine::{Event, OperatorEvent, Session, SessionError, State};
+use crate::session::machine::{Session, SessionError, State};
+use crate::session::protocol::{Event, OperatorEvent};
 use crate::session::record::{SessionTrial, TrialStatus};
 use crate::session::sim::{Harness, headless_operator};
 use crate::task::DOFS;
@@ -50,7 +51,7 @@ pub fn run_panel(panel: &RobotPanel, seed: u64) -> Result<PanelRun, SessionError
             cfg.schedule.initial_weights = weights;
         }
         let mut h = Harness::new(Session::new(cfg)?, headless_operator());
-        h.save_hook = Some(Box::new(|_| {}));
+        h.save_hook = Some(Box::new(|_| Ok(())));
         h.feed(Event::Operator(OperatorEvent::Start))?;
         h.run(usize::MAX);
         if h.session.state() != State::Finished {

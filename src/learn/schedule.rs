@@ -514,6 +514,12 @@ impl Schedule {
         }
     }
 
+    /// Trials in the current epoch (exploration, probes, test).
+    pub fn trials_in_epoch(&self) -> usize {
+        let l = self.layout();
+        l.explore + l.probe + usize::from(l.test)
+    }
+
     /// The next trial to run (the same plan until it is reported), or `None` when done.
     pub fn plan(&mut self) -> Option<&TrialPlan> {
         if self.is_done() {

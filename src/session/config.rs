@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::protocol::ReadMode;
+use super::safety::{LimitsError, SafetyLimits};
 use crate::error::{self, ParamError};
 use crate::learn::pi2::Pi2Config;
 use crate::learn::schedule::{ScheduleConfig, ShapeConfig};
@@ -28,6 +30,10 @@ pub struct SessionConfig {
     pub tilt: TiltCheck,
     /// Deadlines for the devices.
     pub timeouts: Timeouts,
+    /// How the scale is read after a pour.
+    pub scale: ScaleSettings,
+    /// The safety gate's limits: no trajectory outside them is ever uploaded.
+    pub safety: SafetyLimits,
     /// Simulated devices (used by `--sim` runs and tests).
     pub sim: SimConfig,
     /// Where the real devices are (used by the hardware drivers).
@@ -45,6 +51,8 @@ impl Default for SessionConfig {
             policy: Policy::default(),
             tilt: TiltCheck::default(),
             timeouts: Timeouts::default(),
+            scale: ScaleSettings::default(),
+            safety: SafetyLimits::default(),
             sim: SimConfig::default(),
             hardware: HardwareEndpoints::default(),
         }
@@ -66,14 +74,27 @@ pub fn robot_schedule() -> ScheduleConfig {
 
 impl SessionConfig {
     /// Checks every value, naming the first bad one.
-    pub fn validate(&self) -> Result<(), ParamError> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         error::positive("fill_g", self.fill_g)?;
         self.validation.validate()?;
         self.tilt.validate()?;
         self.timeouts.validate()?;
+        error::non_negative("scale.settle_s", self.scale.settle_s)?;
+        self.safety.validate()?;
         error::non_negative("sim.noise_g", self.sim.noise_g)?;
         Ok(())
     }
+}
+
+/// A configuration value that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// A parameter.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// A safety limit.
+    #[error(transparent)]
+    Limits(#[from] LimitsError),
 }
 
 /// Validation of scale readings.
@@ -127,7 +148,9 @@ pub struct Policy {
     pub max_reading_retries: u32,
     /// Consider bottle refilled and glass emptied without asking (simulated devices).
     pub auto_prepare: bool,
-    /// Retry a trial after a fault this many times without asking (0 = always ask).
+    /// Retry a trial after a fault this many times without asking (0 = always ask). Only
+    /// faults that are safe to retry (`FaultKind::is_retryable`) are: an e-stop, a
+    /// disconnect, a watchdog trip or a failed save always wait for a person.
     pub auto_retry_faults: u32,
 }
 
@@ -208,11 +231,13 @@ pub struct Timeouts {
     pub motion_margin_s: f64,
     /// A stable reading.
     pub reading_s: f64,
+    /// The bridge confirming a stop.
+    pub stop_s: f64,
 }
 
 impl Default for Timeouts {
     fn default() -> Self {
-        Self { tare_s: 10.0, upload_s: 5.0, motion_margin_s: 5.0, reading_s: 10.0 }
+        Self { tare_s: 10.0, upload_s: 5.0, motion_margin_s: 5.0, reading_s: 10.0, stop_s: 3.0 }
     }
 }
 
@@ -222,7 +247,25 @@ impl Timeouts {
         error::positive("timeouts.upload_s", self.upload_s)?;
         error::positive("timeouts.motion_margin_s", self.motion_margin_s)?;
         error::positive("timeouts.reading_s", self.reading_s)?;
+        error::positive("timeouts.stop_s", self.stop_s)?;
         Ok(())
+    }
+}
+
+/// How the scale is read after a pour.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ScaleSettings {
+    /// Wait after the motion is done before reading (s): the last drips fall and the
+    /// scale settles.
+    pub settle_s: f64,
+    /// Stable (`S`) or immediate (`SI`) reading.
+    pub mode: ReadMode,
+}
+
+impl Default for ScaleSettings {
+    fn default() -> Self {
+        Self { settle_s: 1.0, mode: ReadMode::Stable }
     }
 }
 

@@ -9,17 +9,20 @@
 //! Compatibility: every struct is `#[serde(default)]`; [`FORMAT_VERSION`] is bumped when
 //! the meaning of a field changes and [`SessionFile::migrate`] upgrades older files.
 //! Version 1 files (no snapshots, no tilt attempts) load and are upgraded by replaying
-//! their trials. Parse errors name line and column; nothing panics on bad input.
+//! their trials. Version 2 wrote fault kinds as free text (today's codes are those texts,
+//! see [`FaultKind::code`](super::fault::FaultKind::code)) and marked an aborted session
+//! `Finished`; the migration marks it `Aborted`, so it resumes. Parse errors name line and
+//! column; nothing panics on bad input.
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::config::SessionConfig;
 use super::machine::{Session, SessionError};
-use super::record::{EpochSnapshot, FaultRecord, SessionTrial};
+use super::record::{DecisionRecord, EpochSnapshot, FaultRecord, IgnoredEvent, SessionTrial};
 
 /// Current format version.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 
 /// Whether the session was still going when saved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -27,8 +30,17 @@ pub enum SessionStatus {
     /// More trials to go (resumable).
     #[default]
     Running,
-    /// All epochs done or aborted.
+    /// All epochs done.
     Finished,
+    /// Aborted by the operator before the end (resumable).
+    Aborted,
+}
+
+impl SessionStatus {
+    /// True when `pourlab run --resume` can continue the session.
+    pub fn is_resumable(self) -> bool {
+        self != SessionStatus::Finished
+    }
 }
 
 /// The saved session.
@@ -49,6 +61,10 @@ pub struct SessionFile {
     pub interrupted: Vec<SessionTrial>,
     /// Faults outside any trial.
     pub session_faults: Vec<FaultRecord>,
+    /// Decisions outside any trial (about failed saves).
+    pub session_decisions: Vec<DecisionRecord>,
+    /// Events recorded and otherwise ignored (replies to nobody, stale answers).
+    pub ignored: Vec<IgnoredEvent>,
     /// Learner state after every epoch.
     pub snapshots: Vec<EpochSnapshot>,
 }
@@ -63,6 +79,8 @@ impl Default for SessionFile {
             trials: Vec::new(),
             interrupted: Vec::new(),
             session_faults: Vec::new(),
+            session_decisions: Vec::new(),
+            ignored: Vec::new(),
             snapshots: Vec::new(),
         }
     }
@@ -123,16 +141,26 @@ impl SessionFile {
             self.snapshots = self.replay()?.snapshots().to_vec();
             self.format_version = 2;
         }
+        if self.format_version < 3 {
+            // v2 called an aborted session finished; only a completed one is
+            if self.status == SessionStatus::Finished && !self.replay()?.schedule().is_done() {
+                self.status = SessionStatus::Aborted;
+            }
+            self.format_version = 3;
+        }
         Ok(())
     }
 
     fn replay(&self) -> Result<Session, SessionError> {
-        Session::restore(
+        let mut s = Session::restore(
             self.config.clone(),
             self.trials.clone(),
             self.interrupted.clone(),
             self.session_faults.clone(),
-        )
+        )?;
+        s.session_decisions = self.session_decisions.clone();
+        s.ignored = self.ignored.clone();
+        Ok(s)
     }
 
     /// Rebuilds the session; checks that the stored snapshots match the replay.
@@ -170,8 +198,10 @@ impl Session {
         }
         SessionFile {
             format_version: FORMAT_VERSION,
-            status: if self.state() == super::machine::State::Finished {
+            status: if self.schedule().is_done() {
                 SessionStatus::Finished
+            } else if self.is_aborted() {
+                SessionStatus::Aborted
             } else {
                 SessionStatus::Running
             },
@@ -180,6 +210,8 @@ impl Session {
             trials: self.trials().to_vec(),
             interrupted,
             session_faults: self.session_faults().to_vec(),
+            session_decisions: self.session_decisions().to_vec(),
+            ignored: self.ignored().to_vec(),
             snapshots: self.snapshots().to_vec(),
         }
     }

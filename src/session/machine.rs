@@ -1,251 +1,147 @@
-//! The session state machine.
+//! The session state machine: `handle(event, now_s)` in, `poll_command()` out,
+//! `poll_deadline()` for the earliest named deadline. Nothing else: the vocabulary is in
+//! [`protocol`](super::protocol), the faults in [`fault`](super::fault), the deadlines in
+//! [`timer`](super::timer), the gate in [`safety`](super::safety), what the UIs draw in
+//! [`view`](super::view).
 //!
-//! One trial goes through these states (the operator may pause between trials, abort
-//! at any time, and every device failure leads to [`State::Faulted`]):
+//! One trial goes through these states (the operator may pause between trials, stop the
+//! trial or abort at any time; every device failure leads to [`State::Faulted`]):
 //!
 //! ```text
-//! Idle ─Start→ (tilt check, regenerate) → Preparing ─BottleRefilled→ Taring ─Tared→ Uploading
-//!   ─Accepted→ Moving ─Done→ Reading ─Reading→ (validate) → Deciding ─Accept/Reject/…→
-//!   (report to learners, Save) → next trial
+//! Saving ─Saved→ plan (tilt check + safety gate, regenerate) → [Returning: move back to the
+//!   start pose] → Preparing ─BottleRefilled→ Taring ─Tared→ Uploading ─Accepted→ Moving
+//!   ─Done→ Settling ─(settle delay)→ Reading ─Reading→ (validate) → Deciding [─Enter→
+//!   Confirming] ─Accept/Reject/…→ (report to learners) → Saving → next trial
 //! ```
 //!
-//! Invariants (tested with random event sequences): no `SendTrajectory` / `StartMotion`
-//! is emitted while a fault is active or a reading is pending; every event that arrives
-//! out of place changes nothing and is returned as [`SessionError::Unexpected`].
+//! Invariants (tested with random event sequences): no upload or start while a fault is
+//! active, a reading is pending, a save is unconfirmed or the last save failed; every
+//! reply is matched to its request by id and every answer to its prompt by id; an event
+//! that is refused changes nothing but the record of ignored events
+//! ([`SessionError::Refused`]); [`Session::actions`] lists exactly the operator events
+//! [`Session::handle`] accepts.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
-use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use super::config::{FlaggedPolicy, SessionConfig};
-use super::record::{
-    DecidedBy, Decision, DecisionRecord, EpochSnapshot, FaultRecord, Flag, RawReading, SessionTrial, TiltAttempt,
-    TrialStatus,
+use super::fault::FaultKind;
+use super::protocol::{
+    Action, Answer, Command, Event, GivenUp, Motion, Notice, OperatorEvent, Prompt, PromptId, PromptKind, ReadMode,
+    RequestId, RobotCommand, RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
 };
+use super::record::{
+    DecidedBy, Decision, DecisionRecord, EpochSnapshot, FaultRecord, Flag, IgnoredEvent, RawReading, ReadingSource,
+    SessionTrial, TiltAttempt, TrialStatus,
+};
+use super::safety::{self, Pose, SafeTrajectory, Trajectory};
+use super::timer::{Timer, TimerTable};
+use super::trajectory::{Fnv, PourPrediction, trajectory_of};
+use super::view::FieldCache;
 use crate::error::ParamError;
 use crate::learn::ShapeLearner;
 use crate::learn::schedule::{Schedule, ScheduleError, TrialOutcome, TrialPlan};
 use crate::pouring::CostTrace;
 use crate::task::{Evaluator, TaskError};
 
-/// Events from the operator.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum OperatorEvent {
-    /// Start (or continue a resumed) session.
-    Start,
-    /// Hold before the next trial (a running trial finishes).
-    Pause,
-    /// Continue after a pause.
-    Resume,
-    /// End the session now (motion is stopped).
-    Abort,
-    /// Bottle refilled and glass emptied (the answer to `Prompt::PrepareTrial`): the trial
-    /// may start.
-    BottleRefilled,
-    /// Accept the last reading.
-    AcceptReading,
-    /// Reject the trial's reading: the trial becomes a gap.
-    RejectReading,
-    /// Read the scale again.
-    RetryReading,
-    /// Use a value typed by the operator (g).
-    EnterReading {
-        /// Grams in the glass.
-        grams: f64,
-    },
-    /// Skip the current trial (no learning from it).
-    SkipTrial,
-    /// Run the current trial again after a fault.
-    RetryTrial,
-}
-
-/// Events from the robot bridge.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum RobotEvent {
-    /// The uploaded trajectory passed the bridge's checks.
-    Accepted,
-    /// The bridge refused the trajectory.
-    Rejected {
-        /// Its reason.
-        reason: String,
-    },
-    /// The trajectory was executed to the end.
-    Done,
-    /// A robot fault (servo alarm, limit, tracking error, …).
-    Fault {
-        /// Device text.
-        message: String,
-    },
-    /// Emergency stop.
-    EStop,
-    /// Connection lost.
-    Disconnected,
-}
-
-/// Events from the scale.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum ScaleEvent {
-    /// Tare/zero done.
-    Tared,
-    /// A weight.
-    Reading {
-        /// Grams.
-        grams: f64,
-        /// Reported stable.
-        stable: bool,
-    },
-    /// The scale answered with an error.
-    Error {
-        /// Device text.
-        message: String,
-    },
-    /// The driver gave up waiting.
-    Timeout,
-}
-
-/// Everything that can happen to a session.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Event {
-    /// From the operator.
-    Operator(OperatorEvent),
-    /// From the robot.
-    Robot(RobotEvent),
-    /// From the scale.
-    Scale(ScaleEvent),
-    /// `poll_deadline()` has passed.
-    Deadline,
-}
-
-/// What the operator is asked or told.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Prompt {
-    /// Refill the bottle, empty the glass, then confirm (`BottleRefilled`).
-    PrepareTrial {
-        /// Trial index.
-        trial: usize,
-    },
-    /// Decide about a reading: accept, reject, retry, or enter a value.
-    DecideReading {
-        /// Trial index.
-        trial: usize,
-        /// The reading, if there was one.
-        grams: Option<f64>,
-        /// Why it was flagged (empty: it looks fine).
-        flags: Vec<Flag>,
-    },
-    /// A fault stopped the trial: retry it, skip it, or abort.
-    Fault {
-        /// Trial index, if a trial was running.
-        trial: Option<usize>,
-        /// What happened.
-        kind: String,
-        /// Device text.
-        message: String,
-    },
-    /// No trajectory passed the tilt check; the trial was skipped.
-    TiltGivenUp {
-        /// Trial index.
-        trial: usize,
-        /// Attempts made.
-        attempts: u32,
-    },
-    /// The session is paused before the next trial.
-    Paused,
-}
-
-/// A Cartesian trajectory at fixed x: samples `(t_s, y_m, z_m, phi_rad)`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
-    /// Sample spacing (s).
-    pub dt_s: f64,
-    /// Samples `(t, y, z, φ)`.
-    pub samples: Vec<[f64; 4]>,
-}
-
-impl Trajectory {
-    /// Duration (s).
-    pub fn duration_s(&self) -> f64 {
-        self.samples.last().map(|s| s[0]).unwrap_or(0.0)
-    }
-}
-
-/// What the shell must do.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub enum Command {
-    /// Show or ask the operator something.
-    Prompt(Prompt),
-    /// Tare the scale (empty glass on it).
-    TareScale,
-    /// Upload a trajectory to the robot bridge (validated whole before motion).
-    SendTrajectory {
-        /// Trial index.
-        trial: usize,
-        /// The trajectory.
-        trajectory: Trajectory,
-    },
-    /// Execute the uploaded trajectory.
-    StartMotion {
-        /// Trial index.
-        trial: usize,
-    },
-    /// Stop the robot now.
-    StopMotion,
-    /// Ask the scale for a stable reading.
-    RequestReading {
-        /// Trial index.
-        trial: usize,
-    },
-    /// The learners were updated at the end of an epoch.
-    LearnersUpdated {
-        /// Epoch finished.
-        epoch: usize,
-        /// Its test cost (g).
-        test_cost_g: Option<f64>,
-    },
-    /// Save the session file now (after every trial).
-    Save,
-    /// The session is over.
-    Finished,
-}
-
 /// State of the machine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum State {
-    /// Waiting for `Start` (new, resumed or paused session).
+    /// Waiting for `Start` (new or resumed session) or paused before the next trial.
     Idle,
+    /// A trial is planned but the arm cannot move yet (not connected, not ready, e-stop,
+    /// pose unknown, a stop not yet confirmed).
+    WaitingForRobot,
+    /// The arm moves back to the start pose (upload or motion).
+    Returning,
     /// Waiting for the operator to prepare the trial.
     Preparing,
     /// Waiting for the tare.
     Taring,
-    /// Waiting for the bridge to accept the trajectory.
+    /// Waiting for the bridge to accept the trial's trajectory.
     Uploading,
-    /// The robot is moving.
+    /// The trial's trajectory runs.
     Moving,
+    /// Motion done; drips settle before the reading.
+    Settling,
     /// Waiting for a reading.
     Reading,
     /// Waiting for the operator's decision about a reading.
     Deciding,
+    /// Waiting for the operator to confirm a flagged typed value.
+    Confirming,
+    /// Waiting for the shell to confirm a save.
+    Saving,
     /// A fault is active; no motion until the operator decides.
     Faulted,
-    /// Done (all epochs, or aborted).
+    /// All epochs done.
     Finished,
+    /// Aborted by the operator; the saved file resumes.
+    Aborted,
+}
+
+impl State {
+    /// True for the end states of this run.
+    pub fn is_terminal(self) -> bool {
+        matches!(self, State::Finished | State::Aborted)
+    }
+}
+
+/// Why an event was refused (nothing changed).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum Refused {
+    /// The action is not allowed now (see [`Session::actions`]).
+    #[error("not allowed now")]
+    NotNow,
+    /// A device reply whose id is not the request in flight.
+    #[error("reply {id} is not the request in flight ({})", in_flight.map(|i| i.to_string()).unwrap_or("none".into()))]
+    StaleReply {
+        /// Its id.
+        id: RequestId,
+        /// The request in flight.
+        in_flight: Option<RequestId>,
+    },
+    /// An answer to a prompt that is not in force.
+    #[error("answer to {answered}, but {}", in_force.map(|p| format!("{p} is in force")).unwrap_or("no prompt is in force".into()))]
+    StalePrompt {
+        /// The prompt answered.
+        answered: PromptId,
+        /// The prompt in force.
+        in_force: Option<PromptId>,
+    },
+    /// A value that cannot be used (a typed reading that is negative or not a number).
+    #[error("bad value: {0}")]
+    BadValue(String),
+    /// `Deadline` before any deadline is due.
+    #[error("no deadline is due")]
+    NotDue,
 }
 
 /// Errors of the session.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum SessionError {
-    /// An event that does not fit the state; nothing changed.
-    #[error("event {event} ignored in state {state:?}")]
-    Unexpected {
+    /// The event was refused; nothing changed (it may be in the record of ignored events).
+    #[error("{event} refused in state {state:?}: {reason}")]
+    Refused {
         /// The event, in words.
         event: String,
         /// The state it arrived in.
         state: State,
+        /// Why.
+        reason: Refused,
     },
+    /// The core failed while handling an accepted event (a learner or trajectory error).
+    /// The session is faulted (`FaultKind::Internal`) and can be saved and resumed.
+    #[error("internal failure: {0}")]
+    Internal(String),
     /// Invalid configuration.
     #[error(transparent)]
     Param(#[from] ParamError),
+    /// Invalid session configuration.
+    #[error(transparent)]
+    Config(#[from] super::config::ConfigError),
     /// Learning failed.
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
@@ -257,27 +153,142 @@ pub enum SessionError {
     Inconsistent(String),
 }
 
+impl SessionError {
+    /// True for "refused, nothing changed".
+    pub fn is_refusal(&self) -> bool {
+        matches!(self, SessionError::Refused { .. })
+    }
+}
+
+/// What the session knows about the arm.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ArmStatus {
+    /// Connected to the bridge.
+    pub connected: bool,
+    /// Enabled and able to move.
+    pub ready: bool,
+    /// An e-stop is active.
+    pub estop: bool,
+    /// Last reported pose (`None` while moving or after a disconnect, until reported).
+    pub pose: Option<Pose>,
+}
+
+impl ArmStatus {
+    fn can_move(&self) -> bool {
+        self.connected && self.ready && !self.estop && self.pose.is_some()
+    }
+}
+
+/// What the session knows about the scale.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ScaleStatus {
+    /// What the scale reported about itself, once connected.
+    pub device: Option<String>,
+    /// Lost its connection (until it reports again).
+    pub disconnected: bool,
+    /// Last tare (g).
+    pub tare_g: Option<f64>,
+    /// Last reading, with its flags.
+    pub last: Option<RawReading>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum RobotRequest {
+    Upload(Motion),
+    Start(Motion),
+    Stop,
+    Reset,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum ScaleRequest {
+    Tare,
+    Read,
+}
+
+/// What happens once the pending save is confirmed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum AfterSave {
+    BeginTrial,
+    Abort,
+}
+
+/// A motion under way (for the view).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct MotionInfo {
+    pub(super) motion: Motion,
+    pub(super) since_s: f64,
+    pub(super) duration_s: f64,
+}
+
+/// A trial's trajectory with what the pouring model predicts for it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShownTrajectory {
+    /// Trial index.
+    pub trial: usize,
+    /// The gated trajectory.
+    pub trajectory: Arc<Trajectory>,
+    /// The pouring model's prediction along it.
+    pub pour: Option<Arc<PourPrediction>>,
+}
+
+/// One line of the session's log (the newest [`LOG_LEN`] are kept).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogEntry {
+    /// Session time (s).
+    pub at_s: f64,
+    /// A warning or a fault (shown highlighted).
+    pub warn: bool,
+    /// What happened.
+    pub text: String,
+}
+
+/// Lines kept in the session's log.
+pub const LOG_LEN: usize = 200;
+
 /// The running session.
 #[derive(Debug, Clone)]
 pub struct Session {
-    cfg: SessionConfig,
-    schedule: Schedule,
+    pub(super) cfg: SessionConfig,
+    pub(super) schedule: Schedule,
     evaluator: Evaluator,
-    state: State,
-    started: bool,
-    paused: bool,
-    aborted: bool,
+    pub(super) state: State,
+    pub(super) started: bool,
+    pub(super) paused: bool,
+    pub(super) aborted: bool,
     commands: VecDeque<Command>,
-    deadline: Option<f64>,
-    trials: Vec<SessionTrial>,
-    interrupted: Vec<SessionTrial>,
-    session_faults: Vec<FaultRecord>,
-    snapshots: Vec<EpochSnapshot>,
-    current: Option<SessionTrial>,
-    trajectory: Option<Trajectory>,
+    pub(super) timers: TimerTable,
+    next_id: u64,
+    pub(super) robot_req: Option<(RequestId, RobotRequest)>,
+    pub(super) scale_req: Option<(RequestId, ScaleRequest)>,
+    pub(super) save_req: Option<RequestId>,
+    after_save: Option<AfterSave>,
+    pub(super) save_failed: bool,
+    pub(super) prompt: Option<Prompt>,
+    pub(super) fault: Option<FaultRecord>,
+    pub(super) arm: ArmStatus,
+    pub(super) scale: ScaleStatus,
+    pub(super) trials: Vec<SessionTrial>,
+    pub(super) interrupted: Vec<SessionTrial>,
+    pub(super) session_faults: Vec<FaultRecord>,
+    pub(super) session_decisions: Vec<DecisionRecord>,
+    pub(super) ignored: Vec<IgnoredEvent>,
+    pub(super) snapshots: Vec<EpochSnapshot>,
+    pub(super) current: Option<SessionTrial>,
+    trajectory: Option<SafeTrajectory>,
+    pub(super) shown: Option<ShownTrajectory>,
+    pub(super) initial: Option<ShownTrajectory>,
+    pub(super) best: Option<(f64, ShownTrajectory)>,
+    pub(super) motion: Option<MotionInfo>,
+    pub(super) reading_attempts: u32,
     reading_retries: u32,
-    now_s: f64,
+    returns: u32,
+    pub(super) now_s: f64,
+    pub(super) log: VecDeque<LogEntry>,
+    pub(super) field_cache: FieldCache,
 }
+
+type Step = Result<(), SessionError>;
 
 impl Session {
     /// A new session, idle until `Start`.
@@ -294,15 +305,35 @@ impl Session {
             paused: false,
             aborted: false,
             commands: VecDeque::new(),
-            deadline: None,
+            timers: TimerTable::default(),
+            next_id: 1,
+            robot_req: None,
+            scale_req: None,
+            save_req: None,
+            after_save: None,
+            save_failed: false,
+            prompt: None,
+            fault: None,
+            arm: ArmStatus::default(),
+            scale: ScaleStatus::default(),
             trials: Vec::new(),
             interrupted: Vec::new(),
             session_faults: Vec::new(),
+            session_decisions: Vec::new(),
+            ignored: Vec::new(),
             snapshots: Vec::new(),
             current: None,
             trajectory: None,
+            shown: None,
+            initial: None,
+            best: None,
+            motion: None,
+            reading_attempts: 0,
             reading_retries: 0,
+            returns: 0,
             now_s: 0.0,
+            log: VecDeque::new(),
+            field_cache: FieldCache::default(),
         })
     }
 
@@ -319,8 +350,7 @@ impl Session {
         Self::restore_with(cfg, trials, interrupted, session_faults, &mut |_, _| {})
     }
 
-    /// [`Session::restore`], calling `on_trial` with the plan each recorded trial ran
-    /// (the replay timeline regenerates trajectories from it).
+    /// [`Session::restore`], calling `on_trial` with the plan each recorded trial ran.
     pub fn restore_with(
         cfg: SessionConfig,
         trials: Vec<SessionTrial>,
@@ -329,6 +359,9 @@ impl Session {
         on_trial: &mut dyn FnMut(&TrialPlan, &SessionTrial),
     ) -> Result<Self, SessionError> {
         let mut s = Self::new(cfg)?;
+        let mut first_plan: Option<TrialPlan> = None;
+        let mut last_plan: Option<TrialPlan> = None;
+        let mut best_plan: Option<(f64, TrialPlan)> = None;
         for t in trials {
             let attempt = t.executed_attempt();
             let plan = s.schedule.plan_attempt(attempt).ok_or_else(|| {
@@ -349,6 +382,18 @@ impl Session {
                 )));
             }
             on_trial(plan, &t);
+            let ran = t.tilt_attempts.iter().any(TiltAttempt::runs) || t.tilt_attempts.is_empty();
+            if ran {
+                if first_plan.is_none() {
+                    first_plan = Some(plan.clone());
+                }
+                last_plan = Some(plan.clone());
+                if let Some(c) = t.cost_g.filter(|_| t.status == TrialStatus::Accepted)
+                    && best_plan.as_ref().is_none_or(|(b, _)| c < *b)
+                {
+                    best_plan = Some((c, plan.clone()));
+                }
+            }
             let outcome = s.outcome_of(&t);
             let rep = s.schedule.report(outcome.as_ref())?;
             if let Some((epoch, test)) = rep.epoch_done {
@@ -357,13 +402,21 @@ impl Session {
             s.now_s = s.now_s.max(t.finished_s);
             s.trials.push(t);
         }
+        s.initial = first_plan.and_then(|p| s.shown_of(&p));
+        s.shown = last_plan.and_then(|p| s.shown_of(&p));
+        s.best = best_plan.and_then(|(c, p)| s.shown_of(&p).map(|sh| (c, sh)));
         s.interrupted = interrupted;
         s.session_faults = session_faults;
-        s.started = !s.trials.is_empty();
         if s.schedule.is_done() {
             s.state = State::Finished;
         }
         Ok(s)
+    }
+
+    fn shown_of(&mut self, plan: &TrialPlan) -> Option<ShownTrajectory> {
+        let t = trajectory_of(&mut self.evaluator, plan, self.cfg.schedule.task.workspace.phi_rad).ok()?;
+        let pour = PourPrediction::of(&self.cfg.schedule.task.geometry, &t).map(Arc::new);
+        Some(ShownTrajectory { trial: plan.index, trajectory: Arc::new(t), pour })
     }
 
     fn outcome_of(&self, t: &SessionTrial) -> Option<TrialOutcome> {
@@ -374,6 +427,8 @@ impl Session {
             reward: grams,
         })
     }
+
+    // ---- accessors -----------------------------------------------------------------------
 
     /// The configuration.
     pub fn config(&self) -> &SessionConfig {
@@ -390,19 +445,31 @@ impl Session {
         self.state
     }
 
-    /// True once the trial in flight has commanded the arm (upload or later), so that
-    /// stopping now leaves something worth recording.
+    /// True once the trial in flight has commanded the arm or been read, so that stopping
+    /// now leaves something worth recording.
     pub fn in_flight_started(&self) -> bool {
         self.current.as_ref().is_some_and(|c| !c.faults.is_empty() || !c.readings.is_empty())
-            || matches!(
-                self.state,
-                State::Uploading | State::Moving | State::Reading | State::Deciding | State::Faulted
-            )
+            || (self.current.is_some()
+                && matches!(
+                    self.state,
+                    State::Uploading
+                        | State::Moving
+                        | State::Settling
+                        | State::Reading
+                        | State::Deciding
+                        | State::Confirming
+                        | State::Faulted
+                ))
     }
 
     /// True while a pause is requested.
     pub fn is_paused(&self) -> bool {
         self.paused
+    }
+
+    /// True once the operator aborted this session (the file resumes).
+    pub fn is_aborted(&self) -> bool {
+        self.aborted
     }
 
     /// The learning schedule (learners, history).
@@ -430,14 +497,64 @@ impl Session {
         &self.session_faults
     }
 
+    /// Decisions outside any trial (about failed saves).
+    pub fn session_decisions(&self) -> &[DecisionRecord] {
+        &self.session_decisions
+    }
+
+    /// Events that were recorded and otherwise ignored (replies to nobody, stale answers).
+    pub fn ignored(&self) -> &[IgnoredEvent] {
+        &self.ignored
+    }
+
     /// Learner snapshots per epoch.
     pub fn snapshots(&self) -> &[EpochSnapshot] {
         &self.snapshots
     }
 
-    /// The trajectory of the trial in flight.
-    pub fn trajectory(&self) -> Option<&Trajectory> {
+    /// The gated trajectory of the trial in flight.
+    pub fn trajectory(&self) -> Option<&SafeTrajectory> {
         self.trajectory.as_ref()
+    }
+
+    /// The prompt in force.
+    pub fn prompt(&self) -> Option<&Prompt> {
+        self.prompt.as_ref()
+    }
+
+    /// The active fault.
+    pub fn fault(&self) -> Option<&FaultRecord> {
+        self.fault.as_ref()
+    }
+
+    /// What the session knows about the arm.
+    pub fn arm(&self) -> ArmStatus {
+        self.arm
+    }
+
+    /// What the session knows about the scale.
+    pub fn scale(&self) -> &ScaleStatus {
+        &self.scale
+    }
+
+    /// True when the last save failed and no save has succeeded since.
+    pub fn save_failed(&self) -> bool {
+        self.save_failed
+    }
+
+    /// The robot request in flight.
+    pub fn robot_request(&self) -> Option<RequestId> {
+        self.robot_req.map(|r| r.0)
+    }
+
+    /// The scale request in flight.
+    pub fn scale_request(&self) -> Option<RequestId> {
+        self.scale_req.map(|r| r.0)
+    }
+
+    /// The save waiting for confirmation.
+    pub fn save_request(&self) -> Option<RequestId> {
+        self.save_req
     }
 
     /// Next command for the shell.
@@ -445,185 +562,727 @@ impl Session {
         self.commands.pop_front()
     }
 
-    /// When the shell must call `handle(Event::Deadline, now)` at the latest.
+    /// When the earliest deadline passes (session time, s).
     pub fn poll_deadline(&self) -> Option<f64> {
-        self.deadline
+        self.timers.next().map(|(_, at)| at)
     }
 
-    /// Feeds one event at session time `now_s` (seconds, non-decreasing).
+    /// The timer that is due next, with its time.
+    pub fn next_timer(&self) -> Option<(Timer, f64)> {
+        self.timers.next()
+    }
+
+    // ---- the operator's actions ----------------------------------------------------------
+
+    /// The operator actions allowed now. Exactly these are accepted by
+    /// [`Session::handle`] (answers with the id of the prompt in force and, for
+    /// `EnterReading`, a finite non-negative value); every other operator event is refused.
+    pub fn actions(&self) -> Vec<Action> {
+        Action::ALL.into_iter().filter(|a| self.allows(*a)).collect()
+    }
+
+    /// Whether `action` is allowed now (the one predicate behind [`Session::actions`] and
+    /// [`Session::handle`]).
+    pub fn allows(&self, action: Action) -> bool {
+        let terminal = self.state.is_terminal();
+        match action {
+            Action::Start => self.state == State::Idle && !self.paused,
+            Action::Pause => self.started && !self.paused && !terminal,
+            Action::Resume => self.paused && !terminal,
+            Action::Stop => self.motion_in_progress(),
+            Action::Abort => !terminal,
+            Action::EStop => true,
+            Action::ResetEStop => {
+                self.arm.estop && self.arm.connected && !matches!(self.robot_req, Some((_, RobotRequest::Reset)))
+            }
+            answer => {
+                let Some(p) = &self.prompt else { return false };
+                match (&p.kind, answer) {
+                    (PromptKind::PrepareTrial { .. }, Action::BottleRefilled | Action::SkipTrial) => true,
+                    (PromptKind::DecideReading { .. }, Action::AcceptReading) => self.last_reading_value().is_some(),
+                    (
+                        PromptKind::DecideReading { .. },
+                        Action::RejectReading | Action::RetryReading | Action::EnterReading | Action::SkipTrial,
+                    ) => true,
+                    (
+                        PromptKind::ConfirmReading { .. },
+                        Action::ConfirmReading
+                        | Action::RejectReading
+                        | Action::RetryReading
+                        | Action::EnterReading
+                        | Action::SkipTrial,
+                    ) => true,
+                    (PromptKind::Fault { .. }, Action::RetrySave | Action::ContinueUnsaved) => {
+                        self.save_failed && self.save_req.is_none()
+                    }
+                    (PromptKind::Fault { kind, .. }, Action::RetryTrial) => {
+                        *kind != FaultKind::SaveFailed && !self.save_failed && !self.arm.estop
+                    }
+                    (PromptKind::Fault { kind, .. }, Action::SkipTrial) => {
+                        *kind != FaultKind::SaveFailed && self.current.is_some()
+                    }
+                    _ => false,
+                }
+            }
+        }
+    }
+
+    fn motion_in_progress(&self) -> bool {
+        matches!(self.robot_req, Some((_, RobotRequest::Upload(_) | RobotRequest::Start(_))))
+    }
+
+    // ---- handle ----------------------------------------------------------------------------
+
+    /// Handles one event at session time `now_s` (time never runs backwards: an earlier
+    /// `now_s` is taken as the latest seen). A refused event changes nothing
+    /// ([`SessionError::Refused`]); a stale device reply or answer is also recorded in
+    /// [`Session::ignored`].
     pub fn handle(&mut self, event: Event, now_s: f64) -> Result<(), SessionError> {
         if now_s.is_finite() {
             self.now_s = self.now_s.max(now_s);
         }
-        let unexpected =
-            |s: &Self, e: &Event| Err(SessionError::Unexpected { event: format!("{e:?}"), state: s.state });
-        use Event as E;
-        use OperatorEvent as O;
-        match (&event, self.state) {
-            (_, State::Finished) => unexpected(self, &event),
-            (E::Operator(O::Abort), _) => {
-                self.abort();
+        let r = match &event {
+            Event::Operator(op) => self.on_operator(op, &event),
+            Event::Robot(ev) => self.on_robot(ev, &event),
+            Event::Scale(ev) => self.on_scale(ev, &event),
+            Event::Shell(ev) => self.on_shell(ev, &event),
+            Event::Deadline => self.on_deadline(&event),
+        };
+        if let Err(SessionError::Internal(msg)) = &r {
+            let msg = msg.clone();
+            self.raise(FaultKind::Internal, msg);
+        }
+        r
+    }
+
+    fn refuse(&self, event: &Event, reason: Refused) -> Step {
+        Err(SessionError::Refused { event: describe(event), state: self.state, reason })
+    }
+
+    fn ignore(&mut self, event: &Event, reason: Refused) -> Step {
+        let r = self.refuse(event, reason.clone());
+        self.note(true, format!("ignored {}: {reason}", describe(event)));
+        self.ignored.push(IgnoredEvent { at_s: self.now_s, event: event.clone(), reason: reason.to_string() });
+        r
+    }
+
+    fn on_operator(&mut self, op: &OperatorEvent, event: &Event) -> Step {
+        let action = op.action();
+        if let OperatorEvent::Answer { prompt, answer } = op {
+            let in_force = self.prompt.as_ref().map(|p| p.id);
+            if in_force != Some(*prompt) {
+                return self.ignore(event, Refused::StalePrompt { answered: *prompt, in_force });
+            }
+            if let Answer::EnterReading { grams } = answer
+                && !(grams.is_finite() && *grams >= 0.0)
+            {
+                return self.refuse(event, Refused::BadValue(format!("{grams} g is not a weight")));
+            }
+        }
+        if !self.allows(action) {
+            return self.refuse(event, Refused::NotNow);
+        }
+        let prompted_at = match op {
+            OperatorEvent::Answer { .. } => self.prompt.take().map(|p| p.at_s),
+            _ => None,
+        };
+        match op {
+            OperatorEvent::Start => {
+                self.started = true;
+                self.note(false, "session started".into());
+                self.save_then(AfterSave::BeginTrial);
                 Ok(())
             }
-            (E::Operator(O::Pause), _) => {
+            OperatorEvent::Pause => {
                 self.paused = true;
+                self.note(false, "pause requested: holding before the next trial".into());
                 Ok(())
             }
-            (E::Operator(O::Resume), _) => {
+            OperatorEvent::Resume => {
                 self.paused = false;
+                self.note(false, "resumed".into());
                 if self.state == State::Idle && self.started {
                     self.begin_trial()?;
                 }
                 Ok(())
             }
-            (E::Operator(O::Start), State::Idle) => {
-                self.started = true;
-                self.paused = false;
-                self.begin_trial()
+            OperatorEvent::Stop => {
+                self.raise(FaultKind::OperatorStop, "trial stopped by the operator".into());
+                Ok(())
             }
-            (E::Robot(RobotEvent::Fault { message }), _) => self.fault("robot fault", message.clone()),
-            (E::Robot(RobotEvent::EStop), _) => self.fault("e-stop", "emergency stop".into()),
-            (E::Robot(RobotEvent::Disconnected), _) => self.fault("robot disconnected", "connection lost".into()),
-            (E::Operator(O::BottleRefilled), State::Preparing) => {
+            OperatorEvent::Abort => {
+                self.abort();
+                Ok(())
+            }
+            OperatorEvent::EStop => {
+                let id = self.new_id();
+                self.commands.push_back(Command::Robot(RobotCommand::EStop { id }));
+                self.arm_stopped_hard();
+                if !self.state.is_terminal() {
+                    self.raise(FaultKind::EStop, "software e-stop by the operator".into());
+                } else {
+                    self.note(true, "software e-stop by the operator".into());
+                }
+                Ok(())
+            }
+            OperatorEvent::ResetEStop => {
+                let id = self.new_id();
+                self.robot_req = Some((id, RobotRequest::Reset));
+                self.commands.push_back(Command::Robot(RobotCommand::Reset { id }));
+                Ok(())
+            }
+            OperatorEvent::Answer { answer, .. } => self.on_answer(answer, prompted_at),
+        }
+    }
+
+    fn on_answer(&mut self, answer: &Answer, prompted_at: Option<f64>) -> Step {
+        let by = DecidedBy::Operator;
+        match answer {
+            Answer::BottleRefilled => {
                 self.tare();
                 Ok(())
             }
-            (E::Operator(O::SkipTrial), State::Preparing | State::Faulted | State::Deciding) => {
-                self.decide(Decision::Skip, DecidedBy::Operator);
-                self.finish_trial(TrialStatus::Skipped, None)
+            Answer::AcceptReading => {
+                let g = self.last_reading_value();
+                self.decide(Decision::Accept, by, prompted_at);
+                self.finish_trial(TrialStatus::Accepted, g)
             }
-            (E::Scale(ScaleEvent::Tared), State::Taring) => self.upload(),
-            (E::Scale(ScaleEvent::Error { message }), State::Taring) => {
-                self.fault("scale tare failed", message.clone())
-            }
-            (E::Scale(ScaleEvent::Timeout), State::Taring) => self.fault("scale tare timeout", "no answer".into()),
-            (E::Robot(RobotEvent::Accepted), State::Uploading) => {
-                self.start_motion();
-                Ok(())
-            }
-            (E::Robot(RobotEvent::Rejected { reason }), State::Uploading) => {
-                self.fault("trajectory refused", reason.clone())
-            }
-            (E::Robot(RobotEvent::Done), State::Moving) => {
-                self.request_reading();
-                Ok(())
-            }
-            (E::Scale(ScaleEvent::Reading { grams, stable }), State::Reading) => {
-                self.on_reading(Some(*grams), *stable, None)
-            }
-            (E::Scale(ScaleEvent::Error { message }), State::Reading) => {
-                self.on_reading(None, false, Some(format!("scale error: {message}")))
-            }
-            (E::Scale(ScaleEvent::Timeout), State::Reading) => {
-                self.on_reading(None, false, Some("scale timeout".into()))
-            }
-            (E::Operator(O::AcceptReading), State::Deciding) => {
-                match self.last_reading_value() {
-                    Some(g) => {
-                        self.decide(Decision::Accept, DecidedBy::Operator);
-                        self.finish_trial(TrialStatus::Accepted, Some(g))
-                    }
-                    // nothing to accept: ask again
-                    None => unexpected(self, &event),
-                }
-            }
-            (E::Operator(O::RejectReading), State::Deciding) => {
-                self.decide(Decision::Reject, DecidedBy::Operator);
+            Answer::RejectReading => {
+                self.decide(Decision::Reject, by, prompted_at);
                 self.finish_trial(TrialStatus::Rejected, None)
             }
-            (E::Operator(O::RetryReading), State::Deciding) => {
-                self.decide(Decision::Retry, DecidedBy::Operator);
+            Answer::RetryReading => {
+                self.decide(Decision::Retry, by, prompted_at);
                 self.request_reading();
                 Ok(())
             }
-            (E::Operator(O::EnterReading { grams }), State::Deciding) if grams.is_finite() && *grams >= 0.0 => {
-                self.decide(Decision::Manual { grams: *grams }, DecidedBy::Operator);
-                self.finish_trial(TrialStatus::Accepted, Some(*grams))
+            Answer::EnterReading { grams } => self.enter_reading(*grams, prompted_at),
+            Answer::ConfirmReading => {
+                let g = self.current.as_ref().and_then(|c| c.readings.last()).and_then(|r| r.grams);
+                self.decide(Decision::Manual { grams: g.unwrap_or(f64::NAN) }, by, prompted_at);
+                self.finish_trial(TrialStatus::Accepted, g)
             }
-            (E::Operator(O::RetryTrial), State::Faulted) => {
-                self.decide(Decision::RetryTrial, DecidedBy::Operator);
+            Answer::SkipTrial => {
+                self.decide(Decision::Skip, by, prompted_at);
+                self.finish_trial(TrialStatus::Skipped, None)
+            }
+            Answer::RetryTrial => {
+                self.decide(Decision::RetryTrial, by, prompted_at);
                 self.retry_trial()
             }
-            (E::Deadline, _) => self.on_deadline(),
-            _ => unexpected(self, &event),
+            Answer::RetrySave => {
+                self.decide(Decision::RetrySave, by, prompted_at);
+                self.fault = None;
+                let next = self.after_save.unwrap_or(AfterSave::BeginTrial);
+                self.save_then(next);
+                Ok(())
+            }
+            Answer::ContinueUnsaved => {
+                self.decide(Decision::ContinueUnsaved, by, prompted_at);
+                self.fault = None;
+                self.save_failed = false;
+                self.note(true, "continuing although the last save failed (operator's decision)".into());
+                match self.after_save.take().unwrap_or(AfterSave::BeginTrial) {
+                    AfterSave::BeginTrial => self.continue_after_fault(),
+                    AfterSave::Abort => {
+                        self.state = State::Aborted;
+                        self.commands.push_back(Command::Notice(Notice::Aborted));
+                        Ok(())
+                    }
+                }
+            }
+        }
+    }
+
+    fn on_robot(&mut self, ev: &RobotEvent, event: &Event) -> Step {
+        match ev {
+            RobotEvent::Connected { pose } => {
+                self.arm.connected = true;
+                self.arm.pose = Some(*pose);
+                self.note(false, format!("arm connected at {}", fmt_pose(pose)));
+                self.robot_became_available()
+            }
+            RobotEvent::Ready => {
+                if !self.arm.connected {
+                    return self.refuse(event, Refused::NotNow);
+                }
+                self.arm.ready = true;
+                self.note(false, "arm ready".into());
+                self.robot_became_available()
+            }
+            RobotEvent::EStopReleased => {
+                self.arm.estop = false;
+                self.arm.ready = false;
+                if matches!(self.robot_req, Some((_, RobotRequest::Reset))) {
+                    self.robot_req = None;
+                }
+                self.note(false, "e-stop released (waiting for the arm to be ready)".into());
+                Ok(())
+            }
+            RobotEvent::EStop => {
+                let was = self.arm.estop;
+                self.arm_stopped_hard();
+                if self.state.is_terminal() || (was && self.fault.as_ref().is_some_and(|f| f.kind == FaultKind::EStop))
+                {
+                    self.note(true, "e-stop reported".into());
+                } else {
+                    self.raise(FaultKind::EStop, "emergency stop".into());
+                }
+                Ok(())
+            }
+            RobotEvent::Disconnected => {
+                self.arm = ArmStatus::default();
+                self.robot_req = None;
+                self.timers.stop(Timer::Upload);
+                self.timers.stop(Timer::Motion);
+                self.timers.stop(Timer::Stop);
+                self.motion = None;
+                if self.state.is_terminal() {
+                    self.note(true, "arm disconnected".into());
+                } else {
+                    self.raise(FaultKind::RobotDisconnected, "connection to the robot bridge lost".into());
+                }
+                Ok(())
+            }
+            RobotEvent::Fault { id, kind, message } => {
+                if let Some(id) = id
+                    && self.robot_req.map(|r| r.0) != Some(*id)
+                {
+                    return self.ignore(event, Refused::StaleReply { id: *id, in_flight: self.robot_request() });
+                }
+                let kind = if kind.is_robot() { *kind } else { FaultKind::RobotFault };
+                if matches!(kind, FaultKind::Watchdog) {
+                    self.arm.ready = false;
+                }
+                self.raise(kind, message.clone());
+                Ok(())
+            }
+            RobotEvent::Accepted { id } => {
+                let Some(motion) = self.expect_robot(*id, event, |r| match r {
+                    RobotRequest::Upload(m) => Some(m),
+                    _ => None,
+                })?
+                else {
+                    return Ok(());
+                };
+                self.timers.stop(Timer::Upload);
+                self.start_motion(motion)
+            }
+            RobotEvent::Rejected { id, reason } => {
+                if self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Upload(_)).then_some(()))?.is_none() {
+                    return Ok(());
+                }
+                self.robot_req = None;
+                self.timers.stop(Timer::Upload);
+                self.raise(FaultKind::UploadRefused, reason.clone());
+                Ok(())
+            }
+            RobotEvent::Started { id } => {
+                self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Start(_)).then_some(()))?;
+                Ok(())
+            }
+            RobotEvent::Progress { id, pose, .. } => {
+                if self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Start(_)).then_some(()))?.is_some() {
+                    self.arm.pose = Some(*pose);
+                }
+                Ok(())
+            }
+            RobotEvent::Done { id, pose } => {
+                let Some(motion) = self.expect_robot(*id, event, |r| match r {
+                    RobotRequest::Start(m) => Some(m),
+                    _ => None,
+                })?
+                else {
+                    return Ok(());
+                };
+                self.robot_req = None;
+                self.timers.stop(Timer::Motion);
+                self.arm.pose = Some(*pose);
+                self.motion = None;
+                match motion {
+                    Motion::Return => self.approach(),
+                    Motion::Trial(_) => {
+                        self.settle();
+                        Ok(())
+                    }
+                }
+            }
+            RobotEvent::Stopped { id, pose } => {
+                if self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Stop).then_some(()))?.is_none() {
+                    return Ok(());
+                }
+                self.robot_req = None;
+                self.timers.stop(Timer::Stop);
+                self.arm.pose = Some(*pose);
+                self.note(false, format!("arm stopped at {}", fmt_pose(pose)));
+                self.robot_became_available()
+            }
+        }
+    }
+
+    /// Checks that `id` is the robot request in flight and of the kind `pick` accepts;
+    /// otherwise records and refuses the event.
+    fn expect_robot<T>(
+        &mut self,
+        id: RequestId,
+        event: &Event,
+        pick: impl Fn(RobotRequest) -> Option<T>,
+    ) -> Result<Option<T>, SessionError> {
+        match self.robot_req {
+            Some((rid, r)) if rid == id => match pick(r) {
+                Some(t) => Ok(Some(t)),
+                None => self.ignore(event, Refused::StaleReply { id, in_flight: Some(rid) }).map(|_| None),
+            },
+            other => self.ignore(event, Refused::StaleReply { id, in_flight: other.map(|r| r.0) }).map(|_| None),
+        }
+    }
+
+    fn expect_scale(&mut self, id: RequestId, event: &Event) -> Result<Option<ScaleRequest>, SessionError> {
+        match self.scale_req {
+            Some((rid, r)) if rid == id => Ok(Some(r)),
+            other => self.ignore(event, Refused::StaleReply { id, in_flight: other.map(|r| r.0) }).map(|_| None),
+        }
+    }
+
+    fn on_scale(&mut self, ev: &ScaleEvent, event: &Event) -> Step {
+        match ev {
+            ScaleEvent::Connected { device } => {
+                self.scale.device = Some(device.clone());
+                self.scale.disconnected = false;
+                self.note(false, format!("scale connected: {device}"));
+                Ok(())
+            }
+            ScaleEvent::Disconnected => {
+                self.scale.disconnected = true;
+                self.scale_req = None;
+                self.timers.stop(Timer::Tare);
+                self.timers.stop(Timer::Reading);
+                if self.state.is_terminal() {
+                    self.note(true, "scale disconnected".into());
+                } else {
+                    self.raise(FaultKind::ScaleDisconnected, "connection to the scale lost".into());
+                }
+                Ok(())
+            }
+            ScaleEvent::Tared { id, tare_g } => match self.expect_scale(*id, event)? {
+                Some(ScaleRequest::Tare) => {
+                    self.scale_req = None;
+                    self.timers.stop(Timer::Tare);
+                    self.scale.tare_g = Some(*tare_g);
+                    self.upload_trial()
+                }
+                Some(ScaleRequest::Read) => self.ignore(event, Refused::StaleReply { id: *id, in_flight: Some(*id) }),
+                None => Ok(()),
+            },
+            ScaleEvent::Reading { id, grams, stable, mode } => match self.expect_scale(*id, event)? {
+                Some(ScaleRequest::Read) => {
+                    let source = match mode {
+                        ReadMode::Stable => ReadingSource::Stable,
+                        ReadMode::Immediate => ReadingSource::Immediate,
+                    };
+                    self.on_reading(Some(*grams), *stable, source, None, Vec::new())
+                }
+                Some(ScaleRequest::Tare) => self.ignore(event, Refused::StaleReply { id: *id, in_flight: Some(*id) }),
+                None => Ok(()),
+            },
+            ScaleEvent::OutOfRange { id, overload } => {
+                let flag = if *overload { Flag::Overload } else { Flag::Underload };
+                match self.expect_scale(*id, event)? {
+                    Some(ScaleRequest::Read) => {
+                        self.on_reading(None, false, self.read_source(), Some(flag.word().into()), vec![flag])
+                    }
+                    Some(ScaleRequest::Tare) => {
+                        self.scale_req = None;
+                        self.raise(FaultKind::ScaleOutOfRange, format!("{} while taring", flag.word()));
+                        Ok(())
+                    }
+                    None => Ok(()),
+                }
+            }
+            ScaleEvent::Error { id, message } => match self.expect_scale(*id, event)? {
+                Some(ScaleRequest::Read) => {
+                    self.on_reading(None, false, self.read_source(), Some(format!("scale error: {message}")), vec![])
+                }
+                Some(ScaleRequest::Tare) => {
+                    self.scale_req = None;
+                    self.raise(FaultKind::TareFailed, message.clone());
+                    Ok(())
+                }
+                None => Ok(()),
+            },
+            ScaleEvent::Timeout { id } => match self.expect_scale(*id, event)? {
+                Some(ScaleRequest::Read) => {
+                    self.on_reading(None, false, self.read_source(), Some("scale timeout".into()), vec![])
+                }
+                Some(ScaleRequest::Tare) => {
+                    self.scale_req = None;
+                    self.raise(FaultKind::TareTimeout, "the scale did not answer the tare".into());
+                    Ok(())
+                }
+                None => Ok(()),
+            },
+        }
+    }
+
+    fn on_shell(&mut self, ev: &ShellEvent, event: &Event) -> Step {
+        let (ShellEvent::Saved { id } | ShellEvent::SaveFailed { id, .. }) = ev;
+        if self.save_req != Some(*id) {
+            return self.ignore(event, Refused::StaleReply { id: *id, in_flight: self.save_req });
+        }
+        self.save_req = None;
+        match ev {
+            ShellEvent::Saved { .. } => {
+                self.save_failed = false;
+                if self.state == State::Saving {
+                    return match self.after_save.take() {
+                        Some(AfterSave::Abort) => {
+                            self.state = State::Aborted;
+                            self.commands.push_back(Command::Notice(Notice::Aborted));
+                            Ok(())
+                        }
+                        Some(AfterSave::BeginTrial) | None => self.begin_trial(),
+                    };
+                }
+                Ok(())
+            }
+            ShellEvent::SaveFailed { message, .. } => {
+                self.save_failed = true;
+                self.raise(FaultKind::SaveFailed, message.clone());
+                Ok(())
+            }
+        }
+    }
+
+    fn on_deadline(&mut self, event: &Event) -> Step {
+        let Some(timer) = self.timers.expired(self.now_s) else {
+            return self.refuse(event, Refused::NotDue);
+        };
+        self.timers.stop(timer);
+        match timer {
+            Timer::Tare => {
+                self.scale_req = None;
+                self.raise(FaultKind::TareTimeout, "no answer to the tare before the deadline".into());
+                Ok(())
+            }
+            Timer::Upload => {
+                self.robot_req = None;
+                self.raise(FaultKind::UploadTimeout, "the bridge did not accept the upload in time".into());
+                Ok(())
+            }
+            Timer::Motion => {
+                self.raise(FaultKind::MotionTimeout, "no completion before the deadline".into());
+                Ok(())
+            }
+            Timer::Stop => {
+                self.robot_req = None;
+                self.arm.pose = None;
+                self.raise(FaultKind::StopTimeout, "the arm did not confirm the stop in time".into());
+                Ok(())
+            }
+            Timer::Settle => {
+                self.request_reading();
+                Ok(())
+            }
+            Timer::Reading => {
+                self.scale_req = None;
+                self.on_reading(None, false, self.read_source(), Some("reading deadline passed".into()), vec![])
+            }
         }
     }
 
     // ---- transitions -------------------------------------------------------------------
 
-    fn begin_trial(&mut self) -> Result<(), SessionError> {
-        // a trial given up by the tilt check is recorded and the next one planned, in a
-        // loop rather than by recursion (a long session of impossible tilts stays flat)
-        while self.plan_next_trial()? {}
-        Ok(())
+    fn new_id(&mut self) -> RequestId {
+        let id = RequestId(self.next_id);
+        self.next_id += 1;
+        id
     }
 
-    /// Plans and starts the next trial. Returns `true` when that trial was given up at
-    /// once (tilt check) and the caller should plan another.
-    fn plan_next_trial(&mut self) -> Result<bool, SessionError> {
-        self.deadline = None;
-        if self.aborted || self.schedule.is_done() {
-            self.finish_session();
-            return Ok(false);
+    fn ask(&mut self, kind: PromptKind) {
+        let id = PromptId(self.next_id);
+        self.next_id += 1;
+        let p = Prompt { id, at_s: self.now_s, kind };
+        self.prompt = Some(p.clone());
+        self.commands.push_back(Command::Operator(p));
+    }
+
+    pub(super) fn note(&mut self, warn: bool, text: String) {
+        if self.log.len() == LOG_LEN {
+            self.log.pop_front();
+        }
+        self.log.push_back(LogEntry { at_s: self.now_s, warn, text });
+    }
+
+    fn save_then(&mut self, next: AfterSave) {
+        let id = self.new_id();
+        self.save_req = Some(id);
+        self.after_save = Some(next);
+        self.state = State::Saving;
+        self.commands.push_back(Command::Notice(Notice::Save { id }));
+    }
+
+    fn begin_trial(&mut self) -> Step {
+        self.timers.clear();
+        self.fault = None;
+        self.prompt = None;
+        if self.aborted {
+            self.state = State::Aborted;
+            return Ok(());
+        }
+        if self.schedule.is_done() {
+            self.state = State::Finished;
+            self.note(false, format!("session finished: {} trials", self.trials.len()));
+            self.commands.push_back(Command::Notice(Notice::Finished));
+            return Ok(());
         }
         if self.paused {
             self.state = State::Idle;
-            self.commands.push_back(Command::Prompt(Prompt::Paused));
-            return Ok(false);
+            self.note(false, "paused".into());
+            self.commands.push_back(Command::Notice(Notice::Paused));
+            return Ok(());
         }
-        // tilt check: regenerate with fresh noise until the final third tilts enough
-        let mut attempts = Vec::new();
+        self.plan_trial()
+    }
+
+    /// Plans the next trial: regenerates with fresh noise until a trajectory passes both
+    /// the tilt check (RAS §3.3.2) and the safety gate, within `tilt.max_attempts`.
+    fn plan_trial(&mut self) -> Step {
         let tilt = self.cfg.tilt.clone();
-        let limit = self.cfg.schedule.task.workspace.phi_rad;
+        let phi_limit = self.cfg.schedule.task.workspace.phi_rad;
+        let start = {
+            let s = self.cfg.schedule.task.start;
+            Pose::new(s[0], s[1], s[2])
+        };
+        let mut attempts = Vec::new();
+        let mut chosen: Option<SafeTrajectory> = None;
         let mut last: Option<TrialPlan> = None;
-        let mut chosen: Option<Trajectory> = None;
         for attempt in 0..tilt.max_attempts {
-            let Some(plan) = self.schedule.plan_attempt(attempt) else {
-                self.finish_session();
-                return Ok(false);
-            };
+            let Some(plan) = self.schedule.plan_attempt(attempt) else { break };
             let plan = plan.clone();
-            let trajectory = trajectory_of(&mut self.evaluator, &plan, limit)?;
+            let trajectory = trajectory_of(&mut self.evaluator, &plan, phi_limit)
+                .map_err(|e| SessionError::Internal(format!("trajectory generation: {e}")))?;
             let phi: Vec<f64> = trajectory.samples.iter().map(|s| s[3]).collect();
             let mean = tilt.tail_mean(&phi);
             let passed = mean >= tilt.min_mean_rad;
-            attempts.push(TiltAttempt { attempt, tail_mean_rad: mean, passed });
+            let mut rec = TiltAttempt { attempt, tail_mean_rad: mean, passed, refused: None };
             last = Some(plan);
             if passed {
-                chosen = Some(trajectory);
+                match safety::check(trajectory, &self.cfg.safety, start) {
+                    Ok(safe) => chosen = Some(safe),
+                    Err(refusal) => rec.refused = Some(refusal),
+                }
+            }
+            attempts.push(rec);
+            if chosen.is_some() {
                 break;
             }
         }
-        // the schedule's pending plan is the last attempt drawn: the one that passed, or
-        // the last one tried when the trial is given up
-        let Some(plan_any) = last else {
-            self.finish_session();
-            return Ok(false);
+        let Some(plan) = last else {
+            self.state = State::Finished;
+            self.commands.push_back(Command::Notice(Notice::Finished));
+            return Ok(());
         };
         self.current = Some(SessionTrial {
-            index: plan_any.index,
-            epoch: plan_any.epoch,
-            stage: Some(plan_any.stage),
-            goal: plan_any.goal,
+            index: plan.index,
+            epoch: plan.epoch,
+            stage: Some(plan.stage),
+            goal: plan.goal,
             tilt_attempts: attempts,
             started_s: self.now_s,
             ..SessionTrial::default()
         });
         self.reading_retries = 0;
+        self.reading_attempts = 0;
+        self.returns = 0;
         match chosen {
             None => {
-                let n = tilt.max_attempts;
-                self.commands.push_back(Command::Prompt(Prompt::TiltGivenUp { trial: plan_any.index, attempts: n }));
-                self.decide(Decision::Skip, DecidedBy::Policy);
-                self.complete_trial(TrialStatus::Skipped, None)?;
-                Ok(true)
+                let c = self.current.as_ref().map(|c| c.tilt_attempts.as_slice()).unwrap_or_default();
+                let given = GivenUp {
+                    trial: plan.index,
+                    tilt_failures: c.iter().filter(|a| !a.passed).count() as u32,
+                    gate_refusals: c.iter().filter(|a| a.refused.is_some()).count() as u32,
+                };
+                self.note(
+                    true,
+                    format!(
+                        "trial {} given up: {} attempts failed the tilt check, {} the safety gate",
+                        plan.index + 1,
+                        given.tilt_failures,
+                        given.gate_refusals
+                    ),
+                );
+                self.commands.push_back(Command::Notice(Notice::TrialGivenUp(given)));
+                self.decide(Decision::Skip, DecidedBy::Policy, None);
+                self.complete_trial(TrialStatus::Skipped, None)
             }
-            Some(trajectory) => {
-                self.trajectory = Some(trajectory);
-                self.prepare();
-                Ok(false)
+            Some(safe) => {
+                let shown = ShownTrajectory {
+                    trial: plan.index,
+                    pour: PourPrediction::of(&self.cfg.schedule.task.geometry, safe.trajectory()).map(Arc::new),
+                    trajectory: Arc::new(safe.trajectory().clone()),
+                };
+                if self.initial.is_none() {
+                    self.initial = Some(shown.clone());
+                }
+                self.shown = Some(shown);
+                self.trajectory = Some(safe);
+                let n = self.current.as_ref().map(|c| c.tilt_attempts.len()).unwrap_or(0);
+                self.note(
+                    false,
+                    format!("trial {} planned ({n} attempt{})", plan.index + 1, if n == 1 { "" } else { "s" }),
+                );
+                self.approach()
             }
         }
+    }
+
+    /// Brings the arm to the trajectory's first pose if needed, then prepares the trial.
+    fn approach(&mut self) -> Step {
+        if self.current.is_none() {
+            return Ok(());
+        }
+        if !self.arm.can_move() || self.robot_req.is_some() {
+            self.state = State::WaitingForRobot;
+            return Ok(());
+        }
+        let Some(first) = self.trajectory.as_ref().map(SafeTrajectory::first_pose) else {
+            return Err(SessionError::Internal("no trajectory for the trial in flight".into()));
+        };
+        let Some(pose) = self.arm.pose else { return Ok(()) };
+        let lim = &self.cfg.safety;
+        let near = (pose.y_m - first.y_m).abs() <= lim.start_tolerance_m
+            && (pose.z_m - first.z_m).abs() <= lim.start_tolerance_m
+            && (pose.phi_rad - first.phi_rad).abs() <= lim.start_tolerance_rad;
+        if near {
+            self.prepare();
+            return Ok(());
+        }
+        if self.returns > 0 {
+            self.raise(
+                FaultKind::PoseMismatch,
+                format!(
+                    "after the move back the arm is at {}, the trial starts at {}",
+                    fmt_pose(&pose),
+                    fmt_pose(&first)
+                ),
+            );
+            return Ok(());
+        }
+        self.returns += 1;
+        let dt = self.cfg.schedule.task.dmp.dt_s;
+        let back = safety::min_jerk_move(pose, first, dt, lim, 0.5, 1.0);
+        match safety::check(back, lim, pose) {
+            Ok(safe) => {
+                self.note(false, format!("returning to the start pose from {}", fmt_pose(&pose)));
+                self.upload(Motion::Return, safe);
+            }
+            Err(refusal) => self.raise(FaultKind::ReturnRefused, refusal.to_string()),
+        }
+        Ok(())
+    }
+
+    fn robot_became_available(&mut self) -> Step {
+        if self.state == State::WaitingForRobot { self.approach() } else { Ok(()) }
     }
 
     fn prepare(&mut self) {
@@ -631,61 +1290,86 @@ impl Session {
             self.tare();
         } else {
             self.state = State::Preparing;
-            self.deadline = None;
             let trial = self.current_index();
-            self.commands.push_back(Command::Prompt(Prompt::PrepareTrial { trial }));
+            self.ask(PromptKind::PrepareTrial { trial });
         }
     }
 
     fn tare(&mut self) {
+        let id = self.new_id();
         self.state = State::Taring;
-        self.deadline = Some(self.now_s + self.cfg.timeouts.tare_s);
-        self.commands.push_back(Command::TareScale);
+        self.scale_req = Some((id, ScaleRequest::Tare));
+        self.timers.set(Timer::Tare, self.now_s + self.cfg.timeouts.tare_s);
+        self.commands.push_back(Command::Scale(ScaleCommand::Tare { id }));
     }
 
-    fn upload(&mut self) -> Result<(), SessionError> {
-        let Some(trajectory) = self.trajectory.clone() else {
-            return self.fault("internal", "no trajectory to upload".into());
+    fn upload_trial(&mut self) -> Step {
+        let Some(safe) = self.trajectory.clone() else {
+            return Err(SessionError::Internal("no trajectory to upload".into()));
         };
-        self.state = State::Uploading;
-        self.deadline = Some(self.now_s + self.cfg.timeouts.upload_s);
+        // the arm must still be where the trajectory starts (it was checked before the tare)
+        let Some(pose) = self.arm.pose.filter(|_| self.arm.can_move()) else {
+            self.state = State::WaitingForRobot;
+            return Ok(());
+        };
+        if let Err(refusal) = safe.recheck(&self.cfg.safety, pose) {
+            self.raise(FaultKind::PoseMismatch, refusal.to_string());
+            return Ok(());
+        }
         let trial = self.current_index();
-        self.commands.push_back(Command::SendTrajectory { trial, trajectory });
+        self.upload(Motion::Trial(trial), safe);
         Ok(())
     }
 
-    fn start_motion(&mut self) {
-        let duration = self.trajectory.as_ref().map(Trajectory::duration_s).unwrap_or(0.0);
-        self.state = State::Moving;
-        self.deadline = Some(self.now_s + duration + self.cfg.timeouts.motion_margin_s);
-        let trial = self.current_index();
-        self.commands.push_back(Command::StartMotion { trial });
+    fn upload(&mut self, motion: Motion, trajectory: SafeTrajectory) {
+        debug_assert!(self.fault.is_none() && !self.save_failed && self.save_req.is_none());
+        let id = self.new_id();
+        self.state = if motion == Motion::Return { State::Returning } else { State::Uploading };
+        self.robot_req = Some((id, RobotRequest::Upload(motion)));
+        self.motion = Some(MotionInfo { motion, since_s: self.now_s, duration_s: trajectory.duration_s() });
+        self.timers.set(Timer::Upload, self.now_s + self.cfg.timeouts.upload_s);
+        self.commands.push_back(Command::Robot(RobotCommand::Upload { id, motion, trajectory }));
+    }
+
+    fn start_motion(&mut self, motion: Motion) -> Step {
+        let id = self.new_id();
+        let duration = self.motion.map(|m| m.duration_s).unwrap_or(0.0);
+        self.state = if motion == Motion::Return { State::Returning } else { State::Moving };
+        self.robot_req = Some((id, RobotRequest::Start(motion)));
+        self.motion = Some(MotionInfo { motion, since_s: self.now_s, duration_s: duration });
+        self.arm.pose = None;
+        self.timers.set(Timer::Motion, self.now_s + duration + self.cfg.timeouts.motion_margin_s);
+        self.commands.push_back(Command::Robot(RobotCommand::Start { id, motion }));
+        Ok(())
+    }
+
+    fn settle(&mut self) {
+        if self.cfg.scale.settle_s > 0.0 {
+            self.state = State::Settling;
+            self.timers.set(Timer::Settle, self.now_s + self.cfg.scale.settle_s);
+        } else {
+            self.request_reading();
+        }
     }
 
     fn request_reading(&mut self) {
+        let id = self.new_id();
         self.state = State::Reading;
-        self.deadline = Some(self.now_s + self.cfg.timeouts.reading_s);
-        let trial = self.current_index();
-        self.commands.push_back(Command::RequestReading { trial });
+        self.reading_attempts += 1;
+        self.scale_req = Some((id, ScaleRequest::Read));
+        self.timers.set(Timer::Reading, self.now_s + self.cfg.timeouts.reading_s);
+        self.commands.push_back(Command::Scale(ScaleCommand::Read { id, mode: self.cfg.scale.mode }));
     }
 
-    fn on_deadline(&mut self) -> Result<(), SessionError> {
-        match self.deadline {
-            Some(d) if self.now_s >= d => {}
-            _ => return Err(SessionError::Unexpected { event: "Deadline (not due)".into(), state: self.state }),
+    fn read_source(&self) -> ReadingSource {
+        match self.cfg.scale.mode {
+            ReadMode::Stable => ReadingSource::Stable,
+            ReadMode::Immediate => ReadingSource::Immediate,
         }
-        self.deadline = None;
-        match self.state {
-            State::Taring => return self.fault("scale tare timeout", "no answer before the deadline".into()),
-            State::Uploading => return self.fault("upload timeout", "the bridge did not accept in time".into()),
-            State::Moving => return self.fault("motion timeout", "no completion before the deadline".into()),
-            State::Reading => return self.on_reading(None, false, Some("reading deadline passed".into())),
-            _ => {}
-        }
-        Ok(())
     }
 
-    fn flags(&self, grams: f64, stable: bool) -> Vec<Flag> {
+    /// The validation flags of `grams` (device readings and typed values alike).
+    pub fn flags(&self, grams: f64, stable: bool) -> Vec<Flag> {
         let v = &self.cfg.validation;
         let mut f = Vec::new();
         if grams < 0.0 {
@@ -711,41 +1395,98 @@ impl Session {
         f
     }
 
-    fn on_reading(&mut self, grams: Option<f64>, stable: bool, error: Option<String>) -> Result<(), SessionError> {
-        self.deadline = None;
+    fn on_reading(
+        &mut self,
+        grams: Option<f64>,
+        stable: bool,
+        source: ReadingSource,
+        error: Option<String>,
+        mut flags: Vec<Flag>,
+    ) -> Step {
+        self.timers.stop(Timer::Reading);
+        self.scale_req = None;
         let (grams, error) = match grams {
             Some(g) if !g.is_finite() => (None, Some(format!("non-finite reading {g}"))),
             other => (other, error),
         };
-        let flags = grams.map(|g| self.flags(g, stable)).unwrap_or_default();
-        let at_s = self.now_s;
-        let trial = self.current_index();
-        if let Some(c) = &mut self.current {
-            c.readings.push(RawReading { at_s, grams, stable, error: error.clone(), flags: flags.clone() });
+        if let Some(g) = grams {
+            flags.extend(self.flags(g, stable));
         }
-        let good = grams.is_some_and(f64::is_finite) && flags.is_empty();
+        let reading =
+            RawReading { at_s: self.now_s, grams, stable, error: error.clone(), flags: flags.clone(), source };
+        self.scale.last = Some(reading.clone());
+        if let Some(c) = &mut self.current {
+            c.readings.push(reading);
+        }
+        let trial = self.current_index();
+        let good = grams.is_some() && flags.is_empty();
+        self.note(
+            !good,
+            format!(
+                "trial {}: reading {}{}",
+                trial + 1,
+                grams.map(|g| format!("{g:.1} g")).unwrap_or_else(|| error.unwrap_or("missing".into())),
+                if flags.is_empty() {
+                    String::new()
+                } else {
+                    format!(" [{}]", flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", "))
+                }
+            ),
+        );
         let policy = self.cfg.policy.clone();
         if good && policy.auto_accept {
-            self.decide(Decision::Accept, DecidedBy::Policy);
+            self.decide(Decision::Accept, DecidedBy::Policy, None);
             return self.finish_trial(TrialStatus::Accepted, grams);
         }
         if !good {
             match policy.on_flagged {
                 FlaggedPolicy::RetryThenReject if self.reading_retries < policy.max_reading_retries => {
                     self.reading_retries += 1;
-                    self.decide(Decision::Retry, DecidedBy::Policy);
+                    self.decide(Decision::Retry, DecidedBy::Policy, None);
                     self.request_reading();
                     return Ok(());
                 }
                 FlaggedPolicy::RetryThenReject | FlaggedPolicy::Reject => {
-                    self.decide(Decision::Reject, DecidedBy::Policy);
+                    self.decide(Decision::Reject, DecidedBy::Policy, None);
                     return self.finish_trial(TrialStatus::Rejected, None);
                 }
                 FlaggedPolicy::Ask => {}
             }
         }
         self.state = State::Deciding;
-        self.commands.push_back(Command::Prompt(Prompt::DecideReading { trial, grams, flags }));
+        self.ask(PromptKind::DecideReading { trial, grams, flags });
+        Ok(())
+    }
+
+    fn enter_reading(&mut self, grams: f64, prompted_at: Option<f64>) -> Step {
+        let flags = self.flags(grams, true);
+        let reading = RawReading {
+            at_s: self.now_s,
+            grams: Some(grams),
+            stable: true,
+            error: None,
+            flags: flags.clone(),
+            source: ReadingSource::Manual,
+        };
+        if let Some(c) = &mut self.current {
+            c.readings.push(reading);
+        }
+        let by = DecidedBy::Operator;
+        if flags.is_empty() {
+            self.decide(Decision::Manual { grams }, by, prompted_at);
+            return self.finish_trial(TrialStatus::Accepted, Some(grams));
+        }
+        self.decide(Decision::Entered { grams }, by, prompted_at);
+        self.state = State::Confirming;
+        let trial = self.current_index();
+        self.note(
+            true,
+            format!(
+                "typed {grams:.1} g is flagged [{}]: confirm it or choose otherwise",
+                flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", ")
+            ),
+        );
+        self.ask(PromptKind::ConfirmReading { trial, grams, flags });
         Ok(())
     }
 
@@ -753,87 +1494,155 @@ impl Session {
         self.current.as_ref()?.readings.last()?.grams.filter(|g| g.is_finite())
     }
 
-    fn decide(&mut self, decision: Decision, by: DecidedBy) {
-        let at_s = self.now_s;
-        if let Some(c) = &mut self.current {
-            c.decisions.push(DecisionRecord { at_s, decision, by });
-        }
-    }
-
-    fn fault(&mut self, kind: &str, message: String) -> Result<(), SessionError> {
-        let moving = matches!(self.state, State::Moving | State::Uploading);
-        if moving {
-            self.commands.push_back(Command::StopMotion);
-        }
-        let record = FaultRecord { at_s: self.now_s, kind: kind.to_string(), message: message.clone() };
-        let trial = self.current.as_ref().map(|c| c.index);
+    fn decide(&mut self, decision: Decision, by: DecidedBy, prompted_at_s: Option<f64>) {
+        let rec = DecisionRecord { at_s: self.now_s, decision, by, prompted_at_s };
         match &mut self.current {
-            Some(c) => c.faults.push(record),
-            None => self.session_faults.push(record),
+            Some(c) => c.decisions.push(rec),
+            None => self.session_decisions.push(rec),
         }
-        self.state = State::Faulted;
-        self.deadline = None;
-        let retries = self.current.as_ref().map(|c| c.faults.len()).unwrap_or(usize::MAX);
-        if self.current.is_some() && retries <= self.cfg.policy.auto_retry_faults as usize {
-            self.decide(Decision::RetryTrial, DecidedBy::Policy);
-            return self.retry_trial();
-        }
-        self.commands.push_back(Command::Prompt(Prompt::Fault { trial, kind: kind.to_string(), message }));
-        Ok(())
     }
 
-    fn retry_trial(&mut self) -> Result<(), SessionError> {
-        if self.current.is_none() {
-            // a fault between trials: just continue
-            self.state = State::Idle;
-            if self.started && !self.paused {
-                return self.begin_trial();
+    /// Records a fault, stops motion in progress, and either retries (the headless policy,
+    /// only for kinds that are safe to retry) or asks the operator.
+    fn raise(&mut self, kind: FaultKind, message: String) {
+        if self.motion_in_progress() && kind != FaultKind::EStop {
+            let id = self.new_id();
+            self.robot_req = Some((id, RobotRequest::Stop));
+            self.arm.pose = None;
+            self.commands.push_back(Command::Robot(RobotCommand::Stop { id }));
+            self.timers.clear();
+            self.timers.set(Timer::Stop, self.now_s + self.cfg.timeouts.stop_s);
+        } else {
+            let stop = self.timers.get(Timer::Stop);
+            self.timers.clear();
+            if let Some(at) = stop {
+                self.timers.set(Timer::Stop, at);
             }
-            return Ok(());
+        }
+        self.motion = None;
+        if self.scale_req.is_some() {
+            self.scale_req = None;
+        }
+        let record = FaultRecord { at_s: self.now_s, kind, message: message.clone() };
+        let trial = self.current.as_ref().map(|c| c.index);
+        self.note(true, format!("FAULT {kind}: {message}"));
+        match &mut self.current {
+            Some(c) => c.faults.push(record.clone()),
+            None => self.session_faults.push(record.clone()),
+        }
+        self.fault = Some(record);
+        self.state = State::Faulted;
+        let faults_this_trial = self.current.as_ref().map(|c| c.faults.len()).unwrap_or(usize::MAX);
+        if kind.is_retryable()
+            && self.current.is_some()
+            && !self.save_failed
+            && faults_this_trial <= self.cfg.policy.auto_retry_faults as usize
+        {
+            self.decide(Decision::RetryTrial, DecidedBy::Policy, None);
+            // a retry cannot fail before it commands anything: it only waits or plans a move
+            if let Err(e) = self.retry_trial() {
+                self.note(true, format!("retry failed: {e}"));
+            }
+            return;
+        }
+        self.ask(PromptKind::Fault { trial, kind, message });
+    }
+
+    fn arm_stopped_hard(&mut self) {
+        self.arm.estop = true;
+        self.arm.ready = false;
+        self.arm.pose = None;
+        self.robot_req = None;
+        self.motion = None;
+        self.timers.stop(Timer::Upload);
+        self.timers.stop(Timer::Motion);
+        self.timers.stop(Timer::Stop);
+    }
+
+    fn retry_trial(&mut self) -> Step {
+        self.fault = None;
+        self.prompt = None;
+        if self.current.is_none() {
+            return self.continue_after_fault();
         }
         self.reading_retries = 0;
-        self.prepare();
+        self.reading_attempts = 0;
+        self.returns = 0;
+        self.approach()
+    }
+
+    /// After a fault outside a trial: wait for a pending save, or go on with the session.
+    fn continue_after_fault(&mut self) -> Step {
+        self.fault = None;
+        if self.save_req.is_some() {
+            self.state = State::Saving;
+            return Ok(());
+        }
+        if self.current.is_some() {
+            return self.approach();
+        }
+        if self.started {
+            return self.begin_trial();
+        }
+        self.state = State::Idle;
         Ok(())
     }
 
-    fn finish_trial(&mut self, status: TrialStatus, accepted_g: Option<f64>) -> Result<(), SessionError> {
+    fn finish_trial(&mut self, status: TrialStatus, accepted_g: Option<f64>) -> Step {
         if self.current.is_none() {
-            // skip with no trial in flight (fault between trials)
-            self.state = State::Idle;
-            return if self.started && !self.paused { self.begin_trial() } else { Ok(()) };
+            // skip with no trial in flight (a fault between trials)
+            return self.continue_after_fault();
         }
-        self.complete_trial(status, accepted_g)?;
-        self.begin_trial()
+        self.complete_trial(status, accepted_g)
     }
 
-    /// Records the trial in flight, reports it to the learners and asks for a save.
-    fn complete_trial(&mut self, status: TrialStatus, accepted_g: Option<f64>) -> Result<(), SessionError> {
-        self.deadline = None;
-        let Some(mut rec) = self.current.take() else {
-            return Ok(());
-        };
+    /// Records the trial in flight, reports it to the learners and asks for a save. All or
+    /// nothing: the learners are updated on a copy that replaces them only on success.
+    fn complete_trial(&mut self, status: TrialStatus, accepted_g: Option<f64>) -> Step {
+        let Some(cur) = &self.current else { return Ok(()) };
+        let mut rec = cur.clone();
         rec.status = status;
         rec.accepted_g = accepted_g;
         rec.cost_g = accepted_g.map(|g| crate::pouring::robot_cost_g(self.cfg.fill_g, g));
         rec.finished_s = self.now_s;
         let outcome = self.outcome_of(&rec);
-        // the pending plan must be the one that ran (the attempt that passed the tilt check)
-        self.schedule.plan_attempt(rec.executed_attempt());
-        let rep = self.schedule.report(outcome.as_ref())?;
+        let mut schedule = self.schedule.clone();
+        // the pending plan must be the one that ran (the attempt that passed the checks)
+        schedule.plan_attempt(rec.executed_attempt());
+        let rep =
+            schedule.report(outcome.as_ref()).map_err(|e| SessionError::Internal(format!("learner update: {e}")))?;
+        self.schedule = schedule;
+        self.current = None;
+        self.timers.clear();
         // a learner update that had to be skipped is part of the record
         rec.learner_notes.extend(rep.skipped.iter().map(|e| e.to_string()));
         if let Some((epoch, test)) = rep.epoch_done {
             let snap = self.snapshot(epoch, rec.index, test);
             self.snapshots.push(snap);
-            self.commands.push_back(Command::LearnersUpdated { epoch, test_cost_g: test });
+            self.commands.push_back(Command::Notice(Notice::LearnersUpdated { epoch, test_cost_g: test }));
+            self.note(
+                false,
+                format!(
+                    "epoch {} done: test cost {}",
+                    epoch + 1,
+                    test.map(|c| format!("{c:.1} g")).unwrap_or("missing".into())
+                ),
+            );
         }
+        if let (Some(c), Some(shown)) = (rec.cost_g.filter(|_| status == TrialStatus::Accepted), &self.shown)
+            && shown.trial == rec.index
+            && self.best.as_ref().is_none_or(|(b, _)| c < *b)
+        {
+            self.best = Some((c, shown.clone()));
+        }
+        self.note(false, format!("trial {} {:?}", rec.index + 1, status).to_lowercase());
         self.trials.push(rec);
         self.trajectory = None;
-        self.commands.push_back(Command::Save);
+        self.save_then(AfterSave::BeginTrial);
         Ok(())
     }
 
-    fn snapshot(&self, epoch: usize, after_trial: usize, test: Option<f64>) -> EpochSnapshot {
+    pub(super) fn snapshot(&self, epoch: usize, after_trial: usize, test: Option<f64>) -> EpochSnapshot {
         EpochSnapshot {
             epoch,
             after_trial,
@@ -845,26 +1654,32 @@ impl Session {
     }
 
     fn abort(&mut self) {
-        if matches!(self.state, State::Moving | State::Uploading) {
-            self.commands.push_back(Command::StopMotion);
+        if self.motion_in_progress() {
+            let id = self.new_id();
+            self.robot_req = Some((id, RobotRequest::Stop));
+            self.commands.push_back(Command::Robot(RobotCommand::Stop { id }));
         }
         self.aborted = true;
+        self.timers.clear();
+        self.prompt = None;
+        self.fault = None;
+        self.motion = None;
         if let Some(mut c) = self.current.take() {
             c.finished_s = self.now_s;
-            c.decisions.push(DecisionRecord { at_s: self.now_s, decision: Decision::Skip, by: DecidedBy::Operator });
+            c.decisions.push(DecisionRecord {
+                at_s: self.now_s,
+                decision: Decision::Skip,
+                by: DecidedBy::Operator,
+                prompted_at_s: None,
+            });
             self.interrupted.push(c);
         }
-        self.commands.push_back(Command::Save);
-        self.finish_session();
+        self.trajectory = None;
+        self.note(true, "aborted by the operator: the saved file resumes".into());
+        self.save_then(AfterSave::Abort);
     }
 
-    fn finish_session(&mut self) {
-        self.state = State::Finished;
-        self.deadline = None;
-        self.commands.push_back(Command::Finished);
-    }
-
-    fn current_index(&self) -> usize {
+    pub(super) fn current_index(&self) -> usize {
         self.current.as_ref().map(|c| c.index).unwrap_or(self.trials.len())
     }
 
@@ -897,39 +1712,18 @@ impl Session {
     }
 }
 
-/// The Cartesian trajectory of `plan`, with φ hard-limited to `phi_limit` (the robot's
-/// [0, 7π/9]).
-pub fn trajectory_of(
-    evaluator: &mut Evaluator,
-    plan: &TrialPlan,
-    phi_limit: crate::task::Range,
-) -> Result<Trajectory, SessionError> {
-    evaluator.roll(&plan.shape())?;
-    let dt = evaluator.task().dmp.dt_s;
-    let tracks = evaluator.tracks();
-    let samples = (0..tracks[0].len())
-        .map(|i| [i as f64 * dt, tracks[0].position[i], tracks[1].position[i], phi_limit.clamp(tracks[2].position[i])])
-        .collect();
-    Ok(Trajectory { dt_s: dt, samples })
+fn fmt_pose(p: &Pose) -> String {
+    format!("y {:+.3} m, z {:+.3} m, φ {:.2} rad", p.y_m, p.z_m, p.phi_rad)
 }
 
-/// FNV-1a, 64 bit, over little-endian bit patterns.
-struct Fnv(u64);
-
-impl Fnv {
-    fn new() -> Self {
-        Self(0xcbf2_9ce4_8422_2325)
-    }
-    fn u64(&mut self, v: u64) {
-        for b in v.to_le_bytes() {
-            self.0 ^= u64::from(b);
-            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
-        }
-    }
-    fn f64(&mut self, v: f64) {
-        self.u64(v.to_bits());
-    }
-    fn finish(&self) -> u64 {
-        self.0
+/// A short description of an event for errors and logs.
+pub fn describe(event: &Event) -> String {
+    match event {
+        Event::Operator(OperatorEvent::Answer { prompt, answer }) => format!("answer {answer:?} to {prompt}"),
+        Event::Operator(op) => format!("operator {op:?}"),
+        Event::Robot(r) => format!("robot {r:?}"),
+        Event::Scale(s) => format!("scale {s:?}"),
+        Event::Shell(s) => format!("shell {s:?}"),
+        Event::Deadline => "deadline".into(),
     }
 }

@@ -4,23 +4,45 @@
 //! a scale it never touches: the shell feeds it [`Event`]s with the current time
 //! (`handle(event, now_s)`), carries out the [`Command`]s it emits (`poll_command`), and
 //! calls `handle(Event::Deadline, now_s)` once `poll_deadline` has passed. There is no
-//! I/O, no clock and no thread in here; drivers (`pourlab-hardware`), the headless runner
-//! and the UIs are thin shells around it.
+//! I/O, no clock and no thread in here; drivers and the wall-clock runner
+//! (`pourlab-hardware`) and the UIs are thin shells around it.
 //!
+//! Laid out like quinn-proto's connection, each file answers one question:
+//!
+//! * [`protocol`] — what comes in and goes out: events, commands by destination, request
+//!   and prompt ids, operator actions.
+//! * [`fault`] — the closed set of fault kinds and which may be retried without a person.
+//! * [`timer`] — the named deadlines.
+//! * [`safety`] — the gate: only a [`SafeTrajectory`](safety::SafeTrajectory) can be uploaded.
+//! * [`machine`] — the state machine (`handle`, `poll_command`, `poll_deadline`, `actions`).
+//! * [`view`] — the view model both UIs draw ([`Session::view`]).
+//! * [`trajectory`] — trajectories of trials and the pouring model's prediction of them.
 //! * [`config`] — everything a session is configured with (saved inside its file).
 //! * [`record`] — what is recorded: every trial, raw reading, decision and fault.
-//! * [`machine`] — the state machine itself, with the tilt check and reading validation.
 //! * [`file`](mod@file) — the RON session file: format version, migration, errors with line/column.
+//! * [`replay`] — the same view for trial n of a saved session.
 //! * [`sim`] — simulated devices (pouring model, scale noise, false zeros) and a harness
-//!   that pumps commands and events between a session and them, as quinn's test `Pair`.
-//! * [`replay`] — a timeline over a saved session for the GUI/TUI.
+//!   that pumps commands and events between a session and them in virtual time, as
+//!   quinn's test `Pair`.
 
 pub mod config;
+pub mod fault;
 pub mod file;
 pub mod machine;
+pub mod protocol;
 pub mod record;
 pub mod replay;
+pub mod safety;
 pub mod sim;
+pub mod timer;
+pub mod trajectory;
+pub mod view;
 
 pub use config::SessionConfig;
-pub use machine::{Command, Event, OperatorEvent, Prompt, RobotEvent, ScaleEvent, Session, SessionError, State};
+pub use fault::FaultKind;
+pub use machine::{Session, SessionError, State};
+pub use protocol::{
+    Action, Answer, Command, Event, Notice, OperatorEvent, Prompt, PromptId, PromptKind, RequestId, RobotCommand,
+    RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
+};
+pub use view::SessionView;

@@ -3,6 +3,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::fault::FaultKind;
+use super::protocol::Event;
+use super::safety::Refusal;
 use crate::learn::schedule::Stage;
 use crate::task::DOFS;
 
@@ -19,10 +22,42 @@ pub enum Flag {
     Unstable,
     /// Differs from an earlier reading of the same trial by more than the tolerance.
     Inconsistent,
+    /// The scale reported overload (`S +`).
+    Overload,
+    /// The scale reported underload (`S -`).
+    Underload,
+}
+
+impl Flag {
+    /// A short word for UIs and logs.
+    pub fn word(self) -> &'static str {
+        match self {
+            Flag::Zero => "zero",
+            Flag::Negative => "negative",
+            Flag::AboveFill => "above fill",
+            Flag::Unstable => "unstable",
+            Flag::Inconsistent => "inconsistent",
+            Flag::Overload => "overload",
+            Flag::Underload => "underload",
+        }
+    }
+}
+
+/// Where a reading came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum ReadingSource {
+    /// The scale, asked for a stable value (`S`).
+    #[default]
+    Stable,
+    /// The scale, asked for the value now (`SI`).
+    Immediate,
+    /// Typed by the operator.
+    Manual,
 }
 
 /// One raw reading (or failure to read) as it arrived.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct RawReading {
     /// Session time (s).
     pub at_s: f64,
@@ -34,6 +69,14 @@ pub struct RawReading {
     pub error: Option<String>,
     /// Validation flags.
     pub flags: Vec<Flag>,
+    /// Stable or immediate request, or typed by hand.
+    pub source: ReadingSource,
+}
+
+impl Default for RawReading {
+    fn default() -> Self {
+        Self { at_s: 0.0, grams: None, stable: false, error: None, flags: Vec::new(), source: ReadingSource::Stable }
+    }
 }
 
 /// Who decided.
@@ -63,6 +106,15 @@ pub enum Decision {
     Skip,
     /// The trial is executed again after a fault.
     RetryTrial,
+    /// The operator typed a value that was flagged; it waits for confirmation.
+    Entered {
+        /// Grams typed.
+        grams: f64,
+    },
+    /// A failed save is tried again.
+    RetrySave,
+    /// The operator chose to go on although the last save failed.
+    ContinueUnsaved,
 }
 
 /// A decision with its time and author.
@@ -74,6 +126,9 @@ pub struct DecisionRecord {
     pub decision: Decision,
     /// Who made it.
     pub by: DecidedBy,
+    /// When the operator was asked (s): `at_s − prompted_at_s` is the think time.
+    #[serde(default)]
+    pub prompted_at_s: Option<f64>,
 }
 
 /// A device fault during a trial.
@@ -81,8 +136,8 @@ pub struct DecisionRecord {
 pub struct FaultRecord {
     /// Session time (s).
     pub at_s: f64,
-    /// What happened (`robot fault`, `e-stop`, `disconnected`, `motion timeout`, …).
-    pub kind: String,
+    /// What happened.
+    pub kind: FaultKind,
     /// Device text.
     pub message: String,
 }
@@ -94,8 +149,19 @@ pub struct TiltAttempt {
     pub attempt: u32,
     /// Mean tilt of the final third (rad).
     pub tail_mean_rad: f64,
-    /// Whether it passed.
+    /// Whether it passed the tilt check.
     pub passed: bool,
+    /// Why the safety gate refused it (`None`: not refused, or not checked because the tilt
+    /// check failed first).
+    #[serde(default)]
+    pub refused: Option<Refusal>,
+}
+
+impl TiltAttempt {
+    /// True when this attempt may run: tilt check passed and the gate did not refuse.
+    pub fn runs(&self) -> bool {
+        self.passed && self.refused.is_none()
+    }
 }
 
 /// How a trial ended.
@@ -149,7 +215,7 @@ pub struct SessionTrial {
 impl SessionTrial {
     /// The regeneration attempt that was executed (the last one if none passed).
     pub fn executed_attempt(&self) -> u32 {
-        self.tilt_attempts.iter().rev().find(|a| a.passed).or(self.tilt_attempts.last()).map(|a| a.attempt).unwrap_or(0)
+        self.tilt_attempts.iter().rev().find(|a| a.runs()).or(self.tilt_attempts.last()).map(|a| a.attempt).unwrap_or(0)
     }
 }
 
@@ -169,4 +235,16 @@ pub struct EpochSnapshot {
     pub theta: Vec<f64>,
     /// Best goal.
     pub goal: [f64; DOFS],
+}
+
+/// A device or operator event the session did not act on (a reply to nobody, an answer to
+/// a prompt no longer in force): recorded, otherwise ignored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IgnoredEvent {
+    /// Session time (s).
+    pub at_s: f64,
+    /// The event as it arrived.
+    pub event: Event,
+    /// Why it was ignored.
+    pub reason: String,
 }

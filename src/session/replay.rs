@@ -1,60 +1,21 @@
-//! A timeline over a saved session: the state after trial `n` (cost curve so far, that
-//! trial's trajectory, the latest learner snapshot, the path of goals) — what the GUI's
-//! and TUI's replay views draw.
+//! A timeline over a saved session: the [`SessionView`] after trial `n`, the same type a
+//! live session gives, so the GUI and the TUI draw replay and live with one code path.
 
 use super::file::{FileError, SessionFile};
-use super::machine::{Session, Trajectory, trajectory_of};
-use super::record::{EpochSnapshot, TrialStatus};
-use crate::learn::schedule::{Stage, TrialPlan};
-use crate::task::{DOFS, Evaluator};
-
-/// One point of the cost curve.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CostPoint {
-    /// Trial index.
-    pub trial: usize,
-    /// Cost (g); `None` for rejected or skipped trials (a gap).
-    pub cost_g: Option<f64>,
-    /// Noise-free test trial.
-    pub test: bool,
-}
-
-/// The state of the session after some trials.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Frame {
-    /// Number of trials completed at this frame.
-    pub trials_done: usize,
-    /// Cost curve up to here.
-    pub costs: Vec<CostPoint>,
-    /// Trajectory of the last trial of the frame.
-    pub trajectory: Option<Trajectory>,
-    /// Latest learner snapshot at or before this frame.
-    pub snapshot: Option<EpochSnapshot>,
-    /// Goals tried up to here.
-    pub goals: Vec<[f64; DOFS]>,
-}
+use super::machine::Session;
+use super::view::{Phase, SessionView, ViewOptions};
 
 /// Replay model of a saved session.
 #[derive(Debug, Clone)]
 pub struct Timeline {
     file: SessionFile,
-    plans: Vec<TrialPlan>,
-    evaluator: Evaluator,
 }
 
 impl Timeline {
-    /// Replays the file once, keeping what regenerates each trial.
+    /// Checks that the file replays (every goal, stage and snapshot) and keeps it.
     pub fn new(file: SessionFile) -> Result<Self, FileError> {
-        let mut plans = Vec::with_capacity(file.trials.len());
-        Session::restore_with(
-            file.config.clone(),
-            file.trials.clone(),
-            Vec::new(),
-            Vec::new(),
-            &mut |plan: &TrialPlan, _| plans.push(plan.clone()),
-        )?;
-        let evaluator = Evaluator::new(&file.config.schedule.task).map_err(super::machine::SessionError::from)?;
-        Ok(Self { file, plans, evaluator })
+        file.restore()?;
+        Ok(Self { file })
     }
 
     /// Number of completed trials.
@@ -72,25 +33,19 @@ impl Timeline {
         &self.file
     }
 
-    /// The state after `n` trials (clamped to the session's length).
-    pub fn frame(&mut self, n: usize) -> Frame {
+    /// The view after `n` trials (clamped to the session's length): the learners, cost
+    /// curve, goal path and value field as they were then, and trial `n`'s trajectory.
+    pub fn view(&self, n: usize) -> Result<SessionView, FileError> {
+        self.view_with(n, &ViewOptions::default())
+    }
+
+    /// [`Timeline::view`] with options.
+    pub fn view_with(&self, n: usize, opts: &ViewOptions) -> Result<SessionView, FileError> {
         let n = n.min(self.len());
-        let costs = self.file.trials[..n]
-            .iter()
-            .map(|t| CostPoint {
-                trial: t.index,
-                cost_g: if t.status == TrialStatus::Accepted { t.cost_g } else { None },
-                test: t.stage == Some(Stage::Test),
-            })
-            .collect();
-        let trajectory = n
-            .checked_sub(1)
-            .and_then(|i| self.plans.get(i))
-            .and_then(|p| trajectory_of(&mut self.evaluator, p, self.file.config.schedule.task.workspace.phi_rad).ok());
-        let last_trial = n.checked_sub(1).map(|i| self.file.trials[i].index);
-        let snapshot =
-            last_trial.and_then(|lt| self.file.snapshots.iter().rev().find(|s| s.after_trial <= lt).cloned());
-        let goals = self.file.trials[..n].iter().map(|t| t.goal).collect();
-        Frame { trials_done: n, costs, trajectory, snapshot, goals }
+        let s = Session::restore(self.file.config.clone(), self.file.trials[..n].to_vec(), Vec::new(), Vec::new())?;
+        let mut v = s.view_with(opts);
+        v.phase = Phase::Replay { trials_done: n, of: self.len() };
+        v.actions.clear();
+        Ok(v)
     }
 }

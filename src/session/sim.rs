@@ -1,23 +1,44 @@
 //! Simulated devices and a harness that connects them to a [`Session`] in virtual time,
 //! in the spirit of quinn-proto's test `Pair`.
 //!
-//! The simulated robot executes a trajectory in the pouring model; the simulated scale
-//! reports the grams in the glass with uniform noise of ±`noise_g` and, once in
-//! `false_zero_one_in` readings, a false zero (RAS §3.3). Every random draw comes from
-//! `rng::stream(seed ^ SIM, trial, reading_number)`, so a resumed session sees exactly
-//! the readings an uninterrupted one would have seen.
+//! The simulated arm executes trajectories (reporting `Connected`, `Ready`, `Accepted`,
+//! `Started`, `Done` with its pose, `Stopped` where it stopped, e-stops and resets); the
+//! pour is the pouring model's. The simulated scale reports the grams in the glass with
+//! uniform noise of ±`noise_g` and, once in `false_zero_one_in` readings, a false zero
+//! (RAS §3.3). Every random draw comes from `rng::stream(seed ^ SIM, trial,
+//! reading_number)`, so a resumed session sees exactly the readings an uninterrupted one
+//! would have seen. Every reply echoes its request's id.
+//!
+//! The wall-clock runner of `pourlab-hardware` drives the same devices in real time; the
+//! [`Harness`] here drives them in virtual time for tests and experiments.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 
 use super::config::SessionConfig;
+use super::fault::FaultKind;
 use super::file::SessionFile;
-use super::machine::{
-    Command, Event, OperatorEvent, Prompt, RobotEvent, ScaleEvent, Session, SessionError, Trajectory,
+use super::machine::{Session, SessionError, State};
+use super::protocol::{
+    Answer, Command, Event, Motion, Notice, OperatorEvent, Prompt, PromptKind, RequestId, RobotCommand, RobotEvent,
+    ScaleCommand, ScaleEvent, ShellEvent,
 };
+use super::safety::{Pose, Trajectory};
 use crate::pouring::{self, PourTrace};
 use crate::rng;
 
 const SIM_STREAM: u64 = 0x5349_4D5F_5343_414C;
+
+/// Weight of the empty glass the simulated scale tares (g).
+pub const SIM_GLASS_G: f64 = 152.0;
+
+/// A motion the simulated arm is executing.
+#[derive(Debug, Clone)]
+struct Running {
+    id: RequestId,
+    motion: Motion,
+    since_s: f64,
+    trajectory: Trajectory,
+}
 
 /// The simulated robot and scale.
 #[derive(Debug, Clone)]
@@ -25,28 +46,52 @@ pub struct SimDevices {
     cfg: SessionConfig,
     queue: Vec<(f64, u64, Event)>,
     order: u64,
-    uploaded: Option<(usize, Trajectory)>,
+    pose: Pose,
+    estop: bool,
+    uploaded: Option<(Motion, Trajectory)>,
+    running: Option<Running>,
     in_glass_g: f64,
     readings_taken: BTreeMap<usize, u64>,
     motions: BTreeMap<usize, u32>,
     reading_requests: BTreeMap<usize, u32>,
+    last_trial: usize,
     trace: PourTrace,
 }
 
 impl SimDevices {
-    /// Devices behaving as `cfg.sim` says.
+    /// Devices behaving as `cfg.sim` says, the arm at the task's start pose.
     pub fn new(cfg: &SessionConfig) -> Self {
         Self {
             cfg: cfg.clone(),
             queue: Vec::new(),
             order: 0,
+            pose: {
+                let s = cfg.schedule.task.start;
+                Pose::new(s[0], s[1], s[2])
+            },
+            estop: false,
             uploaded: None,
+            running: None,
             in_glass_g: 0.0,
             readings_taken: BTreeMap::new(),
             motions: BTreeMap::new(),
             reading_requests: BTreeMap::new(),
+            last_trial: 0,
             trace: PourTrace::default(),
         }
+    }
+
+    /// Connects both devices at `now_s`: the scale reports itself, the arm its pose and
+    /// that it is ready.
+    pub fn connect(&mut self, now_s: f64) {
+        self.push(now_s, Event::Scale(ScaleEvent::Connected { device: "simulated MT-SICS scale SN 0001".into() }));
+        self.push(now_s, Event::Robot(RobotEvent::Connected { pose: self.pose }));
+        self.push(now_s, Event::Robot(RobotEvent::Ready));
+    }
+
+    /// The arm's pose (where it stands, or stood when its motion began).
+    pub fn pose(&self) -> Pose {
+        self.pose
     }
 
     fn push(&mut self, at: f64, event: Event) {
@@ -54,65 +99,182 @@ impl SimDevices {
         self.queue.push((at, self.order, event));
     }
 
-    /// Reacts to a command at time `now_s`; the resulting events are queued.
+    /// Queues `event` at `at_s` (fault injection in tests).
+    pub fn inject(&mut self, at_s: f64, event: Event) {
+        self.push(at_s, event);
+    }
+
+    /// Drops every queued event `drop` selects (a reply that never comes).
+    pub fn discard(&mut self, drop: impl Fn(&Event) -> bool) {
+        self.queue.retain(|(_, _, e)| !drop(e));
+    }
+
+    /// Where the running motion is at `now_s`, and the step reached.
+    fn pose_at(&self, now_s: f64) -> Option<(Pose, usize)> {
+        let r = self.running.as_ref()?;
+        let n = r.trajectory.samples.len();
+        if n == 0 {
+            return None;
+        }
+        let k = if r.trajectory.dt_s > 0.0 { ((now_s - r.since_s) / r.trajectory.dt_s).max(0.0) as usize } else { 0 };
+        let k = k.min(n - 1);
+        Some((Pose::from_sample(&r.trajectory.samples[k]), k))
+    }
+
+    /// Halts the running motion at `now_s` (its pending events are dropped).
+    fn halt(&mut self, now_s: f64) {
+        if let Some((pose, k)) = self.pose_at(now_s) {
+            if let Some(Running { motion: Motion::Trial(_), .. }) = &self.running {
+                self.in_glass_g = self.trace.target.iter().take(k + 1).sum::<f64>() * self.cfg.fill_g;
+            }
+            self.pose = pose;
+        }
+        if let Some(r) = self.running.take() {
+            self.queue.retain(|(_, _, e)| match e {
+                Event::Robot(
+                    RobotEvent::Done { id, .. }
+                    | RobotEvent::Started { id }
+                    | RobotEvent::Progress { id, .. }
+                    | RobotEvent::Fault { id: Some(id), .. },
+                ) => *id != r.id,
+                _ => true,
+            });
+        }
+    }
+
+    /// Reacts to a command at time `now_s`; the resulting events are queued. Commands for
+    /// the operator or the shell are ignored.
     pub fn handle(&mut self, cmd: &Command, now_s: f64) {
         match cmd {
-            Command::TareScale => {
-                self.in_glass_g = 0.0;
-                self.push(now_s + 0.5, Event::Scale(ScaleEvent::Tared));
+            Command::Robot(c) => self.robot(c, now_s),
+            Command::Scale(c) => self.scale(c, now_s),
+            Command::Operator(_) | Command::Notice(_) => {}
+        }
+    }
+
+    fn robot(&mut self, cmd: &RobotCommand, now_s: f64) {
+        match cmd {
+            RobotCommand::Upload { id, motion, trajectory } => {
+                if self.estop || self.running.is_some() {
+                    self.push(now_s + 0.05, Event::Robot(RobotEvent::Rejected { id: *id, reason: "arm busy".into() }));
+                    return;
+                }
+                self.uploaded = Some((*motion, trajectory.trajectory().clone()));
+                self.push(now_s + 0.05, Event::Robot(RobotEvent::Accepted { id: *id }));
             }
-            Command::SendTrajectory { trial, trajectory } => {
-                self.uploaded = Some((*trial, trajectory.clone()));
-                self.push(now_s + 0.05, Event::Robot(RobotEvent::Accepted));
-            }
-            Command::StartMotion { trial } => {
-                let run = self.motions.entry(*trial).or_insert(0);
-                *run += 1;
-                let first_run = *run == 1;
-                let Some((_, traj)) = self.uploaded.clone() else {
-                    self.push(now_s, Event::Robot(RobotEvent::Fault { message: "no trajectory uploaded".into() }));
+            RobotCommand::Start { id, motion } => {
+                let Some((_, traj)) = self.uploaded.take() else {
+                    self.push(
+                        now_s,
+                        Event::Robot(RobotEvent::Fault {
+                            id: Some(*id),
+                            kind: FaultKind::RobotFault,
+                            message: "no trajectory uploaded".into(),
+                        }),
+                    );
                     return;
                 };
                 let duration = traj.duration_s();
-                if first_run && self.cfg.sim.robot_fault_trials.contains(trial) {
-                    self.push(
-                        now_s + duration / 2.0,
-                        Event::Robot(RobotEvent::Fault { message: "servo alarm (simulated)".into() }),
-                    );
-                    return;
-                }
-                let y: Vec<f64> = traj.samples.iter().map(|s| s[1]).collect();
-                let z: Vec<f64> = traj.samples.iter().map(|s| s[2]).collect();
-                let phi: Vec<f64> = traj.samples.iter().map(|s| s[3]).collect();
-                let geom = &self.cfg.schedule.task.geometry;
-                match pouring::simulate_into(geom, &y, &z, &phi, traj.dt_s, &mut self.trace) {
-                    Ok(()) => {
-                        self.in_glass_g = self.trace.total_target() * self.cfg.fill_g;
-                        self.push(now_s + duration, Event::Robot(RobotEvent::Done));
+                let end = traj.last_pose().unwrap_or(self.pose);
+                self.push(now_s, Event::Robot(RobotEvent::Started { id: *id }));
+                let mut fault_at = None;
+                if let Motion::Trial(trial) = motion {
+                    self.last_trial = *trial;
+                    let run = self.motions.entry(*trial).or_insert(0);
+                    *run += 1;
+                    if *run == 1 && self.cfg.sim.robot_fault_trials.contains(trial) {
+                        fault_at = Some(now_s + duration / 2.0);
                     }
-                    Err(e) => self.push(now_s, Event::Robot(RobotEvent::Fault { message: e.to_string() })),
+                    let col = |i: usize| -> Vec<f64> { traj.samples.iter().map(|s| s[i]).collect() };
+                    let geom = &self.cfg.schedule.task.geometry;
+                    if let Err(e) = pouring::simulate_into(geom, &col(1), &col(2), &col(3), traj.dt_s, &mut self.trace)
+                    {
+                        self.push(
+                            now_s,
+                            Event::Robot(RobotEvent::Fault {
+                                id: Some(*id),
+                                kind: FaultKind::RobotFault,
+                                message: e.to_string(),
+                            }),
+                        );
+                        return;
+                    }
+                    self.in_glass_g = self.trace.total_target() * self.cfg.fill_g;
+                }
+                self.running = Some(Running { id: *id, motion: *motion, since_s: now_s, trajectory: traj });
+                match fault_at {
+                    Some(at) => self.push(
+                        at,
+                        Event::Robot(RobotEvent::Fault {
+                            id: Some(*id),
+                            kind: FaultKind::RobotFault,
+                            message: "servo alarm (simulated)".into(),
+                        }),
+                    ),
+                    None => self.push(now_s + duration, Event::Robot(RobotEvent::Done { id: *id, pose: end })),
                 }
             }
-            Command::StopMotion => {
-                self.queue.retain(|(_, _, e)| !matches!(e, Event::Robot(RobotEvent::Done)));
+            RobotCommand::Stop { id } => {
+                self.halt(now_s);
+                self.push(now_s + 0.05, Event::Robot(RobotEvent::Stopped { id: *id, pose: self.pose }));
             }
-            Command::RequestReading { trial } => {
-                let req = self.reading_requests.entry(*trial).or_insert(0);
+            RobotCommand::EStop { .. } => {
+                self.halt(now_s);
+                self.estop = true;
+                self.push(now_s, Event::Robot(RobotEvent::EStop));
+            }
+            RobotCommand::Reset { .. } => {
+                if self.estop {
+                    self.estop = false;
+                    self.push(now_s + 0.1, Event::Robot(RobotEvent::EStopReleased));
+                    self.push(now_s + 0.2, Event::Robot(RobotEvent::Connected { pose: self.pose }));
+                    self.push(now_s + 0.2, Event::Robot(RobotEvent::Ready));
+                }
+            }
+        }
+    }
+
+    /// Completes the running motion when its `Done` is delivered.
+    fn delivered(&mut self, event: &Event) {
+        match event {
+            Event::Robot(RobotEvent::Done { id, pose }) if self.running.as_ref().is_some_and(|r| r.id == *id) => {
+                self.pose = *pose;
+                self.running = None;
+            }
+            Event::Robot(RobotEvent::Fault { id: Some(id), .. })
+                if self.running.as_ref().is_some_and(|r| r.id == *id) =>
+            {
+                // the arm holds where the fault struck
+                let at = self.running.as_ref().map(|r| r.since_s + r.trajectory.duration_s() / 2.0).unwrap_or(0.0);
+                self.halt(at);
+            }
+            _ => {}
+        }
+    }
+
+    fn scale(&mut self, cmd: &ScaleCommand, now_s: f64) {
+        match cmd {
+            ScaleCommand::Tare { id } => {
+                self.in_glass_g = 0.0;
+                self.push(now_s + 0.5, Event::Scale(ScaleEvent::Tared { id: *id, tare_g: SIM_GLASS_G }));
+            }
+            ScaleCommand::Read { id, mode } => {
+                let trial = self.last_trial;
+                let req = self.reading_requests.entry(trial).or_insert(0);
                 *req += 1;
-                if *req == 1 && self.cfg.sim.scale_timeout_trials.contains(trial) {
+                if *req == 1 && self.cfg.sim.scale_timeout_trials.contains(&trial) {
                     return; // silence: the session's deadline fires
                 }
-                let n = self.readings_taken.entry(*trial).or_insert(0);
+                let n = self.readings_taken.entry(trial).or_insert(0);
                 let k = *n;
                 *n += 1;
-                let mut r = rng::stream(self.cfg.seed ^ SIM_STREAM, *trial as u64, k);
+                let mut r = rng::stream(self.cfg.seed ^ SIM_STREAM, trial as u64, k);
                 let noise = (rng::uniform(&mut r) * 2.0 - 1.0) * self.cfg.sim.noise_g;
                 let false_zero = self.cfg.sim.false_zero_one_in > 0
                     && rng::uniform(&mut r) < 1.0 / f64::from(self.cfg.sim.false_zero_one_in);
                 let grams = if false_zero { 0.0 } else { ((self.in_glass_g + noise).max(0.0) * 10.0).round() / 10.0 };
-                self.push(now_s + 1.0, Event::Scale(ScaleEvent::Reading { grams, stable: true }));
+                self.push(now_s + 1.0, Event::Scale(ScaleEvent::Reading { id: *id, grams, stable: true, mode: *mode }));
             }
-            Command::Prompt(_) | Command::LearnersUpdated { .. } | Command::Save | Command::Finished => {}
         }
     }
 
@@ -130,15 +292,18 @@ impl SimDevices {
             .min_by(|a, b| a.1.0.total_cmp(&b.1.0).then(a.1.1.cmp(&b.1.1)))
             .map(|(i, _)| i)?;
         let (t, _, e) = self.queue.remove(i);
+        self.delivered(&e);
         Some((t, e))
     }
 }
 
-/// What the scripted operator does with a prompt.
+/// What the scripted operator does with a prompt (answer it with
+/// [`Prompt::answer`], or any other operator event; `None` = no answer).
 pub type Operator<'a> = dyn FnMut(&Prompt, &Session) -> Option<OperatorEvent> + 'a;
 
-/// What is done with every saved file (write it to disk, print progress, …).
-pub type SaveHook<'a> = dyn FnMut(&SessionFile) + 'a;
+/// What is done with every saved file (write it to disk, print progress, …); an error is
+/// reported to the session as a failed save.
+pub type SaveHook<'a> = dyn FnMut(&SessionFile) -> Result<(), String> + 'a;
 
 /// One step the harness logged.
 #[derive(Debug, Clone, PartialEq)]
@@ -166,13 +331,15 @@ pub struct Harness<'a> {
     pub save_hook: Option<Box<SaveHook<'a>>>,
     events_fed: usize,
     operator: Box<Operator<'a>>,
-    pending_operator: Vec<OperatorEvent>,
+    pending: VecDeque<Event>,
 }
 
 impl<'a> Harness<'a> {
-    /// Connects `session` to devices configured by its own config.
+    /// Connects `session` to devices configured by its own config; the devices report
+    /// that they are connected at the session's time.
     pub fn new(session: Session, operator: Box<Operator<'a>>) -> Self {
-        let devices = SimDevices::new(session.config());
+        let mut devices = SimDevices::new(session.config());
+        devices.connect(session.now_s());
         Self {
             now_s: session.now_s(),
             session,
@@ -182,7 +349,7 @@ impl<'a> Harness<'a> {
             save_hook: None,
             events_fed: 0,
             operator,
-            pending_operator: Vec::new(),
+            pending: VecDeque::new(),
         }
     }
 
@@ -195,21 +362,29 @@ impl<'a> Harness<'a> {
         r
     }
 
-    fn drain(&mut self) {
+    /// Carries out the commands the session emitted.
+    pub fn drain(&mut self) {
         while let Some(cmd) = self.session.poll_command() {
             self.log.push(Logged::Command(self.now_s, cmd.clone()));
             match &cmd {
-                Command::Prompt(p) => {
+                Command::Operator(p) => {
                     if let Some(ev) = (self.operator)(p, &self.session) {
-                        self.pending_operator.push(ev);
+                        self.pending.push_back(Event::Operator(ev));
                     }
                 }
-                Command::Save => {
+                Command::Notice(Notice::Save { id }) => {
                     let file = self.session.to_file(self.now_s);
-                    match &mut self.save_hook {
+                    let r = match &mut self.save_hook {
                         Some(hook) => hook(&file),
-                        None => self.saves.push((self.events_fed, file)),
-                    }
+                        None => {
+                            self.saves.push((self.events_fed, file));
+                            Ok(())
+                        }
+                    };
+                    self.pending.push_back(Event::Shell(match r {
+                        Ok(()) => ShellEvent::Saved { id: *id },
+                        Err(message) => ShellEvent::SaveFailed { id: *id, message },
+                    }));
                 }
                 other => self.devices.handle(other, self.now_s),
             }
@@ -221,20 +396,20 @@ impl<'a> Harness<'a> {
         self.events_fed
     }
 
-    /// Runs until the session finishes, waits for an operator that does not answer, or
-    /// `max_events` events were delivered. Returns the number of events delivered.
+    /// Runs until the session finishes or aborts, waits for an operator that does not
+    /// answer, or `max_events` events were delivered. Returns the number of events
+    /// delivered.
     pub fn run(&mut self, max_events: usize) -> usize {
         let mut n = 0;
         while n < max_events {
             self.drain();
-            if self.session.state() == super::machine::State::Finished {
-                break;
-            }
-            if !self.pending_operator.is_empty() {
-                let ev = self.pending_operator.remove(0);
-                let _ = self.feed(Event::Operator(ev));
+            if let Some(ev) = self.pending.pop_front() {
+                let _ = self.feed(ev);
                 n += 1;
                 continue;
+            }
+            if matches!(self.session.state(), State::Finished | State::Aborted) {
+                break;
             }
             let device = self.devices.next_time();
             let deadline = self.session.poll_deadline();
@@ -256,16 +431,31 @@ impl<'a> Harness<'a> {
         self.drain();
         n
     }
+
+    /// Runs until `stop` holds for the session (checked after every event), or nothing
+    /// more happens. Returns whether `stop` held.
+    pub fn run_until(&mut self, stop: impl Fn(&Session) -> bool) -> bool {
+        loop {
+            if stop(&self.session) {
+                return true;
+            }
+            if self.run(1) == 0 {
+                return stop(&self.session);
+            }
+        }
+    }
 }
 
-/// The operator of a headless run: confirms preparation, retries after faults; readings
-/// are decided by the session's policy.
+/// The operator of a headless run: confirms preparation; accepts clean readings and
+/// rejects flagged ones when asked. It does not answer faults: those that are safe to
+/// retry the session's policy retries, the others wait for a person.
 pub fn headless_operator() -> Box<Operator<'static>> {
-    Box::new(|p: &Prompt, _s: &Session| match p {
-        Prompt::PrepareTrial { .. } => Some(OperatorEvent::BottleRefilled),
-        Prompt::Fault { .. } => Some(OperatorEvent::RetryTrial),
-        Prompt::DecideReading { grams: Some(_), flags, .. } if flags.is_empty() => Some(OperatorEvent::AcceptReading),
-        Prompt::DecideReading { .. } => Some(OperatorEvent::RejectReading),
-        Prompt::TiltGivenUp { .. } | Prompt::Paused => None,
+    Box::new(|p: &Prompt, _s: &Session| match &p.kind {
+        PromptKind::PrepareTrial { .. } => Some(p.answer(Answer::BottleRefilled)),
+        PromptKind::DecideReading { grams: Some(_), flags, .. } if flags.is_empty() => {
+            Some(p.answer(Answer::AcceptReading))
+        }
+        PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. } => Some(p.answer(Answer::RejectReading)),
+        PromptKind::Fault { .. } => None,
     })
 }

@@ -96,6 +96,11 @@ enum Command {
         /// Number of epochs (overrides the configuration).
         #[arg(long)]
         epochs: Option<usize>,
+        /// Session seconds per wall second: 1 = real time (default with an operator at the
+        /// terminal, so think time is recorded), 0 = as fast as possible (default with
+        /// --auto-accept; simulated devices only).
+        #[arg(long)]
+        speed: Option<f64>,
         /// Do not print a line per trial.
         #[arg(long)]
         quiet: bool,
@@ -158,7 +163,7 @@ fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
         None => session_cmd::demo(),
-        Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, quiet }) => {
+        Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, speed, quiet }) => {
             session_cmd::run(session_cmd::RunOptions {
                 config,
                 resume,
@@ -168,6 +173,7 @@ fn main() -> Result<()> {
                 robot,
                 auto_accept,
                 epochs,
+                speed,
                 verbose: !quiet,
             })?;
             Ok(())

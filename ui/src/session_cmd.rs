@@ -1,37 +1,25 @@
 //! `pourlab run`, `pourlab run --resume`, `pourlab check-session` and the default demo:
-//! the shell around the core's session state machine for simulated devices, with atomic
-//! autosave after every trial.
+//! front ends of the wall-clock runner (`pourlab_hardware::runner`) in a plain terminal.
+//! The session runs on the runner's worker thread and saves after every trial; this
+//! module only prints what the session's view says and turns typed answers into
+//! operator events that name their prompt.
 
 use std::io::{BufRead, Write as _};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use pourlab::session::config::{FlaggedPolicy, Policy, SessionConfig};
-use pourlab::session::file::{SessionFile, SessionStatus};
-use pourlab::session::machine::{Event, OperatorEvent, Prompt, Session, State};
+use pourlab::session::fault::FaultKind;
+use pourlab::session::file::SessionFile;
+use pourlab::session::machine::{Session, State};
+use pourlab::session::protocol::{Answer, OperatorEvent, Prompt, PromptKind};
 use pourlab::session::record::{SessionTrial, TrialStatus};
-use pourlab::session::sim::{Harness, Operator, headless_operator};
-
-/// Writes `text` to `path` atomically: temporary file in the same directory, fsync,
-/// rename over the target, fsync the directory. A crash leaves the old or the new file,
-/// never a torn one.
-pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().ok_or_else(|| anyhow!("{} has no file name", path.display()))?;
-    let tmp = dir.join(format!(".{}.tmp", name.to_string_lossy()));
-    {
-        let mut f = std::fs::File::create(&tmp).with_context(|| format!("creating {}", tmp.display()))?;
-        f.write_all(text.as_bytes()).with_context(|| format!("writing {}", tmp.display()))?;
-        f.sync_all().with_context(|| format!("syncing {}", tmp.display()))?;
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-    if let Ok(d) = std::fs::File::open(dir) {
-        // directory fsync makes the rename durable; not every platform supports it
-        let _ = d.sync_all();
-    }
-    Ok(())
-}
+use pourlab::session::sim::SimDevices;
+use pourlab_hardware::runner::{self, Control, Pace, RunnerHandle, RunnerOptions, Snapshot};
+use pourlab_hardware::storage::{FileStorage, Storage};
 
 /// Reads a session file; errors name the file, line and column.
 pub fn read_session(path: &Path) -> Result<SessionFile> {
@@ -63,8 +51,9 @@ pub fn trial_line(t: &SessionTrial) -> String {
     if t.readings.len() > 1 {
         notes.push(format!("{} readings", t.readings.len()));
     }
+    let refused = t.tilt_attempts.iter().filter(|a| a.refused.is_some()).count();
     if t.tilt_attempts.len() > 1 {
-        notes.push(format!("{} tilt attempts", t.tilt_attempts.len()));
+        notes.push(format!("{} attempts ({refused} refused by the gate)", t.tilt_attempts.len()));
     }
     if !t.faults.is_empty() {
         notes.push(format!("{} fault(s)", t.faults.len()));
@@ -74,52 +63,59 @@ pub fn trial_line(t: &SessionTrial) -> String {
     format!("trial {:3} (epoch {}, {stage:7}): {what}{notes}", t.index + 1, t.epoch + 1)
 }
 
-/// An operator at the terminal: answers prompts from standard input.
-fn terminal_operator() -> Box<Operator<'static>> {
-    Box::new(|p: &Prompt, _s: &Session| {
-        let question = match p {
-            Prompt::PrepareTrial { trial } => {
-                format!("trial {}: refill the bottle, empty the glass, press Enter (s = skip, q = abort) ", trial + 1)
-            }
-            Prompt::DecideReading { trial, grams, flags } => format!(
-                "trial {}: reading {} {:?} — a = accept, r = reject, t = retry, or type grams: ",
-                trial + 1,
-                grams.map(|g| format!("{g:.1} g")).unwrap_or("missing".into()),
-                flags
-            ),
-            Prompt::Fault { kind, message, .. } => {
-                format!("FAULT: {kind}: {message} — y = retry the trial, s = skip it, q = abort: ")
-            }
-            Prompt::TiltGivenUp { trial, attempts } => {
-                println!("trial {}: no trajectory passed the tilt check in {attempts} attempts; skipped", trial + 1);
-                return None;
-            }
-            Prompt::Paused => {
-                println!("paused");
-                return None;
-            }
-        };
-        print!("{question}");
-        let _ = std::io::stdout().flush();
-        let mut line = String::new();
-        if std::io::stdin().lock().read_line(&mut line).unwrap_or(0) == 0 {
-            return Some(OperatorEvent::Abort);
+/// The question for a prompt, with the keys that answer it.
+fn question(p: &Prompt) -> String {
+    let flags = |f: &[pourlab::session::record::Flag]| {
+        if f.is_empty() {
+            String::new()
+        } else {
+            format!(" [{}]", f.iter().map(|x| x.word()).collect::<Vec<_>>().join(", "))
         }
-        let a = line.trim();
-        Some(match (p, a) {
-            (_, "q") => OperatorEvent::Abort,
-            (_, "s") => OperatorEvent::SkipTrial,
-            (Prompt::PrepareTrial { .. }, _) => OperatorEvent::BottleRefilled,
-            (Prompt::Fault { .. }, _) => OperatorEvent::RetryTrial,
-            (_, "a") => OperatorEvent::AcceptReading,
-            (_, "r") => OperatorEvent::RejectReading,
-            (_, "t") => OperatorEvent::RetryReading,
-            (_, g) => match g.parse::<f64>() {
-                Ok(grams) => OperatorEvent::EnterReading { grams },
-                Err(_) => OperatorEvent::RetryReading,
-            },
-        })
-    })
+    };
+    match &p.kind {
+        PromptKind::PrepareTrial { trial } => {
+            format!("trial {}: refill the bottle, empty the glass, press Enter (s = skip, q = abort) ", trial + 1)
+        }
+        PromptKind::DecideReading { trial, grams, flags: f } => format!(
+            "trial {}: reading {}{} — a = accept, r = reject, t = read again, s = skip, or type grams: ",
+            trial + 1,
+            grams.map(|g| format!("{g:.1} g")).unwrap_or("missing".into()),
+            flags(f)
+        ),
+        PromptKind::ConfirmReading { trial, grams, flags: f } => format!(
+            "trial {}: typed {grams:.1} g is flagged{} — c = confirm, r = reject, t = read again, or type grams: ",
+            trial + 1,
+            flags(f)
+        ),
+        PromptKind::Fault { kind: FaultKind::SaveFailed, message, .. } => {
+            format!("SAVE FAILED: {message} — y = retry the save, c = continue unsaved, q = abort: ")
+        }
+        PromptKind::Fault { kind, message, .. } => {
+            format!("FAULT {kind}: {message} — y = retry the trial, s = skip it, q = abort: ")
+        }
+    }
+}
+
+/// The operator event a typed line means for prompt `p`.
+fn answer_of(p: &Prompt, line: &str) -> OperatorEvent {
+    let a = line.trim();
+    let answer = match (&p.kind, a) {
+        (_, "q") => return OperatorEvent::Abort,
+        (_, "s") => Answer::SkipTrial,
+        (PromptKind::PrepareTrial { .. }, _) => Answer::BottleRefilled,
+        (PromptKind::Fault { kind: FaultKind::SaveFailed, .. }, "c") => Answer::ContinueUnsaved,
+        (PromptKind::Fault { kind: FaultKind::SaveFailed, .. }, _) => Answer::RetrySave,
+        (PromptKind::Fault { .. }, _) => Answer::RetryTrial,
+        (PromptKind::ConfirmReading { .. }, "c") => Answer::ConfirmReading,
+        (_, "a") => Answer::AcceptReading,
+        (_, "r") => Answer::RejectReading,
+        (_, "t") => Answer::RetryReading,
+        (_, g) => match g.parse::<f64>() {
+            Ok(grams) => Answer::EnterReading { grams },
+            Err(_) => Answer::RetryReading,
+        },
+    };
+    p.answer(answer)
 }
 
 /// Options of `pourlab run`.
@@ -140,12 +136,15 @@ pub struct RunOptions {
     pub auto_accept: bool,
     /// Override the number of epochs.
     pub epochs: Option<usize>,
+    /// Session seconds per wall second (0: as fast as possible; default 0 with
+    /// --auto-accept, 1 otherwise).
+    pub speed: Option<f64>,
     /// Print one line per trial.
     pub verbose: bool,
 }
 
 /// `pourlab run`.
-pub fn run(opts: RunOptions) -> Result<Session> {
+pub fn run(opts: RunOptions) -> Result<()> {
     if !opts.sim {
         let what = match (&opts.scale, &opts.robot) {
             (Some(s), Some(r)) => format!("scale {s}, robot {r}"),
@@ -158,7 +157,7 @@ pub fn run(opts: RunOptions) -> Result<Session> {
     let (session, out) = match (&opts.resume, &opts.config) {
         (Some(file), _) => {
             let f = read_session(file)?;
-            if f.status == SessionStatus::Finished {
+            if !f.status.is_resumable() {
                 bail!("{}: the session is finished ({} trials); nothing to resume", file.display(), f.trials.len());
             }
             let mut s = f.restore().map_err(|e| anyhow!("{}: {e}", file.display()))?;
@@ -192,48 +191,155 @@ pub fn run(opts: RunOptions) -> Result<Session> {
         }
         (None, None) => bail!("give --config FILE for a new session or --resume FILE.ron"),
     };
-    let operator = if session.config().policy.auto_accept { headless_operator() } else { terminal_operator() };
-    let mut h = Harness::new(session, operator);
-    let out_for_hook = out.clone();
-    let verbose = opts.verbose;
-    let mut printed = h.session.trials().len();
-    let save_error: std::rc::Rc<std::cell::RefCell<Option<anyhow::Error>>> = Default::default();
-    {
-        let err = save_error.clone();
-        h.save_hook = Some(Box::new(move |file: &SessionFile| {
-            let r = file.to_ron().map_err(|e| anyhow!("{e}")).and_then(|t| write_atomic(&out_for_hook, &t));
-            if let Err(e) = r {
-                err.borrow_mut().get_or_insert(e);
+    let headless = session.config().policy.auto_accept;
+    let pace = match opts.speed {
+        Some(s) if s > 0.0 => Pace::RealTime { speed: s },
+        Some(_) => Pace::AsFastAsPossible,
+        None if headless => Pace::AsFastAsPossible,
+        None => Pace::REAL,
+    };
+    let devices = Box::new(SimDevices::new(session.config()));
+    let storage: Box<dyn Storage> = Box::new(FileStorage::new(&out));
+    let handle = runner::spawn(session, devices, storage, RunnerOptions { pace, start: true })
+        .context("starting the session's worker thread")?;
+    let resume_hint =
+        format!("pourlab run --resume {} --sim{}", out.display(), if headless { " --auto-accept" } else { "" });
+    let (session, stop) = drive(handle, headless, opts.verbose)?;
+    let s = &session;
+    match s.state() {
+        State::Finished => println!(
+            "finished: {} trials, {} epochs, digest {:016x}, saved to {}",
+            s.trials().len(),
+            s.snapshots().len(),
+            s.digest(),
+            out.display()
+        ),
+        _ if s.save_failed() => println!(
+            "aborted after {} trials (digest {:016x}); the last save to {} failed",
+            s.trials().len(),
+            s.digest(),
+            out.display()
+        ),
+        _ => println!(
+            "aborted after {} trials (digest {:016x}), saved to {} — resume with `{resume_hint}`",
+            s.trials().len(),
+            s.digest(),
+            out.display()
+        ),
+    }
+    if let Some(why) = stop {
+        bail!("{why}");
+    }
+    Ok(())
+}
+
+/// Prints what the runner's snapshots say, answers prompts (from the terminal, or — in a
+/// headless run — by aborting when a person is needed), until the runner ends. Returns the
+/// session and, if the run had to stop for a person, why.
+fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session, Option<String>)> {
+    let mut printed: Option<usize> = None;
+    let mut asked = None;
+    let mut stop = None;
+    let mut revision = 0;
+    let stdin = std::io::stdin();
+    loop {
+        let Some(snap) = handle.wait_newer(revision, Duration::from_millis(200)) else {
+            if handle.is_done() {
+                break;
             }
-            if verbose {
-                for t in &file.trials[printed.min(file.trials.len())..] {
-                    println!("{}", trial_line(t));
+            continue;
+        };
+        revision = snap.revision;
+        print_progress(&snap, &mut printed, verbose);
+        if snap.runner.done {
+            break;
+        }
+        let Some(p) = snap.view.prompt.clone() else { continue };
+        if asked == Some(p.id) {
+            continue;
+        }
+        asked = Some(p.id);
+        if headless {
+            let why = match &p.kind {
+                PromptKind::Fault { kind: FaultKind::SaveFailed, message, .. } => {
+                    format!(
+                        "{message}: stopped before the next motion ({} trials done)",
+                        snap.view.progress.trials_done
+                    )
                 }
+                PromptKind::Fault { kind, message, .. } => format!("{kind}: {message} — a person has to decide"),
+                other => format!("the session asks {other:?}, and a headless run cannot answer"),
+            };
+            stop = Some(why);
+            // abort (saving if it can) and end, even if that save fails too
+            handle.control(Control::Shutdown);
+            continue;
+        }
+        print!("{}", question(&p));
+        let _ = std::io::stdout().flush();
+        let mut line = String::new();
+        let ev = match stdin.lock().read_line(&mut line) {
+            Ok(0) | Err(_) => {
+                println!(
+                    "
+end of input: aborting (the file resumes)"
+                );
+                OperatorEvent::Abort
             }
-            printed = file.trials.len();
-        }));
+            Ok(_) => answer_of(&p, &line),
+        };
+        handle.send(ev);
     }
-    if h.session.state() != State::Finished {
-        h.feed(Event::Operator(OperatorEvent::Start)).map_err(|e| anyhow!("{e}"))?;
+    let session = handle.join().map_err(|e| anyhow!("{e}"))?;
+    if verbose {
+        for t in &session.trials()[printed.unwrap_or(0).min(session.trials().len())..] {
+            println!("{}", trial_line(t));
+        }
     }
-    h.run(usize::MAX);
-    // the final state (finished or waiting) is saved too
-    let file = h.session.to_file(h.now_s);
-    drop(h.save_hook.take());
-    if let Some(e) = save_error.borrow_mut().take() {
-        return Err(e.context(format!("autosaving {}", out.display())));
+    Ok((session, stop))
+}
+
+/// Prints a line for every trial completed since the last call: the detailed one for the
+/// trial the view shows, a short one from the cost curve for any other.
+fn print_progress(snap: &Arc<Snapshot>, printed: &mut Option<usize>, verbose: bool) {
+    let from = printed.get_or_insert(0);
+    let v = &snap.view;
+    if !verbose {
+        *from = v.costs.len();
+        return;
     }
-    write_atomic(&out, &file.to_ron().map_err(|e| anyhow!("{e}"))?)?;
-    let s = h.session;
-    println!(
-        "{}: {} trials, {} epochs, digest {:016x}, saved to {}",
-        if s.state() == State::Finished { "finished" } else { "stopped" },
-        s.trials().len(),
-        s.snapshots().len(),
-        s.digest(),
-        out.display()
-    );
-    Ok(s)
+    for c in &v.costs[(*from).min(v.costs.len())..] {
+        match v.trial.as_ref().filter(|t| !t.in_flight && t.index == c.trial) {
+            Some(t) => println!("{}", view_trial_line(t)),
+            None => println!(
+                "trial {:3} (epoch {}): {}",
+                c.trial + 1,
+                c.epoch + 1,
+                c.cost_g
+                    .map(|g| format!("cost {g:6.1} g"))
+                    .unwrap_or_else(|| format!("{:?} (gap)", c.status).to_lowercase())
+            ),
+        }
+    }
+    *from = v.costs.len();
+}
+
+fn view_trial_line(t: &pourlab::session::view::TrialView) -> String {
+    let rec = SessionTrial {
+        index: t.index,
+        epoch: t.epoch,
+        stage: t.stage,
+        goal: t.goal,
+        tilt_attempts: t.attempts.clone(),
+        readings: t.readings.clone(),
+        decisions: t.decisions.clone(),
+        faults: t.faults.clone(),
+        accepted_g: t.readings.last().and_then(|r| r.grams).filter(|_| t.status == TrialStatus::Accepted),
+        cost_g: t.cost_g,
+        status: t.status,
+        ..SessionTrial::default()
+    };
+    trial_line(&rec)
 }
 
 /// Writes every trial of a session as CSV (one row per trial, gaps as empty cells).
@@ -281,8 +387,8 @@ pub fn export_csv(f: &SessionFile, out: &Path) -> Result<()> {
 /// Draws the session's cost curve (gaps for rejected readings, tests as red dots).
 pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
     use crate::plot::{COLORS, Panel, Series, panels_png};
-    let mut timeline = pourlab::session::replay::Timeline::new(f.clone()).map_err(|e| anyhow!("{e}"))?;
-    let frame = timeline.frame(usize::MAX);
+    let timeline = pourlab::session::replay::Timeline::new(f.clone()).map_err(|e| anyhow!("{e}"))?;
+    let frame = timeline.view(usize::MAX).map_err(|e| anyhow!("{e}"))?;
     let all: Vec<(f64, f64)> =
         frame.costs.iter().map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
     let tests: Vec<(f64, f64)> =
@@ -342,7 +448,7 @@ pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<
     Ok(())
 }
 
-/// Plain `pourlab`: a short session against the simulated devices.
+/// Plain `pourlab`: a short session against the simulated devices, as fast as possible.
 pub fn demo() -> Result<()> {
     let mut cfg = SessionConfig { name: "demo".into(), policy: Policy::headless(), ..SessionConfig::default() };
     cfg.schedule.epochs = 4;
@@ -354,44 +460,64 @@ pub fn demo() -> Result<()> {
     std::fs::create_dir_all("out").context("creating ./out")?;
     let out = PathBuf::from("out/demo-session.ron");
     let total = (cfg.schedule.epochs * (cfg.schedule.explore_trials + 1)) as u64;
-    let mut h = Harness::new(Session::new(cfg).map_err(|e| anyhow!("{e}"))?, headless_operator());
+    let session = Session::new(cfg).map_err(|e| anyhow!("{e}"))?;
+    let devices = Box::new(SimDevices::new(session.config()));
+    let handle = runner::spawn(
+        session,
+        devices,
+        Box::new(FileStorage::new(&out)),
+        RunnerOptions { pace: Pace::AsFastAsPossible, start: true },
+    )
+    .context("starting the session's worker thread")?;
     let pb = ProgressBar::new(total);
     pb.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} trials").unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let out_hook = out.clone();
-    let pb_hook = pb.clone();
+    let mut revision = 0;
     let mut epochs_printed = 0;
-    let save_error: std::rc::Rc<std::cell::RefCell<Option<anyhow::Error>>> = Default::default();
-    let err_hook = save_error.clone();
-    h.save_hook = Some(Box::new(move |file: &SessionFile| {
-        pb_hook.set_position(file.trials.len() as u64);
-        for snap in &file.snapshots[epochs_printed..] {
-            let in_epoch: Vec<&SessionTrial> = file.trials.iter().filter(|t| t.epoch == snap.epoch).collect();
-            let gaps = in_epoch.iter().filter(|t| t.status != TrialStatus::Accepted).count();
-            pb_hook.suspend(|| {
+    let mut stop = None;
+    loop {
+        let Some(snap) = handle.wait_newer(revision, Duration::from_millis(200)) else {
+            if handle.is_done() {
+                break;
+            }
+            continue;
+        };
+        revision = snap.revision;
+        let v = &snap.view;
+        pb.set_position(v.progress.trials_done as u64);
+        for e in &v.epoch_tests[epochs_printed..] {
+            let in_epoch: Vec<_> = v.costs.iter().filter(|c| c.epoch == e.epoch).collect();
+            let gaps = in_epoch.iter().filter(|c| c.cost_g.is_none()).count();
+            let goal = v.goals.iter().find(|g| g.trial == e.trial).map(|g| g.goal).unwrap_or_default();
+            pb.suspend(|| {
                 println!(
                     "epoch {}: test cost {} spilled, goal y {:+.3} m z {:+.3} m, {} trials ({} gaps from bad readings)",
-                    snap.epoch + 1,
-                    snap.test_cost_g.map(|c| format!("{c:5.1} g")).unwrap_or("missing".into()),
-                    snap.goal[0],
-                    snap.goal[1],
+                    e.epoch + 1,
+                    e.cost_g.map(|c| format!("{c:5.1} g")).unwrap_or("missing".into()),
+                    goal[0],
+                    goal[1],
                     in_epoch.len(),
                     gaps
                 )
             });
         }
-        epochs_printed = file.snapshots.len();
-        if let Err(e) = file.to_ron().map_err(|e| anyhow!("{e}")).and_then(|t| write_atomic(&out_hook, &t)) {
-            err_hook.borrow_mut().get_or_insert(e);
+        epochs_printed = v.epoch_tests.len();
+        if snap.runner.done {
+            break;
         }
-    }));
-    h.feed(Event::Operator(OperatorEvent::Start)).map_err(|e| anyhow!("{e}"))?;
-    h.run(usize::MAX);
+        if let Some(p) = v.prompt.as_ref().filter(|_| stop.is_none()) {
+            stop = Some(question(p));
+            handle.control(Control::Shutdown);
+        }
+    }
     pb.finish_and_clear();
-    drop(h.save_hook.take());
-    if let Some(e) = save_error.borrow_mut().take() {
-        return Err(e.context(format!("autosaving {}", out.display())));
+    let session = handle.join().map_err(|e| anyhow!("{e}"))?;
+    if let Some(why) = stop {
+        bail!("the demo stopped: {why}");
+    }
+    if session.state() != State::Finished {
+        bail!("the demo stopped in state {:?}", session.state());
     }
     println!("\nsaved {} — replay with `pourlab check-session {}`", out.display(), out.display());
     println!(

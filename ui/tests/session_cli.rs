@@ -98,7 +98,7 @@ fn shipped_example_session_replays_to_its_digest_and_exports() {
         png.to_str().unwrap(),
     ]));
     assert!(check.contains("faults 1"), "{check}");
-    assert_eq!(digest_of(&check), "57409fd2c8c2beb5", "the example no longer replays to the recorded learners");
+    assert_eq!(digest_of(&check), "aedb3578ab79944e", "the example no longer replays to the recorded learners");
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(text.starts_with("trial,epoch,kind,status,goal_y_m"));
     assert_eq!(text.lines().count(), 25);
@@ -125,7 +125,7 @@ fn bad_session_files_and_options_give_clear_errors() {
     let o = pourlab(&["run", "--config", bad_cfg.to_str().unwrap(), "--out", "x.ron", "--sim"]);
     assert!(String::from_utf8_lossy(&o.stderr).contains("fill_g"), "{}", String::from_utf8_lossy(&o.stderr));
     let o = pourlab(&["run", "--resume", EXAMPLE, "--sim"]);
-    assert!(String::from_utf8_lossy(&o.stderr).contains("finished"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("finished"), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(Path::new(EXAMPLE).exists(), "the shipped file was not touched");
 }
 
@@ -143,23 +143,47 @@ fn pourlab_with_stdin(args: &[&str], stdin: &str) -> Output {
 }
 
 /// Without `--auto-accept` the terminal is the operator: Enter when the trial is
-/// prepared, `a` to accept a reading. End of input aborts; the file then resumes.
+/// prepared, `a` to accept a reading, `r` to reject one. End of input aborts; the file then
+/// says so, and `run --resume` continues it.
 #[test]
 fn terminal_operator_drives_a_session_and_end_of_input_aborts_resumably() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("op.ron");
     let out_s = out.to_str().unwrap();
-    // 3 trials answered, then the input ends
-    let o =
-        pourlab_with_stdin(&["run", "--config", CONFIG, "--out", out_s, "--sim", "--epochs", "1"], "\na\n\na\n\n150\n");
+    // 3 trials answered, then the input ends (at 40× the simulated robot's real time)
+    let args = ["run", "--config", CONFIG, "--out", out_s, "--sim", "--epochs", "1", "--speed", "40"];
+    let o = pourlab_with_stdin(&args, "\na\n\na\n\nr\n");
     let text = ok(&o);
     assert!(text.contains("refill the bottle"), "{text}");
-    assert!(text.contains("stopped") || text.contains("finished"), "{text}");
+    assert!(text.contains("aborted after 3 trials") && text.contains("resume with `pourlab run --resume"), "{text}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(f.trials.len(), 3);
-    assert_eq!(f.trials[2].accepted_g, Some(150.0), "a typed number is a manual reading");
-    assert_eq!(f.status, SessionStatus::Finished, "end of input is an abort");
-    assert_eq!(f.interrupted.len(), 1);
+    assert_eq!(f.trials[2].status, pourlab::session::record::TrialStatus::Rejected);
+    assert_eq!(f.status, SessionStatus::Aborted, "end of input is an abort, not the end");
+    // the operator's think time is in the record: every decision after its prompt
+    for t in &f.trials {
+        for d in &t.decisions {
+            let asked = d.prompted_at_s.expect("answered a prompt");
+            assert!(d.at_s >= asked, "{d:?}");
+        }
+    }
+    // and the aborted session resumes
+    let o = pourlab(&["run", "--resume", out_s, "--sim", "--auto-accept", "--quiet"]);
+    let text = ok(&o);
+    assert!(text.contains("resuming") && text.contains("finished: 8 trials"), "{text}");
+}
+
+/// An unwritable `--out` stops the session before the arm moves at all.
+#[test]
+fn unwritable_out_stops_before_any_motion() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("no-such-dir").join("s.ron");
+    let o = pourlab(&["run", "--config", CONFIG, "--out", out.to_str().unwrap(), "--sim", "--auto-accept"]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("no-such-dir") && err.contains("stopped before the next motion (0 trials done)"), "{err}");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("aborted after 0 trials") && text.contains("failed"), "{text}");
 }
 
 /// Plain `pourlab` (the README's run command) runs the demo session and saves it.

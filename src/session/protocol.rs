@@ -1,0 +1,581 @@
+//! The session's vocabulary: what comes in ([`Event`]), what goes out ([`Command`]), and
+//! the ids that tie a reply to its request and an answer to its prompt.
+//!
+//! Events and commands are split by who is on the other side: the operator, the robot
+//! bridge, the scale, and the shell that saves files. Every device command carries a
+//! [`RequestId`] that its reply echoes; a reply whose id is not the request in flight is
+//! recorded and otherwise ignored (a late `Done` of a stopped motion can never complete
+//! the retry). Every [`Prompt`] has a [`PromptId`]; an [`OperatorEvent::Answer`] names the
+//! prompt it answers, so a stale "accept" cannot land on a newer reading.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use super::fault::FaultKind;
+use super::record::Flag;
+use super::safety::{Pose, SafeTrajectory};
+
+/// Id of a device or shell request; its reply carries the same id.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct RequestId(pub u64);
+
+impl fmt::Display for RequestId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "#{}", self.0)
+    }
+}
+
+/// Id of a prompt; the operator's answer names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub struct PromptId(pub u64);
+
+impl fmt::Display for PromptId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "prompt {}", self.0)
+    }
+}
+
+/// Everything that can happen to a session.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Event {
+    /// From the operator.
+    Operator(OperatorEvent),
+    /// From the robot bridge.
+    Robot(RobotEvent),
+    /// From the scale.
+    Scale(ScaleEvent),
+    /// From the shell (saving files).
+    Shell(ShellEvent),
+    /// `poll_deadline()` has passed.
+    Deadline,
+}
+
+/// Events from the operator: controls that need no prompt, and answers to a prompt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum OperatorEvent {
+    /// Start a new session, or continue a resumed one.
+    Start,
+    /// Hold before the next trial (a running trial finishes).
+    Pause,
+    /// Continue after a pause.
+    Resume,
+    /// Stop this trial's motion now and keep the session (the trial can be retried or
+    /// skipped).
+    Stop,
+    /// End this run of the session: motion is stopped, the file is saved, and
+    /// `pourlab run --resume` continues it.
+    Abort,
+    /// Software e-stop: a protective stop of the arm through the bridge. Never asks, never
+    /// refused. It is no substitute for the arm's hard-wired e-stop.
+    EStop,
+    /// Reset the bridge after an e-stop has been released (the arm reports
+    /// `EStopReleased` and `Ready`).
+    ResetEStop,
+    /// The answer to a prompt.
+    Answer {
+        /// The prompt answered.
+        prompt: PromptId,
+        /// What the operator chose.
+        answer: Answer,
+    },
+}
+
+/// What an operator can answer to a prompt.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Answer {
+    /// Bottle refilled and glass emptied (to `PrepareTrial`).
+    BottleRefilled,
+    /// Accept the last reading (to `DecideReading`).
+    AcceptReading,
+    /// Reject the trial's reading: the trial becomes a gap.
+    RejectReading,
+    /// Read the scale again.
+    RetryReading,
+    /// Use a value typed by the operator (g); validated like a device reading.
+    EnterReading {
+        /// Grams in the glass.
+        grams: f64,
+    },
+    /// Confirm a typed value that was flagged (to `ConfirmReading`).
+    ConfirmReading,
+    /// Skip the current trial (no learning from it).
+    SkipTrial,
+    /// Run the current trial again after a fault (the arm first returns to the start pose).
+    RetryTrial,
+    /// Try the failed save again (to a `SaveFailed` fault).
+    RetrySave,
+    /// Go on although the last save failed (to a `SaveFailed` fault): the operator's call.
+    ContinueUnsaved,
+}
+
+/// What the operator can do, without payload: the vocabulary of [`Session::actions`]
+/// (`crate::session::Session::actions`), which UIs show as buttons and keys.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Action {
+    /// [`OperatorEvent::Start`].
+    Start,
+    /// [`OperatorEvent::Pause`].
+    Pause,
+    /// [`OperatorEvent::Resume`].
+    Resume,
+    /// [`OperatorEvent::Stop`].
+    Stop,
+    /// [`OperatorEvent::Abort`].
+    Abort,
+    /// [`OperatorEvent::EStop`].
+    EStop,
+    /// [`OperatorEvent::ResetEStop`].
+    ResetEStop,
+    /// [`Answer::BottleRefilled`].
+    BottleRefilled,
+    /// [`Answer::AcceptReading`].
+    AcceptReading,
+    /// [`Answer::RejectReading`].
+    RejectReading,
+    /// [`Answer::RetryReading`].
+    RetryReading,
+    /// [`Answer::EnterReading`].
+    EnterReading,
+    /// [`Answer::ConfirmReading`].
+    ConfirmReading,
+    /// [`Answer::SkipTrial`].
+    SkipTrial,
+    /// [`Answer::RetryTrial`].
+    RetryTrial,
+    /// [`Answer::RetrySave`].
+    RetrySave,
+    /// [`Answer::ContinueUnsaved`].
+    ContinueUnsaved,
+}
+
+impl Action {
+    /// Every action.
+    pub const ALL: [Action; 17] = [
+        Self::Start,
+        Self::Pause,
+        Self::Resume,
+        Self::Stop,
+        Self::Abort,
+        Self::EStop,
+        Self::ResetEStop,
+        Self::BottleRefilled,
+        Self::AcceptReading,
+        Self::RejectReading,
+        Self::RetryReading,
+        Self::EnterReading,
+        Self::ConfirmReading,
+        Self::SkipTrial,
+        Self::RetryTrial,
+        Self::RetrySave,
+        Self::ContinueUnsaved,
+    ];
+
+    /// A short label for buttons and help screens.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Start => "start",
+            Self::Pause => "pause",
+            Self::Resume => "resume",
+            Self::Stop => "stop trial",
+            Self::Abort => "abort (resumable)",
+            Self::EStop => "e-stop",
+            Self::ResetEStop => "reset e-stop",
+            Self::BottleRefilled => "bottle refilled",
+            Self::AcceptReading => "accept reading",
+            Self::RejectReading => "reject reading",
+            Self::RetryReading => "read again",
+            Self::EnterReading => "enter reading",
+            Self::ConfirmReading => "confirm value",
+            Self::SkipTrial => "skip trial",
+            Self::RetryTrial => "retry trial",
+            Self::RetrySave => "retry save",
+            Self::ContinueUnsaved => "continue unsaved",
+        }
+    }
+
+    /// True for answers (they need the id of the prompt in force).
+    pub fn is_answer(self) -> bool {
+        !matches!(
+            self,
+            Self::Start | Self::Pause | Self::Resume | Self::Stop | Self::Abort | Self::EStop | Self::ResetEStop
+        )
+    }
+
+    /// The event of this action: controls directly; answers to `prompt`, with `grams`
+    /// for [`Action::EnterReading`].
+    pub fn event(self, prompt: Option<PromptId>, grams: f64) -> OperatorEvent {
+        let answer = match self {
+            Self::Start => return OperatorEvent::Start,
+            Self::Pause => return OperatorEvent::Pause,
+            Self::Resume => return OperatorEvent::Resume,
+            Self::Stop => return OperatorEvent::Stop,
+            Self::Abort => return OperatorEvent::Abort,
+            Self::EStop => return OperatorEvent::EStop,
+            Self::ResetEStop => return OperatorEvent::ResetEStop,
+            Self::BottleRefilled => Answer::BottleRefilled,
+            Self::AcceptReading => Answer::AcceptReading,
+            Self::RejectReading => Answer::RejectReading,
+            Self::RetryReading => Answer::RetryReading,
+            Self::EnterReading => Answer::EnterReading { grams },
+            Self::ConfirmReading => Answer::ConfirmReading,
+            Self::SkipTrial => Answer::SkipTrial,
+            Self::RetryTrial => Answer::RetryTrial,
+            Self::RetrySave => Answer::RetrySave,
+            Self::ContinueUnsaved => Answer::ContinueUnsaved,
+        };
+        OperatorEvent::Answer { prompt: prompt.unwrap_or(PromptId(0)), answer }
+    }
+}
+
+impl Answer {
+    /// Its action.
+    pub fn action(&self) -> Action {
+        match self {
+            Self::BottleRefilled => Action::BottleRefilled,
+            Self::AcceptReading => Action::AcceptReading,
+            Self::RejectReading => Action::RejectReading,
+            Self::RetryReading => Action::RetryReading,
+            Self::EnterReading { .. } => Action::EnterReading,
+            Self::ConfirmReading => Action::ConfirmReading,
+            Self::SkipTrial => Action::SkipTrial,
+            Self::RetryTrial => Action::RetryTrial,
+            Self::RetrySave => Action::RetrySave,
+            Self::ContinueUnsaved => Action::ContinueUnsaved,
+        }
+    }
+}
+
+impl OperatorEvent {
+    /// Its action.
+    pub fn action(&self) -> Action {
+        match self {
+            Self::Start => Action::Start,
+            Self::Pause => Action::Pause,
+            Self::Resume => Action::Resume,
+            Self::Stop => Action::Stop,
+            Self::Abort => Action::Abort,
+            Self::EStop => Action::EStop,
+            Self::ResetEStop => Action::ResetEStop,
+            Self::Answer { answer, .. } => answer.action(),
+        }
+    }
+}
+
+/// Events from the robot bridge. Replies echo the id of the command they answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum RobotEvent {
+    /// Connected to the bridge; the arm is at `pose`.
+    Connected {
+        /// The arm's reported pose.
+        pose: Pose,
+    },
+    /// The arm is enabled and may move (after connecting, or after an e-stop reset).
+    Ready,
+    /// The uploaded trajectory passed the bridge's own checks (reply to `Upload`).
+    Accepted {
+        /// The upload's id.
+        id: RequestId,
+    },
+    /// The bridge refused the trajectory (reply to `Upload`).
+    Rejected {
+        /// The upload's id.
+        id: RequestId,
+        /// Its reason.
+        reason: String,
+    },
+    /// Motion began (reply to `Start`).
+    Started {
+        /// The start's id.
+        id: RequestId,
+    },
+    /// Where the arm is during a motion (optional).
+    Progress {
+        /// The start's id.
+        id: RequestId,
+        /// Time into the trajectory (s).
+        t_s: f64,
+        /// Pose now.
+        pose: Pose,
+    },
+    /// The trajectory was executed to the end (reply to `Start`).
+    Done {
+        /// The start's id.
+        id: RequestId,
+        /// Pose at the end.
+        pose: Pose,
+    },
+    /// The arm stopped (reply to `Stop`).
+    Stopped {
+        /// The stop's id.
+        id: RequestId,
+        /// Where it stopped.
+        pose: Pose,
+    },
+    /// A fault of the arm or the bridge (servo alarm, limit, tracking error, watchdog).
+    Fault {
+        /// The request it belongs to, if any.
+        id: Option<RequestId>,
+        /// Which fault (robot kinds: `RobotFault`, `Watchdog`, …).
+        kind: FaultKind,
+        /// Device text.
+        message: String,
+    },
+    /// Emergency stop pressed (or the software e-stop took effect).
+    EStop,
+    /// The e-stop was released and reset.
+    EStopReleased,
+    /// Connection lost.
+    Disconnected,
+}
+
+/// How the scale was asked for a weight.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum ReadMode {
+    /// `S`: wait for a stable value.
+    #[default]
+    Stable,
+    /// `SI`: the value now, stable or not.
+    Immediate,
+}
+
+/// Events from the scale. Replies echo the id of the command they answer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ScaleEvent {
+    /// Connected to the scale.
+    Connected {
+        /// What it reported about itself (serial number, type).
+        device: String,
+    },
+    /// Tare done (reply to `Tare`): the weight taken off.
+    Tared {
+        /// The tare's id.
+        id: RequestId,
+        /// Tare weight (g).
+        tare_g: f64,
+    },
+    /// A weight (reply to `Read`).
+    Reading {
+        /// The read's id.
+        id: RequestId,
+        /// Grams.
+        grams: f64,
+        /// Reported stable.
+        stable: bool,
+        /// Stable or immediate request.
+        mode: ReadMode,
+    },
+    /// Overload (`S +`) or underload (`S -`) instead of a weight (reply to `Read` or `Tare`).
+    OutOfRange {
+        /// The request's id.
+        id: RequestId,
+        /// Overload (true) or underload (false).
+        overload: bool,
+    },
+    /// The scale answered with an error (reply to `Read` or `Tare`).
+    Error {
+        /// The request's id.
+        id: RequestId,
+        /// Device text.
+        message: String,
+    },
+    /// The driver gave up waiting for the reply.
+    Timeout {
+        /// The request's id.
+        id: RequestId,
+    },
+    /// Connection lost.
+    Disconnected,
+}
+
+/// Events from the shell.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ShellEvent {
+    /// The file of `Notice::Save` was written.
+    Saved {
+        /// The save's id.
+        id: RequestId,
+    },
+    /// It could not be written.
+    SaveFailed {
+        /// The save's id.
+        id: RequestId,
+        /// Why.
+        message: String,
+    },
+}
+
+/// What the operator is asked. Every prompt has an id; the answer names it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Prompt {
+    /// Its id.
+    pub id: PromptId,
+    /// Session time it was asked (s).
+    pub at_s: f64,
+    /// What is asked.
+    pub kind: PromptKind,
+}
+
+impl Prompt {
+    /// The event answering this prompt with `answer`.
+    pub fn answer(&self, answer: Answer) -> OperatorEvent {
+        OperatorEvent::Answer { prompt: self.id, answer }
+    }
+}
+
+/// What a prompt asks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum PromptKind {
+    /// Refill the bottle, empty the glass, then confirm.
+    PrepareTrial {
+        /// Trial index.
+        trial: usize,
+    },
+    /// Decide about a reading: accept, reject, retry, or enter a value.
+    DecideReading {
+        /// Trial index.
+        trial: usize,
+        /// The reading, if there was one.
+        grams: Option<f64>,
+        /// Why it was flagged (empty: it looks fine).
+        flags: Vec<Flag>,
+    },
+    /// A typed value was flagged: confirm it, or choose otherwise.
+    ConfirmReading {
+        /// Trial index.
+        trial: usize,
+        /// The typed value.
+        grams: f64,
+        /// Its flags.
+        flags: Vec<Flag>,
+    },
+    /// A fault is active; no motion until the operator decides.
+    Fault {
+        /// Trial index, if a trial was running.
+        trial: Option<usize>,
+        /// What happened.
+        kind: FaultKind,
+        /// Device text.
+        message: String,
+    },
+}
+
+/// A device command bound for the robot bridge.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum RobotCommand {
+    /// Upload a whole trajectory (validated by the bridge before any motion). Only a
+    /// [`SafeTrajectory`] can be uploaded: it exists only after the safety gate passed it.
+    Upload {
+        /// Request id.
+        id: RequestId,
+        /// What the motion is for.
+        motion: Motion,
+        /// The gated trajectory.
+        trajectory: SafeTrajectory,
+    },
+    /// Execute the uploaded trajectory.
+    Start {
+        /// Request id.
+        id: RequestId,
+        /// What the motion is for.
+        motion: Motion,
+    },
+    /// Stop the arm now (controlled stop, the session goes on).
+    Stop {
+        /// Request id.
+        id: RequestId,
+    },
+    /// Protective stop (software e-stop).
+    EStop {
+        /// Request id.
+        id: RequestId,
+    },
+    /// Reset after a released e-stop.
+    Reset {
+        /// Request id.
+        id: RequestId,
+    },
+}
+
+/// What a motion is for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Motion {
+    /// The pouring trajectory of trial n.
+    Trial(usize),
+    /// Back to the start pose before a trial.
+    Return,
+}
+
+/// A device command bound for the scale.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ScaleCommand {
+    /// Tare (empty glass on the scale).
+    Tare {
+        /// Request id.
+        id: RequestId,
+    },
+    /// Ask for a weight.
+    Read {
+        /// Request id.
+        id: RequestId,
+        /// Stable or immediate.
+        mode: ReadMode,
+    },
+}
+
+/// Why a trial was given up before it moved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GivenUp {
+    /// Trial index.
+    pub trial: usize,
+    /// Attempts that failed the tilt check.
+    pub tilt_failures: u32,
+    /// Attempts the safety gate refused.
+    pub gate_refusals: u32,
+}
+
+/// Notices for the shell: things to do or show that are no device command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Notice {
+    /// Save the session file now, then report `ShellEvent::Saved` / `SaveFailed` with
+    /// this id. No motion is commanded until the save is confirmed.
+    Save {
+        /// Request id.
+        id: RequestId,
+    },
+    /// The learners were updated at the end of an epoch.
+    LearnersUpdated {
+        /// Epoch finished.
+        epoch: usize,
+        /// Its test cost (g).
+        test_cost_g: Option<f64>,
+    },
+    /// No trajectory passed the tilt check and the gate; the trial was skipped.
+    TrialGivenUp(GivenUp),
+    /// The session holds before the next trial.
+    Paused,
+    /// All epochs are done.
+    Finished,
+    /// The operator aborted; the saved file resumes.
+    Aborted,
+}
+
+/// What the shell must do, by destination.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub enum Command {
+    /// To the robot bridge.
+    Robot(RobotCommand),
+    /// To the scale.
+    Scale(ScaleCommand),
+    /// To the operator.
+    Operator(Prompt),
+    /// To the shell.
+    Notice(Notice),
+}
+
+impl Command {
+    /// True for commands that make the arm move (upload or start).
+    pub fn is_motion(&self) -> bool {
+        matches!(self, Command::Robot(RobotCommand::Upload { .. } | RobotCommand::Start { .. }))
+    }
+}

@@ -1,0 +1,656 @@
+//! The one view model both operator UIs draw: [`Session::view`] gives everything a GUI or
+//! a TUI shows — phase, progress, the prompt in force, the actions allowed now, the
+//! current trial with its trajectory and the pouring model's prediction, the cost curve
+//! with gaps, epoch test costs, the goal path, the learner (weights, goals, the value
+//! function sampled on a grid with its gradient arrows already scaled), the devices and a
+//! log. The replay timeline ([`super::replay::Timeline::view`]) returns the same type for
+//! trial n of a saved session, so live and replay are drawn by one code path, and nothing
+//! is computed in a UI.
+//!
+//! The value field is the only costly part (a grid of VFA evaluations); it is cached per
+//! learner state and slice, so a view of a 1,000-trial session costs well under a
+//! millisecond when the learners have not changed.
+
+use std::cell::RefCell;
+use std::sync::Arc;
+
+use super::fault::FaultKind;
+use super::machine::{ArmStatus, LogEntry, MotionInfo, ScaleStatus, Session, ShownTrajectory, State};
+use super::protocol::{Action, Motion, Prompt, RequestId};
+use super::record::{DecisionRecord, FaultRecord, Flag, IgnoredEvent, RawReading, TiltAttempt, TrialStatus};
+use super::safety::Trajectory;
+use super::timer::Timer;
+use super::trajectory::PourPrediction;
+use crate::learn::schedule::Stage;
+use crate::learn::vfa::Vfa;
+use crate::pouring::PourGeometry;
+use crate::task::{DOFS, Range, Workspace};
+
+/// What the machine is doing, with the details a UI shows.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Phase {
+    /// Not started (or resumed and not started yet).
+    Idle,
+    /// Holding before the next trial.
+    Paused,
+    /// A trial is planned but the arm cannot move yet.
+    WaitingForRobot {
+        /// Why, in words.
+        why: String,
+    },
+    /// Moving back to the start pose.
+    Returning {
+        /// Since (s).
+        since_s: f64,
+        /// Planned duration (s).
+        duration_s: f64,
+    },
+    /// Waiting for the operator to refill the bottle and empty the glass.
+    Preparing,
+    /// Taring the scale.
+    Taring,
+    /// Uploading the trial's trajectory.
+    Uploading,
+    /// The trial's trajectory runs.
+    Moving {
+        /// Since (s).
+        since_s: f64,
+        /// Duration of the trajectory (s).
+        duration_s: f64,
+    },
+    /// Waiting for drips to settle.
+    Settling {
+        /// Until (s).
+        until_s: f64,
+    },
+    /// Waiting for the scale.
+    Reading {
+        /// Reading request number within the trial (1-based).
+        attempt: u32,
+    },
+    /// The operator decides about a reading.
+    Deciding {
+        /// The reading, if any.
+        grams: Option<f64>,
+        /// Its flags.
+        flags: Vec<Flag>,
+    },
+    /// The operator confirms a flagged typed value.
+    Confirming {
+        /// The typed value.
+        grams: f64,
+        /// Its flags.
+        flags: Vec<Flag>,
+    },
+    /// Waiting for the shell to save.
+    Saving,
+    /// A fault is active.
+    Faulted {
+        /// What happened.
+        kind: FaultKind,
+        /// Device text.
+        message: String,
+    },
+    /// All epochs done.
+    Finished,
+    /// Aborted; the file resumes.
+    Aborted,
+    /// A saved session, shown after `trials_done` of its trials.
+    Replay {
+        /// Trials shown.
+        trials_done: usize,
+        /// Trials in the file.
+        of: usize,
+    },
+}
+
+impl Phase {
+    /// A short title ("moving", "deciding", …).
+    pub fn title(&self) -> &'static str {
+        match self {
+            Phase::Idle => "idle",
+            Phase::Paused => "paused",
+            Phase::WaitingForRobot { .. } => "waiting for the arm",
+            Phase::Returning { .. } => "returning to start",
+            Phase::Preparing => "prepare the trial",
+            Phase::Taring => "taring",
+            Phase::Uploading => "uploading",
+            Phase::Moving { .. } => "pouring",
+            Phase::Settling { .. } => "settling",
+            Phase::Reading { .. } => "reading the scale",
+            Phase::Deciding { .. } => "decide about the reading",
+            Phase::Confirming { .. } => "confirm the typed value",
+            Phase::Saving => "saving",
+            Phase::Faulted { .. } => "FAULT",
+            Phase::Finished => "finished",
+            Phase::Aborted => "aborted (resumable)",
+            Phase::Replay { .. } => "replay",
+        }
+    }
+}
+
+/// Where the session is.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// Epoch in progress (0-based; equals `epochs` when done).
+    pub epoch: usize,
+    /// Epochs in the session.
+    pub epochs: usize,
+    /// Trial within the epoch (0-based).
+    pub trial_in_epoch: usize,
+    /// Trials per epoch.
+    pub trials_per_epoch: usize,
+    /// Stage of the trial in flight (or next).
+    pub stage: Option<Stage>,
+    /// Trials completed.
+    pub trials_done: usize,
+    /// Trials in the whole session (estimated from the current epoch layout).
+    pub trials_total: usize,
+    /// Session time since the first trial started (s).
+    pub elapsed_s: f64,
+    /// Completed trials per minute of session time.
+    pub trials_per_minute: Option<f64>,
+    /// Estimated session time left (s).
+    pub eta_s: Option<f64>,
+}
+
+/// One point of the cost curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CostPoint {
+    /// Trial index.
+    pub trial: usize,
+    /// Epoch.
+    pub epoch: usize,
+    /// Cost (g); `None` for rejected or skipped trials (a gap).
+    pub cost_g: Option<f64>,
+    /// Noise-free test trial.
+    pub test: bool,
+    /// How it ended.
+    pub status: TrialStatus,
+}
+
+/// The test cost of an epoch.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpochTest {
+    /// Epoch.
+    pub epoch: usize,
+    /// Trial that ended it.
+    pub trial: usize,
+    /// Its test cost (g).
+    pub cost_g: Option<f64>,
+}
+
+/// A goal tried.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GoalPoint {
+    /// Trial index.
+    pub trial: usize,
+    /// Goal (y, z, φ).
+    pub goal: [f64; DOFS],
+    /// Noise-free test trial.
+    pub test: bool,
+}
+
+/// The current trial (in flight), or the last completed one.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrialView {
+    /// Trial index.
+    pub index: usize,
+    /// Epoch.
+    pub epoch: usize,
+    /// Stage.
+    pub stage: Option<Stage>,
+    /// Goal (y, z, φ).
+    pub goal: [f64; DOFS],
+    /// Still running.
+    pub in_flight: bool,
+    /// How it ended (or `InFlight`).
+    pub status: TrialStatus,
+    /// Cost (g), when accepted.
+    pub cost_g: Option<f64>,
+    /// Its gated trajectory.
+    pub trajectory: Option<Arc<Trajectory>>,
+    /// The pouring model's prediction along it.
+    pub pour: Option<Arc<PourPrediction>>,
+    /// Time into the trajectory now (s), while it runs.
+    pub motion_t_s: Option<f64>,
+    /// Tilt-check and gate attempts.
+    pub attempts: Vec<TiltAttempt>,
+    /// Every reading.
+    pub readings: Vec<RawReading>,
+    /// Every decision.
+    pub decisions: Vec<DecisionRecord>,
+    /// Every fault.
+    pub faults: Vec<FaultRecord>,
+}
+
+/// A trajectory to compare the current one with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReferenceTrajectory {
+    /// Trial index.
+    pub trial: usize,
+    /// Its cost (g), for the best trial.
+    pub cost_g: Option<f64>,
+    /// The trajectory.
+    pub trajectory: Arc<Trajectory>,
+}
+
+/// The value function over two goal dimensions, ready to draw.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldView {
+    /// Axis labels.
+    pub x_label: &'static str,
+    /// Axis labels.
+    pub y_label: &'static str,
+    /// Grid coordinates along x (m).
+    pub xs: Vec<f64>,
+    /// Grid coordinates along y (m).
+    pub ys: Vec<f64>,
+    /// `V` at `(xs[i], ys[j])`, row-major by `j`.
+    pub values: Vec<f64>,
+    /// Smallest value.
+    pub v_min: f64,
+    /// Largest value.
+    pub v_max: f64,
+    /// Spacing of one grid cell (m) along x and y.
+    pub cell: [f64; 2],
+    /// Gradient arrows `(origin, tip)` on a coarser grid, scaled so the longest spans
+    /// 0.9 of that grid's cell.
+    pub arrows: Vec<([f64; 2], [f64; 2])>,
+    /// For a 3-D goal space: the φ of the slice shown.
+    pub slice_phi_rad: Option<f64>,
+}
+
+/// Grid of the value field.
+pub const FIELD_GRID: usize = 32;
+/// Arrows every this many grid points.
+pub const ARROW_EVERY: usize = 4;
+
+impl FieldView {
+    /// Samples `vfa` on a `grid × grid` grid (the 3-D goal space at φ = `slice_phi_rad`,
+    /// default: the current goal's φ) and scales the gradient arrows.
+    pub fn of(vfa: &Vfa, grid: usize, slice_phi_rad: Option<f64>) -> Self {
+        let rest: Vec<f64> = slice_phi_rad.into_iter().collect();
+        let field = vfa.field(grid, grid, &rest);
+        let (nx, ny) = (field.xs.len(), field.ys.len());
+        let cell = [
+            if nx > 1 { (field.xs[nx - 1] - field.xs[0]) / (nx - 1) as f64 } else { 0.0 },
+            if ny > 1 { (field.ys[ny - 1] - field.ys[0]) / (ny - 1) as f64 } else { 0.0 },
+        ];
+        let (v_min, v_max) =
+            field.values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        let gmax = field.gradients.iter().map(|g| g[0].hypot(g[1])).fold(0.0f64, f64::max);
+        let mut arrows = Vec::new();
+        if gmax > 0.0 && gmax.is_finite() {
+            let off = ARROW_EVERY / 2;
+            for j in (off..ny).step_by(ARROW_EVERY) {
+                for i in (off..nx).step_by(ARROW_EVERY) {
+                    let g = field.gradients[j * nx + i];
+                    let o = [field.xs[i], field.ys[j]];
+                    let s = 0.9 * ARROW_EVERY as f64 / gmax;
+                    arrows.push((o, [o[0] + g[0] * s * cell[0], o[1] + g[1] * s * cell[1]]));
+                }
+            }
+        }
+        let slice = (vfa.dims().len() > 2).then(|| slice_phi_rad.unwrap_or(vfa.current()[2]));
+        Self {
+            x_label: "goal y [m]",
+            y_label: "goal z [m]",
+            xs: field.xs,
+            ys: field.ys,
+            values: field.values,
+            v_min: if v_min.is_finite() { v_min } else { 0.0 },
+            v_max: if v_max.is_finite() { v_max } else { 0.0 },
+            cell,
+            arrows,
+            slice_phi_rad: slice,
+        }
+    }
+
+    /// The value at grid cell `(i, j)`.
+    pub fn value(&self, i: usize, j: usize) -> f64 {
+        self.values[j * self.xs.len() + i]
+    }
+}
+
+/// The learners.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearnerView {
+    /// Weights of every DOF.
+    pub weights: [Vec<f64>; DOFS],
+    /// The VFA's current goal (where exploration stands), when goals are learned.
+    pub current_goal: Option<Vec<f64>>,
+    /// Best goal so far.
+    pub best_goal: [f64; DOFS],
+    /// Exploration noise level of each shape learner `(dof, σ)`.
+    pub noise: Vec<(usize, f64)>,
+    /// The value function, when goals are learned.
+    pub field: Option<Arc<FieldView>>,
+}
+
+/// The devices as the session knows them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DevicesView {
+    /// The arm.
+    pub arm: ArmStatus,
+    /// The robot request in flight.
+    pub robot_request: Option<RequestId>,
+    /// The scale.
+    pub scale: ScaleStatus,
+    /// The scale request in flight.
+    pub scale_request: Option<RequestId>,
+    /// The save waiting for confirmation.
+    pub save_request: Option<RequestId>,
+    /// The last save failed.
+    pub save_failed: bool,
+    /// The next deadline and what it is for.
+    pub deadline: Option<(Timer, f64)>,
+    /// Events recorded and ignored so far.
+    pub ignored: usize,
+    /// The last of them.
+    pub last_ignored: Option<IgnoredEvent>,
+}
+
+/// Limits and set-up a UI draws against.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SetupView {
+    /// Session name.
+    pub name: String,
+    /// Liquid per trial (g).
+    pub fill_g: f64,
+    /// Tilt-check threshold: smallest mean φ of the final part (rad), 5π/8.
+    pub tilt_threshold_rad: f64,
+    /// Final fraction averaged by the tilt check.
+    pub tilt_tail_fraction: f64,
+    /// The φ hard limit of trajectory generation (rad).
+    pub phi_limit_rad: Range,
+    /// The task's workspace (goals are clamped into it).
+    pub workspace: Workspace,
+    /// The pouring model's geometry (glass, bottle) for the side view.
+    pub geometry: PourGeometry,
+    /// Sample spacing of trajectories (s).
+    pub dt_s: f64,
+}
+
+/// Everything an operator UI draws.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionView {
+    /// Session time of the view (s).
+    pub now_s: f64,
+    /// Coarse state.
+    pub state: State,
+    /// Phase with details.
+    pub phase: Phase,
+    /// Progress.
+    pub progress: Progress,
+    /// A pause is requested.
+    pub paused: bool,
+    /// The prompt in force.
+    pub prompt: Option<Prompt>,
+    /// Operator actions allowed now (exactly what `handle` accepts).
+    pub actions: Vec<Action>,
+    /// The current trial, or the last completed one.
+    pub trial: Option<TrialView>,
+    /// The first trial's trajectory.
+    pub initial: Option<ReferenceTrajectory>,
+    /// The best accepted trial's trajectory.
+    pub best: Option<ReferenceTrajectory>,
+    /// Cost per completed trial (gaps as `None`).
+    pub costs: Vec<CostPoint>,
+    /// Test cost per finished epoch.
+    pub epoch_tests: Vec<EpochTest>,
+    /// Goals tried.
+    pub goals: Vec<GoalPoint>,
+    /// The learners.
+    pub learner: LearnerView,
+    /// The devices.
+    pub devices: DevicesView,
+    /// Limits and set-up.
+    pub setup: SetupView,
+    /// Recent log lines, oldest first.
+    pub log: Vec<LogEntry>,
+    /// Counts: accepted, rejected, skipped, interrupted trials.
+    pub counts: [usize; 4],
+}
+
+/// What a view is computed with.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct ViewOptions {
+    /// For a 3-D goal space: the φ slice of the value field (default: the current goal's).
+    pub field_slice_phi_rad: Option<f64>,
+    /// Session time to draw at (a shell's clock between events, for the motion's
+    /// progress); default: the time of the last event.
+    pub now_s: Option<f64>,
+}
+
+/// Cache of the value field: recomputed only when the learners or the slice change.
+#[derive(Debug, Clone, Default)]
+pub struct FieldCache(RefCell<Option<(FieldKey, Arc<FieldView>)>>);
+
+/// What a cached field was computed for: trials reported to the learners, slice bits.
+type FieldKey = (usize, u64);
+
+/// Log lines in a view.
+pub const VIEW_LOG: usize = 50;
+
+impl Session {
+    /// The view model of the session now (see the module docs).
+    pub fn view(&self) -> SessionView {
+        self.view_with(&ViewOptions::default())
+    }
+
+    /// [`Session::view`] with options.
+    pub fn view_with(&self, opts: &ViewOptions) -> SessionView {
+        let now_s = opts.now_s.filter(|t| t.is_finite()).map_or(self.now_s, |t| t.max(self.now_s));
+        let phase = self.phase();
+        let costs: Vec<CostPoint> = self
+            .trials
+            .iter()
+            .map(|t| CostPoint {
+                trial: t.index,
+                epoch: t.epoch,
+                cost_g: if t.status == TrialStatus::Accepted { t.cost_g } else { None },
+                test: t.stage == Some(Stage::Test),
+                status: t.status,
+            })
+            .collect();
+        let epoch_tests = self
+            .snapshots
+            .iter()
+            .map(|s| EpochTest { epoch: s.epoch, trial: s.after_trial, cost_g: s.test_cost_g })
+            .collect();
+        let goals = self
+            .trials
+            .iter()
+            .chain(self.current.iter())
+            .map(|t| GoalPoint { trial: t.index, goal: t.goal, test: t.stage == Some(Stage::Test) })
+            .collect();
+        let count = |s: TrialStatus| self.trials.iter().filter(|t| t.status == s).count();
+        SessionView {
+            now_s,
+            state: self.state,
+            progress: self.progress(),
+            paused: self.paused,
+            prompt: self.prompt.clone(),
+            actions: self.actions(),
+            trial: self.trial_view(now_s),
+            initial: self.initial.as_ref().map(|s| reference(s, None)),
+            best: self.best.as_ref().map(|(c, s)| reference(s, Some(*c))),
+            costs,
+            epoch_tests,
+            goals,
+            learner: self.learner_view(opts),
+            devices: DevicesView {
+                arm: self.arm,
+                robot_request: self.robot_request(),
+                scale: self.scale.clone(),
+                scale_request: self.scale_request(),
+                save_request: self.save_req,
+                save_failed: self.save_failed,
+                deadline: self.next_timer(),
+                ignored: self.ignored.len(),
+                last_ignored: self.ignored.last().cloned(),
+            },
+            setup: SetupView {
+                name: self.cfg.name.clone(),
+                fill_g: self.cfg.fill_g,
+                tilt_threshold_rad: self.cfg.tilt.min_mean_rad,
+                tilt_tail_fraction: self.cfg.tilt.tail_fraction,
+                phi_limit_rad: self.cfg.schedule.task.workspace.phi_rad,
+                workspace: self.cfg.schedule.task.workspace,
+                geometry: self.cfg.schedule.task.geometry.clone(),
+                dt_s: self.cfg.schedule.task.dmp.dt_s,
+            },
+            log: self.log.iter().skip(self.log.len().saturating_sub(VIEW_LOG)).cloned().collect(),
+            counts: [
+                count(TrialStatus::Accepted),
+                count(TrialStatus::Rejected),
+                count(TrialStatus::Skipped),
+                self.interrupted.len(),
+            ],
+            phase,
+        }
+    }
+
+    fn phase(&self) -> Phase {
+        let motion = |m: Option<MotionInfo>| m.map(|m| (m.since_s, m.duration_s)).unwrap_or((self.now_s, 0.0));
+        match self.state {
+            State::Idle if self.paused => Phase::Paused,
+            State::Idle => Phase::Idle,
+            State::WaitingForRobot => Phase::WaitingForRobot { why: self.waiting_why() },
+            State::Returning => {
+                let (since_s, duration_s) = motion(self.motion);
+                Phase::Returning { since_s, duration_s }
+            }
+            State::Preparing => Phase::Preparing,
+            State::Taring => Phase::Taring,
+            State::Uploading => Phase::Uploading,
+            State::Moving => {
+                let (since_s, duration_s) = motion(self.motion);
+                Phase::Moving { since_s, duration_s }
+            }
+            State::Settling => Phase::Settling { until_s: self.timers.get(Timer::Settle).unwrap_or(self.now_s) },
+            State::Reading => Phase::Reading { attempt: self.reading_attempts },
+            State::Deciding | State::Confirming => {
+                let r = self.current.as_ref().and_then(|c| c.readings.last());
+                let flags = r.map(|r| r.flags.clone()).unwrap_or_default();
+                match (self.state, r.and_then(|r| r.grams)) {
+                    (State::Confirming, Some(grams)) => Phase::Confirming { grams, flags },
+                    (_, grams) => Phase::Deciding { grams, flags },
+                }
+            }
+            State::Saving => Phase::Saving,
+            State::Faulted => match &self.fault {
+                Some(f) => Phase::Faulted { kind: f.kind, message: f.message.clone() },
+                None => Phase::Faulted { kind: FaultKind::Internal, message: "fault without record".into() },
+            },
+            State::Finished => Phase::Finished,
+            State::Aborted => Phase::Aborted,
+        }
+    }
+
+    fn waiting_why(&self) -> String {
+        let a = &self.arm;
+        if !a.connected {
+            "the arm is not connected".into()
+        } else if a.estop {
+            "e-stop active: release it and reset".into()
+        } else if !a.ready {
+            "the arm is not ready".into()
+        } else if self.robot_req.is_some() {
+            "waiting for the arm to confirm the stop".into()
+        } else if a.pose.is_none() {
+            "the arm's pose is unknown".into()
+        } else {
+            "waiting".into()
+        }
+    }
+
+    fn progress(&self) -> Progress {
+        let per_epoch = self.schedule.trials_in_epoch().max(1);
+        let epochs = self.cfg.schedule.epochs;
+        let done = self.trials.len();
+        let epoch = self.current.as_ref().map(|c| c.epoch).unwrap_or(self.schedule.epoch()).min(epochs);
+        let in_epoch = self.trials.iter().filter(|t| t.epoch == epoch).count();
+        let finished_epochs = self.snapshots.len();
+        let left_in_epoch = if self.schedule.is_done() { 0 } else { per_epoch.saturating_sub(in_epoch) };
+        let total = done + left_in_epoch + epochs.saturating_sub(finished_epochs + 1) * per_epoch;
+        let first = self.trials.first().map(|t| t.started_s).or(self.current.as_ref().map(|c| c.started_s));
+        let elapsed = first.map(|f| (self.now_s - f).max(0.0)).unwrap_or(0.0);
+        let span = self.trials.first().zip(self.trials.last()).map(|(a, b)| b.finished_s - a.started_s);
+        let per_trial = span.filter(|s| *s > 0.0 && done > 0).map(|s| s / done as f64);
+        Progress {
+            epoch,
+            epochs,
+            trial_in_epoch: in_epoch,
+            trials_per_epoch: per_epoch,
+            stage: self.current.as_ref().and_then(|c| c.stage),
+            trials_done: done,
+            trials_total: total.max(done),
+            elapsed_s: elapsed,
+            trials_per_minute: per_trial.map(|p| 60.0 / p),
+            eta_s: per_trial.map(|p| p * total.saturating_sub(done) as f64),
+        }
+    }
+
+    fn trial_view(&self, now_s: f64) -> Option<TrialView> {
+        let (t, in_flight) = match (&self.current, self.trials.last()) {
+            (Some(c), _) => (c, true),
+            (None, Some(l)) => (l, false),
+            (None, None) => return None,
+        };
+        let shown = self.shown.as_ref().filter(|s| s.trial == t.index);
+        let motion_t_s = self
+            .motion
+            .filter(|m| m.motion == Motion::Trial(t.index) && self.state == State::Moving)
+            .map(|m| (now_s - m.since_s).clamp(0.0, m.duration_s));
+        Some(TrialView {
+            index: t.index,
+            epoch: t.epoch,
+            stage: t.stage,
+            goal: t.goal,
+            in_flight,
+            status: t.status,
+            cost_g: t.cost_g,
+            trajectory: shown.map(|s| s.trajectory.clone()),
+            pour: shown.and_then(|s| s.pour.clone()),
+            motion_t_s,
+            attempts: t.tilt_attempts.clone(),
+            readings: t.readings.clone(),
+            decisions: t.decisions.clone(),
+            faults: t.faults.clone(),
+        })
+    }
+
+    fn learner_view(&self, opts: &ViewOptions) -> LearnerView {
+        let vfa = self.schedule.vfa();
+        let field = vfa.map(|v| {
+            let key = (self.schedule.history().len(), opts.field_slice_phi_rad.map(f64::to_bits).unwrap_or(u64::MAX));
+            let mut cache = self.field_cache.0.borrow_mut();
+            match &*cache {
+                Some((k, f)) if *k == key => f.clone(),
+                _ => {
+                    let f = Arc::new(FieldView::of(v, FIELD_GRID, opts.field_slice_phi_rad));
+                    *cache = Some((key, f.clone()));
+                    f
+                }
+            }
+        });
+        LearnerView {
+            weights: self.schedule.weights(),
+            current_goal: vfa.map(|v| v.current().to_vec()),
+            best_goal: self.schedule.best_goal(),
+            noise: self
+                .schedule
+                .shape_learners()
+                .iter()
+                .map(|(d, l)| (*d, crate::learn::ShapeLearner::noise_level(l)))
+                .collect(),
+            field,
+        }
+    }
+}
+
+fn reference(s: &ShownTrajectory, cost_g: Option<f64>) -> ReferenceTrajectory {
+    ReferenceTrajectory { trial: s.trial, cost_g, trajectory: s.trajectory.clone() }
+}
