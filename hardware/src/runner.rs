@@ -332,6 +332,17 @@ impl Worker {
         self.session
     }
 
+    /// Hands `event` to the session now and carries out what it commands (saves
+    /// included), as the loop does for every control and device event.
+    pub fn deliver(&mut self, event: Event) {
+        self.feed(event);
+    }
+
+    /// The runner's status (as the next snapshot will show it).
+    pub fn status(&self) -> &RunnerStatus {
+        &self.status
+    }
+
     fn feed(&mut self, event: Event) {
         let before = self.session.trials().len();
         let r = self.session.handle(event.clone(), self.now_s);
@@ -431,13 +442,15 @@ impl Worker {
             }
         };
         let state = self.session.state();
+        if let Pace::RealTime { .. } = self.clock.pace {
+            self.now_s = self.clock.now(self.now_s).max(self.now_s);
+        }
         match got {
             Some(c) => self.control(c),
             None => {
-                self.now_s = match self.clock.pace {
-                    Pace::AsFastAsPossible => due.map_or(self.now_s, |t| t.max(self.now_s)),
-                    Pace::RealTime { .. } => self.clock.now(self.now_s).max(self.now_s),
-                };
+                if self.clock.pace == Pace::AsFastAsPossible {
+                    self.now_s = due.map_or(self.now_s, |t| t.max(self.now_s));
+                }
                 while let Some(ev) = self.devices.poll_event(self.now_s) {
                     self.feed(ev);
                 }

@@ -1,8 +1,8 @@
 //! The session state machine: `handle(event, now_s)` in, `poll_command()` out,
 //! `poll_deadline()` for the earliest named deadline. Nothing else: the vocabulary is in
 //! [`protocol`](super::protocol), the faults in [`fault`](super::fault), the deadlines in
-//! [`timer`](super::timer), the gate in [`safety`](super::safety), what the UIs draw in
-//! [`view`](super::view).
+//! [`timer`](mod@super::timer), the gate in [`safety`](mod@super::safety), what the UIs
+//! draw in [`view`](mod@super::view).
 //!
 //! One trial goes through these states (the operator may pause between trials, stop the
 //! trial or abort at any time; every device failure leads to [`State::Faulted`]):

@@ -109,8 +109,8 @@ pub enum Answer {
     ContinueUnsaved,
 }
 
-/// What the operator can do, without payload: the vocabulary of [`Session::actions`]
-/// (`crate::session::Session::actions`), which UIs show as buttons and keys.
+/// What the operator can do, without payload: the vocabulary of
+/// [`Session::actions`](crate::session::Session::actions), which UIs show as buttons and keys.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Action {
     /// [`OperatorEvent::Start`].

@@ -174,11 +174,12 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
 /// (Humanoids Fig. 5–7), from [`pourlab::learn::vfa::Vfa::field`].
 pub fn value_field_png(path: &Path, vfa: &pourlab::learn::vfa::Vfa, title: &str) -> Result<()> {
     init_font();
-    let field = vfa.field(40, 40, &[]);
+    // the core's view model: the same numbers and arrow scaling the GUI and TUI draw
+    let field = pourlab::session::view::FieldView::of(vfa, 40, None);
     let (nx, ny) = (field.xs.len(), field.ys.len());
     let (x0, x1) = (field.xs[0], field.xs[nx - 1]);
     let (y0, y1) = (field.ys[0], field.ys[ny - 1]);
-    let vmax = field.values.iter().copied().fold(0.0f64, f64::max).max(1e-12);
+    let vmax = field.v_max.max(1e-12);
     let root = BitMapBackend::new(path, (900, 820)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let mut chart = ChartBuilder::on(&root)
@@ -188,8 +189,8 @@ pub fn value_field_png(path: &Path, vfa: &pourlab::learn::vfa::Vfa, title: &str)
         .y_label_area_size(56)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().x_desc("goal y [m]").y_desc("goal z [m]").draw().map_err(|e| anyhow!("{e}"))?;
-    let (dx, dy) = ((x1 - x0) / (nx - 1) as f64, (y1 - y0) / (ny - 1) as f64);
+    chart.configure_mesh().x_desc(field.x_label).y_desc(field.y_label).draw().map_err(|e| anyhow!("{e}"))?;
+    let [dx, dy] = field.cell;
     chart
         .draw_series(field.values.iter().enumerate().map(|(k, v)| {
             let (x, y) = (field.xs[k % nx], field.ys[k / nx]);
@@ -198,21 +199,13 @@ pub fn value_field_png(path: &Path, vfa: &pourlab::learn::vfa::Vfa, title: &str)
             Rectangle::new([(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)], color.filled())
         }))
         .map_err(|e| anyhow!("{e}"))?;
-    // arrows on a coarser grid, scaled so the longest is one cell of that grid
-    let gmax = field.gradients.iter().map(|g| (g[0] * g[0] + g[1] * g[1]).sqrt()).fold(0.0f64, f64::max).max(1e-12);
-    let step = 4;
-    for j in (0..ny).step_by(step) {
-        for i in (0..nx).step_by(step) {
-            let g = field.gradients[j * nx + i];
-            let (x, y) = (field.xs[i], field.ys[j]);
-            let (ex, ey) = (x + g[0] / gmax * dx * step as f64 * 0.9, y + g[1] / gmax * dy * step as f64 * 0.9);
-            chart
-                .draw_series(std::iter::once(PathElement::new(vec![(x, y), (ex, ey)], COLORS[0].stroke_width(1))))
-                .map_err(|e| anyhow!("{e}"))?;
-            chart
-                .draw_series(std::iter::once(Circle::new((ex, ey), 2, COLORS[0].filled())))
-                .map_err(|e| anyhow!("{e}"))?;
-        }
+    for (o, t) in &field.arrows {
+        chart
+            .draw_series(std::iter::once(PathElement::new(vec![(o[0], o[1]), (t[0], t[1])], COLORS[0].stroke_width(1))))
+            .map_err(|e| anyhow!("{e}"))?;
+        chart
+            .draw_series(std::iter::once(Circle::new((t[0], t[1]), 2, COLORS[0].filled())))
+            .map_err(|e| anyhow!("{e}"))?;
     }
     let goals: Vec<(f64, f64)> = vfa.path().iter().map(|g| (g[0], g.get(1).copied().unwrap_or(0.0))).collect();
     // one element per segment: plotters' mitred joins spike where a thick polyline turns back
