@@ -54,6 +54,8 @@ pub enum Control {
     SetPace(Pace),
     /// For a 3-D goal space: which φ slice of the value field to draw.
     FieldSlice(Option<f64>),
+    /// Save the session file now (it is saved after every trial anyway).
+    SaveNow,
     /// Stop: a running session is aborted (motion stopped, file saved, resumable), then the
     /// runner ends.
     Shutdown,
@@ -413,6 +415,13 @@ impl Worker {
                 self.clock.rebase(p, self.now_s);
             }
             Control::FieldSlice(s) => self.field_slice = s,
+            Control::SaveNow => {
+                let file = self.session.to_file(self.now_s);
+                match self.storage.save(&file) {
+                    Ok(()) => self.status.saves += 1,
+                    Err(e) => self.status.save_error = Some(format!("saving to {}: {e}", self.storage.describe())),
+                }
+            }
             Control::Shutdown => {
                 self.shutting_down = true;
                 if !self.session.state().is_terminal() {

@@ -4,11 +4,7 @@
 //! the operator's GUI/TUI sessions. All numerics live in the `pourlab` core crate; this
 //! binary only reads and writes files, draws figures and spreads runs over threads.
 
-mod demo;
-mod fig2;
-mod learning;
-mod plot;
-mod session_cmd;
+use pourlab_ui::{demo, fig2, gui, gui_cmd, learning, session_cmd};
 
 use std::path::PathBuf;
 
@@ -105,6 +101,35 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// The operator GUI: a live session against the simulated devices (the demo by default).
+    Gui {
+        /// Run the demo session (the default when neither --session nor --config is given).
+        #[arg(long)]
+        demo: bool,
+        /// Continue a saved session live (a finished one is replayed).
+        #[arg(long, conflicts_with_all = ["config", "demo"])]
+        session: Option<PathBuf>,
+        /// Start a new session from this configuration.
+        #[arg(long, conflicts_with = "demo")]
+        config: Option<PathBuf>,
+        /// Where a new session is saved (default out/gui-session.ron; the demo: out/gui-demo-session.ron).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Replay a saved session: timeline, the same views as live.
+    Replay {
+        /// Session file.
+        file: PathBuf,
+        /// In the GUI (the default).
+        #[arg(long)]
+        gui: bool,
+        /// In the terminal UI (not part of this version).
+        #[arg(long, conflicts_with = "gui")]
+        tui: bool,
+        /// Overlay the cost curve of a second session.
+        #[arg(long)]
+        compare: Option<PathBuf>,
+    },
     /// Validate a session file and print a summary (and a stable digest of the learners).
     CheckSession {
         /// Session file.
@@ -162,7 +187,15 @@ enum Method {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
+        None if gui::display_available() => gui_cmd::demo(None),
         None => session_cmd::demo(),
+        Some(Command::Gui { demo: _, session, config, out }) => gui_cmd::gui(session, config, out),
+        Some(Command::Replay { file, gui: _, tui, compare }) => {
+            if tui {
+                bail!("the terminal UI is not part of this version: use `pourlab replay {} --gui`", file.display());
+            }
+            gui_cmd::replay(&file, compare.as_deref())
+        }
         Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, speed, quiet }) => {
             session_cmd::run(session_cmd::RunOptions {
                 config,

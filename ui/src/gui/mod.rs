@@ -1,0 +1,707 @@
+//! The operator GUI (eframe with the glow renderer, egui, egui_plot).
+//!
+//! It draws the core's [`SessionView`] and nothing else: live, the view comes from the
+//! runner's latest snapshot (the session and its devices run on the runner's worker
+//! thread; the UI thread never blocks on them); in replay, from the timeline of a saved
+//! file. A click or key becomes an operator event sent to the runner, answered prompts
+//! carry their prompt's id, and a button is enabled only when the view lists its action.
+
+pub mod views;
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use eframe::egui::{self, Color32, Key, RichText, Ui};
+use pourlab::session::file::SessionFile;
+use pourlab::session::protocol::{Action, OperatorEvent, PromptKind};
+use pourlab::session::replay::Timeline;
+use pourlab::session::view::{CostPoint, Phase, SessionView};
+use pourlab_hardware::runner::{Control, Pace, RunnerHandle, Snapshot};
+
+/// Session seconds per wall second of the demo: a simulated trial takes about 10 s of
+/// session time, so about two trials a second.
+pub const DEMO_SPEED: f64 = 20.0;
+
+/// Speeds the pace selector offers (session seconds per wall second; `None` = as fast as
+/// possible). 0.1× is a tenth of the robot's real time.
+pub const SPEEDS: [Option<f64>; 9] =
+    [Some(0.1), Some(0.5), Some(1.0), Some(2.0), Some(5.0), Some(DEMO_SPEED), Some(50.0), Some(200.0), None];
+
+/// Keyboard shortcuts, as the help overlay shows them.
+pub const SHORTCUTS: [(&str, &str); 11] = [
+    ("Space", "pause / resume (replay: play / pause)"),
+    ("N", "step one trial (when paused)"),
+    ("← / →", "replay: previous / next trial"),
+    ("Home / End", "replay: first / last trial"),
+    ("A", "accept the reading"),
+    ("R", "reject the reading (a gap)"),
+    ("T", "read the scale again"),
+    ("E", "e-stop (never asks)"),
+    ("X", "stop this trial"),
+    ("?", "this help"),
+    ("Esc", "close this help"),
+];
+
+/// A replayed session.
+pub struct Replay {
+    timeline: Timeline,
+    name: String,
+    n: usize,
+    view: SessionView,
+    playing: bool,
+    trials_per_s: f64,
+    since_s: f64,
+}
+
+impl Replay {
+    /// The replay of `file`, shown after all its trials.
+    pub fn new(file: SessionFile, name: String) -> anyhow::Result<Self> {
+        let timeline = Timeline::new(file).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        let n = timeline.len();
+        let view = timeline.view(n).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        Ok(Self { timeline, name, n, view, playing: false, trials_per_s: 2.0, since_s: 0.0 })
+    }
+
+    /// Shows the session after `n` trials.
+    pub fn seek(&mut self, n: usize) {
+        let n = n.min(self.timeline.len());
+        if let Ok(v) = self.timeline.view(n) {
+            self.n = n;
+            self.view = v;
+        }
+    }
+
+    /// Trials shown.
+    pub fn position(&self) -> usize {
+        self.n
+    }
+}
+
+/// Where the GUI's view comes from.
+pub enum Source {
+    /// A session running on the runner.
+    Live {
+        /// The runner.
+        handle: Option<RunnerHandle>,
+        /// The latest snapshot.
+        latest: Option<Arc<Snapshot>>,
+        /// Where the session is saved.
+        out: Option<PathBuf>,
+        /// The runner ended without finishing its last snapshot (a crash).
+        crashed: Option<String>,
+    },
+    /// A saved session.
+    Replay(Box<Replay>),
+}
+
+/// The GUI's own small state (which pane, what is typed, what was sent).
+#[derive(Default)]
+pub struct UiState {
+    /// The help overlay is open.
+    pub help: bool,
+    /// The value typed for a manual reading.
+    pub manual: String,
+    /// A second session's cost curve to compare with.
+    pub compare: Option<(String, Vec<CostPoint>)>,
+    /// The pace selector's index into [`SPEEDS`].
+    pub speed: usize,
+    /// Animation step of the side view in replay.
+    pub anim_step: usize,
+    /// A message for the status line (exports, refusals).
+    pub message: Option<String>,
+    /// Every operator event sent, in order (shown in the log; tests read it).
+    pub sent: Vec<OperatorEvent>,
+}
+
+/// The app.
+pub struct GuiApp {
+    /// Where the view comes from.
+    pub source: Source,
+    /// The UI state.
+    pub ui: UiState,
+}
+
+impl GuiApp {
+    /// A GUI for a session running on `handle`, saved to `out`.
+    pub fn live(handle: RunnerHandle, out: Option<PathBuf>, speed: Option<f64>) -> Self {
+        let speed = SPEEDS.iter().position(|s| *s == speed).unwrap_or(5);
+        Self {
+            source: Source::Live { handle: Some(handle), latest: None, out, crashed: None },
+            ui: UiState { speed, ..UiState::default() },
+        }
+    }
+
+    /// A GUI replaying `replay`.
+    pub fn replay(replay: Replay) -> Self {
+        Self { source: Source::Replay(Box::new(replay)), ui: UiState::default() }
+    }
+
+    /// The view drawn now.
+    pub fn view(&self) -> Option<&SessionView> {
+        match &self.source {
+            Source::Live { latest, .. } => latest.as_ref().map(|s| &s.view),
+            Source::Replay(r) => Some(&r.view),
+        }
+    }
+
+    /// The runner (live).
+    pub fn handle(&self) -> Option<&RunnerHandle> {
+        match &self.source {
+            Source::Live { handle, .. } => handle.as_ref(),
+            Source::Replay(_) => None,
+        }
+    }
+
+    /// Takes the newest snapshot from the runner (never blocks).
+    pub fn refresh(&mut self) {
+        if let Source::Live { handle, latest, crashed, out } = &mut self.source {
+            let Some(h) = handle.as_ref() else { return };
+            if let Some(s) = h.latest() {
+                *latest = Some(s);
+            }
+            if h.is_done() && !latest.as_ref().is_some_and(|s| s.runner.done) && crashed.is_none() {
+                *crashed = Some(format!(
+                    "the session's worker stopped unexpectedly; the last autosave is kept in {}",
+                    out.as_ref().map(|p| p.display().to_string()).unwrap_or("memory".into())
+                ));
+            }
+        }
+    }
+
+    fn allowed(&self, a: Action) -> bool {
+        self.view().is_some_and(|v| v.actions.contains(&a))
+    }
+
+    /// Sends the event of `action` (answers to the prompt in force) if the view allows it.
+    pub fn act(&mut self, action: Action) {
+        if !self.allowed(action) {
+            self.ui.message = Some(format!("{} is not possible now", action.label()));
+            return;
+        }
+        let prompt = self.view().and_then(|v| v.prompt.as_ref().map(|p| p.id));
+        let grams = self.ui.manual.trim().parse::<f64>().unwrap_or(f64::NAN);
+        let ev = action.event(prompt, grams);
+        self.send(ev);
+        if action == Action::EnterReading {
+            self.ui.manual.clear();
+        }
+    }
+
+    fn send(&mut self, ev: OperatorEvent) {
+        if let Some(h) = self.handle() {
+            h.send(ev.clone());
+        }
+        self.ui.sent.push(ev);
+    }
+
+    fn control(&self, c: Control) {
+        if let Some(h) = self.handle() {
+            h.control(c);
+        }
+    }
+
+    /// Pause between trials, run one trial, pause again.
+    pub fn step_trial(&mut self) {
+        if self.allowed(Action::Resume) {
+            self.send(OperatorEvent::Resume);
+            self.send(OperatorEvent::Pause);
+        }
+    }
+
+    fn set_speed(&mut self, i: usize) {
+        self.ui.speed = i.min(SPEEDS.len() - 1);
+        let pace = match SPEEDS[self.ui.speed] {
+            Some(s) => Pace::RealTime { speed: s },
+            None => Pace::AsFastAsPossible,
+        };
+        self.control(Control::SetPace(pace));
+    }
+
+    fn keys(&mut self, ui: &mut Ui) {
+        let typing = ui.ctx().memory(|m| m.focused().is_some());
+        let pressed = |ui: &mut Ui, k: Key| ui.input_mut(|i| i.consume_key(egui::Modifiers::NONE, k));
+        if ui.input_mut(|i| i.consume_key(egui::Modifiers::SHIFT, Key::Questionmark)) || pressed(ui, Key::Questionmark)
+        {
+            self.ui.help = !self.ui.help;
+        }
+        if pressed(ui, Key::Escape) {
+            self.ui.help = false;
+        }
+        if typing {
+            return;
+        }
+        if pressed(ui, Key::E) {
+            self.act(Action::EStop);
+        }
+        if pressed(ui, Key::Space) {
+            match &mut self.source {
+                Source::Replay(r) => r.playing = !r.playing,
+                Source::Live { .. } => {
+                    if self.allowed(Action::Pause) {
+                        self.act(Action::Pause);
+                    } else if self.allowed(Action::Resume) {
+                        self.act(Action::Resume);
+                    } else if self.allowed(Action::Start) {
+                        self.act(Action::Start);
+                    }
+                }
+            }
+        }
+        for (k, a) in [
+            (Key::A, Action::AcceptReading),
+            (Key::R, Action::RejectReading),
+            (Key::T, Action::RetryReading),
+            (Key::X, Action::Stop),
+        ] {
+            if pressed(ui, k) {
+                self.act(a);
+            }
+        }
+        if pressed(ui, Key::N) {
+            self.step_trial();
+        }
+        if let Source::Replay(r) = &mut self.source {
+            let n = r.n;
+            let last = r.timeline.len();
+            if pressed(ui, Key::ArrowLeft) {
+                r.seek(n.saturating_sub(1));
+            }
+            if pressed(ui, Key::ArrowRight) {
+                r.seek(n + 1);
+            }
+            if pressed(ui, Key::Home) {
+                r.seek(0);
+            }
+            if pressed(ui, Key::End) {
+                r.seek(last);
+            }
+        }
+    }
+
+    /// One frame: keys, panels, views.
+    pub fn frame(&mut self, ui: &mut Ui) {
+        self.refresh();
+        self.keys(ui);
+        if let Source::Replay(r) = &mut self.source {
+            let now = ui.input(|i| i.time);
+            if r.playing && now - r.since_s >= 1.0 / r.trials_per_s {
+                r.since_s = now;
+                let n = r.n + 1;
+                if n > r.timeline.len() {
+                    r.playing = false;
+                } else {
+                    r.seek(n);
+                }
+            }
+            if r.playing {
+                ui.ctx().request_repaint_after(Duration::from_millis(30));
+            }
+            self.ui.anim_step = self.ui.anim_step.wrapping_add(4);
+        }
+        egui::Panel::top("controls").show(ui, |ui| self.controls(ui));
+        egui::Panel::right("hardware").resizable(true).default_size(330.0).show(ui, |ui| {
+            egui::ScrollArea::vertical().show(ui, |ui| self.hardware_panel(ui));
+        });
+        egui::CentralPanel::default().show(ui, |ui| self.central(ui));
+        if self.ui.help {
+            let mut open = true;
+            egui::Window::new("Keyboard shortcuts").open(&mut open).collapsible(false).show(ui.ctx(), |ui| {
+                egui::Grid::new("keys").striped(true).show(ui, |ui| {
+                    for (k, what) in SHORTCUTS {
+                        ui.monospace(k);
+                        ui.label(what);
+                        ui.end_row();
+                    }
+                });
+            });
+            self.ui.help &= open;
+        }
+        if matches!(self.source, Source::Live { .. }) {
+            ui.ctx().request_repaint_after(Duration::from_millis(33));
+        }
+    }
+
+    fn controls(&mut self, ui: &mut Ui) {
+        let Some(view) = self.view().cloned() else {
+            ui.label("starting the session…");
+            return;
+        };
+        ui.horizontal_wrapped(|ui| {
+            ui.heading("pourlab");
+            ui.label(RichText::new(&view.setup.name).strong());
+            let phase = phase_text(&view.phase);
+            let colour =
+                if matches!(view.phase, Phase::Faulted { .. }) { Color32::RED } else { ui.visuals().text_color() };
+            ui.label(RichText::new(phase).color(colour).strong());
+        });
+        let p = &view.progress;
+        ui.horizontal_wrapped(|ui| {
+            ui.label(format!(
+                "epoch {} of {} · trial {} of {} in the epoch · {} of {} done",
+                (p.epoch + 1).min(p.epochs),
+                p.epochs,
+                (p.trial_in_epoch + 1).min(p.trials_per_epoch),
+                p.trials_per_epoch,
+                p.trials_done,
+                p.trials_total
+            ));
+            ui.separator();
+            ui.label(format!(
+                "{} trials/min · elapsed {} · left {}",
+                p.trials_per_minute.map(|t| format!("{t:.1}")).unwrap_or("–".into()),
+                hms(p.elapsed_s),
+                p.eta_s.map(hms).unwrap_or("–".into())
+            ));
+            ui.add(egui::ProgressBar::new(p.trials_done as f32 / p.trials_total.max(1) as f32).desired_width(140.0));
+        });
+        ui.horizontal_wrapped(|ui| match &mut self.source {
+            Source::Live { .. } => {
+                for a in [Action::Start, Action::Pause, Action::Resume] {
+                    if ui.add_enabled(view.actions.contains(&a), egui::Button::new(a.label())).clicked() {
+                        self.act(a);
+                    }
+                }
+                if ui.add_enabled(view.actions.contains(&Action::Resume), egui::Button::new("step one trial")).clicked()
+                {
+                    self.step_trial();
+                }
+                for a in [Action::Stop, Action::Abort] {
+                    if ui.add_enabled(view.actions.contains(&a), egui::Button::new(a.label())).clicked() {
+                        self.act(a);
+                    }
+                }
+                if ui.button("save now").clicked() {
+                    self.control(Control::SaveNow);
+                    self.ui.message = Some("saved".into());
+                }
+                ui.separator();
+                let mut i = self.ui.speed;
+                egui::ComboBox::from_label("pace").selected_text(speed_label(SPEEDS[i])).show_ui(ui, |ui| {
+                    for (k, s) in SPEEDS.iter().enumerate() {
+                        ui.selectable_value(&mut i, k, speed_label(*s));
+                    }
+                });
+                if i != self.ui.speed {
+                    self.set_speed(i);
+                }
+                self.exports(ui);
+            }
+            Source::Replay(r) => {
+                let len = r.timeline.len();
+                let mut n = r.n;
+                ui.label(format!("replay of {}", r.name));
+                if ui.button(if r.playing { "pause" } else { "play" }).clicked() {
+                    r.playing = !r.playing;
+                }
+                if ui.button("< step").clicked() {
+                    n = n.saturating_sub(1);
+                }
+                if ui.button("step >").clicked() {
+                    n += 1;
+                }
+                ui.add(egui::Slider::new(&mut n, 0..=len).text("trials shown"));
+                ui.add(egui::Slider::new(&mut r.trials_per_s, 0.5..=20.0).logarithmic(true).text("trials/s"));
+                if n != r.n {
+                    r.seek(n);
+                }
+                self.exports(ui);
+            }
+        });
+        if let Some(m) = &self.ui.message {
+            ui.label(RichText::new(m).italics());
+        }
+        if let Source::Live { crashed: Some(c), .. } = &self.source {
+            ui.label(RichText::new(c).color(Color32::RED).strong());
+        }
+    }
+
+    fn exports(&mut self, ui: &mut Ui) {
+        ui.separator();
+        let file = match &self.source {
+            Source::Replay(r) => Some((r.timeline.file().clone(), PathBuf::from(&r.name))),
+            Source::Live { out: Some(out), .. } => crate::session_cmd::read_session(out).ok().map(|f| (f, out.clone())),
+            Source::Live { .. } => None,
+        };
+        let Some((file, base)) = file else { return };
+        if ui.button("export CSV").clicked() {
+            let p = base.with_extension("trials.csv");
+            self.ui.message = Some(match crate::session_cmd::export_csv(&file, &p) {
+                Ok(()) => format!("wrote {}", p.display()),
+                Err(e) => format!("export failed: {e:#}"),
+            });
+        }
+        if ui.button("export cost PNG").clicked() {
+            let p = base.with_extension("costs.png");
+            self.ui.message = Some(match crate::session_cmd::export_png(&file, &p) {
+                Ok(()) => format!("wrote {}", p.display()),
+                Err(e) => format!("export failed: {e:#}"),
+            });
+        }
+    }
+
+    fn hardware_panel(&mut self, ui: &mut Ui) {
+        // the e-stop is always one click away, never behind a dialog
+        let estop = egui::Button::new(RichText::new("E-STOP").size(22.0).strong().color(Color32::WHITE))
+            .fill(Color32::from_rgb(200, 20, 20))
+            .min_size(egui::vec2(ui.available_width(), 44.0));
+        if ui.add_enabled(self.allowed(Action::EStop), estop).clicked() {
+            self.act(Action::EStop);
+        }
+        ui.small("software protective stop — the arm's hard-wired e-stop stays mandatory");
+        let Some(view) = self.view().cloned() else { return };
+        let d = &view.devices;
+        ui.heading("arm");
+        ui.label(format!(
+            "{} · {} · {}",
+            if d.arm.connected { "connected" } else { "not connected" },
+            if d.arm.ready { "ready" } else { "not ready" },
+            if d.arm.estop { "E-STOP ACTIVE" } else { "no e-stop" }
+        ));
+        ui.label(match d.arm.pose {
+            Some(p) => format!("pose y {:+.3} m, z {:+.3} m, φ {:.2} rad", p.y_m, p.z_m, p.phi_rad),
+            None => "pose: moving / unknown".into(),
+        });
+        if ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked() {
+            self.act(Action::ResetEStop);
+        }
+        ui.heading("scale");
+        ui.label(format!(
+            "{}{}",
+            d.scale.device.clone().unwrap_or("no report yet".into()),
+            if d.scale.disconnected { " — DISCONNECTED" } else { "" }
+        ));
+        match &d.scale.last {
+            Some(r) => {
+                let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
+                let text = format!(
+                    "last reading {} ({:?}){}",
+                    r.grams.map(|g| format!("{g:.1} g")).unwrap_or_else(|| r.error.clone().unwrap_or("missing".into())),
+                    r.source,
+                    if flags.is_empty() { String::new() } else { format!(" — flagged: {}", flags.join(", ")) }
+                );
+                ui.label(RichText::new(text).color(if flags.is_empty() {
+                    ui.visuals().text_color()
+                } else {
+                    Color32::RED
+                }));
+            }
+            None => {
+                ui.label("no reading yet");
+            }
+        }
+        if let Some(t) = d.scale.tare_g {
+            ui.label(format!("tare {t:.1} g"));
+        }
+        ui.heading("operator");
+        match &view.prompt {
+            Some(p) => {
+                let text = match &p.kind {
+                    PromptKind::PrepareTrial { trial } => {
+                        format!("Trial {}: refill the bottle and empty the glass, then confirm.", trial + 1)
+                    }
+                    PromptKind::DecideReading { trial, grams, flags } => format!(
+                        "Trial {}: reading {}{} — accept, reject, read again or enter the value.",
+                        trial + 1,
+                        grams.map(|g| format!("{g:.1} g")).unwrap_or("missing".into()),
+                        if flags.is_empty() {
+                            String::new()
+                        } else {
+                            format!(" [{}]", flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", "))
+                        }
+                    ),
+                    PromptKind::ConfirmReading { trial, grams, flags } => format!(
+                        "Trial {}: the typed {grams:.1} g is flagged [{}]. Confirm it, or choose otherwise.",
+                        trial + 1,
+                        flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", ")
+                    ),
+                    PromptKind::Fault { kind, message, .. } => format!("FAULT {kind}: {message}"),
+                };
+                ui.label(RichText::new(text).strong());
+            }
+            None => {
+                ui.label("nothing to decide");
+            }
+        }
+        ui.horizontal_wrapped(|ui| {
+            for a in [
+                Action::BottleRefilled,
+                Action::AcceptReading,
+                Action::RejectReading,
+                Action::RetryReading,
+                Action::ConfirmReading,
+                Action::SkipTrial,
+                Action::RetryTrial,
+                Action::RetrySave,
+                Action::ContinueUnsaved,
+            ] {
+                // every answer has a fixed place; it is enabled only when allowed now
+                if ui.add_enabled(view.actions.contains(&a), egui::Button::new(a.label())).clicked() {
+                    self.act(a);
+                }
+            }
+        });
+        ui.horizontal(|ui| {
+            ui.add(egui::TextEdit::singleline(&mut self.ui.manual).desired_width(80.0).hint_text("grams"));
+            let valid = self.ui.manual.trim().parse::<f64>().is_ok_and(|g| g.is_finite() && g >= 0.0);
+            if ui
+                .add_enabled(valid && view.actions.contains(&Action::EnterReading), egui::Button::new("enter reading"))
+                .clicked()
+            {
+                self.act(Action::EnterReading);
+            }
+        });
+        if let Some(t) = &view.trial {
+            ui.heading(format!("trial {}", t.index + 1));
+            let tilt_fail = t.attempts.iter().filter(|a| !a.passed).count();
+            let gate = t.attempts.iter().filter(|a| a.refused.is_some()).count();
+            ui.label(format!(
+                "{} attempt(s): {tilt_fail} failed the tilt check, {gate} refused by the safety gate",
+                t.attempts.len()
+            ));
+            if let Some(r) = t.attempts.iter().rev().find_map(|a| a.refused.as_ref()) {
+                ui.small(r.to_string());
+            }
+            if let Some(a) = t.attempts.last() {
+                ui.label(format!(
+                    "tilt check: mean φ of the final part {:.3} rad ({} {:.3})",
+                    a.tail_mean_rad,
+                    if a.passed { "≥" } else { "<" },
+                    view.setup.tilt_threshold_rad
+                ));
+            }
+            ui.label(format!(
+                "{} reading(s), {} decision(s), {} fault(s)",
+                t.readings.len(),
+                t.decisions.len(),
+                t.faults.len()
+            ));
+        }
+        if let Phase::Faulted { kind, message } = &view.phase {
+            ui.label(RichText::new(format!("fault in force: {kind} — {message}")).color(Color32::RED));
+        }
+        if d.save_failed {
+            ui.label(RichText::new("the last save FAILED: no motion until a save succeeds").color(Color32::RED));
+        }
+        ui.heading("log");
+        for l in view.log.iter().rev().take(14) {
+            let c = if l.warn { Color32::from_rgb(200, 80, 0) } else { ui.visuals().weak_text_color() };
+            ui.label(RichText::new(format!("{:7.1} s  {}", l.at_s, l.text)).small().color(c));
+        }
+    }
+
+    fn central(&mut self, ui: &mut Ui) {
+        let Some(view) = self.view().cloned() else {
+            ui.spinner();
+            return;
+        };
+        let h = ((ui.available_height() - 30.0) / 2.0).max(120.0);
+        let compare = self.ui.compare.clone();
+        let step = match (&self.source, view.trial.as_ref()) {
+            // before its motion, the trial's bottle stands at the start; after it, at the end
+            (Source::Live { .. }, Some(t)) if t.in_flight && t.motion_t_s.is_none() && before_motion(&view.phase) => {
+                Some(0)
+            }
+            (Source::Live { .. }, Some(t)) => t.motion_t_s.and_then(|ts| t.pour.as_ref().map(|p| p.step_at(ts))),
+            (Source::Replay(_), Some(t)) => t.pour.as_ref().map(|p| self.ui.anim_step % p.bottle.len().max(1)),
+            _ => None,
+        };
+        let mut slice = None;
+        ui.columns(2, |cols| {
+            let w = cols[0].available_width();
+            cols[0].strong("cost per trial (spilled g; red: noise-free test trials; grey ×: gaps)");
+            views::cost_plot(&mut cols[0], &view, compare.as_ref(), h - 24.0);
+            cols[0].strong("value function V over the goal plane, grad V, goals tried");
+            if let Some(f) = view.learner.field.as_ref()
+                && let Some(phi) = f.slice_phi_rad
+            {
+                let mut s = phi;
+                let r = view.setup.workspace.phi_rad;
+                if cols[0].add(egui::Slider::new(&mut s, r.min..=r.max).text("φ slice [rad]")).changed() {
+                    slice = Some(s);
+                }
+            }
+            views::value_field_plot(&mut cols[0], &view, h - 44.0);
+            cols[1].strong("trajectory of the current trial against the initial and the best");
+            views::trajectory_plots(&mut cols[1], &view, h - 24.0);
+            cols[1].strong("side view of the pour (the pouring model along the trajectory)");
+            views::side_view(&mut cols[1], &view, step, egui::vec2(w, h - 24.0));
+        });
+        if let Some(s) = slice {
+            self.control(Control::FieldSlice(Some(s)));
+        }
+    }
+
+    /// Ends the session's run: a running session is aborted (motion stopped, file
+    /// saved, resumable).
+    pub fn close(&mut self) {
+        if let Source::Live { handle, .. } = &mut self.source
+            && let Some(h) = handle.take()
+        {
+            let _ = h.shutdown();
+        }
+    }
+}
+
+impl eframe::App for GuiApp {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.frame(ui);
+    }
+
+    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+        self.close();
+    }
+}
+
+fn before_motion(p: &Phase) -> bool {
+    matches!(
+        p,
+        Phase::Idle
+            | Phase::Paused
+            | Phase::WaitingForRobot { .. }
+            | Phase::Returning { .. }
+            | Phase::Preparing
+            | Phase::Taring
+            | Phase::Uploading
+    )
+}
+
+fn speed_label(s: Option<f64>) -> String {
+    match s {
+        Some(s) if s == DEMO_SPEED => format!("{s}× (demo)"),
+        Some(s) => format!("{s}×"),
+        None => "as fast as possible".into(),
+    }
+}
+
+fn hms(s: f64) -> String {
+    let s = s.max(0.0) as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// The phase in words, for the top bar.
+pub fn phase_text(p: &Phase) -> String {
+    match p {
+        Phase::WaitingForRobot { why } => format!("waiting for the arm: {why}"),
+        Phase::Faulted { kind, message } => format!("FAULT {kind}: {message}"),
+        Phase::Reading { attempt } => format!("reading the scale (request {attempt})"),
+        Phase::Replay { trials_done, of } => format!("replay: after {trials_done} of {of} trials"),
+        other => other.title().to_string(),
+    }
+}
+
+/// Opens the GUI window (glow renderer) and runs it until closed.
+pub fn run(app: GuiApp, title: &str) -> anyhow::Result<()> {
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_inner_size([1500.0, 960.0]).with_title(title),
+        renderer: eframe::Renderer::Glow,
+        ..Default::default()
+    };
+    eframe::run_native(title, options, Box::new(|_cc| Ok(Box::new(app))))
+        .map_err(|e| anyhow::anyhow!("the GUI could not start: {e}"))
+}
+
+/// True when a display is available for the GUI.
+pub fn display_available() -> bool {
+    ["DISPLAY", "WAYLAND_DISPLAY"].iter().any(|v| std::env::var_os(v).is_some_and(|s| !s.is_empty()))
+}

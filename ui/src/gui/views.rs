@@ -1,0 +1,316 @@
+//! The drawings of the GUI: pure functions of a [`SessionView`] (and a little UI state).
+//! Nothing here computes what the view model already gives.
+
+use eframe::egui::{self, Color32, Pos2, Rect, Shape, Stroke, Ui, Vec2};
+use egui_plot::{Arrows, HLine, Heatmap, Legend, Line, MarkerShape, Plot, PlotPoint, Points, VLine};
+use pourlab::session::view::{CostPoint, FieldView, SessionView};
+
+/// Exploration line colour.
+pub const BLUE: Color32 = Color32::from_rgb(40, 110, 200);
+/// Test trials (the paper's red dots).
+pub const RED: Color32 = Color32::from_rgb(220, 40, 40);
+/// Gaps (rejected readings, skipped trials).
+pub const GREY: Color32 = Color32::from_rgb(140, 140, 140);
+/// The initial trial.
+pub const ORANGE: Color32 = Color32::from_rgb(230, 140, 30);
+/// The best trial.
+pub const GREEN: Color32 = Color32::from_rgb(40, 160, 80);
+
+/// Runs of consecutive trials with a cost: one line each, so gaps stay gaps.
+pub fn cost_runs(costs: &[CostPoint]) -> Vec<Vec<[f64; 2]>> {
+    let mut runs = Vec::new();
+    let mut run: Vec<[f64; 2]> = Vec::new();
+    for c in costs {
+        match c.cost_g {
+            Some(g) => run.push([(c.trial + 1) as f64, g]),
+            None if !run.is_empty() => runs.push(std::mem::take(&mut run)),
+            None => {}
+        }
+    }
+    if !run.is_empty() {
+        runs.push(run);
+    }
+    runs
+}
+
+/// The cost per trial: exploration as a line broken at gaps (a single trial between gaps
+/// as a dot), noise-free test trials as red dots, gaps as grey crosses on the axis, epoch
+/// boundaries as vertical lines; hovering shows the trial's numbers. `compare` overlays
+/// the cost curve of a second session.
+pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<CostPoint>)>, height: f32) {
+    let costs = view.costs.clone();
+    let hover = costs.clone();
+    Plot::new("cost")
+        .height(height)
+        .legend(Legend::default().position(egui_plot::Corner::RightTop).background_alpha(0.6))
+        .x_axis_label("trial")
+        .y_axis_label("spilled [g]")
+        .include_y(0.0)
+        .include_x(0.0)
+        .label_formatter(move |h| {
+            let (x, y) = match h {
+                egui_plot::HoverPosition::NearDataPoint { position, .. } => (position.x, position.y),
+                egui_plot::HoverPosition::Elsewhere { position } => (position.x, position.y),
+            };
+            let n = x.round().max(1.0) as usize;
+            match hover.iter().find(|c| c.trial + 1 == n) {
+                Some(c) => Some(format!(
+                    "trial {n} (epoch {}{})\n{}",
+                    c.epoch + 1,
+                    if c.test { ", test" } else { "" },
+                    c.cost_g.map(|g| format!("spilled {g:.1} g")).unwrap_or_else(|| format!("{:?}: gap", c.status))
+                )),
+                None => Some(format!("trial {x:.0}, {y:.1} g")),
+            }
+        })
+        .show(ui, |p| {
+            for run in cost_runs(&costs) {
+                if run.len() == 1 {
+                    p.points(Points::new("exploration", run).color(BLUE).radius(2.5));
+                } else {
+                    p.line(Line::new("exploration", run).color(BLUE));
+                }
+            }
+            let tests: Vec<[f64; 2]> =
+                costs.iter().filter(|c| c.test).filter_map(|c| c.cost_g.map(|g| [(c.trial + 1) as f64, g])).collect();
+            p.points(Points::new("test (noise-free)", tests).color(RED).radius(4.0).filled(true));
+            let gaps: Vec<[f64; 2]> =
+                costs.iter().filter(|c| c.cost_g.is_none()).map(|c| [(c.trial + 1) as f64, 0.0]).collect();
+            if !gaps.is_empty() {
+                p.points(
+                    Points::new("gap (rejected / skipped)", gaps).color(GREY).shape(MarkerShape::Cross).radius(5.0),
+                );
+            }
+            for e in &view.epoch_tests {
+                p.vline(VLine::new("epoch end", e.trial as f64 + 1.5).color(Color32::from_gray(190)).width(1.0));
+            }
+            if let Some((name, other)) = compare {
+                for run in cost_runs(other) {
+                    p.line(
+                        Line::new(format!("compare: {name}"), run)
+                            .color(ORANGE)
+                            .style(egui_plot::LineStyle::dashed_dense()),
+                    );
+                }
+            }
+        });
+}
+
+/// y, z and φ of the current trial against the initial and the best trial, with the tilt
+/// check's threshold over its final part and the φ limit.
+pub fn trajectory_plots(ui: &mut Ui, view: &SessionView, height: f32) {
+    let cur = view.trial.as_ref().and_then(|t| t.trajectory.clone());
+    let col = |t: &pourlab::session::safety::Trajectory, i: usize| -> Vec<[f64; 2]> {
+        t.samples.iter().map(|s| [s[0], s[i]]).collect()
+    };
+    let link = egui::Id::unique("traj-link");
+    for (i, (name, unit)) in [("y", "m"), ("z", "m"), ("φ", "rad")].into_iter().enumerate() {
+        let mut plot = Plot::new(("traj", i)).height(height / 3.0 - 4.0);
+        if i == 0 {
+            plot = plot.legend(Legend::default().position(egui_plot::Corner::RightBottom).background_alpha(0.6));
+        }
+        if i == 2 {
+            plot = plot.legend(Legend::default().position(egui_plot::Corner::RightBottom).background_alpha(0.6));
+        }
+        plot.link_axis(link, [true, false])
+            .link_cursor(link, [true, false])
+            .y_axis_label(format!("{name} [{unit}]"))
+            .x_axis_label(if i == 2 { "t [s]" } else { "" })
+            .show(ui, |p| {
+                if let Some(init) = &view.initial {
+                    p.line(
+                        Line::new(format!("initial (trial {})", init.trial + 1), col(&init.trajectory, i + 1))
+                            .color(ORANGE),
+                    );
+                }
+                if let Some(best) = &view.best {
+                    let label = format!("best (trial {}, {:.1} g)", best.trial + 1, best.cost_g.unwrap_or(f64::NAN));
+                    p.line(Line::new(label, col(&best.trajectory, i + 1)).color(GREEN));
+                }
+                if let Some(t) = &cur {
+                    let n = view.trial.as_ref().map(|t| t.index + 1).unwrap_or(0);
+                    p.line(Line::new(format!("current (trial {n})"), col(t, i + 1)).color(BLUE).width(2.0));
+                    if let Some(ts) = view.trial.as_ref().and_then(|t| t.motion_t_s) {
+                        p.vline(VLine::new("now", ts).color(Color32::from_gray(120)));
+                    }
+                    if i == 2 {
+                        let d = t.duration_s();
+                        p.vline(
+                            VLine::new("tilt check: final part", d * (1.0 - view.setup.tilt_tail_fraction))
+                                .color(Color32::from_rgb(160, 90, 200))
+                                .style(egui_plot::LineStyle::dashed_loose()),
+                        );
+                    }
+                }
+                if i == 2 {
+                    p.hline(
+                        HLine::new("tilt check 5π/8", view.setup.tilt_threshold_rad)
+                            .color(Color32::from_rgb(160, 90, 200)),
+                    );
+                    p.hline(
+                        HLine::new("φ limit", view.setup.phi_limit_rad.max)
+                            .color(RED)
+                            .style(egui_plot::LineStyle::dashed_dense()),
+                    );
+                }
+            });
+    }
+}
+
+/// The value function over the goal plane as a heat map with its gradient arrows, the
+/// path of explored goals and the current one highlighted.
+pub fn value_field_plot(ui: &mut Ui, view: &SessionView, height: f32) {
+    let Some(field) = view.learner.field.clone() else {
+        ui.label("goals are not learned in this session (shape only): no value function");
+        return;
+    };
+    let path: Vec<[f64; 2]> = view.goals.iter().map(|g| [g.goal[0], g.goal[1]]).collect();
+    let current = view.learner.current_goal.clone();
+    Plot::new("field")
+        .height(height)
+        .data_aspect(1.0)
+        .legend(Legend::default().position(egui_plot::Corner::RightBottom).background_alpha(0.6))
+        .x_axis_label(field.x_label)
+        .y_axis_label(field.y_label)
+        .show(ui, |p| {
+            p.heatmap(heatmap(&field));
+            let (o, t): (Vec<[f64; 2]>, Vec<[f64; 2]>) = field.arrows.iter().copied().unzip();
+            p.arrows(Arrows::new("grad V", o, t).color(Color32::from_rgb(20, 40, 90)));
+            if path.len() > 1 {
+                p.line(Line::new("goals tried", path.clone()).color(ORANGE));
+            }
+            p.points(Points::new("goals tried", path.clone()).color(ORANGE).radius(2.0));
+            if let Some(c) = current.as_ref().filter(|c| c.len() >= 2) {
+                p.points(
+                    Points::new("current goal", vec![[c[0], c[1]]]).color(RED).radius(6.0).shape(MarkerShape::Diamond),
+                );
+            }
+            let b = view.learner.best_goal;
+            p.points(Points::new("best goal", vec![[b[0], b[1]]]).color(GREEN).radius(5.0).shape(MarkerShape::Square));
+        });
+}
+
+fn heatmap(field: &FieldView) -> Heatmap {
+    let [dx, dy] = field.cell;
+    let mut h = Heatmap::new(field.values.clone(), field.xs.len())
+        .at(PlotPoint::new(field.xs[0] - dx / 2.0, field.ys[0] - dy / 2.0))
+        .tile_size(dx as f32, dy as f32)
+        .palette(&[Color32::WHITE, Color32::from_rgb(120, 170, 230), Color32::from_rgb(20, 60, 160)])
+        .show_labels(false)
+        .name("V (reward)");
+    if field.v_max > field.v_min {
+        h = h.range(field.v_min, field.v_max);
+    }
+    h
+}
+
+/// A side view of the pour at step `k` of the trial the view shows: the bottle at its neck
+/// (y, z) tilted by φ, the stream's parabola to the rim height, the glass filling, the
+/// spill. Numbers come from the view (the pouring model's prediction) and the core's
+/// geometry (`stream_points`).
+pub fn side_view(ui: &mut Ui, view: &SessionView, k: Option<usize>, size: Vec2) {
+    let (rect, _) = ui.allocate_exact_size(size, egui::Sense::hover());
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 4.0, Color32::from_gray(250));
+    let g = &view.setup.geometry;
+    // world window: y (m) left to right, z (m) bottom to top
+    let (y0, y1) = (-0.5, 0.05);
+    let (z0, z1) = (g.glass_rim_z_m - g.glass_height_m - 0.02, 0.2);
+    let s = (rect.width() / (y1 - y0) as f32).min(rect.height() / (z1 - z0) as f32);
+    let to = |y: f64, z: f64| Pos2::new(rect.left() + ((y - y0) as f32) * s, rect.bottom() - ((z - z0) as f32) * s);
+    // the glass
+    let (gy, r) = (g.glass_center_y_m, g.glass_radius_m);
+    let (rim, bottom) = (g.glass_rim_z_m, g.glass_rim_z_m - g.glass_height_m);
+    let Some(t) = view.trial.as_ref() else {
+        painter.text(
+            rect.center(),
+            egui::Align2::CENTER_CENTER,
+            "no trial yet",
+            egui::FontId::proportional(14.0),
+            GREY,
+        );
+        return;
+    };
+    let (traj, pour) = (t.trajectory.as_ref(), t.pour.as_ref());
+    let k = match (k, pour) {
+        (Some(k), Some(p)) => k.min(p.bottle.len().saturating_sub(1)),
+        (None, Some(p)) => p.bottle.len().saturating_sub(1),
+        _ => 0,
+    };
+    let frac = |v: Option<&Vec<f64>>| v.and_then(|v| v.get(k)).copied().unwrap_or(0.0);
+    let (in_glass, spilled, bottle) =
+        (frac(pour.map(|p| &p.in_glass)), frac(pour.map(|p| &p.spilled)), pour.map_or(1.0, |p| frac(Some(&p.bottle))));
+    let level = (in_glass * g.fill_volume_m3 / (std::f64::consts::PI * r * r)).min(g.glass_height_m);
+    painter.rect_filled(
+        Rect::from_two_pos(to(gy - r, bottom), to(gy + r, bottom + level)),
+        0.0,
+        Color32::from_rgb(150, 190, 240),
+    );
+    let wall = Stroke::new(2.0, Color32::from_gray(60));
+    painter.line_segment([to(gy - r, rim), to(gy - r, bottom)], wall);
+    painter.line_segment([to(gy + r, rim), to(gy + r, bottom)], wall);
+    painter.line_segment([to(gy - r, bottom), to(gy + r, bottom)], wall);
+    // the spill on the table
+    if spilled > 0.0 {
+        let w = (spilled * 0.12).max(0.005);
+        painter.rect_filled(
+            Rect::from_two_pos(to(gy + r + 0.01, bottom), to(gy + r + 0.01 + w, bottom + 0.004)),
+            1.0,
+            RED,
+        );
+    }
+    if let Some(traj) = traj
+        && let Some(sample) = traj.samples.get(k.min(traj.samples.len().saturating_sub(1)))
+    {
+        let (y, z, phi) = (sample[1], sample[2], sample[3]);
+        let dir = g.pour_direction;
+        let axis = (dir * phi.sin(), phi.cos());
+        let len = 0.14;
+        let body_end = (y - axis.0 * len, z - axis.1 * len);
+        let half = g.bottle_radius_m;
+        let n = (-axis.1, axis.0);
+        let corners = [
+            to(y + n.0 * half * 0.45, z + n.1 * half * 0.45),
+            to(y - n.0 * half * 0.45, z - n.1 * half * 0.45),
+            to(body_end.0 - n.0 * half, body_end.1 - n.1 * half),
+            to(body_end.0 + n.0 * half, body_end.1 + n.1 * half),
+        ];
+        // liquid in the bottle: the part of the body next to its bottom
+        let fill_end = (body_end.0 + axis.0 * len * bottle * 0.8, body_end.1 + axis.1 * len * bottle * 0.8);
+        if bottle > 0.0 {
+            painter.add(Shape::convex_polygon(
+                vec![
+                    to(fill_end.0 + n.0 * half, fill_end.1 + n.1 * half),
+                    to(fill_end.0 - n.0 * half, fill_end.1 - n.1 * half),
+                    to(body_end.0 - n.0 * half, body_end.1 - n.1 * half),
+                    to(body_end.0 + n.0 * half, body_end.1 + n.1 * half),
+                ],
+                Color32::from_rgb(150, 190, 240),
+                Stroke::NONE,
+            ));
+        }
+        painter.add(Shape::closed_line(corners.to_vec(), Stroke::new(2.0, Color32::from_gray(40))));
+        let stream = g.stream_points(y, z, bottle * g.fill_volume_m3, phi, 24);
+        if stream.len() > 1 {
+            let pts: Vec<Pos2> = stream.iter().map(|(sy, sz)| to(*sy, *sz)).collect();
+            let land = stream.last().map(|(sy, _)| *sy).unwrap_or(y);
+            let c = if g.lands_in_glass(land) { Color32::from_rgb(60, 120, 220) } else { RED };
+            painter.add(Shape::line(pts, Stroke::new(2.5, c)));
+        }
+        painter.circle_filled(to(y, z), 3.0, Color32::BLACK);
+    }
+    let fill_g = view.setup.fill_g;
+    painter.text(
+        rect.left_top() + Vec2::new(6.0, 4.0),
+        egui::Align2::LEFT_TOP,
+        format!(
+            "trial {} · step {k} · in glass {:.0} g · spilled {:.0} g · bottle {:.0} g (model)",
+            t.index + 1,
+            in_glass * fill_g,
+            spilled * fill_g,
+            bottle * fill_g
+        ),
+        egui::FontId::proportional(13.0),
+        Color32::from_gray(30),
+    );
+}

@@ -1,0 +1,92 @@
+//! `pourlab gui`, `pourlab replay` and plain `pourlab` with a display: start a runner (or a
+//! timeline) and open the GUI on it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail};
+use pourlab::session::config::{Policy, SessionConfig};
+use pourlab::session::machine::Session;
+use pourlab::session::sim::SimDevices;
+use pourlab_hardware::runner::{self, Pace, RunnerOptions};
+use pourlab_hardware::storage::FileStorage;
+
+use crate::gui::{self, DEMO_SPEED, GuiApp, Replay};
+use crate::session_cmd::{read_config, read_session};
+
+/// The demo configuration: 9 epochs of the combined learner against the simulated robot,
+/// decided by the headless policy (the operator may still pause, stop, e-stop …).
+pub fn demo_config() -> SessionConfig {
+    let mut cfg = SessionConfig { name: "demo".into(), policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 9;
+    cfg
+}
+
+/// A live GUI over `session`, saved to `out`, at `speed` (session seconds per wall second).
+pub fn live_app(session: Session, out: &Path, speed: f64) -> Result<GuiApp> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let devices = Box::new(SimDevices::new(session.config()));
+    let handle = runner::spawn(
+        session,
+        devices,
+        Box::new(FileStorage::new(out)),
+        RunnerOptions { pace: Pace::RealTime { speed }, start: true },
+    )
+    .context("starting the session's worker thread")?;
+    Ok(GuiApp::live(handle, Some(out.to_path_buf()), Some(speed)))
+}
+
+/// The demo in the GUI.
+pub fn demo(out: Option<PathBuf>) -> Result<()> {
+    let out = out.unwrap_or_else(|| PathBuf::from("out/gui-demo-session.ron"));
+    let session = Session::new(demo_config()).map_err(|e| anyhow!("{e}"))?;
+    let app = live_app(session, &out, DEMO_SPEED)?;
+    gui::run(app, "pourlab — demo session (simulated PA-10 and scale)")
+}
+
+/// `pourlab gui [--demo] [--session FILE] [--config FILE] [--out FILE]`.
+pub fn gui(session: Option<PathBuf>, config: Option<PathBuf>, out: Option<PathBuf>) -> Result<()> {
+    match (session, config) {
+        (Some(file), _) => {
+            let f = read_session(&file)?;
+            if !f.status.is_resumable() {
+                return replay(&file, None);
+            }
+            let s = f.restore().map_err(|e| anyhow!("{}: {e}", file.display()))?;
+            let out = out.unwrap_or(file);
+            let app = live_app(s, &out, 1.0)?;
+            gui::run(app, &format!("pourlab — {}", out.display()))
+        }
+        (None, Some(cfg)) => {
+            let c = read_config(&cfg)?;
+            let out = out.unwrap_or_else(|| PathBuf::from("out/gui-session.ron"));
+            if out.exists() {
+                bail!(
+                    "{} exists: continue it with `pourlab gui --session {}` or give another --out",
+                    out.display(),
+                    out.display()
+                );
+            }
+            let s = Session::new(c).map_err(|e| anyhow!("{}: {e}", cfg.display()))?;
+            let app = live_app(s, &out, 1.0)?;
+            gui::run(app, &format!("pourlab — {}", out.display()))
+        }
+        (None, None) => demo(out),
+    }
+}
+
+/// `pourlab replay FILE [--compare OTHER]`.
+pub fn replay(file: &Path, compare: Option<&Path>) -> Result<()> {
+    let f = read_session(file)?;
+    let r = Replay::new(f, file.display().to_string())?;
+    let mut app = GuiApp::replay(r);
+    if let Some(c) = compare {
+        let other = read_session(c)?;
+        let v = pourlab::session::replay::Timeline::new(other)
+            .and_then(|t| t.view(usize::MAX))
+            .map_err(|e| anyhow!("{}: {e}", c.display()))?;
+        app.ui.compare = Some((c.display().to_string(), v.costs));
+    }
+    gui::run(app, &format!("pourlab — replay of {}", file.display()))
+}

@@ -1,0 +1,239 @@
+//! The GUI through egui_kittest, without a GPU: widgets are found by their labels and
+//! clicked, keys are pressed, and what reaches the session is checked in the runner's
+//! snapshots and the saved files.
+
+use std::time::{Duration, Instant};
+
+use eframe::egui;
+use egui_kittest::Harness;
+use egui_kittest::kittest::{NodeT as _, Queryable};
+use pourlab::session::config::{FlaggedPolicy, Policy, SessionConfig};
+use pourlab::session::file::SessionFile;
+use pourlab::session::machine::{Session, State};
+use pourlab::session::protocol::{Action, OperatorEvent, PromptKind};
+use pourlab::session::record::TrialStatus;
+use pourlab::session::sim::SimDevices;
+use pourlab_hardware::runner::{self, Pace, RunnerOptions};
+use pourlab_hardware::storage::MemoryStorage;
+use pourlab_ui::gui::{GuiApp, Replay, SHORTCUTS, views};
+
+const EXAMPLE: &str = include_str!("../../sessions/example-session.ron");
+
+fn live(cfg: SessionConfig, pace: Pace) -> (Harness<'static, GuiApp>, MemoryStorage) {
+    let storage = MemoryStorage::default();
+    let devices = Box::new(SimDevices::new(&cfg));
+    let handle = runner::spawn(
+        Session::new(cfg).unwrap(),
+        devices,
+        Box::new(storage.clone()),
+        RunnerOptions { pace, start: true },
+    )
+    .unwrap();
+    let app = GuiApp::live(handle, None, None);
+    let h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app);
+    (h, storage)
+}
+
+/// Steps the UI (the runner works on its own thread meanwhile) until `cond` holds.
+fn step_until(h: &mut Harness<'_, GuiApp>, what: &str, cond: impl Fn(&GuiApp) -> bool) {
+    let t0 = Instant::now();
+    loop {
+        h.step();
+        if cond(h.state()) {
+            return;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn interactive() -> SessionConfig {
+    let mut cfg = SessionConfig::default();
+    cfg.schedule.epochs = 1;
+    cfg.policy = Policy { auto_accept: false, on_flagged: FlaggedPolicy::Ask, auto_prepare: true, ..Policy::default() };
+    cfg
+}
+
+fn deciding(app: &GuiApp) -> bool {
+    app.view().is_some_and(|v| matches!(v.prompt.as_ref().map(|p| &p.kind), Some(PromptKind::DecideReading { .. })))
+}
+
+#[test]
+fn the_app_starts_and_a_demo_session_advances_when_stepped() {
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 2;
+    let (mut h, _) = live(cfg, Pace::RealTime { speed: 400.0 });
+    step_until(&mut h, "the first view", |a| a.view().is_some());
+    h.get_by_label("E-STOP");
+    h.get_by_label_contains("cost per trial");
+    h.get_by_label_contains("value function");
+    h.get_by_label_contains("side view of the pour");
+    let before = h.state().view().unwrap().progress.trials_done;
+    step_until(&mut h, "three more trials", |a| a.view().unwrap().progress.trials_done >= before + 3);
+    let v = h.state().view().unwrap();
+    assert!(v.costs.len() >= 3 && v.trial.is_some());
+    h.state_mut().close();
+}
+
+/// A bad reading rejected with the button is recorded as rejected and drawn as a gap.
+#[test]
+fn a_bad_reading_rejected_with_the_button_is_a_gap() {
+    let mut cfg = interactive();
+    cfg.sim.false_zero_one_in = 1; // every reading is a (flagged) false zero
+    let (mut h, storage) = live(cfg, Pace::AsFastAsPossible);
+    step_until(&mut h, "a reading to decide", deciding);
+    let v = h.state().view().unwrap().clone();
+    let Some(PromptKind::DecideReading { flags, .. }) = v.prompt.as_ref().map(|p| &p.kind) else { unreachable!() };
+    assert!(!flags.is_empty(), "the false zero is flagged");
+    h.get_by_label_contains("flagged: zero");
+    h.get_by_label("reject reading").click();
+    step_until(&mut h, "the trial to be recorded", |a| a.view().unwrap().progress.trials_done == 1);
+    let v = h.state().view().unwrap().clone();
+    assert_eq!(v.costs[0].status, TrialStatus::Rejected);
+    assert_eq!(v.costs[0].cost_g, None);
+    assert!(views::cost_runs(&v.costs).is_empty(), "no line through a gap");
+    let files = storage.files.lock().unwrap();
+    let saved: &SessionFile = files.iter().rev().find(|f| !f.trials.is_empty()).unwrap();
+    assert_eq!(saved.trials[0].status, TrialStatus::Rejected);
+    drop(files);
+    h.state_mut().close();
+}
+
+/// The e-stop button sends the stop in the very frame it is clicked; the session stops
+/// the arm and waits for a person.
+#[test]
+fn an_e_stop_click_sends_the_stop_at_once() {
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 2;
+    let (mut h, _) = live(cfg, Pace::RealTime { speed: 20.0 });
+    step_until(&mut h, "motion", |a| a.view().is_some_and(|v| v.state == State::Moving));
+    h.get_by_label("E-STOP").click();
+    h.step();
+    assert_eq!(h.state().ui.sent.last(), Some(&OperatorEvent::EStop), "sent in the click's frame");
+    step_until(&mut h, "the fault", |a| a.view().unwrap().state == State::Faulted);
+    let v = h.state().view().unwrap();
+    assert!(v.devices.arm.estop);
+    assert!(matches!(v.prompt.as_ref().unwrap().kind, PromptKind::Fault { .. }));
+    h.state_mut().close();
+}
+
+/// Every action button is enabled exactly when the view model allows its action.
+#[test]
+fn only_allowed_actions_are_enabled() {
+    let mut cfg = interactive();
+    cfg.sim.false_zero_one_in = 0;
+    let (mut h, _) = live(cfg, Pace::AsFastAsPossible);
+    step_until(&mut h, "a reading to decide", deciding);
+    h.step();
+    let v = h.state().view().unwrap().clone();
+    let mut checked = 0;
+    for a in [
+        Action::Start,
+        Action::Pause,
+        Action::Resume,
+        Action::Stop,
+        Action::Abort,
+        Action::AcceptReading,
+        Action::RejectReading,
+        Action::RetryReading,
+        Action::ConfirmReading,
+        Action::SkipTrial,
+        Action::RetryTrial,
+        Action::RetrySave,
+        Action::ContinueUnsaved,
+        Action::BottleRefilled,
+        Action::ResetEStop,
+    ] {
+        let b = h.get_by_label(a.label());
+        assert_eq!(!b.accesskit_node().is_disabled(), v.actions.contains(&a), "{a:?} (allowed: {:?})", v.actions);
+        checked += 1;
+    }
+    assert!(checked == 15 && v.actions.contains(&Action::AcceptReading) && !v.actions.contains(&Action::RetryTrial));
+    // "enter reading" needs a value that is a weight
+    assert!(h.get_by_label("enter reading").accesskit_node().is_disabled());
+    h.get_by_role(egui::accesskit::Role::TextInput).click();
+    h.step();
+    h.get_by_role(egui::accesskit::Role::TextInput).type_text("120.5");
+    h.step();
+    h.step();
+    assert_eq!(h.state().ui.manual, "120.5");
+    assert!(!h.get_by_label("enter reading").accesskit_node().is_disabled());
+    h.state_mut().close();
+}
+
+/// The replay slider (and its step buttons and keys) move every view to trial n.
+#[test]
+fn the_replay_timeline_moves_the_views_to_trial_n() {
+    let file = SessionFile::from_ron(EXAMPLE).unwrap();
+    let app = GuiApp::replay(Replay::new(file, "example".into()).unwrap());
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app);
+    h.step();
+    assert_eq!(h.state().view().unwrap().costs.len(), 24);
+    h.key_press(egui::Key::Home);
+    h.step();
+    assert_eq!(h.state().view().unwrap().costs.len(), 0);
+    for _ in 0..5 {
+        h.key_press(egui::Key::ArrowRight);
+        h.step();
+    }
+    let v = h.state().view().unwrap().clone();
+    assert_eq!(v.costs.len(), 5);
+    assert_eq!(v.trial.as_ref().unwrap().index, 4, "trial 5's trajectory is shown");
+    h.get_by_label("step >").click();
+    h.step();
+    h.step();
+    assert_eq!(h.state().view().unwrap().costs.len(), 6);
+    h.key_press(egui::Key::End);
+    h.step();
+    assert_eq!(h.state().view().unwrap().costs.len(), 24);
+    assert!(h.state().view().unwrap().learner.field.is_some());
+}
+
+/// The keys of the help overlay do what it says.
+#[test]
+fn keyboard_shortcuts_do_what_the_overlay_says() {
+    let mut cfg = interactive();
+    cfg.sim.false_zero_one_in = 0;
+    let (mut h, _) = live(cfg, Pace::AsFastAsPossible);
+    step_until(&mut h, "a reading to decide", deciding);
+    // ? opens the overlay, listing every shortcut; Esc closes it
+    h.key_press(egui::Key::Questionmark);
+    h.step();
+    h.step();
+    h.get_by_label("Keyboard shortcuts");
+    for (_, what) in SHORTCUTS {
+        h.get_by_label(what);
+    }
+    h.key_press(egui::Key::Escape);
+    h.step();
+    h.step();
+    assert!(h.query_by_label("Keyboard shortcuts").is_none());
+    // T reads again, A accepts
+    h.key_press(egui::Key::T);
+    h.step();
+    assert!(matches!(
+        h.state().ui.sent.last(),
+        Some(OperatorEvent::Answer { answer: pourlab::session::protocol::Answer::RetryReading, .. })
+    ));
+    step_until(&mut h, "the second reading", deciding);
+    h.key_press(egui::Key::A);
+    h.step();
+    assert!(matches!(
+        h.state().ui.sent.last(),
+        Some(OperatorEvent::Answer { answer: pourlab::session::protocol::Answer::AcceptReading, .. })
+    ));
+    step_until(&mut h, "the accepted trial", |a| a.view().unwrap().progress.trials_done == 1);
+    assert_eq!(h.state().view().unwrap().costs[0].status, TrialStatus::Accepted);
+    // Space pauses; E e-stops
+    h.key_press(egui::Key::Space);
+    h.step();
+    assert_eq!(h.state().ui.sent.last(), Some(&OperatorEvent::Pause));
+    h.key_press(egui::Key::E);
+    h.step();
+    assert_eq!(h.state().ui.sent.last(), Some(&OperatorEvent::EStop));
+    h.state_mut().close();
+}
