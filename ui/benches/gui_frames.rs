@@ -33,10 +33,12 @@ fn main() {
     eprintln!("prepared a {}-trial redundant session in {:.1} s", session.trials().len(), t0.elapsed().as_secs_f64());
     let kernels = session.schedule().vfa().map(|v| v.kernel_count()).unwrap_or(0);
     let devices = Box::new(SimDevices::new(session.config()));
-    let handle = runner::spawn(session, devices, Box::new(MemoryStorage::default()), RunnerOptions {
-        pace: Pace::RealTime { speed: DEMO_SPEED },
-        start: true,
-    })
+    let handle = runner::spawn(
+        session,
+        devices,
+        Box::new(MemoryStorage::default()),
+        RunnerOptions { pace: Pace::RealTime { speed: DEMO_SPEED }, start: true },
+    )
     .expect("runner");
     let app = GuiApp::live(handle, None, Some(DEMO_SPEED));
     let mut ui = Harness::builder()

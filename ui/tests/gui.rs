@@ -111,7 +111,7 @@ fn an_e_stop_click_sends_the_stop_at_once() {
     step_until(&mut h, "motion", |a| a.view().is_some_and(|v| v.state == State::Moving));
     h.get_by_label("E-STOP").click();
     h.step();
-    assert_eq!(h.state().ui.sent.last(), Some(&OperatorEvent::EStop), "sent in the click's frame");
+    assert_eq!(h.state().front.sent.last(), Some(&OperatorEvent::EStop), "sent in the click's frame");
     step_until(&mut h, "the fault", |a| a.view().unwrap().state == State::Faulted);
     let v = h.state().view().unwrap();
     assert!(v.devices.arm.estop);
@@ -158,7 +158,7 @@ fn only_allowed_actions_are_enabled() {
     h.get_by_role(egui::accesskit::Role::TextInput).type_text("120.5");
     h.step();
     h.step();
-    assert_eq!(h.state().ui.manual, "120.5");
+    assert_eq!(h.state().front.manual, "120.5");
     assert!(!h.get_by_label("enter reading").accesskit_node().is_disabled());
     h.state_mut().close();
 }
@@ -212,18 +212,21 @@ fn keyboard_shortcuts_do_what_the_overlay_says() {
     h.step();
     h.step();
     assert!(h.query_by_label("Keyboard shortcuts").is_none());
-    // T reads again, A accepts
+    // T reads again, A accepts (the answer to the new prompt: the old one is stale)
+    let first = h.state().view().unwrap().prompt.as_ref().unwrap().id;
     h.key_press(egui::Key::T);
     h.step();
     assert!(matches!(
-        h.state().ui.sent.last(),
+        h.state().front.sent.last(),
         Some(OperatorEvent::Answer { answer: pourlab::session::protocol::Answer::RetryReading, .. })
     ));
-    step_until(&mut h, "the second reading", deciding);
+    step_until(&mut h, "the second reading", |a| {
+        deciding(a) && a.view().unwrap().prompt.as_ref().is_some_and(|p| p.id != first)
+    });
     h.key_press(egui::Key::A);
     h.step();
     assert!(matches!(
-        h.state().ui.sent.last(),
+        h.state().front.sent.last(),
         Some(OperatorEvent::Answer { answer: pourlab::session::protocol::Answer::AcceptReading, .. })
     ));
     step_until(&mut h, "the accepted trial", |a| a.view().unwrap().progress.trials_done == 1);
@@ -231,9 +234,9 @@ fn keyboard_shortcuts_do_what_the_overlay_says() {
     // Space pauses; E e-stops
     h.key_press(egui::Key::Space);
     h.step();
-    assert_eq!(h.state().ui.sent.last(), Some(&OperatorEvent::Pause));
+    assert_eq!(h.state().front.sent.last(), Some(&OperatorEvent::Pause));
     h.key_press(egui::Key::E);
     h.step();
-    assert_eq!(h.state().ui.sent.last(), Some(&OperatorEvent::EStop));
+    assert_eq!(h.state().front.sent.last(), Some(&OperatorEvent::EStop));
     h.state_mut().close();
 }

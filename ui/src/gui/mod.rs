@@ -9,24 +9,14 @@
 pub mod views;
 
 use std::path::PathBuf;
-use std::sync::Arc;
 use std::time::Duration;
 
 use eframe::egui::{self, Color32, Key, RichText, Ui};
-use pourlab::session::file::SessionFile;
-use pourlab::session::protocol::{Action, OperatorEvent, PromptKind};
-use pourlab::session::replay::Timeline;
+use pourlab::session::protocol::{Action, PromptKind};
 use pourlab::session::view::{CostPoint, Phase, SessionView};
-use pourlab_hardware::runner::{Control, Pace, RunnerHandle, Snapshot};
+use pourlab_hardware::runner::{Control, RunnerHandle};
 
-/// Session seconds per wall second of the demo: a simulated trial takes about 10 s of
-/// session time, so about two trials a second.
-pub const DEMO_SPEED: f64 = 20.0;
-
-/// Speeds the pace selector offers (session seconds per wall second; `None` = as fast as
-/// possible). 0.1× is a tenth of the robot's real time.
-pub const SPEEDS: [Option<f64>; 9] =
-    [Some(0.1), Some(0.5), Some(1.0), Some(2.0), Some(5.0), Some(DEMO_SPEED), Some(50.0), Some(200.0), None];
+pub use crate::front::{DEMO_SPEED, Front, Replay, SPEEDS, Source, speed_label};
 
 /// Keyboard shortcuts, as the help overlay shows them.
 pub const SHORTCUTS: [(&str, &str); 11] = [
@@ -43,179 +33,44 @@ pub const SHORTCUTS: [(&str, &str); 11] = [
     ("Esc", "close this help"),
 ];
 
-/// A replayed session.
-pub struct Replay {
-    timeline: Timeline,
-    name: String,
-    n: usize,
-    view: SessionView,
-    playing: bool,
-    trials_per_s: f64,
-    since_s: f64,
-}
-
-impl Replay {
-    /// The replay of `file`, shown after all its trials.
-    pub fn new(file: SessionFile, name: String) -> anyhow::Result<Self> {
-        let timeline = Timeline::new(file).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
-        let n = timeline.len();
-        let view = timeline.view(n).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
-        Ok(Self { timeline, name, n, view, playing: false, trials_per_s: 2.0, since_s: 0.0 })
-    }
-
-    /// Shows the session after `n` trials.
-    pub fn seek(&mut self, n: usize) {
-        let n = n.min(self.timeline.len());
-        if let Ok(v) = self.timeline.view(n) {
-            self.n = n;
-            self.view = v;
-        }
-    }
-
-    /// Trials shown.
-    pub fn position(&self) -> usize {
-        self.n
-    }
-}
-
-/// Where the GUI's view comes from.
-pub enum Source {
-    /// A session running on the runner.
-    Live {
-        /// The runner.
-        handle: Option<RunnerHandle>,
-        /// The latest snapshot.
-        latest: Option<Arc<Snapshot>>,
-        /// Where the session is saved.
-        out: Option<PathBuf>,
-        /// The runner ended without finishing its last snapshot (a crash).
-        crashed: Option<String>,
-    },
-    /// A saved session.
-    Replay(Box<Replay>),
-}
-
-/// The GUI's own small state (which pane, what is typed, what was sent).
+/// The GUI's own small state (what the shared [`Front`] does not hold).
 #[derive(Default)]
 pub struct UiState {
     /// The help overlay is open.
     pub help: bool,
-    /// The value typed for a manual reading.
-    pub manual: String,
     /// A second session's cost curve to compare with.
     pub compare: Option<(String, Vec<CostPoint>)>,
-    /// The pace selector's index into [`SPEEDS`].
-    pub speed: usize,
     /// Animation step of the side view in replay.
     pub anim_step: usize,
-    /// A message for the status line (exports, refusals).
-    pub message: Option<String>,
-    /// Every operator event sent, in order (shown in the log; tests read it).
-    pub sent: Vec<OperatorEvent>,
 }
 
 /// The app.
 pub struct GuiApp {
-    /// Where the view comes from.
-    pub source: Source,
-    /// The UI state.
+    /// The view source and the actions (shared with the TUI).
+    pub front: Front,
+    /// The GUI's own state.
     pub ui: UiState,
 }
 
 impl GuiApp {
     /// A GUI for a session running on `handle`, saved to `out`.
     pub fn live(handle: RunnerHandle, out: Option<PathBuf>, speed: Option<f64>) -> Self {
-        let speed = SPEEDS.iter().position(|s| *s == speed).unwrap_or(5);
-        Self {
-            source: Source::Live { handle: Some(handle), latest: None, out, crashed: None },
-            ui: UiState { speed, ..UiState::default() },
-        }
+        Self { front: Front::live(handle, out, speed), ui: UiState::default() }
     }
 
     /// A GUI replaying `replay`.
     pub fn replay(replay: Replay) -> Self {
-        Self { source: Source::Replay(Box::new(replay)), ui: UiState::default() }
+        Self { front: Front::replay(replay), ui: UiState::default() }
     }
 
     /// The view drawn now.
     pub fn view(&self) -> Option<&SessionView> {
-        match &self.source {
-            Source::Live { latest, .. } => latest.as_ref().map(|s| &s.view),
-            Source::Replay(r) => Some(&r.view),
-        }
+        self.front.view()
     }
 
-    /// The runner (live).
-    pub fn handle(&self) -> Option<&RunnerHandle> {
-        match &self.source {
-            Source::Live { handle, .. } => handle.as_ref(),
-            Source::Replay(_) => None,
-        }
-    }
-
-    /// Takes the newest snapshot from the runner (never blocks).
-    pub fn refresh(&mut self) {
-        if let Source::Live { handle, latest, crashed, out } = &mut self.source {
-            let Some(h) = handle.as_ref() else { return };
-            if let Some(s) = h.latest() {
-                *latest = Some(s);
-            }
-            if h.is_done() && !latest.as_ref().is_some_and(|s| s.runner.done) && crashed.is_none() {
-                *crashed = Some(format!(
-                    "the session's worker stopped unexpectedly; the last autosave is kept in {}",
-                    out.as_ref().map(|p| p.display().to_string()).unwrap_or("memory".into())
-                ));
-            }
-        }
-    }
-
-    fn allowed(&self, a: Action) -> bool {
-        self.view().is_some_and(|v| v.actions.contains(&a))
-    }
-
-    /// Sends the event of `action` (answers to the prompt in force) if the view allows it.
-    pub fn act(&mut self, action: Action) {
-        if !self.allowed(action) {
-            self.ui.message = Some(format!("{} is not possible now", action.label()));
-            return;
-        }
-        let prompt = self.view().and_then(|v| v.prompt.as_ref().map(|p| p.id));
-        let grams = self.ui.manual.trim().parse::<f64>().unwrap_or(f64::NAN);
-        let ev = action.event(prompt, grams);
-        self.send(ev);
-        if action == Action::EnterReading {
-            self.ui.manual.clear();
-        }
-    }
-
-    fn send(&mut self, ev: OperatorEvent) {
-        if let Some(h) = self.handle() {
-            h.send(ev.clone());
-        }
-        self.ui.sent.push(ev);
-    }
-
-    fn control(&self, c: Control) {
-        if let Some(h) = self.handle() {
-            h.control(c);
-        }
-    }
-
-    /// Pause between trials, run one trial, pause again.
-    pub fn step_trial(&mut self) {
-        if self.allowed(Action::Resume) {
-            self.send(OperatorEvent::Resume);
-            self.send(OperatorEvent::Pause);
-        }
-    }
-
-    fn set_speed(&mut self, i: usize) {
-        self.ui.speed = i.min(SPEEDS.len() - 1);
-        let pace = match SPEEDS[self.ui.speed] {
-            Some(s) => Pace::RealTime { speed: s },
-            None => Pace::AsFastAsPossible,
-        };
-        self.control(Control::SetPace(pace));
+    /// Ends the session's run (see [`Front::close`]).
+    pub fn close(&mut self) {
+        self.front.close();
     }
 
     fn keys(&mut self, ui: &mut Ui) {
@@ -232,21 +87,10 @@ impl GuiApp {
             return;
         }
         if pressed(ui, Key::E) {
-            self.act(Action::EStop);
+            self.front.act(Action::EStop);
         }
         if pressed(ui, Key::Space) {
-            match &mut self.source {
-                Source::Replay(r) => r.playing = !r.playing,
-                Source::Live { .. } => {
-                    if self.allowed(Action::Pause) {
-                        self.act(Action::Pause);
-                    } else if self.allowed(Action::Resume) {
-                        self.act(Action::Resume);
-                    } else if self.allowed(Action::Start) {
-                        self.act(Action::Start);
-                    }
-                }
-            }
+            self.front.toggle_pause();
         }
         for (k, a) in [
             (Key::A, Action::AcceptReading),
@@ -255,48 +99,35 @@ impl GuiApp {
             (Key::X, Action::Stop),
         ] {
             if pressed(ui, k) {
-                self.act(a);
+                self.front.act(a);
             }
         }
         if pressed(ui, Key::N) {
-            self.step_trial();
+            self.front.step_trial();
         }
-        if let Source::Replay(r) = &mut self.source {
-            let n = r.n;
-            let last = r.timeline.len();
-            if pressed(ui, Key::ArrowLeft) {
-                r.seek(n.saturating_sub(1));
-            }
-            if pressed(ui, Key::ArrowRight) {
-                r.seek(n + 1);
-            }
-            if pressed(ui, Key::Home) {
-                r.seek(0);
-            }
-            if pressed(ui, Key::End) {
-                r.seek(last);
-            }
+        if pressed(ui, Key::ArrowLeft) {
+            self.front.seek(|n, _| n.saturating_sub(1));
+        }
+        if pressed(ui, Key::ArrowRight) {
+            self.front.seek(|n, _| n + 1);
+        }
+        if pressed(ui, Key::Home) {
+            self.front.seek(|_, _| 0);
+        }
+        if pressed(ui, Key::End) {
+            self.front.seek(|_, len| len);
         }
     }
 
     /// One frame: keys, panels, views.
     pub fn frame(&mut self, ui: &mut Ui) {
-        self.refresh();
+        self.front.refresh();
         self.keys(ui);
-        if let Source::Replay(r) = &mut self.source {
-            let now = ui.input(|i| i.time);
-            if r.playing && now - r.since_s >= 1.0 / r.trials_per_s {
-                r.since_s = now;
-                let n = r.n + 1;
-                if n > r.timeline.len() {
-                    r.playing = false;
-                } else {
-                    r.seek(n);
-                }
-            }
-            if r.playing {
-                ui.ctx().request_repaint_after(Duration::from_millis(30));
-            }
+        let now = ui.input(|i| i.time);
+        if self.front.play(now) {
+            ui.ctx().request_repaint_after(Duration::from_millis(30));
+        }
+        if matches!(self.front.source, Source::Replay(_)) {
             self.ui.anim_step = self.ui.anim_step.wrapping_add(4);
         }
         egui::Panel::top("controls").show(ui, |ui| self.controls(ui));
@@ -317,7 +148,7 @@ impl GuiApp {
             });
             self.ui.help &= open;
         }
-        if matches!(self.source, Source::Live { .. }) {
+        if matches!(self.front.source, Source::Live { .. }) {
             ui.ctx().request_repaint_after(Duration::from_millis(33));
         }
     }
@@ -355,41 +186,41 @@ impl GuiApp {
             ));
             ui.add(egui::ProgressBar::new(p.trials_done as f32 / p.trials_total.max(1) as f32).desired_width(140.0));
         });
-        ui.horizontal_wrapped(|ui| match &mut self.source {
+        ui.horizontal_wrapped(|ui| match &mut self.front.source {
             Source::Live { .. } => {
                 for a in [Action::Start, Action::Pause, Action::Resume] {
                     if ui.add_enabled(view.actions.contains(&a), egui::Button::new(a.label())).clicked() {
-                        self.act(a);
+                        self.front.act(a);
                     }
                 }
                 if ui.add_enabled(view.actions.contains(&Action::Resume), egui::Button::new("step one trial")).clicked()
                 {
-                    self.step_trial();
+                    self.front.step_trial();
                 }
                 for a in [Action::Stop, Action::Abort] {
                     if ui.add_enabled(view.actions.contains(&a), egui::Button::new(a.label())).clicked() {
-                        self.act(a);
+                        self.front.act(a);
                     }
                 }
                 if ui.button("save now").clicked() {
-                    self.control(Control::SaveNow);
-                    self.ui.message = Some("saved".into());
+                    self.front.control(Control::SaveNow);
+                    self.front.message = Some("saved".into());
                 }
                 ui.separator();
-                let mut i = self.ui.speed;
+                let mut i = self.front.speed;
                 egui::ComboBox::from_label("pace").selected_text(speed_label(SPEEDS[i])).show_ui(ui, |ui| {
                     for (k, s) in SPEEDS.iter().enumerate() {
                         ui.selectable_value(&mut i, k, speed_label(*s));
                     }
                 });
-                if i != self.ui.speed {
-                    self.set_speed(i);
+                if i != self.front.speed {
+                    self.front.set_speed(i);
                 }
                 self.exports(ui);
             }
             Source::Replay(r) => {
                 let len = r.timeline.len();
-                let mut n = r.n;
+                let mut n = r.position();
                 ui.label(format!("replay of {}", r.name));
                 if ui.button(if r.playing { "pause" } else { "play" }).clicked() {
                     r.playing = !r.playing;
@@ -402,23 +233,23 @@ impl GuiApp {
                 }
                 ui.add(egui::Slider::new(&mut n, 0..=len).text("trials shown"));
                 ui.add(egui::Slider::new(&mut r.trials_per_s, 0.5..=20.0).logarithmic(true).text("trials/s"));
-                if n != r.n {
+                if n != r.position() {
                     r.seek(n);
                 }
                 self.exports(ui);
             }
         });
-        if let Some(m) = &self.ui.message {
+        if let Some(m) = &self.front.message {
             ui.label(RichText::new(m).italics());
         }
-        if let Source::Live { crashed: Some(c), .. } = &self.source {
+        if let Source::Live { crashed: Some(c), .. } = &self.front.source {
             ui.label(RichText::new(c).color(Color32::RED).strong());
         }
     }
 
     fn exports(&mut self, ui: &mut Ui) {
         ui.separator();
-        let file = match &self.source {
+        let file = match &self.front.source {
             Source::Replay(r) => Some((r.timeline.file().clone(), PathBuf::from(&r.name))),
             Source::Live { out: Some(out), .. } => crate::session_cmd::read_session(out).ok().map(|f| (f, out.clone())),
             Source::Live { .. } => None,
@@ -426,14 +257,14 @@ impl GuiApp {
         let Some((file, base)) = file else { return };
         if ui.button("export CSV").clicked() {
             let p = base.with_extension("trials.csv");
-            self.ui.message = Some(match crate::session_cmd::export_csv(&file, &p) {
+            self.front.message = Some(match crate::session_cmd::export_csv(&file, &p) {
                 Ok(()) => format!("wrote {}", p.display()),
                 Err(e) => format!("export failed: {e:#}"),
             });
         }
         if ui.button("export cost PNG").clicked() {
             let p = base.with_extension("costs.png");
-            self.ui.message = Some(match crate::session_cmd::export_png(&file, &p) {
+            self.front.message = Some(match crate::session_cmd::export_png(&file, &p) {
                 Ok(()) => format!("wrote {}", p.display()),
                 Err(e) => format!("export failed: {e:#}"),
             });
@@ -445,8 +276,8 @@ impl GuiApp {
         let estop = egui::Button::new(RichText::new("E-STOP").size(22.0).strong().color(Color32::WHITE))
             .fill(Color32::from_rgb(200, 20, 20))
             .min_size(egui::vec2(ui.available_width(), 44.0));
-        if ui.add_enabled(self.allowed(Action::EStop), estop).clicked() {
-            self.act(Action::EStop);
+        if ui.add_enabled(self.front.allowed(Action::EStop), estop).clicked() {
+            self.front.act(Action::EStop);
         }
         ui.small("software protective stop — the arm's hard-wired e-stop stays mandatory");
         let Some(view) = self.view().cloned() else { return };
@@ -463,7 +294,7 @@ impl GuiApp {
             None => "pose: moving / unknown".into(),
         });
         if ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked() {
-            self.act(Action::ResetEStop);
+            self.front.act(Action::ResetEStop);
         }
         ui.heading("scale");
         ui.label(format!(
@@ -537,18 +368,18 @@ impl GuiApp {
             ] {
                 // every answer has a fixed place; it is enabled only when allowed now
                 if ui.add_enabled(view.actions.contains(&a), egui::Button::new(a.label())).clicked() {
-                    self.act(a);
+                    self.front.act(a);
                 }
             }
         });
         ui.horizontal(|ui| {
-            ui.add(egui::TextEdit::singleline(&mut self.ui.manual).desired_width(80.0).hint_text("grams"));
-            let valid = self.ui.manual.trim().parse::<f64>().is_ok_and(|g| g.is_finite() && g >= 0.0);
+            ui.add(egui::TextEdit::singleline(&mut self.front.manual).desired_width(80.0).hint_text("grams"));
+            let valid = self.front.manual.trim().parse::<f64>().is_ok_and(|g| g.is_finite() && g >= 0.0);
             if ui
                 .add_enabled(valid && view.actions.contains(&Action::EnterReading), egui::Button::new("enter reading"))
                 .clicked()
             {
-                self.act(Action::EnterReading);
+                self.front.act(Action::EnterReading);
             }
         });
         if let Some(t) = &view.trial {
@@ -597,7 +428,7 @@ impl GuiApp {
         };
         let h = ((ui.available_height() - 30.0) / 2.0).max(120.0);
         let compare = self.ui.compare.clone();
-        let step = match (&self.source, view.trial.as_ref()) {
+        let step = match (&self.front.source, view.trial.as_ref()) {
             // before its motion, the trial's bottle stands at the start; after it, at the end
             (Source::Live { .. }, Some(t)) if t.in_flight && t.motion_t_s.is_none() && before_motion(&view.phase) => {
                 Some(0)
@@ -628,17 +459,7 @@ impl GuiApp {
             views::side_view(&mut cols[1], &view, step, egui::vec2(w, h - 24.0));
         });
         if let Some(s) = slice {
-            self.control(Control::FieldSlice(Some(s)));
-        }
-    }
-
-    /// Ends the session's run: a running session is aborted (motion stopped, file
-    /// saved, resumable).
-    pub fn close(&mut self) {
-        if let Source::Live { handle, .. } = &mut self.source
-            && let Some(h) = handle.take()
-        {
-            let _ = h.shutdown();
+            self.front.control(Control::FieldSlice(Some(s)));
         }
     }
 }
@@ -664,14 +485,6 @@ fn before_motion(p: &Phase) -> bool {
             | Phase::Taring
             | Phase::Uploading
     )
-}
-
-fn speed_label(s: Option<f64>) -> String {
-    match s {
-        Some(s) if s == DEMO_SPEED => format!("{s}× (demo)"),
-        Some(s) => format!("{s}×"),
-        None => "as fast as possible".into(),
-    }
 }
 
 fn hms(s: f64) -> String {

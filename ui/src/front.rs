@@ -1,0 +1,278 @@
+//! What both operator UIs share: where the view comes from (a live runner or a replay
+//! timeline) and how an action becomes an operator event. The GUI and the TUI differ only
+//! in how they draw a [`SessionView`] and read clicks or keys.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use pourlab::session::file::SessionFile;
+use pourlab::session::protocol::{Action, OperatorEvent};
+use pourlab::session::replay::Timeline;
+use pourlab::session::view::SessionView;
+use pourlab_hardware::runner::{Control, Pace, RunnerHandle, Snapshot};
+
+/// Session seconds per wall second of the demo: a simulated trial takes about 10 s of
+/// session time, so about two trials a second.
+pub const DEMO_SPEED: f64 = 20.0;
+
+/// Speeds the pace selector offers (session seconds per wall second; `None` = as fast as
+/// possible). 0.1× is a tenth of the robot's real time.
+pub const SPEEDS: [Option<f64>; 9] =
+    [Some(0.1), Some(0.5), Some(1.0), Some(2.0), Some(5.0), Some(DEMO_SPEED), Some(50.0), Some(200.0), None];
+
+/// The label of a speed.
+pub fn speed_label(s: Option<f64>) -> String {
+    match s {
+        Some(s) if s == DEMO_SPEED => format!("{s}× (demo)"),
+        Some(s) => format!("{s}×"),
+        None => "as fast as possible".into(),
+    }
+}
+
+/// A replayed session.
+pub struct Replay {
+    /// The timeline.
+    pub timeline: Timeline,
+    /// The file's name.
+    pub name: String,
+    n: usize,
+    view: SessionView,
+    /// Playing.
+    pub playing: bool,
+    /// Playback speed.
+    pub trials_per_s: f64,
+    /// When the last step was played (UI time, s).
+    pub since_s: f64,
+}
+
+impl Replay {
+    /// The replay of `file`, shown after all its trials.
+    pub fn new(file: SessionFile, name: String) -> anyhow::Result<Self> {
+        let timeline = Timeline::new(file).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        let n = timeline.len();
+        let view = timeline.view(n).map_err(|e| anyhow::anyhow!("{name}: {e}"))?;
+        Ok(Self { timeline, name, n, view, playing: false, trials_per_s: 2.0, since_s: 0.0 })
+    }
+
+    /// Shows the session after `n` trials.
+    pub fn seek(&mut self, n: usize) {
+        let n = n.min(self.timeline.len());
+        if let Ok(v) = self.timeline.view(n) {
+            self.n = n;
+            self.view = v;
+        }
+    }
+
+    /// Trials shown.
+    pub fn position(&self) -> usize {
+        self.n
+    }
+}
+
+/// Where the GUI's view comes from.
+pub enum Source {
+    /// A session running on the runner.
+    Live {
+        /// The runner.
+        handle: Option<RunnerHandle>,
+        /// The latest snapshot.
+        latest: Option<Arc<Snapshot>>,
+        /// Where the session is saved.
+        out: Option<PathBuf>,
+        /// The runner ended without finishing its last snapshot (a crash).
+        crashed: Option<String>,
+    },
+    /// A saved session.
+    Replay(Box<Replay>),
+}
+
+/// A front end's state: the source of views and what was sent.
+pub struct Front {
+    /// Where the view comes from.
+    pub source: Source,
+    /// The pace selector's index into [`SPEEDS`].
+    pub speed: usize,
+    /// The value typed for a manual reading.
+    pub manual: String,
+    /// A message for the status line (exports, refusals).
+    pub message: Option<String>,
+    /// Every operator event sent, in order.
+    pub sent: Vec<OperatorEvent>,
+}
+
+impl Front {
+    /// A front end for a session running on `handle`, saved to `out`.
+    pub fn live(handle: RunnerHandle, out: Option<PathBuf>, speed: Option<f64>) -> Self {
+        let speed = SPEEDS.iter().position(|s| *s == speed).unwrap_or(5);
+        Self {
+            source: Source::Live { handle: Some(handle), latest: None, out, crashed: None },
+            speed,
+            manual: String::new(),
+            message: None,
+            sent: Vec::new(),
+        }
+    }
+
+    /// A front end replaying `replay`.
+    pub fn replay(replay: Replay) -> Self {
+        Self {
+            source: Source::Replay(Box::new(replay)),
+            speed: 5,
+            manual: String::new(),
+            message: None,
+            sent: Vec::new(),
+        }
+    }
+
+    /// The view drawn now.
+    pub fn view(&self) -> Option<&SessionView> {
+        match &self.source {
+            Source::Live { latest, .. } => latest.as_ref().map(|s| &s.view),
+            Source::Replay(r) => Some(&r.view),
+        }
+    }
+
+    /// The latest snapshot (live).
+    pub fn snapshot(&self) -> Option<&Arc<Snapshot>> {
+        match &self.source {
+            Source::Live { latest, .. } => latest.as_ref(),
+            Source::Replay(_) => None,
+        }
+    }
+
+    /// The runner (live).
+    pub fn handle(&self) -> Option<&RunnerHandle> {
+        match &self.source {
+            Source::Live { handle, .. } => handle.as_ref(),
+            Source::Replay(_) => None,
+        }
+    }
+
+    /// Takes the newest snapshot from the runner (never blocks). Returns whether it is new.
+    pub fn refresh(&mut self) -> bool {
+        let Source::Live { handle, latest, crashed, out } = &mut self.source else { return false };
+        let Some(h) = handle.as_ref() else { return false };
+        let mut new = false;
+        if let Some(s) = h.latest() {
+            new = latest.as_ref().is_none_or(|l| l.revision != s.revision);
+            *latest = Some(s);
+        }
+        if h.is_done() && !latest.as_ref().is_some_and(|s| s.runner.done) && crashed.is_none() {
+            *crashed = Some(format!(
+                "the session's worker stopped unexpectedly; the last autosave is kept in {}",
+                out.as_ref().map(|p| p.display().to_string()).unwrap_or("memory".into())
+            ));
+        }
+        new
+    }
+
+    /// True when the view lists `a`.
+    pub fn allowed(&self, a: Action) -> bool {
+        self.view().is_some_and(|v| v.actions.contains(&a))
+    }
+
+    /// Sends the event of `action` (answers to the prompt in force) if the view allows it.
+    pub fn act(&mut self, action: Action) {
+        if !self.allowed(action) {
+            self.message = Some(format!("{} is not possible now", action.label()));
+            return;
+        }
+        let prompt = self.view().and_then(|v| v.prompt.as_ref().map(|p| p.id));
+        let grams = self.manual.trim().parse::<f64>().unwrap_or(f64::NAN);
+        let ev = action.event(prompt, grams);
+        self.send(ev);
+        if action == Action::EnterReading {
+            self.manual.clear();
+        }
+    }
+
+    /// Sends an operator event.
+    pub fn send(&mut self, ev: OperatorEvent) {
+        if let Some(h) = self.handle() {
+            h.send(ev.clone());
+        }
+        self.sent.push(ev);
+    }
+
+    /// Sends a control to the runner.
+    pub fn control(&self, c: Control) {
+        if let Some(h) = self.handle() {
+            h.control(c);
+        }
+    }
+
+    /// Pause between trials, run one trial, pause again.
+    pub fn step_trial(&mut self) {
+        if self.allowed(Action::Resume) {
+            self.send(OperatorEvent::Resume);
+            self.send(OperatorEvent::Pause);
+        }
+    }
+
+    /// Space: pause or resume (or start); in replay, play or pause.
+    pub fn toggle_pause(&mut self) {
+        if let Source::Replay(r) = &mut self.source {
+            r.playing = !r.playing;
+            return;
+        }
+        for a in [Action::Pause, Action::Resume, Action::Start] {
+            if self.allowed(a) {
+                self.act(a);
+                return;
+            }
+        }
+    }
+
+    /// Chooses entry `i` of [`SPEEDS`].
+    pub fn set_speed(&mut self, i: usize) {
+        self.speed = i.min(SPEEDS.len() - 1);
+        let pace = match SPEEDS[self.speed] {
+            Some(s) => Pace::RealTime { speed: s },
+            None => Pace::AsFastAsPossible,
+        };
+        self.control(Control::SetPace(pace));
+    }
+
+    /// Replay: shows the session after `n` trials (clamped); `None` when live.
+    pub fn seek(&mut self, n: impl FnOnce(usize, usize) -> usize) {
+        if let Source::Replay(r) = &mut self.source {
+            let to = n(r.position(), r.timeline.len());
+            r.seek(to);
+        }
+    }
+
+    /// Advances a playing replay at its speed (`now_s`: the UI's clock). Returns whether it
+    /// is playing.
+    pub fn play(&mut self, now_s: f64) -> bool {
+        let Source::Replay(r) = &mut self.source else { return false };
+        if r.playing && now_s - r.since_s >= 1.0 / r.trials_per_s {
+            r.since_s = now_s;
+            let n = r.position() + 1;
+            if n > r.timeline.len() {
+                r.playing = false;
+            } else {
+                r.seek(n);
+            }
+        }
+        r.playing
+    }
+
+    /// The saved file the exports read, and the base name for their outputs.
+    pub fn file(&self) -> Option<(SessionFile, PathBuf)> {
+        match &self.source {
+            Source::Replay(r) => Some((r.timeline.file().clone(), PathBuf::from(&r.name))),
+            Source::Live { out: Some(out), .. } => crate::session_cmd::read_session(out).ok().map(|f| (f, out.clone())),
+            Source::Live { .. } => None,
+        }
+    }
+
+    /// Ends the session's run: a running session is aborted (motion stopped, file saved,
+    /// resumable).
+    pub fn close(&mut self) {
+        if let Source::Live { handle, .. } = &mut self.source
+            && let Some(h) = handle.take()
+        {
+            let _ = h.shutdown();
+        }
+    }
+}
