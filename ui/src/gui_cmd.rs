@@ -1,5 +1,5 @@
-//! `pourlab gui`, `pourlab replay` and plain `pourlab` with a display: start a runner (or a
-//! timeline) and open the GUI on it.
+//! `pourlab gui`, `pourlab tui`, `pourlab replay` and plain `pourlab`: start a runner (or a
+//! timeline) and open the GUI or the terminal UI on it.
 
 use std::path::{Path, PathBuf};
 
@@ -10,8 +10,10 @@ use pourlab::session::sim::SimDevices;
 use pourlab_hardware::runner::{self, Pace, RunnerOptions};
 use pourlab_hardware::storage::FileStorage;
 
+use crate::front::Front;
 use crate::gui::{self, DEMO_SPEED, GuiApp, Replay};
 use crate::session_cmd::{read_config, read_session};
+use crate::tui::{self, TuiApp};
 
 /// The demo configuration: 9 epochs of the combined learner against the simulated robot,
 /// decided by the headless policy (the operator may still pause, stop, e-stop …).
@@ -21,8 +23,23 @@ pub fn demo_config() -> SessionConfig {
     cfg
 }
 
+/// Which operator UI.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Ui {
+    /// The window.
+    Gui,
+    /// The terminal.
+    Tui,
+}
+
 /// A live GUI over `session`, saved to `out`, at `speed` (session seconds per wall second).
 pub fn live_app(session: Session, out: &Path, speed: f64) -> Result<GuiApp> {
+    let front = live_front(session, out, speed)?;
+    Ok(GuiApp { front, ui: Default::default() })
+}
+
+/// A front end over a runner on `session`, saved to `out`, at `speed`.
+pub fn live_front(session: Session, out: &Path, speed: f64) -> Result<Front> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
@@ -34,29 +51,37 @@ pub fn live_app(session: Session, out: &Path, speed: f64) -> Result<GuiApp> {
         RunnerOptions { pace: Pace::RealTime { speed }, start: true },
     )
     .context("starting the session's worker thread")?;
-    Ok(GuiApp::live(handle, Some(out.to_path_buf()), Some(speed)))
+    Ok(Front::live(handle, Some(out.to_path_buf()), Some(speed)))
 }
 
-/// The demo in the GUI.
-pub fn demo(out: Option<PathBuf>) -> Result<()> {
-    let out = out.unwrap_or_else(|| PathBuf::from("out/gui-demo-session.ron"));
+fn open(front: Front, which: Ui, title: &str) -> Result<()> {
+    match which {
+        Ui::Gui => gui::run(GuiApp { front, ui: Default::default() }, title),
+        Ui::Tui => tui::run(TuiApp::new(front)),
+    }
+}
+
+/// The demo in the GUI or the terminal UI.
+pub fn demo(which: Ui, out: Option<PathBuf>) -> Result<()> {
+    let name = if which == Ui::Gui { "out/gui-demo-session.ron" } else { "out/tui-demo-session.ron" };
+    let out = out.unwrap_or_else(|| PathBuf::from(name));
     let session = Session::new(demo_config()).map_err(|e| anyhow!("{e}"))?;
-    let app = live_app(session, &out, DEMO_SPEED)?;
-    gui::run(app, "pourlab — demo session (simulated PA-10 and scale)")
+    let front = live_front(session, &out, DEMO_SPEED)?;
+    open(front, which, "pourlab — demo session (simulated PA-10 and scale)")
 }
 
-/// `pourlab gui [--demo] [--session FILE] [--config FILE] [--out FILE]`.
-pub fn gui(session: Option<PathBuf>, config: Option<PathBuf>, out: Option<PathBuf>) -> Result<()> {
+/// `pourlab gui|tui [--demo] [--session FILE] [--config FILE] [--out FILE]`.
+pub fn live(which: Ui, session: Option<PathBuf>, config: Option<PathBuf>, out: Option<PathBuf>) -> Result<()> {
     match (session, config) {
         (Some(file), _) => {
             let f = read_session(&file)?;
             if !f.status.is_resumable() {
-                return replay(&file, None);
+                return replay(which, &file, None);
             }
             let s = f.restore().map_err(|e| anyhow!("{}: {e}", file.display()))?;
             let out = out.unwrap_or(file);
-            let app = live_app(s, &out, 1.0)?;
-            gui::run(app, &format!("pourlab — {}", out.display()))
+            let front = live_front(s, &out, 1.0)?;
+            open(front, which, &format!("pourlab — {}", out.display()))
         }
         (None, Some(cfg)) => {
             let c = read_config(&cfg)?;
@@ -69,17 +94,20 @@ pub fn gui(session: Option<PathBuf>, config: Option<PathBuf>, out: Option<PathBu
                 );
             }
             let s = Session::new(c).map_err(|e| anyhow!("{}: {e}", cfg.display()))?;
-            let app = live_app(s, &out, 1.0)?;
-            gui::run(app, &format!("pourlab — {}", out.display()))
+            let front = live_front(s, &out, 1.0)?;
+            open(front, which, &format!("pourlab — {}", out.display()))
         }
-        (None, None) => demo(out),
+        (None, None) => demo(which, out),
     }
 }
 
-/// `pourlab replay FILE [--compare OTHER]`.
-pub fn replay(file: &Path, compare: Option<&Path>) -> Result<()> {
+/// `pourlab replay FILE [--gui | --tui] [--compare OTHER]`.
+pub fn replay(which: Ui, file: &Path, compare: Option<&Path>) -> Result<()> {
     let f = read_session(file)?;
     let r = Replay::new(f, file.display().to_string())?;
+    if which == Ui::Tui {
+        return tui::run(TuiApp::new(Front::replay(r)));
+    }
     let mut app = GuiApp::replay(r);
     if let Some(c) = compare {
         let other = read_session(c)?;

@@ -11,3 +11,4 @@ pub mod gui_cmd;
 pub mod learning;
 pub mod plot;
 pub mod session_cmd;
+pub mod tui;

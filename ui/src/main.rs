@@ -4,6 +4,9 @@
 //! the operator's GUI/TUI sessions. All numerics live in the `pourlab` core crate; this
 //! binary only reads and writes files, draws figures and spreads runs over threads.
 
+use std::io::IsTerminal as _;
+
+use pourlab_ui::gui_cmd::Ui;
 use pourlab_ui::{demo, fig2, gui, gui_cmd, learning, session_cmd};
 
 use std::path::PathBuf;
@@ -116,6 +119,21 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// The operator app in the terminal (over SSH): the same views and keys as the GUI.
+    Tui {
+        /// Run the demo session (the default when neither --session nor --config is given).
+        #[arg(long)]
+        demo: bool,
+        /// Continue a saved session live (a finished one is replayed).
+        #[arg(long, conflicts_with_all = ["config", "demo"])]
+        session: Option<PathBuf>,
+        /// Start a new session from this configuration.
+        #[arg(long, conflicts_with = "demo")]
+        config: Option<PathBuf>,
+        /// Where a new session is saved (default out/gui-session.ron; the demo: out/tui-demo-session.ron).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Replay a saved session: timeline, the same views as live.
     Replay {
         /// Session file.
@@ -123,7 +141,7 @@ enum Command {
         /// In the GUI (the default).
         #[arg(long)]
         gui: bool,
-        /// In the terminal UI (not part of this version).
+        /// In the terminal UI.
         #[arg(long, conflicts_with = "gui")]
         tui: bool,
         /// Overlay the cost curve of a second session.
@@ -187,14 +205,13 @@ enum Method {
 fn main() -> Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None if gui::display_available() => gui_cmd::demo(None),
+        None if gui::display_available() => gui_cmd::demo(Ui::Gui, None),
+        None if std::io::stdout().is_terminal() && std::io::stdin().is_terminal() => gui_cmd::demo(Ui::Tui, None),
         None => session_cmd::demo(),
-        Some(Command::Gui { demo: _, session, config, out }) => gui_cmd::gui(session, config, out),
+        Some(Command::Gui { demo: _, session, config, out }) => gui_cmd::live(Ui::Gui, session, config, out),
+        Some(Command::Tui { demo: _, session, config, out }) => gui_cmd::live(Ui::Tui, session, config, out),
         Some(Command::Replay { file, gui: _, tui, compare }) => {
-            if tui {
-                bail!("the terminal UI is not part of this version: use `pourlab replay {} --gui`", file.display());
-            }
-            gui_cmd::replay(&file, compare.as_deref())
+            gui_cmd::replay(if tui { Ui::Tui } else { Ui::Gui }, &file, compare.as_deref())
         }
         Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, speed, quiet }) => {
             session_cmd::run(session_cmd::RunOptions {
