@@ -313,8 +313,12 @@ fn cost_chart(f: &mut Frame, view: &SessionView, area: Rect) {
                 .data(&gaps),
         );
     }
+    let title = match gaps.len() {
+        0 => " spilled per trial [g] · red: test ".to_string(),
+        n => format!(" spilled per trial [g] · red: test · grey: {n} gap{} ", if n == 1 { "" } else { "s" }),
+    };
     let chart = Chart::new(ds)
-        .block(Block::default().borders(Borders::ALL).title(" spilled per trial [g] "))
+        .block(Block::default().borders(Borders::ALL).title(title))
         .x_axis(Axis::default().bounds(xb).labels(labels(xb, 0)))
         .y_axis(Axis::default().bounds(yb).labels(labels(yb, 0)));
     f.render_widget(chart, area);
@@ -509,6 +513,24 @@ fn side_view(f: &mut Frame, view: &SessionView, step: Option<usize>, area: Rect)
 fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
     let d = &view.devices;
     let red = Style::new().fg(Color::Red).add_modifier(Modifier::BOLD);
+    if let Phase::Replay { trials_done, of } = &view.phase {
+        let mut lines = vec![Line::from(format!("replay: after {trials_done} of {of} trials (no devices)"))];
+        if let Some(t) = &view.trial {
+            lines.push(Line::from(format!(
+                "trial {}: {:?}, {} reading(s), {} fault(s)",
+                t.index + 1,
+                t.status,
+                t.readings.len(),
+                t.faults.len()
+            )));
+            if let Some(c) = t.cost_g {
+                lines.push(Line::from(format!("spilled {c:.1} g")));
+            }
+        }
+        return Paragraph::new(lines)
+            .wrap(Wrap { trim: true })
+            .block(Block::default().borders(Borders::ALL).title(" hardware "));
+    }
     let mut lines = vec![
         Line::from(format!(
             "arm {} · {}{}",
