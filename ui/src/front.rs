@@ -20,6 +20,29 @@ pub const DEMO_SPEED: f64 = 20.0;
 pub const SPEEDS: [Option<f64>; 9] =
     [Some(0.1), Some(0.5), Some(1.0), Some(2.0), Some(5.0), Some(DEMO_SPEED), Some(50.0), Some(200.0), None];
 
+/// Progress in words, the same in both UIs: "epoch 2/9 · trial 4/8 · done 11/72 · 5.7
+/// trials/min · elapsed 0:01:59 · left 0:10:41".
+pub fn progress_text(p: &pourlab::session::view::Progress) -> String {
+    format!(
+        "epoch {}/{} · trial {}/{} · done {}/{} · {} trials/min · elapsed {} · left {}",
+        (p.epoch + 1).min(p.epochs),
+        p.epochs,
+        (p.trial_in_epoch + 1).min(p.trials_per_epoch),
+        p.trials_per_epoch,
+        p.trials_done,
+        p.trials_total,
+        p.trials_per_minute.map(|t| format!("{t:.1}")).unwrap_or("–".into()),
+        hms(p.elapsed_s),
+        p.eta_s.map(hms).unwrap_or("–".into())
+    )
+}
+
+/// Seconds as h:mm:ss.
+pub fn hms(s: f64) -> String {
+    let s = s.max(0.0) as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
 /// The label of a speed.
 pub fn speed_label(s: Option<f64>) -> String {
     match s {

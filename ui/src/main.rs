@@ -105,35 +105,9 @@ enum Command {
         quiet: bool,
     },
     /// The operator GUI: a live session against the simulated devices (the demo by default).
-    Gui {
-        /// Run the demo session (the default when neither --session nor --config is given).
-        #[arg(long)]
-        demo: bool,
-        /// Continue a saved session live (a finished one is replayed).
-        #[arg(long, conflicts_with_all = ["config", "demo"])]
-        session: Option<PathBuf>,
-        /// Start a new session from this configuration.
-        #[arg(long, conflicts_with = "demo")]
-        config: Option<PathBuf>,
-        /// Where a new session is saved (default out/gui-session.ron; the demo: out/gui-demo-session.ron).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Gui(LiveArgs),
     /// The operator app in the terminal (over SSH): the same views and keys as the GUI.
-    Tui {
-        /// Run the demo session (the default when neither --session nor --config is given).
-        #[arg(long)]
-        demo: bool,
-        /// Continue a saved session live (a finished one is replayed).
-        #[arg(long, conflicts_with_all = ["config", "demo"])]
-        session: Option<PathBuf>,
-        /// Start a new session from this configuration.
-        #[arg(long, conflicts_with = "demo")]
-        config: Option<PathBuf>,
-        /// Where a new session is saved (default out/gui-session.ron; the demo: out/tui-demo-session.ron).
-        #[arg(long)]
-        out: Option<PathBuf>,
-    },
+    Tui(LiveArgs),
     /// Replay a saved session: timeline, the same views as live.
     Replay {
         /// Session file.
@@ -172,6 +146,23 @@ enum Command {
     },
 }
 
+/// What `gui` and `tui` run.
+#[derive(clap::Args)]
+struct LiveArgs {
+    /// Run the demo session (the default when neither --session nor --config is given).
+    #[arg(long)]
+    demo: bool,
+    /// Continue a saved session live (a finished one is replayed).
+    #[arg(long, conflicts_with_all = ["config", "demo"])]
+    session: Option<PathBuf>,
+    /// Start a new session from this configuration.
+    #[arg(long, conflicts_with = "demo")]
+    config: Option<PathBuf>,
+    /// Where a new session is saved (default out/gui-session.ron; the demos: out/gui-demo-session.ron, out/tui-demo-session.ron).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
 #[derive(Clone, Copy, ValueEnum)]
 enum ExperimentName {
     /// Humanoids Fig. 2: sequencing, 2nd vs 3rd order.
@@ -208,8 +199,8 @@ fn main() -> Result<()> {
         None if gui::display_available() => gui_cmd::demo(Ui::Gui, None),
         None if std::io::stdout().is_terminal() && std::io::stdin().is_terminal() => gui_cmd::demo(Ui::Tui, None),
         None => session_cmd::demo(),
-        Some(Command::Gui { demo: _, session, config, out }) => gui_cmd::live(Ui::Gui, session, config, out),
-        Some(Command::Tui { demo: _, session, config, out }) => gui_cmd::live(Ui::Tui, session, config, out),
+        Some(Command::Gui(a)) => gui_cmd::live(Ui::Gui, a.session, a.config, a.out),
+        Some(Command::Tui(a)) => gui_cmd::live(Ui::Tui, a.session, a.config, a.out),
         Some(Command::Replay { file, gui: _, tui, compare }) => {
             gui_cmd::replay(if tui { Ui::Tui } else { Ui::Gui }, &file, compare.as_deref())
         }

@@ -17,7 +17,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Line as CLine, Points};
 use ratatui::widgets::{Axis, Block, Borders, Chart, Clear, Dataset, GraphType, Paragraph, Wrap};
 
-use crate::front::{Front, SPEEDS, Source, speed_label};
+use crate::front::{Front, SPEEDS, Source, progress_text, speed_label};
 use crate::gui::{phase_text, views::cost_runs};
 use pourlab::session::protocol::{Action, PromptKind};
 use pourlab::session::view::{Phase, SessionView};
@@ -217,7 +217,6 @@ fn help_text() -> Vec<Line<'static>> {
 }
 
 fn header<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
-    let p = &view.progress;
     let phase_style = if matches!(view.phase, Phase::Faulted { .. }) {
         Style::new().fg(Color::Red).add_modifier(Modifier::BOLD)
     } else {
@@ -236,24 +235,11 @@ fn header<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
         Span::raw(format!(" · {pace}")),
     ]);
     let l2 = Line::from(format!(
-        "epoch {}/{} · trial {}/{} · done {}/{} · {} trials/min · elapsed {} · left {}{}",
-        (p.epoch + 1).min(p.epochs),
-        p.epochs,
-        (p.trial_in_epoch + 1).min(p.trials_per_epoch),
-        p.trials_per_epoch,
-        p.trials_done,
-        p.trials_total,
-        p.trials_per_minute.map(|t| format!("{t:.1}")).unwrap_or("–".into()),
-        hms(p.elapsed_s),
-        p.eta_s.map(hms).unwrap_or("–".into()),
+        "{}{}",
+        progress_text(&view.progress),
         app.front.message.as_ref().map(|m| format!(" · {m}")).unwrap_or_default()
     ));
     Paragraph::new(vec![l1, l2])
-}
-
-fn hms(s: f64) -> String {
-    let s = s.max(0.0) as u64;
-    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 fn bounds(points: impl Iterator<Item = f64>, pad: f64) -> [f64; 2] {

@@ -168,22 +168,7 @@ impl GuiApp {
         });
         let p = &view.progress;
         ui.horizontal_wrapped(|ui| {
-            ui.label(format!(
-                "epoch {} of {} · trial {} of {} in the epoch · {} of {} done",
-                (p.epoch + 1).min(p.epochs),
-                p.epochs,
-                (p.trial_in_epoch + 1).min(p.trials_per_epoch),
-                p.trials_per_epoch,
-                p.trials_done,
-                p.trials_total
-            ));
-            ui.separator();
-            ui.label(format!(
-                "{} trials/min · elapsed {} · left {}",
-                p.trials_per_minute.map(|t| format!("{t:.1}")).unwrap_or("–".into()),
-                hms(p.elapsed_s),
-                p.eta_s.map(hms).unwrap_or("–".into())
-            ));
+            ui.label(crate::front::progress_text(p));
             ui.add(egui::ProgressBar::new(p.trials_done as f32 / p.trials_total.max(1) as f32).desired_width(140.0));
         });
         ui.horizontal_wrapped(|ui| match &mut self.front.source {
@@ -485,11 +470,6 @@ fn before_motion(p: &Phase) -> bool {
             | Phase::Taring
             | Phase::Uploading
     )
-}
-
-fn hms(s: f64) -> String {
-    let s = s.max(0.0) as u64;
-    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
 }
 
 /// The phase in words, for the top bar.
