@@ -191,6 +191,14 @@ fn the_replay_timeline_moves_the_views_to_trial_n() {
     h.step();
     assert_eq!(h.state().view().unwrap().costs.len(), 24);
     assert!(h.state().view().unwrap().learner.field.is_some());
+    // the timeline slider itself, set to trial 9 (the first trial of epoch 2)
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "trials shown").set_value_accesskit(9.0);
+    h.step();
+    h.step();
+    let v = h.state().view().unwrap().clone();
+    assert_eq!(v.costs.len(), 9);
+    assert_eq!(v.epoch_tests.len(), 1, "epoch 1 ended with trial 8");
+    assert_eq!(v.trial.as_ref().unwrap().index, 8);
 }
 
 /// The keys of the help overlay do what it says.

@@ -234,26 +234,29 @@ impl GuiApp {
 
     fn exports(&mut self, ui: &mut Ui) {
         ui.separator();
-        let file = match &self.front.source {
-            Source::Replay(r) => Some((r.timeline.file().clone(), PathBuf::from(&r.name))),
-            Source::Live { out: Some(out), .. } => crate::session_cmd::read_session(out).ok().map(|f| (f, out.clone())),
-            Source::Live { .. } => None,
+        let csv = ui.button("export CSV").clicked();
+        let png = ui.button("export cost PNG").clicked();
+        if !(csv || png) {
+            return;
+        }
+        // the saved file is read only when asked for (it can be megabytes)
+        let Some((file, base)) = self.front.file() else {
+            self.front.message = Some("nothing saved to export yet".into());
+            return;
         };
-        let Some((file, base)) = file else { return };
-        if ui.button("export CSV").clicked() {
+        let (p, r) = if csv {
             let p = base.with_extension("trials.csv");
-            self.front.message = Some(match crate::session_cmd::export_csv(&file, &p) {
-                Ok(()) => format!("wrote {}", p.display()),
-                Err(e) => format!("export failed: {e:#}"),
-            });
-        }
-        if ui.button("export cost PNG").clicked() {
+            let r = crate::session_cmd::export_csv(&file, &p);
+            (p, r)
+        } else {
             let p = base.with_extension("costs.png");
-            self.front.message = Some(match crate::session_cmd::export_png(&file, &p) {
-                Ok(()) => format!("wrote {}", p.display()),
-                Err(e) => format!("export failed: {e:#}"),
-            });
-        }
+            let r = crate::session_cmd::export_png(&file, &p);
+            (p, r)
+        };
+        self.front.message = Some(match r {
+            Ok(()) => format!("wrote {}", p.display()),
+            Err(e) => format!("export failed: {e:#}"),
+        });
     }
 
     fn hardware_panel(&mut self, ui: &mut Ui) {
