@@ -38,7 +38,7 @@ pub enum Order {
 ///
 /// Defaults are RAS Table 1 ([`DmpParams::simulation`], [`DmpParams::robot`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct DmpParams {
     /// Spring constant `K`.
     pub k: f64,
@@ -303,6 +303,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// Full state of one degree of freedom: `v` (scaled velocity), `y` (spring position)
 /// and, for third order, the filter output `q`. For second order `q` mirrors `y`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
 pub struct DmpState {
     /// Scaled velocity `v` (`ẏ = v / τ`).
     pub v: f64,
@@ -384,6 +385,7 @@ pub fn euler_step(params: &DmpParams, s: &DmpState, goal: f64, forcing: f64) -> 
 
 /// Sampled output of one degree of freedom: position, velocity, acceleration.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Track {
     /// Output position per sample.
     pub position: Vec<f64>,
@@ -446,6 +448,7 @@ pub fn integrate(
 
 /// One degree of freedom of a movement: where it starts, where it goes, its shape.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DofSpec {
     /// Name (`y`, `z`, `phi`, …), used in files and plots.
     pub name: String,
@@ -459,6 +462,7 @@ pub struct DofSpec {
 
 /// Several DMPs sharing one phase: a multi-DOF movement (for pouring: y, z, φ).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DmpSet {
     /// Shared parameters.
     pub params: DmpParams,

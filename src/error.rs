@@ -45,3 +45,54 @@ pub fn count_at_least(name: &'static str, value: usize, min: usize) -> Result<us
         Err(ParamError { name, value: value as f64, expected: if min <= 1 { "at least 1" } else { "at least 2" } })
     }
 }
+
+/// A RON parse error in words, with its 1-based line and column. An unknown field names the
+/// fields that are allowed there and the closest one ("unknown field `sede` — did you mean
+/// `seed`?"): a misspelt setting is an error, never silently a default.
+pub fn ron_error(e: &ron::error::SpannedError) -> (usize, usize, String) {
+    let message = match &e.code {
+        ron::Error::NoSuchStructField { expected, found, outer } => {
+            let place = outer.as_ref().map(|o| format!(" in `{o}`")).unwrap_or_default();
+            match closest(found, expected) {
+                Some(c) => format!("unknown field `{found}`{place} — did you mean `{c}`?"),
+                None => format!("unknown field `{found}`{place}; known fields: {}", expected.join(", ")),
+            }
+        }
+        other => other.to_string(),
+    };
+    (e.span.start.line, e.span.start.col, message)
+}
+
+/// The candidate closest to `word` by edit distance, if it is close enough to be a typo.
+pub fn closest<'a>(word: &str, candidates: &[&'a str]) -> Option<&'a str> {
+    let best = candidates.iter().map(|c| (levenshtein(word, c), *c)).min_by_key(|(d, _)| *d)?;
+    (best.0 <= (word.chars().count() / 3).max(2)).then_some(best.1)
+}
+
+fn levenshtein(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut prev = row[0];
+        row[0] = i + 1;
+        for (j, cb) in b.iter().enumerate() {
+            let cur = row[j + 1];
+            row[j + 1] = if ca == *cb { prev } else { 1 + prev.min(row[j]).min(row[j + 1]) };
+            prev = cur;
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn closest_field_is_suggested_only_when_it_looks_like_a_typo() {
+        assert_eq!(levenshtein("sede", "seed"), 2);
+        assert_eq!(closest("sede", &["name", "seed", "fill_g"]), Some("seed"));
+        assert_eq!(closest("neck_radus_m", &["neck_radius_m", "bottle_radius_m"]), Some("neck_radius_m"));
+        assert_eq!(closest("gremlins", &["seed", "name"]), None);
+    }
+}

@@ -27,7 +27,7 @@ use crate::error::{self, ParamError};
 
 /// Geometry and physics constants of the pouring set-up. SI units throughout.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct PourGeometry {
     /// Horizontal position of the glass axis (m).
     pub glass_center_y_m: f64,
@@ -207,6 +207,7 @@ pub enum PourError {
 
 /// Per-step outcome of one pour, volumes as fractions of the fill.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PourTrace {
     /// Volume that entered the glass in each step (`a_target(t)`).
     pub target: Vec<f64>,
@@ -313,6 +314,7 @@ pub fn simulate(
 
 /// A cost split into per-step (immediate) costs and a terminal cost.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct CostTrace {
     /// Immediate cost `q(t)` of each step.
     pub per_step: Vec<f64>,

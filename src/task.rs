@@ -19,6 +19,7 @@ pub const DOF_NAMES: [&str; DOFS] = ["y", "z", "phi"];
 
 /// Closed interval `[min, max]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Range {
     /// Lower bound.
     pub min: f64,
@@ -50,6 +51,7 @@ impl Range {
 
 /// Robot workspace (RAS Table 1): wrist side displacement `y`, height `z`, tilt `φ`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Workspace {
     /// Range of `y` (m).
     pub y_m: Range,
@@ -95,7 +97,7 @@ impl Workspace {
 
 /// Everything that defines the pouring task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct PourTask {
     /// DMP parameters shared by the three DOFs.
     pub dmp: DmpParams,

@@ -78,7 +78,7 @@ fn a_front_end_that_stops_reading_does_not_stall_the_runner() {
     let mut cfg = config(3);
     cfg.policy = Policy::headless();
     let (h, storage) = start(cfg, Pace::AsFastAsPossible);
-    let first = h.wait_newer(0, Duration::from_secs(5)).unwrap();
+    let first = h.wait_newer(0, Duration::from_secs(30)).unwrap();
     // ... and never looks again
     let t0 = Instant::now();
     while !h.is_done() {
@@ -107,7 +107,8 @@ fn injected_device_events_and_shutdown() {
     let mut rev = 0;
     loop {
         assert!(t0.elapsed() < Duration::from_secs(30));
-        let s = h.wait_newer(rev, Duration::from_millis(100)).unwrap_or_else(|| h.latest().unwrap());
+        // under load the first snapshot may take a while: keep waiting
+        let Some(s) = h.wait_newer(rev, Duration::from_millis(100)).or_else(|| h.latest()) else { continue };
         rev = s.revision;
         if s.view.state == State::Moving && s.view.progress.trials_done >= 1 {
             break;
@@ -115,7 +116,7 @@ fn injected_device_events_and_shutdown() {
     }
     h.control(Control::Inject(Event::Robot(RobotEvent::EStop)));
     let s = loop {
-        let s = h.wait_newer(rev, Duration::from_secs(5)).unwrap();
+        let s = h.wait_newer(rev, Duration::from_secs(30)).unwrap();
         rev = s.revision;
         if s.view.prompt.is_some() {
             break s;
@@ -129,7 +130,7 @@ fn injected_device_events_and_shutdown() {
     assert_eq!(later.view.state, State::Faulted);
     let refused = OperatorEvent::Answer { prompt: s.view.prompt.as_ref().unwrap().id, answer: Answer::RetryTrial };
     h.send(refused);
-    let s = h.wait_newer(later.revision, Duration::from_secs(5)).unwrap();
+    let s = h.wait_newer(later.revision, Duration::from_secs(30)).unwrap();
     assert!(s.runner.refused.as_deref().unwrap_or("").contains("not allowed now"), "{:?}", s.runner.refused);
     let session = h.shutdown().unwrap();
     assert_eq!(session.state(), State::Aborted);

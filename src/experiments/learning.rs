@@ -15,6 +15,7 @@ use crate::task::{DOFS, Evaluator, PourTask, TrialShape};
 
 /// Everything one run produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct RunResult {
     /// Every trial, in order.
     pub trials: Vec<TrialRecord>,

@@ -38,7 +38,7 @@ use crate::rng::{self, Rng};
 
 /// NAC parameters (RAS Table 1: K = 7, D = 10, σ_N = 10, decay 0.85, γ_N ∈ [0.1, 1]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct NacConfig {
     /// Initial σ_N.
     pub sigma: f64,
@@ -86,6 +86,7 @@ impl NacConfig {
 
 /// The NAC learner for one DMP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Nac {
     cfg: NacConfig,
     tau_s: f64,

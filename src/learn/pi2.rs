@@ -33,7 +33,7 @@ use crate::rng::Rng;
 
 /// PI² parameters (RAS Table 1 defaults: σ_P = 30, γ_P = 10 (opt.), R = 10⁻⁹, K = 7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct Pi2Config {
     /// Standard deviation of the exploration noise σ_P.
     pub sigma: f64,
@@ -73,6 +73,7 @@ impl Pi2Config {
 
 /// One exploration trial as PI² remembers it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Pi2Trial {
     /// Noise per kernel `ε_k`.
     pub noise: Vec<f64>,
@@ -82,6 +83,7 @@ pub struct Pi2Trial {
 
 /// The PI² shape learner for one DMP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Pi2 {
     cfg: Pi2Config,
     weights: Vec<f64>,

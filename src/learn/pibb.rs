@@ -17,7 +17,7 @@ use crate::rng::Rng;
 
 /// PI^BB parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct PiBBConfig {
     /// Initial σ of the weight perturbation.
     pub sigma: f64,
@@ -37,6 +37,7 @@ impl Default for PiBBConfig {
 
 /// The PI^BB learner for one DMP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PiBB {
     cfg: PiBBConfig,
     weights: Vec<f64>,

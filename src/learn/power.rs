@@ -29,7 +29,7 @@ use crate::rng::Rng;
 
 /// PoWER parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct PowerConfig {
     /// Exploration noise σ on the leading kernel.
     pub sigma: f64,
@@ -61,6 +61,7 @@ struct Rollout {
 
 /// The PoWER learner for one DMP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Power {
     cfg: PowerConfig,
     weights: Vec<f64>,

@@ -95,7 +95,7 @@ impl ShapeConfig {
 
 /// Everything that defines one learning run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct ScheduleConfig {
     /// The task (DMPs, start, initial goals, workspace, geometry).
     pub task: PourTask,
@@ -182,6 +182,7 @@ impl Stage {
 
 /// A trial to run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrialPlan {
     /// Global trial index (0-based).
     pub index: usize,
@@ -228,6 +229,7 @@ impl TrialPlan {
 
 /// What a trial produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrialOutcome {
     /// Cost of the trial (per step + terminal).
     pub cost: CostTrace,
@@ -237,6 +239,7 @@ pub struct TrialOutcome {
 
 /// The record of one trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TrialRecord {
     /// Global index.
     pub index: usize,
@@ -345,6 +348,7 @@ pub struct Reported {
 
 /// The learning run's complete state (serialisable).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Schedule {
     cfg: ScheduleConfig,
     seed: u64,

@@ -25,7 +25,7 @@ use crate::task::Range;
 
 /// VFA parameters (RAS Table 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct VfaConfig {
     /// Number of kernels N (200 in 2-D, 2000 in 3-D); the grid gets as close as it can.
     pub kernels: usize,
@@ -93,6 +93,7 @@ impl VfaConfig {
 
 /// One dimension of the goal space.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GoalDim {
     /// Allowed range (the workspace).
     pub range: Range,
@@ -102,6 +103,7 @@ pub struct GoalDim {
 
 /// The goal learner's complete state (serialisable for session snapshots).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Vfa {
     cfg: VfaConfig,
     dims: Vec<GoalDim>,
@@ -331,6 +333,7 @@ impl Vfa {
 /// `V` and `∇V` sampled on a grid over the first two goal dimensions (y, z), for the
 /// value-function heat map and its vector field (Humanoids Fig. 5–7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct ValueField {
     /// Grid coordinates along dimension 0 (m).
     pub xs: Vec<f64>,

@@ -12,7 +12,7 @@ use crate::task::PourTask;
 
 /// Everything a session is configured with.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct SessionConfig {
     /// Free-form name shown to the operator.
     pub name: String,
@@ -99,7 +99,7 @@ pub enum ConfigError {
 
 /// Validation of scale readings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct ValidationConfig {
     /// Readings below this (g) count as zero: with a glass on the scale after a pour, a
     /// zero is a false reading, not a total spill.
@@ -138,7 +138,7 @@ pub enum FlaggedPolicy {
 
 /// Headless behaviour.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct Policy {
     /// Accept readings that pass validation without asking.
     pub auto_accept: bool,
@@ -182,7 +182,7 @@ impl Policy {
 /// The tilt check (RAS §3.3.2): a trajectory whose final part has a mean tilt below
 /// `min_mean_rad` cannot pour and is regenerated with fresh noise.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct TiltCheck {
     /// Smallest accepted mean tilt of the final part (rad); 5π/8 in the paper.
     pub min_mean_rad: f64,
@@ -221,7 +221,7 @@ impl TiltCheck {
 
 /// Deadlines (s).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct Timeouts {
     /// Taring the scale.
     pub tare_s: f64,
@@ -254,7 +254,7 @@ impl Timeouts {
 
 /// How the scale is read after a pour.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct ScaleSettings {
     /// Wait after the motion is done before reading (s): the last drips fall and the
     /// scale settles.
@@ -271,7 +271,7 @@ impl Default for ScaleSettings {
 
 /// Simulated devices.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct SimConfig {
     /// Reading noise: uniform in ±`noise_g` (RAS §3.3: ±10 g).
     pub noise_g: f64,
@@ -291,7 +291,7 @@ impl Default for SimConfig {
 
 /// Where the real devices are.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct HardwareEndpoints {
     /// Scale URL (`serial:///dev/ttyUSB0?baud=9600` or `tcp://host:4001`).
     pub scale: Option<String>,

@@ -45,7 +45,7 @@ impl SessionStatus {
 
 /// The saved session.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct SessionFile {
     /// Format version.
     pub format_version: u32,
@@ -116,10 +116,9 @@ pub enum FileError {
 impl SessionFile {
     /// Parses a session file (any supported version) and migrates it to the current one.
     pub fn from_ron(text: &str) -> Result<Self, FileError> {
-        let mut file: SessionFile = ron::from_str(text).map_err(|e| FileError::Parse {
-            line: e.span.start.line,
-            column: e.span.start.col,
-            message: e.code.to_string(),
+        let mut file: SessionFile = ron::from_str(text).map_err(|e| {
+            let (line, column, message) = crate::error::ron_error(&e);
+            FileError::Parse { line, column, message }
         })?;
         if file.format_version > FORMAT_VERSION {
             return Err(FileError::TooNew { found: file.format_version });

@@ -407,6 +407,7 @@ pub enum ShellEvent {
 
 /// What the operator is asked. Every prompt has an id; the answer names it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Prompt {
     /// Its id.
     pub id: PromptId,
@@ -525,6 +526,7 @@ pub enum ScaleCommand {
 
 /// Why a trial was given up before it moved.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct GivenUp {
     /// Trial index.
     pub trial: usize,

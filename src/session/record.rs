@@ -57,7 +57,7 @@ pub enum ReadingSource {
 
 /// One raw reading (or failure to read) as it arrived.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct RawReading {
     /// Session time (s).
     pub at_s: f64,
@@ -119,6 +119,7 @@ pub enum Decision {
 
 /// A decision with its time and author.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct DecisionRecord {
     /// Session time (s).
     pub at_s: f64,
@@ -133,6 +134,7 @@ pub struct DecisionRecord {
 
 /// A device fault during a trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FaultRecord {
     /// Session time (s).
     pub at_s: f64,
@@ -144,6 +146,7 @@ pub struct FaultRecord {
 
 /// One tilt-check attempt.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct TiltAttempt {
     /// Attempt number (0 = first draw).
     pub attempt: u32,
@@ -180,7 +183,7 @@ pub enum TrialStatus {
 
 /// The complete record of one trial.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct SessionTrial {
     /// Global trial index.
     pub index: usize,
@@ -221,7 +224,7 @@ impl SessionTrial {
 
 /// Learner state after an epoch, for replay.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct EpochSnapshot {
     /// Epoch (0-based) just finished.
     pub epoch: usize,
@@ -240,6 +243,7 @@ pub struct EpochSnapshot {
 /// A device or operator event the session did not act on (a reply to nobody, an answer to
 /// a prompt no longer in force): recorded, otherwise ignored.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct IgnoredEvent {
     /// Session time (s).
     pub at_s: f64,

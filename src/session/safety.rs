@@ -99,6 +99,7 @@ impl fmt::Display for Axis {
 
 /// The arm's pose: wrist position (y, z) at fixed x and bottle tilt φ.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Pose {
     /// Wrist side displacement (m).
     pub y_m: f64,
@@ -141,6 +142,7 @@ impl Pose {
 
 /// An unchecked Cartesian trajectory at fixed x: samples `(t_s, y_m, z_m, phi_rad)`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Trajectory {
     /// Sample spacing (s).
     pub dt_s: f64,
@@ -167,6 +169,7 @@ impl Trajectory {
 
 /// Per-axis limits (y and z in m/s or m/s², φ in rad/s or rad/s²).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct AxisLimits {
     /// Limit on `y` (m/s or m/s²).
     pub y: f64,
@@ -198,7 +201,7 @@ impl AxisLimits {
 
 /// What a trajectory must keep to pass the gate.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(deny_unknown_fields, default)]
 pub struct SafetyLimits {
     /// Allowed wrist side displacement `y` (m).
     pub y_m: Range,
@@ -326,6 +329,7 @@ fn non_negative_field(field: &str, value: f64) -> Result<(), LimitsError> {
 
 /// A [`SafetyLimits`] value that cannot be used, with the field's name and what was expected.
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 #[error("safety limit `{field}` = {value} is invalid: expected {expected}")]
 pub struct LimitsError {
     /// Path of the field (`"max_speed.phi"`, `"y_m.min"`, `"max_samples"`).
@@ -445,6 +449,7 @@ impl ViolationKind {
 /// * `TooAbrupt`: first interior sample too abrupt / how many / the largest acceleration (signed);
 /// * `StartPoseMismatch`: 0 / 1 / first sample minus current pose (signed; NaN if the pose is not finite).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Violation {
     /// What is broken.
     pub kind: ViolationKind,
@@ -546,6 +551,7 @@ impl fmt::Display for Num {
 /// `NonFinite`, `StartTimeNotZero`, `TimeNotIncreasing`, `TimeOffGrid`, then
 /// `OutOfWorkspace`, `TooFast`, `TooAbrupt` and `StartPoseMismatch`, each for y, z, φ.
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 #[error("trajectory refused by the safety gate: {}", Joined(.violations))]
 pub struct Refusal {
     /// The violations, never empty.

@@ -25,6 +25,7 @@ pub fn trajectory_of(evaluator: &mut Evaluator, plan: &TrialPlan, phi_limit: Ran
 /// What the pouring model predicts for a trajectory, step by step (fractions of the
 /// fill): what the pour side view animates.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct PourPrediction {
     /// Sample spacing (s).
     pub dt_s: f64,

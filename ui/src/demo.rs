@@ -148,7 +148,10 @@ pub fn write_set(path: &Path, set: &DmpSet) -> Result<()> {
 /// Reads a DMP set from RON; errors name line and column.
 pub fn read_set(path: &Path) -> Result<DmpSet> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let set: DmpSet = ron::from_str(&text).map_err(|e| anyhow::anyhow!("{}:{e}", path.display()))?;
+    let set: DmpSet = ron::from_str(&text).map_err(|e| {
+        let (line, col, msg) = pourlab::error::ron_error(&e);
+        anyhow::anyhow!("{}:{line}:{col}: {msg}", path.display())
+    })?;
     set.validate().with_context(|| format!("{}: invalid DMP set", path.display()))?;
     Ok(set)
 }

@@ -30,8 +30,10 @@ pub fn read_session(path: &Path) -> Result<SessionFile> {
 /// Reads a session configuration (RON); errors name the file, line and column.
 pub fn read_config(path: &Path) -> Result<SessionConfig> {
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    let cfg: SessionConfig = ron::from_str(&text)
-        .map_err(|e| anyhow!("{}:{}:{}: {}", path.display(), e.span.start.line, e.span.start.col, e.code))?;
+    let cfg: SessionConfig = ron::from_str(&text).map_err(|e| {
+        let (line, col, msg) = pourlab::error::ron_error(&e);
+        anyhow!("{}:{line}:{col}: {msg}", path.display())
+    })?;
     cfg.validate().map_err(|e| anyhow!("{}: {e}", path.display()))?;
     Ok(cfg)
 }
