@@ -1,8 +1,9 @@
 //! `pourlab` — the lab tool's command line.
 //!
-//! Subcommands run the papers' experiments, fit demonstrations and (in later issues)
-//! the operator's GUI/TUI sessions. All numerics live in the `pourlab` core crate; this
-//! binary only reads and writes files, draws figures and spreads runs over threads.
+//! Subcommands run the papers' experiments, fit demonstrations, and run or replay
+//! operator sessions in the GUI, the TUI or a plain terminal. All numerics live in the
+//! `pourlab` core crate; this binary only reads and writes files, draws, and spreads runs
+//! over threads.
 
 use std::io::IsTerminal as _;
 
