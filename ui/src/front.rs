@@ -8,7 +8,7 @@ use std::sync::Arc;
 use pourlab::session::file::SessionFile;
 use pourlab::session::protocol::{Action, OperatorEvent};
 use pourlab::session::replay::Timeline;
-use pourlab::session::view::SessionView;
+use pourlab::session::view::{Phase, SessionView};
 use pourlab_hardware::runner::{Control, Pace, RunnerHandle, Snapshot};
 
 /// Session seconds per wall second of the demo: a simulated trial takes about 10 s of
@@ -41,6 +41,20 @@ pub fn progress_text(p: &pourlab::session::view::Progress) -> String {
 pub fn hms(s: f64) -> String {
     let s = s.max(0.0) as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// True for the phases of a trial before its pouring motion starts.
+pub fn before_motion(p: &Phase) -> bool {
+    matches!(
+        p,
+        Phase::Idle
+            | Phase::Paused
+            | Phase::WaitingForRobot { .. }
+            | Phase::Returning { .. }
+            | Phase::Preparing
+            | Phase::Taring
+            | Phase::Uploading
+    )
 }
 
 /// The label of a speed.
@@ -278,6 +292,23 @@ impl Front {
             }
         }
         r.playing
+    }
+
+    /// The step of the shown trial the pour side view draws: along the running motion
+    /// live (the start before it moves, the end after), `anim_step` cycling in replay;
+    /// `None` = the last step.
+    pub fn side_step(&self, anim_step: usize) -> Option<usize> {
+        let view = self.view()?;
+        let t = view.trial.as_ref()?;
+        let p = t.pour.as_ref()?;
+        match self.source {
+            Source::Replay(_) => Some(anim_step % p.bottle.len().max(1)),
+            Source::Live { .. } => match t.motion_t_s {
+                Some(ts) => Some(p.step_at(ts)),
+                None if t.in_flight && before_motion(&view.phase) => Some(0),
+                None => None,
+            },
+        }
     }
 
     /// The saved file the exports read, and the base name for their outputs.

@@ -6,7 +6,6 @@
 
 use std::io::{BufRead, Write as _};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -235,6 +234,25 @@ pub fn run(opts: RunOptions) -> Result<()> {
     Ok(())
 }
 
+/// Calls `on` with every snapshot the runner publishes (the newest when several came at
+/// once) until the runner is done; the last snapshot is always seen.
+fn follow(handle: &RunnerHandle, mut on: impl FnMut(&Snapshot)) {
+    let mut revision = 0;
+    loop {
+        let Some(snap) = handle.wait_newer(revision, Duration::from_millis(200)) else {
+            if handle.is_done() {
+                return;
+            }
+            continue;
+        };
+        revision = snap.revision;
+        on(&snap);
+        if snap.runner.done {
+            return;
+        }
+    }
+}
+
 /// Prints what the runner's snapshots say, answers prompts (from the terminal, or — in a
 /// headless run — by aborting when a person is needed), until the runner ends. Returns the
 /// session and, if the run had to stop for a person, why.
@@ -242,23 +260,15 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
     let mut printed: Option<usize> = None;
     let mut asked = None;
     let mut stop = None;
-    let mut revision = 0;
     let stdin = std::io::stdin();
-    loop {
-        let Some(snap) = handle.wait_newer(revision, Duration::from_millis(200)) else {
-            if handle.is_done() {
-                break;
-            }
-            continue;
-        };
-        revision = snap.revision;
-        print_progress(&snap, &mut printed, verbose);
+    follow(&handle, |snap| {
+        print_progress(snap, &mut printed, verbose);
         if snap.runner.done {
-            break;
+            return;
         }
-        let Some(p) = snap.view.prompt.clone() else { continue };
+        let Some(p) = snap.view.prompt.clone() else { return };
         if asked == Some(p.id) {
-            continue;
+            return;
         }
         asked = Some(p.id);
         if headless {
@@ -275,7 +285,7 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
             stop = Some(why);
             // abort (saving if it can) and end, even if that save fails too
             handle.control(Control::Shutdown);
-            continue;
+            return;
         }
         print!("{}", question(&p));
         let _ = std::io::stdout().flush();
@@ -291,7 +301,7 @@ end of input: aborting (the file resumes)"
             Ok(_) => answer_of(&p, &line),
         };
         handle.send(ev);
-    }
+    });
     let session = handle.join().map_err(|e| anyhow!("{e}"))?;
     if verbose {
         for t in &session.trials()[printed.unwrap_or(0).min(session.trials().len())..] {
@@ -303,7 +313,7 @@ end of input: aborting (the file resumes)"
 
 /// Prints a line for every trial completed since the last call: the detailed one for the
 /// trial the view shows, a short one from the cost curve for any other.
-fn print_progress(snap: &Arc<Snapshot>, printed: &mut Option<usize>, verbose: bool) {
+fn print_progress(snap: &Snapshot, printed: &mut Option<usize>, verbose: bool) {
     let from = printed.get_or_insert(0);
     let v = &snap.view;
     if !verbose {
@@ -475,17 +485,9 @@ pub fn demo() -> Result<()> {
     pb.set_style(
         ProgressStyle::with_template("{bar:40} {pos}/{len} trials").unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let mut revision = 0;
     let mut epochs_printed = 0;
     let mut stop = None;
-    loop {
-        let Some(snap) = handle.wait_newer(revision, Duration::from_millis(200)) else {
-            if handle.is_done() {
-                break;
-            }
-            continue;
-        };
-        revision = snap.revision;
+    follow(&handle, |snap| {
         let v = &snap.view;
         pb.set_position(v.progress.trials_done as u64);
         for e in &v.epoch_tests[epochs_printed..] {
@@ -505,14 +507,11 @@ pub fn demo() -> Result<()> {
             });
         }
         epochs_printed = v.epoch_tests.len();
-        if snap.runner.done {
-            break;
-        }
-        if let Some(p) = v.prompt.as_ref().filter(|_| stop.is_none()) {
+        if let Some(p) = v.prompt.as_ref().filter(|_| stop.is_none() && !snap.runner.done) {
             stop = Some(question(p));
             handle.control(Control::Shutdown);
         }
-    }
+    });
     pb.finish_and_clear();
     let session = handle.join().map_err(|e| anyhow!("{e}"))?;
     if let Some(why) = stop {

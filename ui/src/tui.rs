@@ -156,7 +156,7 @@ impl TuiApp {
         trajectory_charts(f, view, traj[0], traj[1]);
         let low = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).split(left[2]);
         value_field(f, view, low[0]);
-        side_view(f, view, self.side_step(view), low[1]);
+        side_view(f, view, self.front.side_step(self.anim_step), low[1]);
         let right = Layout::vertical([Constraint::Percentage(62), Constraint::Percentage(38)]).split(cols[1]);
         f.render_widget(hardware_panel(view, self), right[0]);
         f.render_widget(log_pane(view, right[1].height), right[1]);
@@ -176,20 +176,6 @@ impl TuiApp {
                 Line::from("`pourlab run --resume` continues it.   y = quit, any key = stay"),
             ];
             popup(f, area, 66, 5, text, " quit ");
-        }
-    }
-
-    fn side_step(&self, view: &SessionView) -> Option<usize> {
-        let t = view.trial.as_ref()?;
-        let p = t.pour.as_ref()?;
-        match self.front.source {
-            Source::Replay(_) => Some(self.anim_step % p.bottle.len().max(1)),
-            Source::Live { .. } => match (t.motion_t_s, &view.phase) {
-                (Some(ts), _) => Some(p.step_at(ts)),
-                (None, Phase::Moving { .. } | Phase::Settling { .. } | Phase::Reading { .. }) => None,
-                (None, _) if t.in_flight => Some(0),
-                _ => None,
-            },
         }
     }
 

@@ -416,15 +416,7 @@ impl GuiApp {
         };
         let h = ((ui.available_height() - 30.0) / 2.0).max(120.0);
         let compare = self.ui.compare.clone();
-        let step = match (&self.front.source, view.trial.as_ref()) {
-            // before its motion, the trial's bottle stands at the start; after it, at the end
-            (Source::Live { .. }, Some(t)) if t.in_flight && t.motion_t_s.is_none() && before_motion(&view.phase) => {
-                Some(0)
-            }
-            (Source::Live { .. }, Some(t)) => t.motion_t_s.and_then(|ts| t.pour.as_ref().map(|p| p.step_at(ts))),
-            (Source::Replay(_), Some(t)) => t.pour.as_ref().map(|p| self.ui.anim_step % p.bottle.len().max(1)),
-            _ => None,
-        };
+        let step = self.front.side_step(self.ui.anim_step);
         let mut slice = None;
         ui.columns(2, |cols| {
             let w = cols[0].available_width();
@@ -460,19 +452,6 @@ impl eframe::App for GuiApp {
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
         self.close();
     }
-}
-
-fn before_motion(p: &Phase) -> bool {
-    matches!(
-        p,
-        Phase::Idle
-            | Phase::Paused
-            | Phase::WaitingForRobot { .. }
-            | Phase::Returning { .. }
-            | Phase::Preparing
-            | Phase::Taring
-            | Phase::Uploading
-    )
 }
 
 /// The phase in words, for the top bar.
