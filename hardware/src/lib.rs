@@ -4,9 +4,18 @@
 //! the clock, carry the session's commands to the devices and feed the devices' replies
 //! back in.
 //!
-//! * [`devices`] — the [`Devices`](devices::Devices) trait every device set implements (the
-//!   core's simulated robot and scale now; the MT-SICS scale driver and the PA-10 bridge
-//!   client with the hardware issue).
+//! * [`devices`] — the [`Devices`](devices::Devices) trait every device set implements: the
+//!   core's in-process simulated robot and scale, and the real drivers below.
+//! * [`link`] — byte links to devices: TCP and serial ports (`tcp://…`, `serial://…`).
+//! * [`mtsics`] / [`scale`] — the Mettler-Toledo MT-SICS subset: line framing and reply
+//!   parsing, and the scale driver (one command in flight, timeouts, late replies dropped).
+//! * [`bridge`] / [`robot`] — the PA-10 bridge line protocol (`hardware/PROTOCOL.md`) and
+//!   its client, which re-checks every trajectory against the hardware config's limits
+//!   (the second line of defence) before a byte is sent.
+//! * [`config`] — the hardware config file: limits and device settings.
+//! * [`faults`], [`bench`], [`sim_scale`], [`sim_bridge`] — device simulators that speak the
+//!   same protocols on loopback (and a pseudo-terminal), backed by the pouring model, with
+//!   fault injection.
 //! * [`storage`] — where session files go: atomic writes to disk, or memory for tests.
 //! * [`runner`] — the one wall-clock runner: owns a session and its devices on a worker
 //!   thread, autosaves, and talks to any front end (CLI, GUI, TUI) over channels —
@@ -14,13 +23,23 @@
 //!
 //! ## What this crate does not do
 //!
-//! It makes no decision of its own: every transition, every check and every number a UI
-//! shows comes from the core. The software e-stop it forwards is an extra protective stop,
-//! not a substitute for the arm's hard-wired e-stop. The drivers for the real scale and
-//! arm bridge are not here yet (the hardware issue).
+//! It makes no decision of its own about the session: every transition, every check and
+//! every number a UI shows comes from the core. Its own checks (the robot client's second
+//! line of defence) only ever refuse. The software e-stop it forwards is an extra
+//! protective stop, not a substitute for the arm's hard-wired e-stop.
 
+pub mod bench;
+pub mod bridge;
+pub mod config;
 pub mod devices;
+pub mod faults;
+pub mod link;
+pub mod mtsics;
+pub mod robot;
 pub mod runner;
+pub mod scale;
+pub mod sim_bridge;
+pub mod sim_scale;
 pub mod storage;
 
 /// Name of the crate, so that the binary can report which hardware layer it links.
