@@ -1,1 +1,1298 @@
-//! (being written)
+//! The client of the PA-10 bridge (`hardware/PROTOCOL.md`): a sans-IO [`ClientCore`] that
+//! turns the session's [`RobotCommand`]s into protocol lines and the bridge's lines into
+//! [`RobotEvent`]s, and a threaded shell, [`RobotClient`], that carries it over TCP and
+//! reconnects.
+//!
+//! ## The second line of defence
+//!
+//! The core holds [`SafetyLimits`] from the hardware config (not the session's) and the
+//! arm's last reported pose (from `STATE`, `PROGRESS`, `DONE` and `STOPPED`, in arrival
+//! order). Every upload is re-checked with [`SafeTrajectory::recheck`] against those
+//! limits and that pose *before* a byte of it is queued; a refusal, or an unknown pose,
+//! becomes `RobotEvent::Rejected { reason: "client check (hardware limits): …" }` and
+//! nothing goes on the wire.
+//!
+//! ## Decisions (documented in `hardware/PROTOCOL.md` too)
+//!
+//! * Replies to the session's commands are passed on with their ids exactly as received,
+//!   duplicates and unknown ids included: the session checks every id against its request
+//!   in flight and records the stale ones. An `ERR` for an id the client never sent
+//!   becomes a `Fault` with that id (which the session records as stale).
+//! * Replies to the client's own handshake requests (ids from [`INTERNAL_ID_BASE`]) that
+//!   match no pending request are counted ([`ClientStats::stray_replies`]) and otherwise
+//!   dropped; their poses still update the last known pose.
+//! * A malformed, overlong or non-finite line from the bridge breaks the link: a bridge
+//!   that sends garbage cannot be trusted to report poses. The core reports
+//!   `Fault { kind: RobotFault, message: "bridge sent a malformed line …" }` and
+//!   `Disconnected`, asks its shell to close the connection, and the shell reconnects
+//!   (the bridge stops the arm when a link drops).
+//! * Heartbeat: `HB <seq>` every `heartbeat_interval_s`. No line from the bridge for
+//!   `watchdog_s` ⇒ `Fault { kind: Watchdog, message: "bridge silent for … s" }`, then
+//!   `Disconnected`, close, reconnect.
+//! * Link-level faults carry the id of the session command in flight (the last one sent
+//!   and not yet answered), `None` when there is none.
+//! * Reply timeouts of the session's commands are the session's business (its upload,
+//!   motion and stop timers). The core times only its own handshake requests
+//!   (`reply_timeout_s`): a bridge that does not answer them is dropped and reconnected.
+//! * Commands while the link is not up are answered at once: an upload with `Rejected`,
+//!   the others with `Fault { kind: RobotDisconnected }`. A software e-stop while
+//!   disconnected is also latched and sent first thing on the next connection.
+//! * Events are only passed on between `Connected` and `Disconnected`; what a bridge says
+//!   before the handshake completes (`READY`, `FAULT`, …) is counted
+//!   ([`ClientStats::early_events`]), and the `STATE` reply that completes it reports the
+//!   mode.
+//!
+//! ## What this module does not do
+//!
+//! It decides nothing about the session (retries, timeouts of motions, what a fault
+//! means): it refuses, forwards and reports. It is not safety-rated; the arm's hard-wired
+//! e-stop stays mandatory.
+
+use std::collections::{BTreeMap, VecDeque};
+use std::fmt::Write as _;
+use std::io::{Read, Write};
+use std::net::{Shutdown, TcpStream, ToSocketAddrs};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use serde::{Deserialize, Serialize};
+
+use pourlab::session::fault::FaultKind;
+use pourlab::session::protocol::{RequestId, RobotCommand, RobotEvent};
+use pourlab::session::safety::{LimitsError, Pose, SafeTrajectory, SafetyLimits};
+
+use crate::bridge::{
+    ArmMode, BridgeMsg, ClientMsg, ErrorCode, LineBuffer, MAX_LINE_BYTES, PROTOCOL_VERSION, ProtocolError,
+    encode_upload, parse_bridge,
+};
+
+/// The client's own requests (handshake, state, enable) use ids from here up, so they
+/// never collide with the session's ids (which count from 0).
+pub const INTERNAL_ID_BASE: u64 = 1 << 63;
+
+/// Prefix of every reason the client's own check gives.
+pub const CLIENT_CHECK: &str = "client check (hardware limits)";
+
+/// How many of the session's request ids the core remembers (to map an `ERR` to the
+/// command it refuses).
+const REMEMBERED_REQUESTS: usize = 256;
+
+/// Timing and geometry of the robot client (the hardware config's `robot` section).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSettings {
+    /// Interval between heartbeats the client sends (s).
+    pub heartbeat_interval_s: f64,
+    /// Longest silence of the bridge before the link counts as lost (s).
+    pub watchdog_s: f64,
+    /// Longest wait for the reply to one of the client's own handshake requests (s).
+    pub reply_timeout_s: f64,
+    /// Longest wait for a TCP connection (s).
+    pub connect_timeout_s: f64,
+    /// Wait between connection attempts (s).
+    pub reconnect_interval_s: f64,
+    /// The fixed x of the wrist plane the trajectories are in (m), sent with every upload.
+    pub x_m: f64,
+}
+
+impl Default for RobotSettings {
+    fn default() -> Self {
+        Self {
+            heartbeat_interval_s: 0.1,
+            watchdog_s: 0.5,
+            reply_timeout_s: 2.0,
+            connect_timeout_s: 3.0,
+            reconnect_interval_s: 1.0,
+            x_m: 0.0,
+        }
+    }
+}
+
+/// Robot settings or limits that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RobotError {
+    /// A setting is out of range.
+    #[error("robot setting `{field}` = {value} is invalid: expected {expected}")]
+    Setting {
+        /// The field (`"watchdog_s"`).
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// What a valid value looks like.
+        expected: String,
+    },
+    /// The hardware limits are invalid.
+    #[error("robot client hardware limits: {0}")]
+    Limits(#[from] LimitsError),
+}
+
+impl RobotSettings {
+    /// Checks every field: intervals and timeouts finite and > 0, the watchdog longer than
+    /// the heartbeat interval, `x_m` finite. The error names the field.
+    pub fn validate(&self) -> Result<(), RobotError> {
+        let positive = |field: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(RobotError::Setting { field, value, expected: "finite and > 0".into() })
+            }
+        };
+        positive("heartbeat_interval_s", self.heartbeat_interval_s)?;
+        positive("watchdog_s", self.watchdog_s)?;
+        positive("reply_timeout_s", self.reply_timeout_s)?;
+        positive("connect_timeout_s", self.connect_timeout_s)?;
+        positive("reconnect_interval_s", self.reconnect_interval_s)?;
+        if self.watchdog_s <= self.heartbeat_interval_s {
+            return Err(RobotError::Setting {
+                field: "watchdog_s",
+                value: self.watchdog_s,
+                expected: format!("longer than heartbeat_interval_s = {} s", self.heartbeat_interval_s),
+            });
+        }
+        if !self.x_m.is_finite() {
+            return Err(RobotError::Setting { field: "x_m", value: self.x_m, expected: "a finite number".into() });
+        }
+        Ok(())
+    }
+}
+
+/// Where the link to the bridge is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkState {
+    /// No connection.
+    Down,
+    /// Connected, handshake (`HELLO`, `LIMITS`, `STATE`, `ENABLE`) under way.
+    Handshake,
+    /// `Connected` was reported; the session's commands go out.
+    Up,
+}
+
+/// Counters of what the core saw (for logs and the hardware panel).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ClientStats {
+    /// Connections made.
+    pub connections: u64,
+    /// Lines received.
+    pub lines_in: u64,
+    /// Lines sent.
+    pub lines_out: u64,
+    /// Malformed, overlong or non-finite lines from the bridge (each broke the link).
+    pub malformed: u64,
+    /// Replies to handshake requests that were not pending (dropped).
+    pub stray_replies: u64,
+    /// Events from the bridge before the handshake completed (dropped).
+    pub early_events: u64,
+    /// Uploads the client's own check refused.
+    pub client_refusals: u64,
+    /// Times the core dropped the link (watchdog, malformed line, unanswered handshake).
+    pub link_failures: u64,
+}
+
+/// The client's own requests.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Internal {
+    Hello,
+    Limits,
+    State,
+    Enable,
+    EStop,
+}
+
+impl Internal {
+    fn keyword(self) -> &'static str {
+        match self {
+            Self::Hello => "HELLO",
+            Self::Limits => "LIMITS",
+            Self::State => "STATE",
+            Self::Enable => "ENABLE",
+            Self::EStop => "ESTOP",
+        }
+    }
+}
+
+/// Kinds of the session's requests (to map an `ERR` to its event).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum SessionReq {
+    Upload,
+    Start,
+    Stop,
+    EStop,
+    Reset,
+}
+
+impl SessionReq {
+    fn keyword(self) -> &'static str {
+        match self {
+            Self::Upload => "TRAJ",
+            Self::Start => "START",
+            Self::Stop => "STOP",
+            Self::EStop => "ESTOP",
+            Self::Reset => "RESET",
+        }
+    }
+}
+
+/// The sans-IO client: feed it the connection's lifecycle, the bridge's bytes, the
+/// session's commands and the clock; take lines to send, events for the session, and when
+/// to call it again. Time is in seconds on any monotonic clock.
+#[derive(Debug)]
+pub struct ClientCore {
+    limits: SafetyLimits,
+    settings: RobotSettings,
+    link: LinkState,
+    lines: LineBuffer,
+    last_pose: Option<Pose>,
+    mode: Option<ArmMode>,
+    bridge_limits: Option<SafetyLimits>,
+    bridge_text: Option<String>,
+    transmit: VecDeque<String>,
+    events: VecDeque<RobotEvent>,
+    close: Option<String>,
+    announced: bool,
+    last_rx_s: f64,
+    next_hb_s: f64,
+    hb_seq: u64,
+    next_internal: u64,
+    internal: Vec<(RequestId, Internal, f64)>,
+    requests: BTreeMap<RequestId, SessionReq>,
+    in_flight: Option<RequestId>,
+    estop_latched: bool,
+    last_problem: Option<String>,
+    stats: ClientStats,
+}
+
+impl ClientCore {
+    /// A core that re-checks uploads against `limits` (from the hardware config). Both
+    /// `limits` and `settings` must be valid.
+    pub fn new(limits: SafetyLimits, settings: RobotSettings) -> Result<Self, RobotError> {
+        settings.validate()?;
+        limits.validate()?;
+        Ok(Self {
+            limits,
+            settings,
+            link: LinkState::Down,
+            lines: LineBuffer::new(MAX_LINE_BYTES),
+            last_pose: None,
+            mode: None,
+            bridge_limits: None,
+            bridge_text: None,
+            transmit: VecDeque::new(),
+            events: VecDeque::new(),
+            close: None,
+            announced: false,
+            last_rx_s: 0.0,
+            next_hb_s: 0.0,
+            hb_seq: 0,
+            next_internal: INTERNAL_ID_BASE,
+            internal: Vec::new(),
+            requests: BTreeMap::new(),
+            in_flight: None,
+            estop_latched: false,
+            last_problem: None,
+            stats: ClientStats::default(),
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &RobotSettings {
+        &self.settings
+    }
+
+    /// The hardware limits uploads are re-checked against.
+    pub fn limits(&self) -> &SafetyLimits {
+        &self.limits
+    }
+
+    /// Where the link is.
+    pub fn link(&self) -> LinkState {
+        self.link
+    }
+
+    /// The arm's last reported pose, if it ever reported one.
+    pub fn last_pose(&self) -> Option<Pose> {
+        self.last_pose
+    }
+
+    /// The bridge's mode as last reported or implied by its replies.
+    pub fn bridge_mode(&self) -> Option<ArmMode> {
+        self.mode
+    }
+
+    /// The bridge's own limits (its `LIMITS` reply on this or an earlier connection).
+    pub fn bridge_limits(&self) -> Option<&SafetyLimits> {
+        self.bridge_limits.as_ref()
+    }
+
+    /// What the bridge said it is (`WELCOME`'s text).
+    pub fn bridge_text(&self) -> Option<&str> {
+        self.bridge_text.as_deref()
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> ClientStats {
+        self.stats
+    }
+
+    /// The last problem with the link (why it was dropped or could not be made).
+    pub fn last_problem(&self) -> Option<&str> {
+        self.last_problem.as_deref()
+    }
+
+    /// Records a problem the shell met (a failed connection attempt).
+    pub fn note_problem(&mut self, problem: impl Into<String>) {
+        self.last_problem = Some(problem.into());
+    }
+
+    /// One line for logs and the hardware panel.
+    pub fn describe(&self) -> String {
+        let mut s = String::from("PA-10 bridge");
+        if let Some(t) = &self.bridge_text
+            && !t.is_empty()
+        {
+            let _ = write!(s, " `{t}`");
+        }
+        let link = match self.link {
+            LinkState::Down => "not connected",
+            LinkState::Handshake => "connecting",
+            LinkState::Up => "connected",
+        };
+        let _ = write!(s, " (protocol {PROTOCOL_VERSION}): {link}");
+        if self.link == LinkState::Up
+            && let Some(m) = self.mode
+        {
+            let _ = write!(s, ", {}", m.token().to_lowercase());
+        }
+        if let Some(p) = self.last_pose {
+            let _ = write!(s, "; arm at y {:.4} m, z {:.4} m, phi {:.4} rad", p.y_m, p.z_m, p.phi_rad);
+        }
+        let st = &self.stats;
+        let _ = write!(s, "; {} connection(s)", st.connections);
+        for (n, what) in [
+            (st.malformed, "malformed line(s)"),
+            (st.stray_replies, "stray repl(ies)"),
+            (st.early_events, "early event(s)"),
+            (st.client_refusals, "upload(s) refused by the client check"),
+        ] {
+            if n > 0 {
+                let _ = write!(s, ", {n} {what}");
+            }
+        }
+        if let Some(p) = &self.last_problem {
+            let _ = write!(s, "; last problem: {p}");
+        }
+        s
+    }
+
+    // ---------------------------------------------------------------- connection lifecycle
+
+    /// A connection to the bridge is open at `now_s`: the handshake starts (a latched
+    /// e-stop goes out first).
+    pub fn connected(&mut self, now_s: f64) {
+        self.lines = LineBuffer::new(MAX_LINE_BYTES);
+        self.transmit.clear();
+        self.internal.clear();
+        self.in_flight = None;
+        self.close = None;
+        self.announced = false;
+        self.link = LinkState::Handshake;
+        self.last_rx_s = now_s;
+        self.next_hb_s = now_s + self.settings.heartbeat_interval_s;
+        self.stats.connections += 1;
+        if self.estop_latched {
+            self.estop_latched = false;
+            self.internal_request(Internal::EStop, now_s);
+        }
+        self.internal_request(Internal::Hello, now_s);
+    }
+
+    /// The connection closed or failed (`why`), as the shell saw it. Reports
+    /// `Disconnected` if `Connected` was reported on it.
+    pub fn connection_lost(&mut self, why: &str) {
+        if self.link != LinkState::Down {
+            self.go_down(format!("connection lost: {why}"), None);
+        }
+    }
+
+    /// Once, after the core dropped the link: why. The shell closes the connection.
+    pub fn poll_close(&mut self) -> Option<String> {
+        self.close.take()
+    }
+
+    fn go_down(&mut self, problem: String, fault: Option<FaultKind>) {
+        if self.announced {
+            if let Some(kind) = fault {
+                self.events.push_back(RobotEvent::Fault { id: self.in_flight, kind, message: problem.clone() });
+            }
+            self.events.push_back(RobotEvent::Disconnected);
+        }
+        self.link = LinkState::Down;
+        self.announced = false;
+        self.internal.clear();
+        self.in_flight = None;
+        self.transmit.clear();
+        self.mode = None;
+        self.last_problem = Some(problem);
+    }
+
+    fn fail_link(&mut self, kind: FaultKind, problem: String) {
+        if self.link == LinkState::Down {
+            return;
+        }
+        self.stats.link_failures += 1;
+        self.close = Some(problem.clone());
+        self.go_down(problem, Some(kind));
+    }
+
+    // ---------------------------------------------------------------- outgoing
+
+    /// The next line to send (without terminator: append `\n`).
+    pub fn poll_transmit(&mut self) -> Option<String> {
+        let line = self.transmit.pop_front()?;
+        self.stats.lines_out += 1;
+        Some(line)
+    }
+
+    /// The next event for the session.
+    pub fn poll_event(&mut self) -> Option<RobotEvent> {
+        self.events.pop_front()
+    }
+
+    fn send(&mut self, msg: ClientMsg) {
+        self.transmit.push_back(msg.to_string());
+    }
+
+    fn internal_request(&mut self, what: Internal, now_s: f64) {
+        let id = RequestId(self.next_internal);
+        self.next_internal = self.next_internal.wrapping_add(1).max(INTERNAL_ID_BASE);
+        self.internal.push((id, what, now_s + self.settings.reply_timeout_s));
+        self.send(match what {
+            Internal::Hello => ClientMsg::Hello { id, version: PROTOCOL_VERSION },
+            Internal::Limits => ClientMsg::Limits { id },
+            Internal::State => ClientMsg::State { id },
+            Internal::Enable => ClientMsg::Enable { id },
+            Internal::EStop => ClientMsg::EStop { id },
+        });
+    }
+
+    fn take_internal(&mut self, id: RequestId, what: Internal) -> bool {
+        match self.internal.iter().position(|(i, w, _)| *i == id && *w == what) {
+            Some(k) => {
+                self.internal.remove(k);
+                true
+            }
+            None => false,
+        }
+    }
+
+    fn remember(&mut self, id: RequestId, what: SessionReq) {
+        self.requests.insert(id, what);
+        while self.requests.len() > REMEMBERED_REQUESTS {
+            self.requests.pop_first();
+        }
+        self.in_flight = Some(id);
+    }
+
+    /// Carries out one of the session's commands at `now_s`.
+    pub fn command(&mut self, cmd: &RobotCommand, _now_s: f64) {
+        let up = self.link == LinkState::Up;
+        match cmd {
+            RobotCommand::Upload { id, trajectory, .. } => {
+                if !up {
+                    self.events.push_back(RobotEvent::Rejected { id: *id, reason: self.not_up("the upload") });
+                    return;
+                }
+                if let Err(reason) = self.client_check(trajectory) {
+                    self.stats.client_refusals += 1;
+                    self.events.push_back(RobotEvent::Rejected { id: *id, reason });
+                    return;
+                }
+                self.remember(*id, SessionReq::Upload);
+                self.transmit.extend(encode_upload(*id, self.settings.x_m, trajectory));
+            }
+            RobotCommand::Start { id, .. } => self.simple(*id, SessionReq::Start, up, ClientMsg::Start { id: *id }),
+            RobotCommand::Stop { id } => self.simple(*id, SessionReq::Stop, up, ClientMsg::Stop { id: *id }),
+            RobotCommand::Reset { id } => self.simple(*id, SessionReq::Reset, up, ClientMsg::Reset { id: *id }),
+            RobotCommand::EStop { id } => {
+                if self.link == LinkState::Down {
+                    self.estop_latched = true;
+                    let message = format!(
+                        "{}; the e-stop is sent first thing on the next connection (the bridge stops the arm \
+                         whenever its link drops)",
+                        self.not_up("the e-stop")
+                    );
+                    self.events.push_back(RobotEvent::Fault {
+                        id: Some(*id),
+                        kind: FaultKind::RobotDisconnected,
+                        message,
+                    });
+                } else {
+                    self.remember(*id, SessionReq::EStop);
+                    self.send(ClientMsg::EStop { id: *id });
+                }
+            }
+        }
+    }
+
+    fn simple(&mut self, id: RequestId, what: SessionReq, up: bool, msg: ClientMsg) {
+        if up {
+            self.remember(id, what);
+            self.send(msg);
+        } else {
+            let message = self.not_up(what.keyword());
+            self.events.push_back(RobotEvent::Fault { id: Some(id), kind: FaultKind::RobotDisconnected, message });
+        }
+    }
+
+    fn not_up(&self, what: &str) -> String {
+        let state = if self.link == LinkState::Handshake { "still connecting to" } else { "not connected to" };
+        format!("client: {what} was not sent: {state} the robot bridge")
+    }
+
+    /// The second line of defence: the trajectory against the hardware limits and the
+    /// last reported pose.
+    fn client_check(&self, trajectory: &SafeTrajectory) -> Result<(), String> {
+        let Some(pose) = self.last_pose else {
+            return Err(format!("{CLIENT_CHECK}: the arm's pose is unknown (the bridge never reported one)"));
+        };
+        trajectory.recheck(&self.limits, pose).map_err(|r| {
+            let list: Vec<String> = r.violations.iter().map(ToString::to_string).collect();
+            format!("{CLIENT_CHECK}: {}", list.join("; "))
+        })
+    }
+
+    // ---------------------------------------------------------------- incoming
+
+    /// Bytes received from the bridge at `now_s`.
+    pub fn receive(&mut self, bytes: &[u8], now_s: f64) {
+        if self.link == LinkState::Down {
+            return;
+        }
+        self.lines.push(bytes);
+        while let Some(next) = self.lines.next_line() {
+            match next {
+                Ok(line) => self.line_in(&line, now_s),
+                Err(e) => {
+                    self.last_rx_s = now_s;
+                    self.malformed(&e, None);
+                }
+            }
+            if self.link == LinkState::Down {
+                break;
+            }
+        }
+    }
+
+    /// One complete line (without terminator) received from the bridge at `now_s`.
+    pub fn line_in(&mut self, line: &str, now_s: f64) {
+        if self.link == LinkState::Down {
+            return;
+        }
+        self.stats.lines_in += 1;
+        self.last_rx_s = now_s;
+        match parse_bridge(line) {
+            Ok(msg) => self.on_msg(msg, now_s),
+            Err(e) => self.malformed(&e, Some(line)),
+        }
+    }
+
+    fn malformed(&mut self, e: &ProtocolError, line: Option<&str>) {
+        self.stats.malformed += 1;
+        let shown = match line {
+            Some(l) => format!(": `{}`", crate::bridge::sanitize_text(l, 80)),
+            None => String::new(),
+        };
+        self.fail_link(
+            FaultKind::RobotFault,
+            format!("bridge sent a malformed line ({e}){shown}; the link is dropped and made again"),
+        );
+    }
+
+    fn deliver(&mut self, ev: RobotEvent) {
+        if self.announced {
+            self.events.push_back(ev);
+        } else {
+            self.stats.early_events += 1;
+        }
+    }
+
+    fn answered(&mut self, id: RequestId) {
+        if self.in_flight == Some(id) {
+            self.in_flight = None;
+        }
+    }
+
+    fn stray(&mut self) {
+        self.stats.stray_replies += 1;
+    }
+
+    fn on_msg(&mut self, msg: BridgeMsg, now_s: f64) {
+        match msg {
+            BridgeMsg::Heartbeat { .. } => {}
+            BridgeMsg::Welcome { id, version, text } => {
+                if !self.take_internal(id, Internal::Hello) {
+                    return self.stray();
+                }
+                if version != PROTOCOL_VERSION {
+                    return self.fail_link(
+                        FaultKind::RobotFault,
+                        format!("bridge speaks protocol version {version}, the client {PROTOCOL_VERSION}"),
+                    );
+                }
+                self.bridge_text = Some(text);
+                self.internal_request(Internal::Limits, now_s);
+                self.internal_request(Internal::State, now_s);
+            }
+            BridgeMsg::Limits { id, limits } => {
+                if self.take_internal(id, Internal::Limits) {
+                    self.bridge_limits = Some(limits);
+                } else {
+                    self.stray();
+                }
+            }
+            BridgeMsg::State { id, mode, pose } => {
+                self.last_pose = Some(pose);
+                if self.take_internal(id, Internal::State) {
+                    self.synced(mode, pose, now_s);
+                } else {
+                    self.stray();
+                }
+            }
+            BridgeMsg::Enabled { id } => {
+                if self.take_internal(id, Internal::Enable) {
+                    self.mode = Some(ArmMode::Ready);
+                    self.deliver(RobotEvent::Ready);
+                } else {
+                    self.stray();
+                }
+            }
+            BridgeMsg::Disabled { .. } => self.stray(),
+            BridgeMsg::Accepted { id } => {
+                self.answered(id);
+                self.deliver(RobotEvent::Accepted { id });
+            }
+            BridgeMsg::Rejected { id, code, text } => {
+                self.answered(id);
+                self.deliver(RobotEvent::Rejected { id, reason: bridge_reason(code, &text) });
+            }
+            BridgeMsg::Started { id } => {
+                self.mode = Some(ArmMode::Moving);
+                self.deliver(RobotEvent::Started { id });
+            }
+            BridgeMsg::Progress { id, t_s, pose } => {
+                self.last_pose = Some(pose);
+                self.deliver(RobotEvent::Progress { id, t_s, pose });
+            }
+            BridgeMsg::Done { id, pose } => {
+                self.last_pose = Some(pose);
+                self.mode = Some(ArmMode::Ready);
+                self.answered(id);
+                self.deliver(RobotEvent::Done { id, pose });
+            }
+            BridgeMsg::Stopped { id, pose } => {
+                self.last_pose = Some(pose);
+                self.answered(id);
+                self.deliver(RobotEvent::Stopped { id, pose });
+            }
+            BridgeMsg::EStop { id } => {
+                if let Some(id) = id {
+                    self.take_internal(id, Internal::EStop);
+                    self.answered(id);
+                }
+                self.mode = Some(ArmMode::EStop);
+                self.in_flight = None;
+                self.deliver(RobotEvent::EStop);
+            }
+            BridgeMsg::Released { id } => {
+                self.answered(id);
+                if self.announced {
+                    self.mode = None;
+                    self.events.push_back(RobotEvent::EStopReleased);
+                    self.internal_request(Internal::State, now_s);
+                } else {
+                    self.stats.early_events += 1;
+                }
+            }
+            BridgeMsg::Ready => {
+                if self.announced {
+                    self.mode = Some(ArmMode::Ready);
+                }
+                self.deliver(RobotEvent::Ready);
+            }
+            BridgeMsg::Fault { id, code, text } => {
+                if self.announced {
+                    self.mode = Some(ArmMode::Fault);
+                }
+                if let Some(id) = id {
+                    self.answered(id);
+                }
+                let message = if text.is_empty() { code.token().to_string() } else { format!("{code} {text}") };
+                self.deliver(RobotEvent::Fault { id, kind: code.kind(), message });
+            }
+            BridgeMsg::Err { id, code, text } => self.on_err(id, code, &text),
+        }
+    }
+
+    /// The `STATE` reply of the handshake (or after `RELEASED`).
+    fn synced(&mut self, mode: ArmMode, pose: Pose, now_s: f64) {
+        if mode == ArmMode::Moving {
+            return self.fail_link(
+                FaultKind::RobotFault,
+                "bridge reports MOVING to a new connection (it must stop the arm when a link drops)".into(),
+            );
+        }
+        self.announced = true;
+        self.link = LinkState::Up;
+        self.mode = Some(mode);
+        self.events.push_back(RobotEvent::Connected { pose });
+        match mode {
+            ArmMode::Ready => self.events.push_back(RobotEvent::Ready),
+            ArmMode::Disabled => self.internal_request(Internal::Enable, now_s),
+            ArmMode::EStop => self.events.push_back(RobotEvent::EStop),
+            // READY follows when the fault clears.
+            ArmMode::Fault | ArmMode::Moving => {}
+        }
+    }
+
+    fn on_err(&mut self, id: Option<RequestId>, code: ErrorCode, text: &str) {
+        let reason = bridge_reason(code, text);
+        let Some(id) = id else {
+            let message = format!("bridge could not read a line the client sent: {reason}");
+            return self.deliver(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message });
+        };
+        if let Some(k) = self.internal.iter().position(|(i, _, _)| *i == id) {
+            let (_, what, _) = self.internal.remove(k);
+            let problem = format!("bridge refused {}: {reason}", what.keyword());
+            return match what {
+                Internal::Hello | Internal::State => self.fail_link(FaultKind::RobotFault, problem),
+                Internal::Limits => self.last_problem = Some(problem),
+                Internal::Enable | Internal::EStop => {
+                    self.last_problem = Some(problem.clone());
+                    self.deliver(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: problem });
+                }
+            };
+        }
+        self.answered(id);
+        match self.requests.get(&id).copied() {
+            Some(SessionReq::Upload) => self.deliver(RobotEvent::Rejected { id, reason }),
+            Some(what) => {
+                let message = format!("bridge refused {}: {reason}", what.keyword());
+                self.deliver(RobotEvent::Fault { id: Some(id), kind: FaultKind::RobotFault, message });
+            }
+            None => {
+                let message = format!("{reason} (an ERR for {id}, which the client did not send)");
+                self.deliver(RobotEvent::Fault { id: Some(id), kind: FaultKind::RobotFault, message });
+            }
+        }
+    }
+
+    // ---------------------------------------------------------------- time
+
+    /// When [`Self::handle_timeout`] is due next (heartbeat, watchdog, a handshake reply);
+    /// `None` while the link is down.
+    pub fn poll_timeout(&self) -> Option<f64> {
+        if self.link == LinkState::Down {
+            return None;
+        }
+        let mut t = self.next_hb_s.min(self.last_rx_s + self.settings.watchdog_s);
+        for (_, _, deadline) in &self.internal {
+            t = t.min(*deadline);
+        }
+        Some(t)
+    }
+
+    /// Lets time pass to `now_s`: the watchdog, handshake reply timeouts, heartbeats.
+    pub fn handle_timeout(&mut self, now_s: f64) {
+        if self.link == LinkState::Down {
+            return;
+        }
+        let silent_s = now_s - self.last_rx_s;
+        if silent_s >= self.settings.watchdog_s {
+            return self.fail_link(
+                FaultKind::Watchdog,
+                format!("bridge silent for {silent_s:.2} s (watchdog {} s)", self.settings.watchdog_s),
+            );
+        }
+        if let Some((_, what, _)) = self.internal.iter().find(|(_, _, d)| *d <= now_s) {
+            let problem =
+                format!("bridge did not answer {} within {} s", what.keyword(), self.settings.reply_timeout_s);
+            return self.fail_link(FaultKind::RobotFault, problem);
+        }
+        if now_s >= self.next_hb_s {
+            self.send(ClientMsg::Heartbeat { seq: self.hb_seq });
+            self.hb_seq = self.hb_seq.wrapping_add(1);
+            self.next_hb_s += self.settings.heartbeat_interval_s;
+            if self.next_hb_s <= now_s {
+                self.next_hb_s = now_s + self.settings.heartbeat_interval_s;
+            }
+        }
+    }
+}
+
+/// `bridge: CODE text`.
+fn bridge_reason(code: ErrorCode, text: &str) -> String {
+    if text.is_empty() { format!("bridge: {code}") } else { format!("bridge: {code} {text}") }
+}
+
+// ------------------------------------------------------------------------------------
+// The threaded shell
+// ------------------------------------------------------------------------------------
+
+/// What the worker thread waits for.
+enum Input {
+    Command(RobotCommand),
+    Connect(u64, std::io::Result<TcpStream>),
+    Bytes(u64, Vec<u8>),
+    Closed(u64, String),
+    Shutdown,
+}
+
+/// The robot client over TCP: a worker thread connects to the bridge (retrying every
+/// `reconnect_interval_s`), runs the handshake, pumps lines through a [`ClientCore`], and
+/// reconnects when the link is lost (reporting `Disconnected` once per lost link).
+/// Dropping it closes the connection and joins the worker.
+pub struct RobotClient {
+    addr: String,
+    tx: Option<Sender<Input>>,
+    events: Receiver<RobotEvent>,
+    local: Mutex<VecDeque<RobotEvent>>,
+    status: Arc<Mutex<String>>,
+    worker: Option<JoinHandle<()>>,
+    not_started: Option<String>,
+}
+
+impl RobotClient {
+    /// Starts a client of the bridge at `addr` (`"host:port"`) that re-checks uploads
+    /// against `limits`. With invalid limits or settings no thread starts: the client
+    /// reports one `Fault` saying why, refuses every command, and [`Self::describe`]
+    /// says so.
+    pub fn spawn(addr: String, limits: SafetyLimits, settings: RobotSettings) -> RobotClient {
+        let (events_tx, events) = mpsc::channel();
+        let status = Arc::new(Mutex::new(format!("PA-10 bridge at {addr}: starting")));
+        let core = match ClientCore::new(limits, settings) {
+            Ok(core) => core,
+            Err(e) => {
+                let why = format!("robot client not started: {e}");
+                let first = RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: why.clone() };
+                set_status(&status, format!("PA-10 bridge at {addr}: {why}"));
+                return RobotClient {
+                    addr,
+                    tx: None,
+                    events,
+                    local: Mutex::new(VecDeque::from([first])),
+                    status,
+                    worker: None,
+                    not_started: Some(why),
+                };
+            }
+        };
+        let (tx, rx) = mpsc::channel();
+        let worker = {
+            let (addr, tx, status) = (addr.clone(), tx.clone(), status.clone());
+            std::thread::Builder::new()
+                .name("robot-client".into())
+                .spawn(move || Worker::new(addr, core, rx, tx, events_tx, status).run())
+        };
+        match worker {
+            Ok(handle) => RobotClient {
+                addr,
+                tx: Some(tx),
+                events,
+                local: Mutex::new(VecDeque::new()),
+                status,
+                worker: Some(handle),
+                not_started: None,
+            },
+            Err(e) => {
+                let why = format!("robot client not started: cannot start its thread: {e}");
+                let first = RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: why.clone() };
+                RobotClient {
+                    addr,
+                    tx: None,
+                    events,
+                    local: Mutex::new(VecDeque::from([first])),
+                    status,
+                    worker: None,
+                    not_started: Some(why),
+                }
+            }
+        }
+    }
+
+    /// The bridge's address.
+    pub fn addr(&self) -> &str {
+        &self.addr
+    }
+
+    /// Hands a command to the worker (never blocks). If the worker is not running, the
+    /// command is refused at once (`Rejected` for an upload, `Fault` otherwise).
+    pub fn send(&self, cmd: &RobotCommand) {
+        let refused = match &self.tx {
+            Some(tx) => tx.send(Input::Command(cmd.clone())).err().map(|_| "robot client worker ended".to_string()),
+            None => Some(self.not_started.clone().unwrap_or_else(|| "robot client not started".into())),
+        };
+        if let Some(why) = refused {
+            let ev = match cmd {
+                RobotCommand::Upload { id, .. } => RobotEvent::Rejected { id: *id, reason: format!("client: {why}") },
+                RobotCommand::Start { id, .. }
+                | RobotCommand::Stop { id }
+                | RobotCommand::EStop { id }
+                | RobotCommand::Reset { id } => {
+                    RobotEvent::Fault { id: Some(*id), kind: FaultKind::RobotDisconnected, message: why }
+                }
+            };
+            lock(&self.local).push_back(ev);
+        }
+    }
+
+    /// The next event, if one is waiting.
+    pub fn try_event(&self) -> Option<RobotEvent> {
+        if let Some(ev) = lock(&self.local).pop_front() {
+            return Some(ev);
+        }
+        self.events.try_recv().ok()
+    }
+
+    /// The next event, waiting up to `d` for one.
+    pub fn recv_event_timeout(&self, d: Duration) -> Option<RobotEvent> {
+        if let Some(ev) = lock(&self.local).pop_front() {
+            return Some(ev);
+        }
+        self.events.recv_timeout(d).ok()
+    }
+
+    /// One line about the link for logs and the hardware panel.
+    pub fn describe(&self) -> String {
+        lock(&self.status).clone()
+    }
+}
+
+impl Drop for RobotClient {
+    fn drop(&mut self) {
+        if let Some(tx) = self.tx.take() {
+            let _ = tx.send(Input::Shutdown);
+        }
+        if let Some(h) = self.worker.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    match m.lock() {
+        Ok(g) => g,
+        Err(p) => p.into_inner(),
+    }
+}
+
+fn set_status(status: &Mutex<String>, s: String) {
+    *lock(status) = s;
+}
+
+/// The worker thread's state.
+struct Worker {
+    addr: String,
+    core: ClientCore,
+    rx: Receiver<Input>,
+    tx: Sender<Input>,
+    events: Sender<RobotEvent>,
+    status: Arc<Mutex<String>>,
+    epoch: Instant,
+    attempt: u64,
+    stream: Option<TcpStream>,
+    reader: Option<JoinHandle<()>>,
+}
+
+/// What the worker does next.
+enum Next {
+    Continue,
+    Quit,
+}
+
+impl Worker {
+    fn new(
+        addr: String,
+        core: ClientCore,
+        rx: Receiver<Input>,
+        tx: Sender<Input>,
+        events: Sender<RobotEvent>,
+        status: Arc<Mutex<String>>,
+    ) -> Self {
+        Self { addr, core, rx, tx, events, status, epoch: Instant::now(), attempt: 0, stream: None, reader: None }
+    }
+
+    fn now(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64()
+    }
+
+    fn run(mut self) {
+        loop {
+            if let Next::Quit = self.connect() {
+                break;
+            }
+            if self.stream.is_some()
+                && let Next::Quit = self.pump()
+            {
+                break;
+            }
+            self.close_stream();
+            self.publish();
+            if let Next::Quit = self.idle(self.core.settings().reconnect_interval_s) {
+                break;
+            }
+        }
+        self.close_stream();
+        self.publish();
+    }
+
+    /// Forwards events and refreshes the status line.
+    fn publish(&mut self) {
+        while let Some(ev) = self.core.poll_event() {
+            let _ = self.events.send(ev);
+        }
+        set_status(&self.status, format!("{} at {}", self.core.describe(), self.addr));
+    }
+
+    /// Handles an input that is not about the current connection.
+    fn other(&mut self, input: Input) -> Next {
+        match input {
+            Input::Command(c) => {
+                let now = self.now();
+                self.core.command(&c, now);
+                Next::Continue
+            }
+            Input::Shutdown => Next::Quit,
+            // From an earlier connection or attempt.
+            Input::Connect(..) | Input::Bytes(..) | Input::Closed(..) => Next::Continue,
+        }
+    }
+
+    /// Waits `wait_s` while taking commands (refused while down).
+    fn idle(&mut self, wait_s: f64) -> Next {
+        let until = Instant::now() + Duration::from_secs_f64(wait_s);
+        loop {
+            let left = until.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Next::Continue;
+            }
+            match self.rx.recv_timeout(left) {
+                Ok(input) => {
+                    if let Next::Quit = self.other(input) {
+                        return Next::Quit;
+                    }
+                    self.publish();
+                }
+                Err(RecvTimeoutError::Timeout) => return Next::Continue,
+                Err(RecvTimeoutError::Disconnected) => return Next::Quit,
+            }
+        }
+    }
+
+    /// One connection attempt on a helper thread (so that shutdown is never held up).
+    fn connect(&mut self) -> Next {
+        self.attempt += 1;
+        let attempt = self.attempt;
+        let (addr, tx) = (self.addr.clone(), self.tx.clone());
+        let timeout = Duration::from_secs_f64(self.core.settings().connect_timeout_s);
+        let spawned = std::thread::Builder::new().name("robot-connect".into()).spawn(move || {
+            let _ = tx.send(Input::Connect(attempt, open(&addr, timeout)));
+        });
+        if let Err(e) = spawned {
+            self.core.note_problem(format!("cannot start a connection thread: {e}"));
+            return Next::Continue;
+        }
+        loop {
+            match self.rx.recv() {
+                Ok(Input::Connect(n, result)) if n == attempt => {
+                    match result {
+                        Ok(stream) => self.start(stream),
+                        Err(e) => self.core.note_problem(format!("cannot connect to {}: {e}", self.addr)),
+                    }
+                    self.publish();
+                    return Next::Continue;
+                }
+                Ok(input) => {
+                    if let Next::Quit = self.other(input) {
+                        return Next::Quit;
+                    }
+                    self.publish();
+                }
+                Err(_) => return Next::Quit,
+            }
+        }
+    }
+
+    fn start(&mut self, stream: TcpStream) {
+        let _ = stream.set_nodelay(true);
+        let write_timeout = Duration::from_secs_f64(self.core.settings().watchdog_s.max(0.05));
+        let _ = stream.set_write_timeout(Some(write_timeout));
+        let reading = match stream.try_clone() {
+            Ok(r) => r,
+            Err(e) => {
+                self.core.note_problem(format!("cannot read from {}: {e}", self.addr));
+                return;
+            }
+        };
+        let (tx, attempt) = (self.tx.clone(), self.attempt);
+        let reader =
+            std::thread::Builder::new().name("robot-reader".into()).spawn(move || read_loop(reading, tx, attempt));
+        match reader {
+            Ok(h) => self.reader = Some(h),
+            Err(e) => {
+                self.core.note_problem(format!("cannot start a reader thread: {e}"));
+                return;
+            }
+        }
+        self.stream = Some(stream);
+        let now = self.now();
+        self.core.connected(now);
+    }
+
+    fn close_stream(&mut self) {
+        if let Some(s) = self.stream.take() {
+            let _ = s.shutdown(Shutdown::Both);
+        }
+        if let Some(h) = self.reader.take() {
+            let _ = h.join();
+        }
+    }
+
+    /// Pumps one connection until it ends.
+    fn pump(&mut self) -> Next {
+        loop {
+            self.flush();
+            self.publish();
+            if self.core.poll_close().is_some() || self.core.link() == LinkState::Down {
+                return Next::Continue;
+            }
+            let now = self.now();
+            let wait_s = self.core.poll_timeout().map_or(0.1, |t| (t - now).clamp(0.0, 0.1));
+            match self.rx.recv_timeout(Duration::from_secs_f64(wait_s)) {
+                Ok(Input::Bytes(n, bytes)) if n == self.attempt => {
+                    let now = self.now();
+                    self.core.receive(&bytes, now);
+                }
+                Ok(Input::Closed(n, why)) if n == self.attempt => self.core.connection_lost(&why),
+                Ok(input) => {
+                    if let Next::Quit = self.other(input) {
+                        return Next::Quit;
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => return Next::Quit,
+            }
+            let now = self.now();
+            self.core.handle_timeout(now);
+        }
+    }
+
+    /// Writes every queued line.
+    fn flush(&mut self) {
+        let mut out = Vec::new();
+        while let Some(line) = self.core.poll_transmit() {
+            out.extend_from_slice(line.as_bytes());
+            out.push(b'\n');
+        }
+        if out.is_empty() {
+            return;
+        }
+        let result = match self.stream.as_mut() {
+            Some(s) => s.write_all(&out).and_then(|()| s.flush()),
+            None => Err(std::io::Error::new(std::io::ErrorKind::NotConnected, "no connection")),
+        };
+        if let Err(e) = result {
+            self.core.connection_lost(&format!("cannot write: {e}"));
+        }
+    }
+}
+
+/// Resolves `addr` and connects to the first address that answers within `timeout`.
+fn open(addr: &str, timeout: Duration) -> std::io::Result<TcpStream> {
+    let mut last = std::io::Error::new(std::io::ErrorKind::NotFound, format!("`{addr}` resolves to no address"));
+    for a in addr.to_socket_addrs()? {
+        match TcpStream::connect_timeout(&a, timeout) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = e,
+        }
+    }
+    Err(last)
+}
+
+fn read_loop(mut stream: TcpStream, tx: Sender<Input>, attempt: u64) {
+    let mut buf = [0u8; 4096];
+    loop {
+        match stream.read(&mut buf) {
+            Ok(0) => {
+                let _ = tx.send(Input::Closed(attempt, "the bridge closed the connection".into()));
+                return;
+            }
+            Ok(n) => {
+                if tx.send(Input::Bytes(attempt, buf[..n].to_vec())).is_err() {
+                    return;
+                }
+            }
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => {
+                let _ = tx.send(Input::Closed(attempt, format!("cannot read: {e}")));
+                return;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_default_validate_and_name_the_bad_field() {
+        assert_eq!(RobotSettings::default().validate(), Ok(()));
+        let cases = [
+            (RobotSettings { heartbeat_interval_s: 0.0, ..Default::default() }, "heartbeat_interval_s"),
+            (RobotSettings { watchdog_s: f64::NAN, ..Default::default() }, "watchdog_s"),
+            (RobotSettings { watchdog_s: 0.05, ..Default::default() }, "watchdog_s"),
+            (RobotSettings { reply_timeout_s: -1.0, ..Default::default() }, "reply_timeout_s"),
+            (RobotSettings { connect_timeout_s: f64::INFINITY, ..Default::default() }, "connect_timeout_s"),
+            (RobotSettings { reconnect_interval_s: 0.0, ..Default::default() }, "reconnect_interval_s"),
+            (RobotSettings { x_m: f64::NAN, ..Default::default() }, "x_m"),
+        ];
+        for (s, field) in cases {
+            match s.validate() {
+                Err(RobotError::Setting { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn settings_read_from_ron_strictly() {
+        let s: RobotSettings = ron::from_str("(watchdog_s: 0.8)").unwrap();
+        assert_eq!(s, RobotSettings { watchdog_s: 0.8, ..Default::default() });
+        let e = ron::from_str::<RobotSettings>("(watchdog: 0.8)").unwrap_err();
+        assert!(e.to_string().contains("watchdog"), "{e}");
+    }
+
+    #[test]
+    fn invalid_limits_or_settings_refuse_to_make_a_core() {
+        let bad = SafetyLimits { max_samples: 1, ..SafetyLimits::default() };
+        assert!(matches!(ClientCore::new(bad, RobotSettings::default()), Err(RobotError::Limits(_))));
+        let bad = RobotSettings { watchdog_s: 0.0, ..Default::default() };
+        assert!(matches!(ClientCore::new(SafetyLimits::default(), bad), Err(RobotError::Setting { .. })));
+    }
+
+    #[test]
+    fn a_client_that_could_not_start_says_why_and_refuses_commands() {
+        let bad = RobotSettings { watchdog_s: 0.0, ..Default::default() };
+        let c = RobotClient::spawn("127.0.0.1:1".into(), SafetyLimits::default(), bad);
+        assert!(matches!(c.try_event(), Some(RobotEvent::Fault { id: None, .. })));
+        c.send(&RobotCommand::Stop { id: RequestId(3) });
+        match c.try_event() {
+            Some(RobotEvent::Fault { id: Some(RequestId(3)), message, .. }) => {
+                assert!(message.contains("watchdog_s"), "{message}")
+            }
+            other => panic!("{other:?}"),
+        }
+        assert!(c.describe().contains("not started"), "{}", c.describe());
+    }
+}
