@@ -808,7 +808,8 @@ impl ClientCore {
             return;
         }
         let silent_s = now_s - self.last_rx_s;
-        if silent_s >= self.settings.watchdog_s {
+        // The same sum as in `poll_timeout`, so that the deadline it gives always trips.
+        if now_s >= self.last_rx_s + self.settings.watchdog_s {
             return self.fail_link(
                 FaultKind::Watchdog,
                 format!("bridge silent for {silent_s:.2} s (watchdog {} s)", self.settings.watchdog_s),
