@@ -48,8 +48,21 @@ pub fn count_at_least(name: &'static str, value: usize, min: usize) -> Result<us
 
 /// A RON parse error in words, with its 1-based line and column. An unknown field names the
 /// fields that are allowed there and the closest one ("unknown field `sede` — did you mean
-/// `seed`?"): a misspelt setting is an error, never silently a default.
-pub fn ron_error(e: &ron::error::SpannedError) -> (usize, usize, String) {
+/// `seed`?"): a misspelt setting is an error, never silently a default. `text` is what was
+/// parsed: a fraction where a whole number belongs (`kernels: 15.5`) is named as such,
+/// not as the parser's "expected comma".
+pub fn ron_error(e: &ron::error::SpannedError, text: &str) -> (usize, usize, String) {
+    let (line, col) = (e.span.start.line, e.span.start.col);
+    if let Some(number) = fraction_at(text, line, col) {
+        return (
+            line,
+            col,
+            format!(
+                "`{number}` is not a whole number: this field counts (use e.g. `{}`)",
+                number.split('.').next().unwrap_or("1")
+            ),
+        );
+    }
     let message = match &e.code {
         ron::Error::NoSuchStructField { expected, found, outer } => {
             let place = outer.as_ref().map(|o| format!(" in `{o}`")).unwrap_or_default();
@@ -61,6 +74,19 @@ pub fn ron_error(e: &ron::error::SpannedError) -> (usize, usize, String) {
         other => other.to_string(),
     };
     (e.span.start.line, e.span.start.col, message)
+}
+
+/// The number written at 1-based `line`/`col` of `text` when the parser stopped at its
+/// decimal point (it read the integer part as a whole number and then met `.`).
+fn fraction_at(text: &str, line: usize, col: usize) -> Option<String> {
+    let row: Vec<char> = text.lines().nth(line.checked_sub(1)?)?.chars().collect();
+    let at = col.checked_sub(1)?;
+    if row.get(at) != Some(&'.') || !row.get(at + 1).is_some_and(char::is_ascii_digit) {
+        return None;
+    }
+    let start = (0..at).rev().take_while(|&i| row[i].is_ascii_digit() || row[i] == '-').last()?;
+    let end = (at + 1..row.len()).take_while(|&i| row[i].is_ascii_digit()).last()?;
+    Some(row[start..=end].iter().collect())
 }
 
 /// The candidate closest to `word` by edit distance, if it is close enough to be a typo.

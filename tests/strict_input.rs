@@ -6,7 +6,7 @@ use pourlab::session::file::{FileError, SessionFile};
 
 fn config_error(text: &str) -> String {
     let e = ron::from_str::<SessionConfig>(text).unwrap_err();
-    let (line, col, msg) = pourlab::error::ron_error(&e);
+    let (line, col, msg) = pourlab::error::ron_error(&e, text);
     format!("{line}:{col}: {msg}")
 }
 
@@ -34,4 +34,10 @@ fn session_files_are_strict_too_and_old_versions_still_load() {
     }
     SessionFile::from_ron(include_str!("fixtures/session-v1.ron")).unwrap();
     SessionFile::from_ron(include_str!("fixtures/session-v2.ron")).unwrap();
+}
+
+#[test]
+fn a_fraction_where_a_count_belongs_is_named_not_an_expected_comma() {
+    let e = config_error("(\n schedule: (\n  task: (dmp: (kernels: 15.5)),\n ),\n)");
+    assert!(e.starts_with("3:") && e.contains("`15.5` is not a whole number"), "{e}");
 }

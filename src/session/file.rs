@@ -117,7 +117,7 @@ impl SessionFile {
     /// Parses a session file (any supported version) and migrates it to the current one.
     pub fn from_ron(text: &str) -> Result<Self, FileError> {
         let mut file: SessionFile = ron::from_str(text).map_err(|e| {
-            let (line, column, message) = crate::error::ron_error(&e);
+            let (line, column, message) = crate::error::ron_error(&e, text);
             FileError::Parse { line, column, message }
         })?;
         if file.format_version > FORMAT_VERSION {

@@ -24,14 +24,22 @@ pub const UNIFORM_TOLERANCE: f64 = 1e-3;
 /// Reads and checks a demonstration CSV: header `t,<dof>,…`, numbers only, finite,
 /// strictly increasing `t`, at least [`MIN_SAMPLES`] rows. Errors name line and column.
 pub fn read_demo(path: &Path) -> Result<Demo> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .with_context(|| format!("opening demonstration {}", path.display()))?;
+    let text = crate::files::read_expecting(path, crate::files::FileKind::Demonstration, "this command")?;
+    if text.trim().is_empty() {
+        bail!(
+            "{}: the file is empty; a demonstration is a CSV with the header t,y,z,phi and one row per sample",
+            path.display()
+        );
+    }
+    let mut rdr = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(text.as_bytes());
     let headers = rdr.headers().with_context(|| format!("{}: reading the header", path.display()))?.clone();
     let names: Vec<String> = headers.iter().map(str::to_string).collect();
-    if names.first().map(String::as_str) != Some("t") {
-        bail!("{}: line 1: the first column must be `t` (time in seconds), found {:?}", path.display(), names.first());
+    match names.first().map(String::as_str) {
+        Some("t") => {}
+        Some(other) => {
+            bail!("{}: line 1: the first column must be `t` (time in seconds), found `{other}`", path.display())
+        }
+        None => bail!("{}: line 1: no header; expected t,y,z,phi", path.display()),
     }
     if names.len() < 2 {
         bail!("{}: line 1: no DOF columns after `t` (expected e.g. t,y,z,phi)", path.display());
@@ -147,9 +155,9 @@ pub fn write_set(path: &Path, set: &DmpSet) -> Result<()> {
 
 /// Reads a DMP set from RON; errors name line and column.
 pub fn read_set(path: &Path) -> Result<DmpSet> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = crate::files::read_expecting(path, crate::files::FileKind::DmpSet, "this command")?;
     let set: DmpSet = ron::from_str(&text).map_err(|e| {
-        let (line, col, msg) = pourlab::error::ron_error(&e);
+        let (line, col, msg) = pourlab::error::ron_error(&e, &text);
         anyhow::anyhow!("{}:{line}:{col}: {msg}", path.display())
     })?;
     set.validate().with_context(|| format!("{}: invalid DMP set", path.display()))?;

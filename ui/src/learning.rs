@@ -180,6 +180,7 @@ pub fn value_field_png(path: &Path, vfa: &pourlab::learn::vfa::Vfa, title: &str)
     let (x0, x1) = (field.xs[0], field.xs[nx - 1]);
     let (y0, y1) = (field.ys[0], field.ys[ny - 1]);
     let vmax = field.v_max.max(1e-12);
+    crate::plot::ensure_writable(path)?;
     let root = BitMapBackend::new(path, (900, 820)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let mut chart = ChartBuilder::on(&root)
@@ -289,6 +290,7 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
 
 fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)]) -> Result<()> {
     init_font();
+    crate::plot::ensure_writable(path)?;
     let root = BitMapBackend::new(path, (1200, 160 * rows.len() as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let areas = root.split_evenly((rows.len(), 3));

@@ -5,6 +5,7 @@
 
 pub mod demo;
 pub mod fig2;
+pub mod files;
 pub mod front;
 pub mod gui;
 pub mod gui_cmd;

@@ -21,7 +21,11 @@ use pourlab::lfd::FitMethod;
 #[command(
     name = "pourlab",
     version,
-    about = "Teach a robot arm to pour: DMPs, PI²/NAC shape learning, VFA goal learning"
+    about = "Teach a robot arm to pour: DMPs, PI²/NAC shape learning, VFA goal learning",
+    long_about = "Teach a robot arm to pour: DMPs, PI²/NAC shape learning, VFA goal learning.\n\n\
+        Without a subcommand, `pourlab` runs a demo session against the simulated arm and scale: \
+        in the GUI when a display is available, in the terminal UI when run in a terminal, \
+        and as printed lines otherwise."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -34,17 +38,17 @@ enum Command {
     Experiment {
         /// Experiment name.
         name: ExperimentName,
-        /// Number of independent runs (experiments with runs).
-        #[arg(long)]
+        /// Number of independent runs (experiments with runs), 1 or more.
+        #[arg(long, allow_negative_numbers = true, value_parser = count)]
         runs: Option<usize>,
         /// Seed of the whole experiment.
-        #[arg(long, default_value_t = 1)]
+        #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = seed)]
         seed: u64,
         /// Output directory (created if missing).
         #[arg(long, default_value = "out")]
         out: PathBuf,
-        /// Worker threads (default: all cores). Results do not depend on it.
-        #[arg(long)]
+        /// Worker threads, 1 or more (default: all cores). Results do not depend on it.
+        #[arg(long, allow_negative_numbers = true, value_parser = count)]
         threads: Option<usize>,
     },
     /// Fit one DMP per column of a demonstration CSV (columns t,y,z,phi).
@@ -54,23 +58,24 @@ enum Command {
         /// DMP order.
         #[arg(long, default_value = "2", value_parser = ["2", "3"])]
         order: String,
-        /// Number of kernels L.
-        #[arg(long, default_value_t = 15)]
+        /// Number of kernels L, 1 or more.
+        #[arg(long, default_value_t = 15, allow_negative_numbers = true, value_parser = count)]
         kernels: usize,
         /// Regression method.
         #[arg(long, value_enum, default_value_t = Method::Ls)]
         method: Method,
-        /// Temporal scaling τ in seconds.
-        #[arg(long, default_value_t = 1.0)]
+        /// Temporal scaling τ in seconds (> 0).
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = positive)]
         tau: f64,
-        /// Kernel width σ_D (default: 0.6 × centre spacing, Table 1's ratio).
-        #[arg(long)]
+        /// Kernel width σ_D (> 0; default: 0.6 × centre spacing, Table 1's ratio).
+        #[arg(long, allow_negative_numbers = true, value_parser = positive)]
         sigma_d: Option<f64>,
         /// Output RON file of the DMP set.
         #[arg(long)]
         out: PathBuf,
     },
     /// Run a real-robot session (simulated devices with --sim), saving after every trial.
+    #[command(after_help = RUN_KEYS)]
     Run {
         /// Session configuration (RON), for a new session.
         #[arg(long, conflicts_with = "resume")]
@@ -93,14 +98,17 @@ enum Command {
         /// Accept valid readings without asking; flagged ones are retried, then rejected.
         #[arg(long)]
         auto_accept: bool,
-        /// Number of epochs (overrides the configuration).
-        #[arg(long)]
+        /// Number of epochs, 1 or more (overrides the configuration).
+        #[arg(long, allow_negative_numbers = true, value_parser = count)]
         epochs: Option<usize>,
         /// Session seconds per wall second: 1 = real time (default with an operator at the
         /// terminal, so think time is recorded), 0 = as fast as possible (default with
         /// --auto-accept; simulated devices only).
-        #[arg(long)]
+        #[arg(long, allow_negative_numbers = true, value_parser = non_negative)]
         speed: Option<f64>,
+        /// Overwrite --out if it exists (without it, an existing file is refused).
+        #[arg(long)]
+        force: bool,
         /// Do not print a line per trial.
         #[arg(long)]
         quiet: bool,
@@ -205,7 +213,7 @@ fn main() -> Result<()> {
         Some(Command::Replay { file, gui: _, tui, compare }) => {
             gui_cmd::replay(if tui { Ui::Tui } else { Ui::Gui }, &file, compare.as_deref())
         }
-        Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, speed, quiet }) => {
+        Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, speed, force, quiet }) => {
             session_cmd::run(session_cmd::RunOptions {
                 config,
                 resume,
@@ -216,6 +224,7 @@ fn main() -> Result<()> {
                 auto_accept,
                 epochs,
                 speed,
+                force,
                 verbose: !quiet,
             })?;
             Ok(())
@@ -226,7 +235,7 @@ fn main() -> Result<()> {
         Some(Command::Experiment { name, runs, seed, out, threads }) => {
             if let Some(n) = threads {
                 rayon::ThreadPoolBuilder::new()
-                    .num_threads(n.max(1))
+                    .num_threads(n)
                     .build_global()
                     .context("setting up the worker threads")?;
             }
@@ -266,6 +275,42 @@ fn main() -> Result<()> {
     }
 }
 
+/// What `run --help` adds: the answers an operator types at the terminal.
+const RUN_KEYS: &str = "\
+Answers at the terminal (each prompt lists the ones it takes):
+  Enter        bottle refilled and glass emptied: start the trial
+  a / r / t    accept the reading / reject it (the trial becomes a gap) / read the scale again
+  <grams>      enter the reading by hand (checked like a scale reading; flagged values ask to confirm)
+  c            confirm a flagged typed value; after a failed save: continue unsaved
+  y            after a fault: retry the trial (the arm first returns to the start pose); after a failed save: retry it
+  s            skip the trial
+  q            abort: motion stops, the file is saved, `pourlab run --resume FILE` continues
+Anything else is not taken as an answer: the prompt is asked again.
+The GUI (`pourlab gui`) and the TUI (`pourlab tui`, `?` for its keys) run the same sessions.";
+
+/// `--runs`, `--epochs`, `--threads`, `--kernels`: a whole number, 1 or more.
+fn count(s: &str) -> Result<usize, String> {
+    let n: i64 = s.trim().parse().map_err(|_| format!("`{s}` is not a whole number"))?;
+    usize::try_from(n).ok().filter(|n| *n >= 1).ok_or_else(|| format!("{n} is not allowed: give 1 or more"))
+}
+
+/// `--seed`: a whole number, 0 or more.
+fn seed(s: &str) -> Result<u64, String> {
+    s.trim().parse().map_err(|_| format!("`{s}` is not a seed: give a whole number, 0 or more"))
+}
+
+/// `--tau`, `--sigma-d`: a finite number > 0.
+fn positive(s: &str) -> Result<f64, String> {
+    let x: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if x.is_finite() && x > 0.0 { Ok(x) } else { Err(format!("{x} is not allowed: it must be finite and > 0")) }
+}
+
+/// `--speed`: a finite number ≥ 0.
+fn non_negative(s: &str) -> Result<f64, String> {
+    let x: f64 = s.trim().parse().map_err(|_| format!("`{s}` is not a number"))?;
+    if x.is_finite() && x >= 0.0 { Ok(x) } else { Err(format!("{x} is not allowed: it must be finite and ≥ 0")) }
+}
+
 fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: PathBuf) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     match name {
@@ -280,11 +325,11 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
             println!("wrote {}/fig2.csv and {}/fig2.png", out.display(), out.display());
         }
         ExperimentName::Fig4 => {
-            print!("{}", learning::fig4(&out, runs.unwrap_or(1).max(1), seed)?);
+            print!("{}", learning::fig4(&out, runs.unwrap_or(1), seed)?);
             println!("wrote {0}/fig4.csv, {0}/fig4_traj.csv and {0}/fig4.png", out.display());
         }
         ExperimentName::Fig5 => {
-            print!("{}", learning::fig5(&out, runs.unwrap_or(20).max(1), seed)?);
+            print!("{}", learning::fig5(&out, runs.unwrap_or(20), seed)?);
             println!("wrote {0}/fig5.csv and {0}/fig5.png", out.display());
         }
         ExperimentName::Fig6 | ExperimentName::Fig7 | ExperimentName::Fig8 => {
@@ -293,15 +338,15 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
                 ExperimentName::Fig7 => "fig7",
                 _ => "fig8",
             };
-            print!("{}", learning::robot_figure(&out, n, runs.unwrap_or(1).max(1), seed)?);
+            print!("{}", learning::robot_figure(&out, n, runs.unwrap_or(1), seed)?);
             println!("wrote {0}/{n}.csv and {0}/{n}.png", out.display());
         }
         ExperimentName::Hoap3 => {
-            print!("{}", learning::hoap3(&out, runs.unwrap_or(20).max(1), seed)?);
+            print!("{}", learning::hoap3(&out, runs.unwrap_or(20), seed)?);
             println!("wrote {0}/hoap3.csv, {0}/hoap3_pa10.csv, {0}/hoap3.png and {0}/hoap3_field.png", out.display());
         }
         ExperimentName::Compare => {
-            print!("{}", learning::compare(&out, runs.unwrap_or(20).max(1), seed)?);
+            print!("{}", learning::compare(&out, runs.unwrap_or(20), seed)?);
             println!("wrote {0}/compare.csv and {0}/compare.png", out.display());
         }
     }

@@ -75,9 +75,17 @@ fn bounds(series: &[Series<'_>]) -> ((f64, f64), (f64, f64)) {
     (pad(xr), pad(yr))
 }
 
+/// Fails with a plain message naming `path` when the PNG cannot be created there (a
+/// missing folder, no permission), before anything is drawn: the plotting library's own
+/// error would only surface at the end, as a debug dump.
+pub fn ensure_writable(path: &Path) -> Result<()> {
+    std::fs::File::create(path).map(drop).with_context(|| format!("creating the image {}", path.display()))
+}
+
 /// Draws `panels` stacked in a grid of `cols` columns into a PNG of `width × height`.
 pub fn panels_png(path: &Path, panels: &[Panel<'_>], cols: usize, width: u32, height: u32) -> Result<()> {
     init_font();
+    ensure_writable(path)?;
     let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let rows = panels.len().div_ceil(cols.max(1));

@@ -20,17 +20,19 @@ use pourlab::session::sim::SimDevices;
 use pourlab_hardware::runner::{self, Control, Pace, RunnerHandle, RunnerOptions, Snapshot};
 use pourlab_hardware::storage::{FileStorage, Storage};
 
+use crate::files::{self, FileKind};
+
 /// Reads a session file; errors name the file, line and column.
 pub fn read_session(path: &Path) -> Result<SessionFile> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = files::read_expecting(path, FileKind::Session, "this command")?;
     SessionFile::from_ron(&text).map_err(|e| anyhow!("{}: {e}", path.display()))
 }
 
 /// Reads a session configuration (RON); errors name the file, line and column.
 pub fn read_config(path: &Path) -> Result<SessionConfig> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    let text = files::read_expecting(path, FileKind::SessionConfig, "--config")?;
     let cfg: SessionConfig = ron::from_str(&text).map_err(|e| {
-        let (line, col, msg) = pourlab::error::ron_error(&e);
+        let (line, col, msg) = pourlab::error::ron_error(&e, &text);
         anyhow!("{}:{line}:{col}: {msg}", path.display())
     })?;
     cfg.validate().map_err(|e| anyhow!("{}: {e}", path.display()))?;
@@ -97,26 +99,29 @@ fn question(p: &Prompt) -> String {
     }
 }
 
-/// The operator event a typed line means for prompt `p`.
-fn answer_of(p: &Prompt, line: &str) -> OperatorEvent {
+/// The operator event a typed line means for prompt `p`, or `None` when the line is no
+/// answer to it (it is asked again: nothing runs on a value the operator did not mean).
+fn answer_of(p: &Prompt, line: &str) -> Option<OperatorEvent> {
     let a = line.trim();
+    let fault = matches!(p.kind, PromptKind::Fault { .. });
+    let save = matches!(p.kind, PromptKind::Fault { kind: FaultKind::SaveFailed, .. });
     let answer = match (&p.kind, a) {
-        (_, "q") => return OperatorEvent::Abort,
-        (_, "s") => Answer::SkipTrial,
-        (PromptKind::PrepareTrial { .. }, _) => Answer::BottleRefilled,
-        (PromptKind::Fault { kind: FaultKind::SaveFailed, .. }, "c") => Answer::ContinueUnsaved,
-        (PromptKind::Fault { kind: FaultKind::SaveFailed, .. }, _) => Answer::RetrySave,
-        (PromptKind::Fault { .. }, _) => Answer::RetryTrial,
+        (_, "q") => return Some(OperatorEvent::Abort),
+        (PromptKind::PrepareTrial { .. }, "") => Answer::BottleRefilled,
+        (_, "s") if !save => Answer::SkipTrial,
+        (_, "y") if save => Answer::RetrySave,
+        (_, "c") if save => Answer::ContinueUnsaved,
+        (_, "y") if fault => Answer::RetryTrial,
         (PromptKind::ConfirmReading { .. }, "c") => Answer::ConfirmReading,
-        (_, "a") => Answer::AcceptReading,
-        (_, "r") => Answer::RejectReading,
-        (_, "t") => Answer::RetryReading,
-        (_, g) => match g.parse::<f64>() {
-            Ok(grams) => Answer::EnterReading { grams },
-            Err(_) => Answer::RetryReading,
-        },
+        (PromptKind::DecideReading { .. }, "a") => Answer::AcceptReading,
+        (PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. }, "r") => Answer::RejectReading,
+        (PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. }, "t") => Answer::RetryReading,
+        (PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. }, g) => {
+            Answer::EnterReading { grams: g.parse::<f64>().ok().filter(|x| x.is_finite())? }
+        }
+        _ => return None,
     };
-    p.answer(answer)
+    Some(p.answer(answer))
 }
 
 /// Options of `pourlab run`.
@@ -140,6 +145,8 @@ pub struct RunOptions {
     /// Session seconds per wall second (0: as fast as possible; default 0 with
     /// --auto-accept, 1 otherwise).
     pub speed: Option<f64>,
+    /// Overwrite `out` if it exists.
+    pub force: bool,
     /// Print one line per trial.
     pub verbose: bool,
 }
@@ -180,7 +187,7 @@ pub fn run(opts: RunOptions) -> Result<()> {
         (None, Some(cfg_path)) => {
             let mut cfg = read_config(cfg_path)?;
             if let Some(e) = opts.epochs {
-                cfg.schedule.epochs = e.max(1);
+                cfg.schedule.epochs = e;
             }
             if opts.auto_accept {
                 cfg.policy = Policy::headless();
@@ -188,6 +195,9 @@ pub fn run(opts: RunOptions) -> Result<()> {
                 cfg.policy.on_flagged = FlaggedPolicy::Ask;
             }
             let out = opts.out.clone().ok_or_else(|| anyhow!("--out FILE.ron is required for a new session"))?;
+            if !opts.force {
+                refuse_existing(&out)?;
+            }
             (Session::new(cfg).map_err(|e| anyhow!("{}: {e}", cfg_path.display()))?, out)
         }
         (None, None) => bail!("give --config FILE for a new session or --resume FILE.ron"),
@@ -232,6 +242,27 @@ pub fn run(opts: RunOptions) -> Result<()> {
         bail!("{why}");
     }
     Ok(())
+}
+
+/// Refuses to start a new session over an existing file: an unfinished session there is
+/// pointed to `--resume`, anything else to `--force`.
+fn refuse_existing(out: &Path) -> Result<()> {
+    if !out.exists() {
+        return Ok(());
+    }
+    let p = out.display();
+    match read_session(out) {
+        Ok(f) if f.status.is_resumable() => bail!(
+            "{p} exists and holds an unfinished session ({} trials): continue it with `pourlab run --resume {p} --sim` \
+             (or your --scale/--robot), or pass --force to overwrite it",
+            f.trials.len()
+        ),
+        Ok(f) => bail!(
+            "{p} exists and holds a finished session ({} trials); choose another --out, or pass --force to overwrite it",
+            f.trials.len()
+        ),
+        Err(_) => bail!("{p} exists; choose another --out, or pass --force to overwrite it"),
+    }
 }
 
 /// Calls `on` with every snapshot the runner publishes (the newest when several came at
@@ -280,25 +311,27 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
                     )
                 }
                 PromptKind::Fault { kind, message, .. } => format!("{kind}: {message} — a person has to decide"),
-                other => format!("the session asks {other:?}, and a headless run cannot answer"),
+                _ => format!("the session asks \"{}\", and a headless run cannot answer", question(&p).trim_end()),
             };
             stop = Some(why);
             // abort (saving if it can) and end, even if that save fails too
             handle.control(Control::Shutdown);
             return;
         }
-        print!("{}", question(&p));
-        let _ = std::io::stdout().flush();
-        let mut line = String::new();
-        let ev = match stdin.lock().read_line(&mut line) {
-            Ok(0) | Err(_) => {
-                println!(
-                    "
-end of input: aborting (the file resumes)"
-                );
-                OperatorEvent::Abort
+        let ev = loop {
+            print!("{}", question(&p));
+            let _ = std::io::stdout().flush();
+            let mut line = String::new();
+            match stdin.lock().read_line(&mut line) {
+                Ok(0) | Err(_) => {
+                    println!("\nend of input: aborting (the file resumes)");
+                    break OperatorEvent::Abort;
+                }
+                Ok(_) => match answer_of(&p, &line) {
+                    Some(ev) => break ev,
+                    None => println!("`{}` is not an answer here (see `pourlab run --help`)", line.trim()),
+                },
             }
-            Ok(_) => answer_of(&p, &line),
         };
         handle.send(ev);
     });

@@ -152,9 +152,10 @@ fn terminal_operator_drives_a_session_and_end_of_input_aborts_resumably() {
     let out_s = out.to_str().unwrap();
     // 3 trials answered, then the input ends (at 40× the simulated robot's real time)
     let args = ["run", "--config", CONFIG, "--out", out_s, "--sim", "--epochs", "1", "--speed", "40"];
-    let o = pourlab_with_stdin(&args, "\na\n\na\n\nr\n");
+    let o = pourlab_with_stdin(&args, "\na\nzz\n\na\n\nr\n");
     let text = ok(&o);
     assert!(text.contains("refill the bottle"), "{text}");
+    assert!(text.contains("`zz` is not an answer here"), "a non-answer is asked again, not taken: {text}");
     assert!(text.contains("aborted after 3 trials") && text.contains("resume with `pourlab run --resume"), "{text}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(f.trials.len(), 3);
