@@ -41,3 +41,60 @@ fn a_fraction_where_a_count_belongs_is_named_not_an_expected_comma() {
     let e = config_error("(\n schedule: (\n  task: (dmp: (kernels: 15.5)),\n ),\n)");
     assert!(e.starts_with("3:") && e.contains("`15.5` is not a whole number"), "{e}");
 }
+
+/// Every field name written in `text` (identifiers followed by `:`), outside comments and
+/// strings, with its byte offset.
+fn field_names(text: &str) -> Vec<(usize, String)> {
+    let mut out = Vec::new();
+    let mut offset = 0;
+    for line in text.split_inclusive('\n') {
+        let b = line.as_bytes();
+        let (mut i, mut in_str) = (0, false);
+        while i < b.len() {
+            match b[i] {
+                b'"' => in_str = !in_str,
+                b'/' if !in_str && b.get(i + 1) == Some(&b'/') => break,
+                c if !in_str
+                    && (c.is_ascii_lowercase() || c == b'_')
+                    && (i == 0 || !b[i - 1].is_ascii_alphanumeric()) =>
+                {
+                    let start = i;
+                    while i < b.len() && (b[i].is_ascii_alphanumeric() || b[i] == b'_') {
+                        i += 1;
+                    }
+                    let rest = line[i..].trim_start();
+                    if rest.starts_with(':') {
+                        out.push((offset + start, line[start..i].to_string()));
+                    }
+                    continue;
+                }
+                _ => {}
+            }
+            i += 1;
+        }
+        offset += line.len();
+    }
+    out
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// A random single-field typo (a letter inserted anywhere in any field name) in each
+    /// shipped config is refused, naming the misspelt field.
+    #[test]
+    fn a_typo_in_any_field_of_a_shipped_config_is_refused_by_name(pick in 0usize..10_000, at in 0usize..64, letter in 0u8..26) {
+        let shipped = concat!(env!("CARGO_MANIFEST_DIR"), "/sessions/sim-robot.ron");
+        let text = std::fs::read_to_string(shipped).unwrap();
+        proptest::prop_assert!(ron::from_str::<SessionConfig>(&text).is_ok());
+        let fields = field_names(&text);
+        proptest::prop_assert!(fields.len() > 50, "found {} fields", fields.len());
+        let (start, name) = &fields[pick % fields.len()];
+        let k = at % (name.len() + 1);
+        let typo = format!("{}{}{}", &name[..k], (b'a' + letter) as char, &name[k..]);
+        let known: std::collections::BTreeSet<&str> = fields.iter().map(|(_, n)| n.as_str()).collect();
+        proptest::prop_assume!(!known.contains(typo.as_str()));
+        let bad = format!("{}{typo}{}", &text[..*start], &text[start + name.len()..]);
+        let e = config_error(&bad);
+        proptest::prop_assert!(e.contains(&format!("unknown field `{typo}`")), "{name} -> {typo}: {e}");
+    }
+}
