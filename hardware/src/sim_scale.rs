@@ -182,7 +182,9 @@ impl ScaleSim {
     }
 
     fn scaled(&self, s: f64) -> Duration {
-        Duration::try_from_secs_f64(s / self.time_scale).unwrap_or(Duration::ZERO)
+        // settings are finite and ≥ 0 (the fault grammar checks): only an absurdly long
+        // delay fails to convert, and it means "never"
+        Duration::try_from_secs_f64(s / self.time_scale).unwrap_or(Duration::MAX)
     }
 
     /// The answer to one command line (without its ending): bytes to write, pauses, or a
@@ -469,14 +471,14 @@ fn serve_link(link: &mut (impl Read + Write), sim: &Mutex<ScaleSim>, stop: &Atom
                         }
                     }
                     Output::Pause(d) => {
-                        let until = Instant::now() + d;
-                        while Instant::now() < until {
+                        // None: a pause too long to represent lasts until the server stops
+                        let until = Instant::now().checked_add(d);
+                        while until.is_none_or(|u| Instant::now() < u) {
                             if stop.load(Ordering::Relaxed) {
                                 return;
                             }
-                            std::thread::sleep(
-                                until.saturating_duration_since(Instant::now()).min(Duration::from_millis(10)),
-                            );
+                            let left = until.map_or(Duration::MAX, |u| u.saturating_duration_since(Instant::now()));
+                            std::thread::sleep(left.min(Duration::from_millis(10)));
                         }
                     }
                     Output::Disconnect if can_close => return,

@@ -133,9 +133,13 @@ fn fast() -> ScaleSettings {
 
 /// A driver whose first command is a tare answered `T S 150.00 g`, already done.
 fn tared(mock: Mock) -> ScaleDriver<Mock> {
+    tared_with(mock, fast())
+}
+
+fn tared_with(mock: Mock, settings: ScaleSettings) -> ScaleDriver<Mock> {
     let mut replies = mock.replies;
     replies.push_front(vec![(0, Chunk::Data(b"T S 150.00 g\r\n".to_vec()))]);
-    let mut d = ScaleDriver::new(Mock { replies, ..Mock::default() }, fast());
+    let mut d = ScaleDriver::new(Mock { replies, ..Mock::default() }, settings);
     assert_eq!(d.tare(), Ok(150.0));
     d
 }
@@ -268,20 +272,21 @@ fn unsolicited_lines_are_discarded_and_counted() {
 
 #[test]
 fn a_late_reply_is_discarded_and_not_taken_as_the_next_answer() {
-    // the reply to the first S comes 600 ms after it, twice its timeout
-    let mock = Mock::default().reply(&[(600, b"S S 111.00 g\r\n")]).line(b"S S 222.00 g\r\n");
-    let mut d = tared(mock);
+    // the reply to the first S comes 1 s after it, ten times its timeout
+    let mock = Mock::default().reply(&[(1000, b"S S 111.00 g\r\n")]).line(b"S S 222.00 g\r\n");
+    let mut d = tared_with(mock, ScaleSettings { stable_timeout_s: 0.1, ..fast() });
     let t = Instant::now();
     match d.read(ReadMode::Stable) {
         Err(e @ ScaleError::Timeout { .. }) => {
-            assert!(e.to_string().contains("`S`") && e.to_string().contains("0.3 s"), "{e}")
+            assert!(e.to_string().contains("`S`") && e.to_string().contains("0.1 s"), "{e}")
         }
         other => panic!("{other:?}"),
     }
-    assert!(t.elapsed() < Duration::from_millis(600), "timed out before the late reply");
-    std::thread::sleep(Duration::from_millis(800)); // the late reply is in the link now
+    assert!(t.elapsed() < Duration::from_secs(1), "timed out before the late reply");
+    std::thread::sleep(Duration::from_millis(1200).saturating_sub(t.elapsed())); // the late reply is in the link now
     assert_eq!(grams(d.read(ReadMode::Stable)), 222.0);
     assert_eq!(d.discarded(), 1);
+    assert_eq!(d.stats().last_discarded.as_deref(), Some("S S 111.00 g"));
     assert_eq!(d.stats().timeouts, 1);
 }
 
@@ -291,8 +296,8 @@ fn a_late_reply_of_another_command_arriving_during_the_next_one_is_discarded() {
     let mock = Mock::default()
         .line(b"T S 150.00 g\r\n")
         .reply(&[(500, b"S S 111.00 g\r\n")])
-        .reply(&[(700, b"T S 150.00 g\r\n")]);
-    let mut d = ScaleDriver::new(mock, ScaleSettings { tare_timeout_s: 3.0, ..fast() });
+        .reply(&[(1000, b"T S 150.00 g\r\n")]);
+    let mut d = ScaleDriver::new(mock, ScaleSettings { stable_timeout_s: 0.05, tare_timeout_s: 5.0, ..fast() });
     assert_eq!(d.tare(), Ok(150.0));
     assert!(matches!(d.read(ReadMode::Stable), Err(ScaleError::Timeout { .. })));
     assert_eq!(d.tare(), Ok(150.0));
@@ -569,17 +574,17 @@ fn silence_is_a_timeout_and_the_next_read_works() {
 #[test]
 fn a_late_reply_is_discarded_and_the_next_read_is_right() {
     let bench = Bench::default();
-    // late-s 20 at ten times speed: the reply comes after 2 s, the client waits 0.2 s
-    let server = sim("late@2,late-s:20", &bench);
-    let c = client(&server, ScaleSettings { immediate_timeout_s: 0.2, ..client_settings() });
+    // late-s 10 at ten times speed: the reply comes after 1 s, the client waits 0.1 s
+    let server = sim("late@2,late-s:10", &bench);
+    let c = client(&server, ScaleSettings { immediate_timeout_s: 0.1, ..client_settings() });
     connected(&c);
     tare(&c, 1);
     let sent = Instant::now();
     assert_eq!(read(&c, 2, ReadMode::Immediate), ScaleEvent::Timeout { id: RequestId(2) });
-    assert!(sent.elapsed() < Duration::from_secs(2), "timed out before the late reply");
+    assert!(sent.elapsed() < Duration::from_secs(1), "timed out before the late reply");
     bench.pour(100.0);
     // the late reply (about 0 g) arrives while the client is idle, and is discarded
-    std::thread::sleep(Duration::from_secs(3).saturating_sub(sent.elapsed()));
+    std::thread::sleep(Duration::from_millis(1500).saturating_sub(sent.elapsed()));
     let (g, _) = reading(&c, 3, ReadMode::Immediate);
     assert!((90.0..=110.0).contains(&g), "took the late reply: {g}");
     assert_eq!(server.fired().get("late"), Some(&1));
