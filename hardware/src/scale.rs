@@ -728,8 +728,8 @@ impl Worker {
             match driver.identify() {
                 Ok(device) => {
                     self.shared.set_state(format!("connected — {device}"));
-                    self.emit(ScaleEvent::Connected { device });
-                    match self.serve(&mut driver) {
+                    self.emit(ScaleEvent::Connected { device: device.clone() });
+                    match self.serve(&mut driver, &device) {
                         Ended::Stop => return,
                         Ended::LinkLost => self.emit(ScaleEvent::Disconnected),
                     }
@@ -770,7 +770,7 @@ impl Worker {
         }
     }
 
-    fn serve(&self, driver: &mut ScaleDriver<Box<dyn Link>>) -> Ended {
+    fn serve(&self, driver: &mut ScaleDriver<Box<dyn Link>>, device: &str) -> Ended {
         loop {
             if self.shared.stopped() {
                 return Ended::Stop;
@@ -806,6 +806,15 @@ impl Worker {
                 Err(e) => ScaleEvent::Error { id, message: e.to_string() },
             };
             self.emit(event);
+            let stats = driver.stats();
+            if stats.discarded > 0 || stats.timeouts > 0 {
+                self.shared.set_state(format!(
+                    "connected — {device}; {} timeouts, {} stray lines discarded (last `{}`)",
+                    stats.timeouts,
+                    stats.discarded,
+                    stats.last_discarded.as_deref().unwrap_or("")
+                ));
+            }
         }
     }
 }

@@ -587,6 +587,7 @@ fn a_late_reply_is_discarded_and_the_next_read_is_right() {
     std::thread::sleep(Duration::from_millis(1500).saturating_sub(sent.elapsed()));
     let (g, _) = reading(&c, 3, ReadMode::Immediate);
     assert!((90.0..=110.0).contains(&g), "took the late reply: {g}");
+    assert!(c.describe().contains("1 timeouts, 1 stray lines discarded"), "{}", c.describe());
     assert_eq!(server.fired().get("late"), Some(&1));
 }
 
