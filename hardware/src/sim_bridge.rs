@@ -401,12 +401,25 @@ impl BridgeSim {
     }
 
     fn handle(&mut self, msg: ClientMsg, now_s: f64) {
-        if !matches!(msg, ClientMsg::Pt { .. } | ClientMsg::End { .. } | ClientMsg::Heartbeat { .. })
-            && let Some(u) = self.upload.take()
-        {
-            let text = format!("upload interrupted by {}", msg.keyword());
-            self.stats.rejected += 1;
-            self.reply(BridgeMsg::Rejected { id: u.id, code: ErrorCode::Syntax, text }, now_s);
+        match (&msg, &mut self.upload) {
+            (ClientMsg::Pt { .. } | ClientMsg::End { .. } | ClientMsg::Heartbeat { .. }, _) | (_, None) => {}
+            // A new upload replaces an unfinished one, which is answered now.
+            (ClientMsg::Traj { .. }, Some(_)) => {
+                if let Some(u) = self.upload.take() {
+                    let text = "upload interrupted by TRAJ (a new upload)".into();
+                    self.stats.rejected += 1;
+                    self.reply(BridgeMsg::Rejected { id: u.id, code: ErrorCode::Syntax, text }, now_s);
+                }
+            }
+            // Anything else makes it fail; it is answered at its END.
+            (other, Some(u)) => {
+                if u.error.is_none() {
+                    u.error = Some(match other {
+                        ClientMsg::EStop { .. } => (ErrorCode::EStop, "e-stop during the upload".into()),
+                        _ => (ErrorCode::Syntax, format!("upload interrupted by {}", other.keyword())),
+                    });
+                }
+            }
         }
         match msg {
             ClientMsg::Heartbeat { .. } => {}
@@ -628,7 +641,6 @@ impl BridgeSim {
         self.mode = ArmMode::EStop;
         self.fault_clears_s = None;
         self.accepted = None;
-        self.upload = None;
         self.send(BridgeMsg::EStop { id }, now_s);
     }
 
@@ -1044,13 +1056,33 @@ mod tests {
         let x = ["TRAJ 14 2 0.1 0.5", "PT 14 0 0.0 -0.34 0.0 0.3", "PT 14 1 0.1 -0.34 0.0 0.3", "END 14"];
         let out = talk(&mut s, &x.map(String::from), 0.6);
         assert!(matches!(&out[0], BridgeMsg::Rejected { code: ErrorCode::Limit, .. }), "{out:?}");
-        let interrupted = ["TRAJ 15 2 0.1 0.0", "PT 15 0 0.0 -0.34 0.0 0.3", "START 16"];
+        // Interrupted: the START is answered, the upload at its END, once.
+        let interrupted =
+            ["TRAJ 15 2 0.1 0.0", "PT 15 0 0.0 -0.34 0.0 0.3", "START 16", "PT 15 1 0.1 -0.34 0.0 0.3", "END 15"];
         let out = talk(&mut s, &interrupted.map(String::from), 0.7);
-        assert!(matches!(&out[0], BridgeMsg::Rejected { id: RequestId(15), code: ErrorCode::Syntax, .. }));
-        assert!(matches!(&out[1], BridgeMsg::Err { id: Some(RequestId(16)), code: ErrorCode::NoTrajectory, .. }));
+        assert_eq!(out.len(), 2, "{out:?}");
+        assert!(matches!(&out[0], BridgeMsg::Err { id: Some(RequestId(16)), code: ErrorCode::NoTrajectory, .. }));
+        assert!(matches!(&out[1], BridgeMsg::Rejected { id: RequestId(15), code: ErrorCode::Syntax, .. }));
+        // A new TRAJ answers the unfinished one at once.
+        let replaced = ["TRAJ 18 2 0.1 0.0", "TRAJ 19 2 0.1 0.0"];
+        let out = talk(&mut s, &replaced.map(String::from), 0.75);
+        assert!(matches!(&out[..], [BridgeMsg::Rejected { id: RequestId(18), code: ErrorCode::Syntax, .. }]));
+        let rest = ["PT 19 0 0.0 -0.34 0.0 0.3", "PT 19 1 0.1 -0.34 0.0 0.3", "END 19"];
+        assert_eq!(talk(&mut s, &rest.map(String::from), 0.76), [BridgeMsg::Accepted { id: RequestId(19) }]);
+        // An e-stop inside an upload: the e-stop at once, the upload refused at its END.
+        let estopped =
+            ["TRAJ 20 2 0.1 0.0", "PT 20 0 0.0 -0.34 0.0 0.3", "ESTOP 21", "PT 20 1 0.1 -0.34 0.0 0.3", "END 20"];
+        let out = talk(&mut s, &estopped.map(String::from), 0.77);
+        assert_eq!(out[0], BridgeMsg::EStop { id: Some(RequestId(21)) });
+        assert!(
+            matches!(&out[1..], [BridgeMsg::Rejected { id: RequestId(20), code: ErrorCode::EStop, .. }]),
+            "{out:?}"
+        );
+        let out = talk(&mut s, &["RESET 22".into(), "ENABLE 23".into()], 0.78);
+        assert_eq!(out, [BridgeMsg::Released { id: RequestId(22) }, BridgeMsg::Enabled { id: RequestId(23) }]);
         let out = talk(&mut s, &["PT 17 0 NaN 0.0 0.0 0.0".into()], 0.8);
         assert!(matches!(&out[0], BridgeMsg::Err { id: Some(RequestId(17)), code: ErrorCode::NonFinite, .. }));
-        assert_eq!(s.stats().accepted, 0);
+        assert_eq!(s.stats().accepted, 1);
         assert_eq!(s.pose(), START);
     }
 
