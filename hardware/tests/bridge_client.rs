@@ -1114,3 +1114,20 @@ fn the_client_retries_until_the_bridge_is_there() {
     drop(c);
     s.stop();
 }
+
+#[test]
+fn dropping_the_client_is_prompt_even_while_it_connects() {
+    // A connection that may hang until its timeout (a non-routable address), and one that works.
+    let slow = RobotClient::spawn("10.255.255.1:9".into(), SafetyLimits::default(), settings());
+    std::thread::sleep(Duration::from_millis(50));
+    let t0 = Instant::now();
+    drop(slow);
+    assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
+    let bench = Bench::default();
+    let s = server("", &bench);
+    let c = client(&s);
+    connect(&c);
+    let t0 = Instant::now();
+    drop(c);
+    assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
+}
