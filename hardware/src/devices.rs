@@ -1,7 +1,13 @@
-//! The device set a runner drives.
+//! The device set a runner drives: the core's in-process simulators ([`SimDevices`]) or
+//! the real drivers ([`HardwareDevices`]).
 
 use pourlab::session::protocol::{Command, Event};
 use pourlab::session::sim::SimDevices;
+
+use crate::config::HardwareConfig;
+use crate::link::Endpoint;
+use crate::robot::RobotClient;
+use crate::scale::ScaleClient;
 
 /// A robot and a scale as the runner sees them: commands in, events out, in session time.
 ///
@@ -46,5 +52,121 @@ impl Devices for SimDevices {
 
     fn describe(&self) -> String {
         "simulated PA-10 and MT-SICS scale (in-process)".into()
+    }
+}
+
+/// The real devices: the MT-SICS scale driver and the PA-10 bridge client, each on its own
+/// thread, started when the session connects.
+///
+/// Their replies are polled (`next_event_s` is `None`); every event keeps the request id
+/// the device echoed. Connection losses come as `Disconnected` and reconnects as
+/// `Connected`, so the session records both.
+pub struct HardwareDevices {
+    scale_endpoint: Endpoint,
+    robot_addr: String,
+    config: HardwareConfig,
+    scale: Option<ScaleClient>,
+    robot: Option<RobotClient>,
+}
+
+/// A device URL that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DeviceUrlError {
+    /// The scale URL.
+    #[error("--scale {url}: {problem}")]
+    Scale {
+        /// As given.
+        url: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// The robot URL.
+    #[error("--robot {url}: {problem}")]
+    Robot {
+        /// As given.
+        url: String,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+impl HardwareDevices {
+    /// Devices at `scale_url` (`tcp://HOST:PORT` or `serial:///dev/ttyX?baud=9600`) and
+    /// `robot_url` (`tcp://HOST:PORT`), with the limits and settings of `config`. Nothing
+    /// is opened before [`Devices::connect`].
+    pub fn new(scale_url: &str, robot_url: &str, config: HardwareConfig) -> Result<Self, DeviceUrlError> {
+        let scale_endpoint: Endpoint = scale_url.parse().map_err(|e: crate::link::EndpointError| {
+            DeviceUrlError::Scale { url: scale_url.into(), problem: e.to_string() }
+        })?;
+        let robot_addr = match robot_url.parse::<Endpoint>() {
+            Ok(Endpoint::Tcp { addr }) => addr,
+            Ok(Endpoint::Serial { .. }) => {
+                return Err(DeviceUrlError::Robot {
+                    url: robot_url.into(),
+                    problem: "the robot bridge speaks TCP: use tcp://HOST:PORT".into(),
+                });
+            }
+            Err(e) => return Err(DeviceUrlError::Robot { url: robot_url.into(), problem: e.to_string() }),
+        };
+        Ok(Self { scale_endpoint, robot_addr, config, scale: None, robot: None })
+    }
+
+    /// The hardware config in force.
+    pub fn config(&self) -> &HardwareConfig {
+        &self.config
+    }
+}
+
+impl Devices for HardwareDevices {
+    fn connect(&mut self, _now_s: f64) {
+        if self.scale.is_none() {
+            self.scale = Some(ScaleClient::spawn(self.scale_endpoint.clone(), self.config.scale));
+        }
+        if self.robot.is_none() {
+            self.robot = Some(RobotClient::spawn(
+                self.robot_addr.clone(),
+                self.config.limits.clone(),
+                self.config.robot.clone(),
+            ));
+        }
+    }
+
+    fn execute(&mut self, command: &Command, _now_s: f64) {
+        match command {
+            Command::Robot(c) => {
+                if let Some(r) = &self.robot {
+                    r.send(c);
+                }
+            }
+            Command::Scale(c) => {
+                if let Some(s) = &self.scale {
+                    s.send(c);
+                }
+            }
+            Command::Operator(_) | Command::Notice(_) => {}
+        }
+    }
+
+    fn poll_event(&mut self, _now_s: f64) -> Option<Event> {
+        if let Some(e) = self.robot.as_ref().and_then(RobotClient::try_event) {
+            return Some(Event::Robot(e));
+        }
+        self.scale.as_ref().and_then(ScaleClient::try_event).map(Event::Scale)
+    }
+
+    fn next_event_s(&self) -> Option<f64> {
+        None
+    }
+
+    fn describe(&self) -> String {
+        let robot = self
+            .robot
+            .as_ref()
+            .map_or_else(|| format!("bridge tcp://{} (not started)", self.robot_addr), RobotClient::describe);
+        let scale = self
+            .scale
+            .as_ref()
+            .map_or_else(|| format!("scale {} (not started)", self.scale_endpoint), ScaleClient::describe);
+        format!("{robot}; {scale}")
     }
 }

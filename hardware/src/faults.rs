@@ -134,6 +134,57 @@ impl FaultSpec {
         Ok(out)
     }
 
+    /// Parses one `--faults` spec for several devices: `device.name…` items go to that
+    /// device only (`scale.disconnect@1`), unprefixed ones to every device that knows the
+    /// name. Returns one spec per device, in the order of `devices`.
+    pub fn parse_for_devices(spec: &str, devices: &[(&str, &[Known])]) -> Result<Vec<FaultSpec>, FaultSpecError> {
+        let mut out = vec![FaultSpec::default(); devices.len()];
+        let spec = spec.trim();
+        if spec.is_empty() || spec == "none" {
+            return Ok(out);
+        }
+        for (i, raw) in spec.split(',').enumerate() {
+            let item = raw.trim();
+            let named = devices.iter().position(|(d, _)| item.strip_prefix(d).is_some_and(|r| r.starts_with('.')));
+            let targets: Vec<usize> = match named {
+                Some(k) => vec![k],
+                None => (0..devices.len()).collect(),
+            };
+            let body = match named {
+                Some(k) => &item[devices[k].0.len() + 1..],
+                None => item,
+            };
+            let mut taken = false;
+            let mut first_err = None;
+            for k in targets {
+                match FaultSpec::parse(body, devices[k].1) {
+                    Ok(one) => {
+                        taken = true;
+                        out[k].faults.extend(one.faults);
+                        out[k].settings.extend(one.settings);
+                    }
+                    Err(e) => {
+                        first_err.get_or_insert(e);
+                    }
+                }
+            }
+            if !taken {
+                let all: Vec<Known> = devices.iter().flat_map(|(_, k)| k.iter().copied()).collect();
+                let problem = match FaultSpec::parse(body, &all) {
+                    Err(e) => e.problem,
+                    Ok(_) => first_err.map(|e| e.problem).unwrap_or_else(|| "not known to this device".into()),
+                };
+                let names: Vec<&str> = devices.iter().map(|(d, _)| *d).collect();
+                return Err(FaultSpecError {
+                    index: i + 1,
+                    item: item.to_string(),
+                    problem: format!("{problem} (prefix with {} to pick a device)", names.join(". or ") + "."),
+                });
+            }
+        }
+        Ok(out)
+    }
+
     /// This spec with `defaults` filled in for every name it does not mention.
     pub fn with_defaults(mut self, defaults: &FaultSpec) -> Self {
         for (k, v) in &defaults.faults {
@@ -285,6 +336,21 @@ mod tests {
         let n = draws(7).iter().filter(|f| **f).count();
         assert!((60..=140).contains(&n), "{n} of 2000 at p = 0.05");
         assert!(!plan.fires("cr-only"));
+    }
+
+    #[test]
+    fn one_spec_splits_by_device_prefix_or_by_who_knows_the_name() {
+        const SCALE: &[Known] = &[Known::Fault("false-zero"), Known::Fault("disconnect")];
+        const ROBOT: &[Known] = &[Known::Fault("estop"), Known::Fault("disconnect")];
+        let devices = [("scale", SCALE), ("robot", ROBOT)];
+        let v = FaultSpec::parse_for_devices("false-zero=0.1,estop@2,robot.disconnect@1", &devices).unwrap();
+        assert_eq!(v[0].to_string(), "false-zero=0.1");
+        assert_eq!(v[1].to_string(), "disconnect@1,estop@2");
+        let v = FaultSpec::parse_for_devices("disconnect@3", &devices).unwrap();
+        assert_eq!((v[0].to_string(), v[1].to_string()), ("disconnect@3".into(), "disconnect@3".into()));
+        let e = FaultSpec::parse_for_devices("estop@1,estp@2", &devices).unwrap_err();
+        assert!(e.index == 2 && e.to_string().contains("did you mean `estop`"), "{e}");
+        assert!(FaultSpec::parse_for_devices("scale.estop@1", &devices).is_err());
     }
 
     #[test]

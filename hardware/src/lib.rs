@@ -40,6 +40,7 @@ pub mod runner;
 pub mod scale;
 pub mod sim_bridge;
 pub mod sim_scale;
+pub mod simulators;
 pub mod storage;
 
 /// Name of the crate, so that the binary can report which hardware layer it links.
