@@ -106,6 +106,11 @@ enum Command {
         /// --auto-accept; simulated devices only).
         #[arg(long, allow_negative_numbers = true, value_parser = non_negative)]
         speed: Option<f64>,
+        /// Hardware config: the limits every trajectory must keep before it is sent to the
+        /// bridge, and the drivers' timeouts (default: the built-in values of
+        /// hardware/pa10-lab.ron).
+        #[arg(long, conflicts_with = "sim")]
+        hardware: Option<PathBuf>,
         /// Overwrite --out if it exists (without it, an existing file is refused).
         #[arg(long)]
         force: bool,
@@ -144,6 +149,41 @@ enum Command {
         /// Also draw the cost curve as PNG.
         #[arg(long)]
         png: Option<PathBuf>,
+    },
+    /// Simulators of the scale (MT-SICS on TCP and/or a pseudo-terminal) and the robot bridge
+    /// (PROTOCOL.md on TCP), backed by the pouring model, with fault injection. Without
+    /// address flags both start on 127.0.0.1 (scale 4001, bridge 4002). Runs until
+    /// interrupted (or --for-s).
+    #[command(after_help = SIM_FAULTS_HELP)]
+    SimHardware {
+        /// Serve the scale on this TCP address (127.0.0.1:0 picks a free port).
+        #[arg(long)]
+        scale_tcp: Option<String>,
+        /// Serve the scale on a pseudo-terminal (its /dev/pts/N path is printed).
+        #[arg(long)]
+        scale_pty: bool,
+        /// Serve the robot bridge on this TCP address.
+        #[arg(long)]
+        robot_tcp: Option<String>,
+        /// Faults to inject, e.g. `false-zero=0.1,estop@2,robot.disconnect-upload@1` (see below).
+        #[arg(long, default_value = "")]
+        faults: String,
+        /// Seed of every injected fault and noise draw.
+        #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = seed)]
+        seed: u64,
+        /// Session configuration whose pouring set-up (glass, bottle, fill, start pose) is simulated.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Hardware config whose limits the simulated bridge enforces.
+        #[arg(long)]
+        hardware: Option<PathBuf>,
+        /// Simulated time runs this many times faster than the wall clock (> 0; 1 = real time).
+        /// Run the session with the same `--speed`.
+        #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = positive)]
+        time_scale: f64,
+        /// Stop after this many seconds (default: run until interrupted).
+        #[arg(long, allow_negative_numbers = true, value_parser = positive)]
+        for_s: Option<f64>,
     },
     /// Integrate a DMP set (RON) and write the trajectory as CSV.
     Rollout {
@@ -213,7 +253,20 @@ fn main() -> Result<()> {
         Some(Command::Replay { file, gui: _, tui, compare }) => {
             gui_cmd::replay(if tui { Ui::Tui } else { Ui::Gui }, &file, compare.as_deref())
         }
-        Some(Command::Run { config, resume, out, sim, scale, robot, auto_accept, epochs, speed, force, quiet }) => {
+        Some(Command::Run {
+            config,
+            resume,
+            out,
+            sim,
+            scale,
+            robot,
+            hardware,
+            auto_accept,
+            epochs,
+            speed,
+            force,
+            quiet,
+        }) => {
             session_cmd::run(session_cmd::RunOptions {
                 config,
                 resume,
@@ -224,6 +277,7 @@ fn main() -> Result<()> {
                 auto_accept,
                 epochs,
                 speed,
+                hardware,
                 force,
                 verbose: !quiet,
             })?;
@@ -266,6 +320,27 @@ fn main() -> Result<()> {
             );
             Ok(())
         }
+        Some(Command::SimHardware {
+            scale_tcp,
+            scale_pty,
+            robot_tcp,
+            faults,
+            seed,
+            config,
+            hardware,
+            time_scale,
+            for_s,
+        }) => session_cmd::sim_hardware(session_cmd::SimHardwareOptions {
+            scale_tcp,
+            scale_pty,
+            robot_tcp,
+            faults,
+            seed,
+            config,
+            hardware,
+            time_scale,
+            for_s,
+        }),
         Some(Command::Rollout { file, out }) => {
             let set = demo::read_set(&file)?;
             let n = demo::rollout(&set, &out)?;
@@ -287,6 +362,19 @@ Answers at the terminal (each prompt lists the ones it takes):
   q            abort: motion stops, the file is saved, `pourlab run --resume FILE` continues
 Anything else is not taken as an answer: the prompt is asked again.
 The GUI (`pourlab gui`) and the TUI (`pourlab tui`, `?` for its keys) run the same sessions.";
+
+/// What `sim-hardware --help` adds: the faults it can inject.
+const SIM_FAULTS_HELP: &str = "\
+--faults is a comma-separated list: `name=P` fires with probability P at each chance, `name@N` (or
+`name@N+M`) at the N-th chance, `name` always, `name:X` sets a number. `scale.` or `robot.` in front
+picks the device when both know a name.
+Scale (a chance per S/SI/T/Z command): false-zero unstable silence late split garble cr-only lf-only
+  unsolicited disconnect power-cycle kg drift error overload; settings noise-g (10) late-s (3) settle-s (0.5).
+  Default: false-zero=0.05,noise-g:10 (RAS: one false zero in twenty, ±10 g).
+Robot bridge, mid-trajectory (a chance per START): estop servo-alarm limit-switch deadman
+  tracking-error watchdog (a heartbeat gap) disconnect; disconnect-upload (per upload); delay duplicate
+  wrong-id (per reply); nan (per PROGRESS line); settings delay-s (0.3) progress-hz (10) watchdog-s (0.5)
+  silence-s (2) heartbeat-s (0.1).";
 
 /// `--runs`, `--epochs`, `--threads`, `--kernels`: a whole number, 1 or more.
 fn count(s: &str) -> Result<usize, String> {

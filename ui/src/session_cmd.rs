@@ -17,7 +17,10 @@ use pourlab::session::machine::{Session, State};
 use pourlab::session::protocol::{Answer, OperatorEvent, Prompt, PromptKind};
 use pourlab::session::record::{SessionTrial, TrialStatus};
 use pourlab::session::sim::SimDevices;
+use pourlab_hardware::config::HardwareConfig;
+use pourlab_hardware::devices::{Devices, HardwareDevices};
 use pourlab_hardware::runner::{self, Control, Pace, RunnerHandle, RunnerOptions, Snapshot};
+use pourlab_hardware::simulators::{Lab, LabOptions};
 use pourlab_hardware::storage::{FileStorage, Storage};
 
 use crate::files::{self, FileKind};
@@ -145,6 +148,8 @@ pub struct RunOptions {
     /// Session seconds per wall second (0: as fast as possible; default 0 with
     /// --auto-accept, 1 otherwise).
     pub speed: Option<f64>,
+    /// Hardware config (limits the robot client enforces, device settings).
+    pub hardware: Option<PathBuf>,
     /// Overwrite `out` if it exists.
     pub force: bool,
     /// Print one line per trial.
@@ -153,15 +158,6 @@ pub struct RunOptions {
 
 /// `pourlab run`.
 pub fn run(opts: RunOptions) -> Result<()> {
-    if !opts.sim {
-        let what = match (&opts.scale, &opts.robot) {
-            (Some(s), Some(r)) => format!("scale {s}, robot {r}"),
-            _ => "real devices".into(),
-        };
-        bail!(
-            "{what}: the hardware drivers (MT-SICS scale, PA-10 bridge) are not part of this version; run with --sim"
-        );
-    }
     let (session, out) = match (&opts.resume, &opts.config) {
         (Some(file), _) => {
             let f = read_session(file)?;
@@ -203,18 +199,23 @@ pub fn run(opts: RunOptions) -> Result<()> {
         (None, None) => bail!("give --config FILE for a new session or --resume FILE.ron"),
     };
     let headless = session.config().policy.auto_accept;
+    let (devices, device_flags) = devices_for(&opts, session.config())?;
     let pace = match opts.speed {
         Some(s) if s > 0.0 => Pace::RealTime { speed: s },
+        Some(_) if !opts.sim => bail!("--speed 0 (as fast as possible) needs the simulated devices (--sim)"),
         Some(_) => Pace::AsFastAsPossible,
-        None if headless => Pace::AsFastAsPossible,
+        None if headless && opts.sim => Pace::AsFastAsPossible,
         None => Pace::REAL,
     };
-    let devices = Box::new(SimDevices::new(session.config()));
     let storage: Box<dyn Storage> = Box::new(FileStorage::new(&out));
     let handle = runner::spawn(session, devices, storage, RunnerOptions { pace, start: true })
         .context("starting the session's worker thread")?;
-    let resume_hint =
-        format!("pourlab run --resume {} --sim{}", out.display(), if headless { " --auto-accept" } else { "" });
+    let speed_flag = opts.speed.map(|s| format!(" --speed {s}")).unwrap_or_default();
+    let resume_hint = format!(
+        "pourlab run --resume {} {device_flags}{speed_flag}{}",
+        out.display(),
+        if headless { " --auto-accept" } else { "" }
+    );
     let (session, stop) = drive(handle, headless, opts.verbose)?;
     let s = &session;
     match s.state() {
@@ -242,6 +243,37 @@ pub fn run(opts: RunOptions) -> Result<()> {
         bail!("{why}");
     }
     Ok(())
+}
+
+/// The devices of a run: the in-process simulators with `--sim`, else the MT-SICS scale
+/// and the bridge at the URLs of the flags (or of the session config's `hardware`
+/// section), with the hardware config's limits. Also the flags that name them again (for
+/// the resume hint).
+fn devices_for(opts: &RunOptions, cfg: &SessionConfig) -> Result<(Box<dyn Devices>, String)> {
+    if opts.sim {
+        return Ok((Box::new(SimDevices::new(cfg)), "--sim".into()));
+    }
+    let scale = opts.scale.clone().or_else(|| cfg.hardware.scale.clone());
+    let robot = opts.robot.clone().or_else(|| cfg.hardware.robot.clone());
+    let (Some(scale), Some(robot)) = (scale, robot) else {
+        bail!(
+            "no devices: give --sim for the simulated ones, or --scale URL and --robot URL (or `hardware: (scale: Some(\"…\"), robot: Some(\"…\"))` in the session config); `pourlab sim-hardware` starts simulators that speak the real protocols"
+        );
+    };
+    let hw = match &opts.hardware {
+        Some(p) => read_hardware(p)?,
+        None => HardwareConfig::default(),
+    };
+    let hw_flag = opts.hardware.as_ref().map(|p| format!(" --hardware {}", p.display())).unwrap_or_default();
+    let devices = HardwareDevices::new(&scale, &robot, hw)?;
+    Ok((Box::new(devices), format!("--scale {scale} --robot {robot}{hw_flag}")))
+}
+
+/// Reads a hardware config (limits and device settings); errors name the file, line and
+/// column, and a file of another kind is refused.
+pub fn read_hardware(path: &Path) -> Result<HardwareConfig> {
+    let text = files::read_expecting(path, FileKind::HardwareConfig, "--hardware")?;
+    Ok(HardwareConfig::from_ron(&text, &path.display().to_string())?)
 }
 
 /// Refuses to start a new session over an existing file: an unfinished session there is
@@ -557,5 +589,88 @@ pub fn demo() -> Result<()> {
     println!(
         "next: `pourlab experiment fig5 --out out`, `pourlab run --config sessions/sim-robot.ron --out s.ron --sim --auto-accept`, `pourlab --help`"
     );
+    Ok(())
+}
+
+/// Options of `pourlab sim-hardware`.
+pub struct SimHardwareOptions {
+    /// Scale on TCP.
+    pub scale_tcp: Option<String>,
+    /// Scale on a pseudo-terminal.
+    pub scale_pty: bool,
+    /// Bridge on TCP.
+    pub robot_tcp: Option<String>,
+    /// `--faults` spec.
+    pub faults: String,
+    /// Seed of faults and noise.
+    pub seed: u64,
+    /// Session config whose pouring set-up is simulated.
+    pub config: Option<PathBuf>,
+    /// Hardware config whose limits the bridge enforces.
+    pub hardware: Option<PathBuf>,
+    /// Simulated time per wall second.
+    pub time_scale: f64,
+    /// Stop after this long (s).
+    pub for_s: Option<f64>,
+}
+
+/// `pourlab sim-hardware`: the scale and bridge simulators until interrupted.
+pub fn sim_hardware(o: SimHardwareOptions) -> Result<()> {
+    let session = match &o.config {
+        Some(p) => read_config(p)?,
+        None => SessionConfig::default(),
+    };
+    let limits = match &o.hardware {
+        Some(p) => read_hardware(p)?.limits,
+        None => HardwareConfig::default().limits,
+    };
+    let none_given = o.scale_tcp.is_none() && !o.scale_pty && o.robot_tcp.is_none();
+    let opts = LabOptions {
+        scale_tcp: if none_given { Some("127.0.0.1:4001".into()) } else { o.scale_tcp.clone() },
+        scale_pty: o.scale_pty,
+        robot_tcp: if none_given { Some("127.0.0.1:4002".into()) } else { o.robot_tcp.clone() },
+        faults: o.faults.clone(),
+        seed: o.seed,
+        time_scale: o.time_scale,
+        session,
+        limits,
+    };
+    let lab = Lab::start(&opts)?;
+    println!("pourlab sim-hardware — simulated devices speaking the real protocols (seed {})", o.seed);
+    let mut scale_url = None;
+    if let Some(a) = lab.scale_addr() {
+        println!("scale (MT-SICS) on tcp://{a}");
+        scale_url = Some(format!("tcp://{a}"));
+    }
+    if let Some(p) = lab.scale_pty() {
+        println!("scale (MT-SICS) on serial://{}", p.display());
+        scale_url.get_or_insert(format!("serial://{}", p.display()));
+    }
+    if let Some(a) = lab.robot_addr() {
+        println!("robot bridge (hardware/PROTOCOL.md) on tcp://{a}");
+    }
+    let (sf, rf) = lab.faults();
+    println!("faults: scale {sf}; robot {rf}");
+    if o.time_scale != 1.0 {
+        println!(
+            "time runs {}× faster than the wall clock: run the session with --speed {}",
+            o.time_scale, o.time_scale
+        );
+    }
+    if let (Some(s), Some(r)) = (scale_url, lab.robot_addr()) {
+        let speed = if o.time_scale != 1.0 { format!(" --speed {}", o.time_scale) } else { String::new() };
+        println!(
+            "connect: pourlab run --config sessions/sim-robot.ron --out s.ron --scale {s} --robot tcp://{r}{speed} --auto-accept"
+        );
+    }
+    let t0 = std::time::Instant::now();
+    loop {
+        std::thread::sleep(Duration::from_millis(100));
+        if o.for_s.is_some_and(|f| t0.elapsed().as_secs_f64() >= f) {
+            break;
+        }
+    }
+    lab.stop();
+    println!("stopped");
     Ok(())
 }

@@ -1,0 +1,155 @@
+//! `pourlab sim-hardware` and `pourlab run --scale … --robot …` as a user runs them: the
+//! simulators in one process, a session through the real drivers in another, over
+//! loopback TCP and a pseudo-terminal.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Output, Stdio};
+
+const CONFIG: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../sessions/sim-robot.ron");
+
+struct Sim {
+    child: Child,
+    scale_tcp: String,
+    scale_pty: Option<String>,
+    robot: String,
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `pourlab sim-hardware` on free ports and reads the addresses it prints.
+fn sim(extra: &[&str]) -> Sim {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pourlab"))
+        .args(["sim-hardware", "--scale-tcp", "127.0.0.1:0", "--robot-tcp", "127.0.0.1:0", "--time-scale", "10"])
+        .args(extra)
+        .args(["--for-s", "300"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(child.stdout.take().unwrap()).lines();
+    let (mut scale_tcp, mut scale_pty, mut robot) = (None, None, None);
+    for line in lines.by_ref() {
+        let line = line.unwrap();
+        let url = line.split_whitespace().last().unwrap_or("").to_string();
+        if line.starts_with("scale (MT-SICS) on tcp://") {
+            scale_tcp = Some(url);
+        } else if line.starts_with("scale (MT-SICS) on serial://") {
+            scale_pty = Some(url);
+        } else if line.starts_with("robot bridge") {
+            robot = Some(url);
+        } else if line.starts_with("connect:") {
+            break;
+        }
+    }
+    Sim { child, scale_tcp: scale_tcp.expect("scale address"), scale_pty, robot: robot.expect("bridge address") }
+}
+
+fn pourlab(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pourlab")).args(args).output().unwrap()
+}
+
+/// A session through the MT-SICS driver over a pseudo-terminal and the bridge client over
+/// TCP, against `pourlab sim-hardware`, to the end; `check-session` reads what it saved.
+#[test]
+fn a_session_runs_through_the_real_drivers_against_sim_hardware() {
+    let sim = sim(&["--scale-pty", "--faults", "false-zero=0"]);
+    let scale = sim.scale_pty.clone().expect("a pty path is printed");
+    assert!(scale.starts_with("serial:///dev/"), "{scale}");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("hw.ron");
+    let out_s = out.to_str().unwrap();
+    let args = [
+        "run",
+        "--config",
+        CONFIG,
+        "--out",
+        out_s,
+        "--scale",
+        &scale,
+        "--robot",
+        &sim.robot,
+        "--speed",
+        "10",
+        "--auto-accept",
+        "--epochs",
+        "1",
+    ];
+    let o = pourlab(&args);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}\n{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("finished: 8 trials"), "{text}");
+    let o = pourlab(&["check-session", out_s]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("trials 8"));
+}
+
+/// An e-stop on the bridge (here over the TCP scale) stops a headless run for a person, and
+/// the resume hint names the devices and the pace to resume with.
+#[test]
+fn an_estop_stops_a_headless_run_and_names_how_to_resume() {
+    let sim = sim(&["--faults", "false-zero=0,estop@2"]);
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("hw.ron");
+    let out_s = out.to_str().unwrap();
+    let args = [
+        "run",
+        "--config",
+        CONFIG,
+        "--out",
+        out_s,
+        "--scale",
+        &sim.scale_tcp,
+        "--robot",
+        &sim.robot,
+        "--speed",
+        "10",
+        "--auto-accept",
+        "--epochs",
+        "1",
+    ];
+    let o = pourlab(&args);
+    let (text, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(!o.status.success(), "{text}");
+    assert!(err.contains("e-stop") && err.contains("a person has to decide"), "{err}");
+    let hint = format!("pourlab run --resume {out_s} --scale {} --robot {} --speed 10", sim.scale_tcp, sim.robot);
+    assert!(text.contains(&hint), "{text}");
+}
+
+/// Device URLs and fault specs are checked before anything starts, by name.
+#[test]
+fn bad_device_urls_and_fault_specs_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.ron");
+    let out = out.to_str().unwrap();
+    let o = pourlab(&["run", "--config", CONFIG, "--out", out, "--scale", "udp://x:1", "--robot", "tcp://127.0.0.1:9"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--scale udp://x:1") && err.contains("tcp://HOST:PORT"), "{err}");
+    let o = pourlab(&[
+        "run",
+        "--config",
+        CONFIG,
+        "--out",
+        out,
+        "--scale",
+        "tcp://127.0.0.1:9",
+        "--robot",
+        "serial:///dev/ttyS0",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("the robot bridge speaks TCP"), "{err}");
+    let o = pourlab(&["run", "--config", CONFIG, "--out", out]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("give --sim") && err.contains("sim-hardware"), "{err}");
+    let o = pourlab(&["sim-hardware", "--faults", "estp@1", "--for-s", "1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("`estp`") && err.contains("did you mean `estop`"), "{err}");
+    let hw = dir.path().join("hw.ron");
+    std::fs::write(&hw, "(\n limits: (max_sped: ()),\n)").unwrap();
+    let o = pourlab(&["sim-hardware", "--hardware", hw.to_str().unwrap(), "--for-s", "1"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("hw.ron:2:") && err.contains("did you mean `max_speed`"), "{err}");
+}
