@@ -13,9 +13,9 @@
 //!   its client, which re-checks every trajectory against the hardware config's limits
 //!   (the second line of defence) before a byte is sent.
 //! * [`config`] — the hardware config file: limits and device settings.
-//! * [`faults`], [`bench`], [`sim_scale`], [`sim_bridge`] — device simulators that speak the
-//!   same protocols on loopback (and a pseudo-terminal), backed by the pouring model, with
-//!   fault injection.
+//! * [`faults`], [`bench`], [`sim_scale`], [`sim_bridge`], [`simulators`] — device simulators
+//!   that speak the same protocols on loopback (and a pseudo-terminal), backed by the
+//!   pouring model, with fault injection.
 //! * [`storage`] — where session files go: atomic writes to disk, or memory for tests.
 //! * [`runner`] — the one wall-clock runner: owns a session and its devices on a worker
 //!   thread, autosaves, and talks to any front end (CLI, GUI, TUI) over channels —
