@@ -227,4 +227,14 @@ fn faults_over_the_real_protocols_are_recorded_and_the_session_completes() {
     // the arm reconnected after the drop and after the watchdog
     let connects = r.log.iter().filter(|e| matches!(e, Entry::Ev(Event::Robot(RobotEvent::Connected { .. })))).count();
     assert!(connects >= 3, "{connects} connects");
+    // ... and the session's record says so, for the file
+    let robot: Vec<bool> = r
+        .session
+        .connections()
+        .iter()
+        .filter(|c| c.device == pourlab::session::record::DeviceKind::Robot)
+        .map(|c| c.connected)
+        .collect();
+    assert!(robot.iter().filter(|c| !**c).count() >= 2, "losses recorded: {robot:?}");
+    assert!(robot.iter().filter(|c| **c).count() >= 3, "reconnects recorded: {robot:?}");
 }

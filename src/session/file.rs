@@ -19,7 +19,7 @@ use thiserror::Error;
 
 use super::config::SessionConfig;
 use super::machine::{Session, SessionError};
-use super::record::{DecisionRecord, EpochSnapshot, FaultRecord, IgnoredEvent, SessionTrial};
+use super::record::{ConnectionRecord, DecisionRecord, EpochSnapshot, FaultRecord, IgnoredEvent, SessionTrial};
 
 /// Current format version.
 pub const FORMAT_VERSION: u32 = 3;
@@ -65,6 +65,8 @@ pub struct SessionFile {
     pub session_decisions: Vec<DecisionRecord>,
     /// Events recorded and otherwise ignored (replies to nobody, stale answers).
     pub ignored: Vec<IgnoredEvent>,
+    /// Every connect, reconnect and loss of connection of the devices.
+    pub connections: Vec<ConnectionRecord>,
     /// Learner state after every epoch.
     pub snapshots: Vec<EpochSnapshot>,
 }
@@ -81,6 +83,7 @@ impl Default for SessionFile {
             session_faults: Vec::new(),
             session_decisions: Vec::new(),
             ignored: Vec::new(),
+            connections: Vec::new(),
             snapshots: Vec::new(),
         }
     }
@@ -159,6 +162,7 @@ impl SessionFile {
         )?;
         s.session_decisions = self.session_decisions.clone();
         s.ignored = self.ignored.clone();
+        s.connections = self.connections.clone();
         Ok(s)
     }
 
@@ -211,6 +215,7 @@ impl Session {
             session_faults: self.session_faults().to_vec(),
             session_decisions: self.session_decisions().to_vec(),
             ignored: self.ignored().to_vec(),
+            connections: self.connections().to_vec(),
             snapshots: self.snapshots().to_vec(),
         }
     }

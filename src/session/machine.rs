@@ -33,8 +33,8 @@ use super::protocol::{
     RequestId, RobotCommand, RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
 };
 use super::record::{
-    DecidedBy, Decision, DecisionRecord, EpochSnapshot, FaultRecord, Flag, IgnoredEvent, RawReading, ReadingSource,
-    SessionTrial, TiltAttempt, TrialStatus,
+    ConnectionRecord, DecidedBy, Decision, DecisionRecord, DeviceKind, EpochSnapshot, FaultRecord, Flag, IgnoredEvent,
+    RawReading, ReadingSource, SessionTrial, TiltAttempt, TrialStatus,
 };
 use super::safety::{self, Pose, SafeTrajectory, Trajectory};
 use super::timer::{Timer, TimerTable};
@@ -273,6 +273,7 @@ pub struct Session {
     pub(super) session_faults: Vec<FaultRecord>,
     pub(super) session_decisions: Vec<DecisionRecord>,
     pub(super) ignored: Vec<IgnoredEvent>,
+    pub(super) connections: Vec<ConnectionRecord>,
     pub(super) snapshots: Vec<EpochSnapshot>,
     pub(super) current: Option<SessionTrial>,
     trajectory: Option<SafeTrajectory>,
@@ -321,6 +322,7 @@ impl Session {
             session_faults: Vec::new(),
             session_decisions: Vec::new(),
             ignored: Vec::new(),
+            connections: Vec::new(),
             snapshots: Vec::new(),
             current: None,
             trajectory: None,
@@ -505,6 +507,15 @@ impl Session {
     /// Events that were recorded and otherwise ignored (replies to nobody, stale answers).
     pub fn ignored(&self) -> &[IgnoredEvent] {
         &self.ignored
+    }
+
+    /// Every connect, reconnect and loss of connection of the devices, in order.
+    pub fn connections(&self) -> &[ConnectionRecord] {
+        &self.connections
+    }
+
+    fn connection(&mut self, device: DeviceKind, connected: bool, detail: String) {
+        self.connections.push(ConnectionRecord { at_s: self.now_s, device, connected, detail });
     }
 
     /// Learner snapshots per epoch.
@@ -797,6 +808,7 @@ impl Session {
     fn on_robot(&mut self, ev: &RobotEvent, event: &Event) -> Step {
         match ev {
             RobotEvent::Connected { pose } => {
+                self.connection(DeviceKind::Robot, true, format!("arm at {}", fmt_pose(pose)));
                 self.arm.connected = true;
                 self.arm.pose = Some(*pose);
                 self.note(false, format!("arm connected at {}", fmt_pose(pose)));
@@ -831,6 +843,7 @@ impl Session {
                 Ok(())
             }
             RobotEvent::Disconnected => {
+                self.connection(DeviceKind::Robot, false, "connection to the robot bridge lost".into());
                 self.arm = ArmStatus::default();
                 self.robot_req = None;
                 self.timers.stop(Timer::Upload);
@@ -947,12 +960,14 @@ impl Session {
     fn on_scale(&mut self, ev: &ScaleEvent, event: &Event) -> Step {
         match ev {
             ScaleEvent::Connected { device } => {
+                self.connection(DeviceKind::Scale, true, device.clone());
                 self.scale.device = Some(device.clone());
                 self.scale.disconnected = false;
                 self.note(false, format!("scale connected: {device}"));
                 Ok(())
             }
             ScaleEvent::Disconnected => {
+                self.connection(DeviceKind::Scale, false, "connection to the scale lost".into());
                 self.scale.disconnected = true;
                 self.scale_req = None;
                 self.timers.stop(Timer::Tare);

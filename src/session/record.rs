@@ -252,3 +252,27 @@ pub struct IgnoredEvent {
     /// Why it was ignored.
     pub reason: String,
 }
+
+/// Which device a connection record is about.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum DeviceKind {
+    /// The robot bridge.
+    Robot,
+    /// The scale.
+    Scale,
+}
+
+/// A device connected (or reconnected) or lost its connection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConnectionRecord {
+    /// Session time (s).
+    pub at_s: f64,
+    /// Which device.
+    pub device: DeviceKind,
+    /// True for a connect, false for a loss.
+    pub connected: bool,
+    /// What the device reported (the scale's identity, the arm's pose), or why the link
+    /// was lost.
+    pub detail: String,
+}
