@@ -86,7 +86,8 @@ fn bad_demonstrations_are_reported_with_line_and_column() {
     let out = dir.path().join("x.ron");
     let out = out.to_str().unwrap();
     let cases = [
-        ("empty.csv", "", "first column must be `t`"),
+        ("empty.csv", "", "the file is empty"),
+        ("nocolumn.csv", "x,y\n0,1\n", "first column must be `t` (time in seconds), found `x`"),
         ("header.csv", "t\n0\n1\n2\n3\n4\n", "no DOF columns"),
         ("short.csv", "t,y\n0,1\n1,2\n", "at least 5"),
         ("nan.csv", "t,y\n0,1\n1,2\n2,x\n3,1\n4,1\n", "line 4, column `y`: `x` is not a number"),
