@@ -69,6 +69,13 @@ fn session_config(epochs: usize) -> SessionConfig {
     let mut cfg: SessionConfig = ron::from_str(&text).unwrap();
     cfg.schedule.epochs = epochs;
     cfg.policy = Policy { auto_retry_faults: 0, ..Policy::headless() };
+    // the session's timeouts are session time, which runs TIME_SCALE× faster here: scale
+    // them up so that they mean the wall time they mean in the lab, as the drivers'
+    // watchdogs (wall time) do
+    let t = &mut cfg.timeouts;
+    for x in [&mut t.tare_s, &mut t.upload_s, &mut t.motion_margin_s, &mut t.reading_s, &mut t.stop_s] {
+        *x *= TIME_SCALE;
+    }
     cfg
 }
 
@@ -83,7 +90,9 @@ struct Run {
 fn run(epochs: usize, faults: &str) -> Run {
     let cfg = session_config(epochs);
     let mut opts = LabOptions::loopback(cfg.clone());
-    opts.faults = faults.into();
+    // both watchdogs at 2 s against 0.1 s heartbeats (20×: a loaded test machine must not
+    // trip them); an injected heartbeat gap lasts 5 s
+    opts.faults = format!("{faults},watchdog-s:2,silence-s:5");
     opts.time_scale = TIME_SCALE;
     opts.seed = 7;
     let lab = Lab::start(&opts).expect("simulators start");
@@ -92,6 +101,7 @@ fn run(epochs: usize, faults: &str) -> Run {
     let mut hw = HardwareConfig::default();
     // generous driver timeouts (wall time), well above what the simulators need
     hw.scale.stable_timeout_s = 5.0;
+    hw.robot.watchdog_s = 2.0;
     let log: Log = Arc::default();
     let devices = Logged { inner: HardwareDevices::new(&scale, &robot, hw).unwrap(), log: log.clone() };
     let storage = MemoryStorage::default();

@@ -21,6 +21,31 @@ impl Drop for Sim {
     }
 }
 
+/// A hardware config with both watchdogs at 2 s against 0.1 s heartbeats (20×: a loaded
+/// test machine must not trip them).
+const HW: &str = "(robot: (watchdog_s: 2.0))";
+const SIM_WATCHDOG: &str = "watchdog-s:2";
+
+fn hardware_config(dir: &std::path::Path) -> String {
+    let p = dir.join("hw-test.ron");
+    std::fs::write(&p, HW).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+/// The shipped session config with its timeouts (session time, which runs 10× faster
+/// here) scaled up 10×, so they mean the wall time they mean in the lab.
+fn scaled_config(dir: &std::path::Path) -> String {
+    let mut cfg: pourlab::session::config::SessionConfig =
+        ron::from_str(&std::fs::read_to_string(CONFIG).unwrap()).unwrap();
+    let t = &mut cfg.timeouts;
+    for x in [&mut t.tare_s, &mut t.upload_s, &mut t.motion_margin_s, &mut t.reading_s, &mut t.stop_s] {
+        *x *= 10.0;
+    }
+    let p = dir.join("session-10x.ron");
+    std::fs::write(&p, ron::ser::to_string(&cfg).unwrap()).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
 /// Starts `pourlab sim-hardware` on free ports and reads the addresses it prints.
 fn sim(extra: &[&str]) -> Sim {
     let mut child = Command::new(env!("CARGO_BIN_EXE_pourlab"))
@@ -56,16 +81,18 @@ fn pourlab(args: &[&str]) -> Output {
 /// TCP, against `pourlab sim-hardware`, to the end; `check-session` reads what it saved.
 #[test]
 fn a_session_runs_through_the_real_drivers_against_sim_hardware() {
-    let sim = sim(&["--scale-pty", "--faults", "false-zero=0"]);
+    let sim = sim(&["--scale-pty", "--faults", &format!("false-zero=0,{SIM_WATCHDOG}")]);
     let scale = sim.scale_pty.clone().expect("a pty path is printed");
     assert!(scale.starts_with("serial:///dev/"), "{scale}");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("hw.ron");
     let out_s = out.to_str().unwrap();
+    let hw = hardware_config(dir.path());
+    let config = scaled_config(dir.path());
     let args = [
         "run",
         "--config",
-        CONFIG,
+        &config,
         "--out",
         out_s,
         "--scale",
@@ -77,6 +104,8 @@ fn a_session_runs_through_the_real_drivers_against_sim_hardware() {
         "--auto-accept",
         "--epochs",
         "1",
+        "--hardware",
+        &hw,
     ];
     let o = pourlab(&args);
     let text = String::from_utf8_lossy(&o.stdout);
@@ -91,14 +120,16 @@ fn a_session_runs_through_the_real_drivers_against_sim_hardware() {
 /// the resume hint names the devices and the pace to resume with.
 #[test]
 fn an_estop_stops_a_headless_run_and_names_how_to_resume() {
-    let sim = sim(&["--faults", "false-zero=0,estop@2"]);
+    let sim = sim(&["--faults", &format!("false-zero=0,estop@2,{SIM_WATCHDOG}")]);
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("hw.ron");
     let out_s = out.to_str().unwrap();
+    let hw = hardware_config(dir.path());
+    let config = scaled_config(dir.path());
     let args = [
         "run",
         "--config",
-        CONFIG,
+        &config,
         "--out",
         out_s,
         "--scale",
@@ -110,12 +141,17 @@ fn an_estop_stops_a_headless_run_and_names_how_to_resume() {
         "--auto-accept",
         "--epochs",
         "1",
+        "--hardware",
+        &hw,
     ];
     let o = pourlab(&args);
     let (text, err) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
     assert!(!o.status.success(), "{text}");
     assert!(err.contains("e-stop") && err.contains("a person has to decide"), "{err}");
-    let hint = format!("pourlab run --resume {out_s} --scale {} --robot {} --speed 10", sim.scale_tcp, sim.robot);
+    let hint = format!(
+        "pourlab run --resume {out_s} --scale {} --robot {} --hardware {hw} --speed 10",
+        sim.scale_tcp, sim.robot
+    );
     assert!(text.contains(&hint), "{text}");
 }
 
@@ -123,6 +159,7 @@ fn an_estop_stops_a_headless_run_and_names_how_to_resume() {
 #[test]
 fn bad_device_urls_and_fault_specs_are_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();
+    let config = CONFIG.to_string();
     let out = dir.path().join("s.ron");
     let out = out.to_str().unwrap();
     let o = pourlab(&["run", "--config", CONFIG, "--out", out, "--scale", "udp://x:1", "--robot", "tcp://127.0.0.1:9"]);
@@ -131,7 +168,7 @@ fn bad_device_urls_and_fault_specs_are_refused_by_name() {
     let o = pourlab(&[
         "run",
         "--config",
-        CONFIG,
+        &config,
         "--out",
         out,
         "--scale",
