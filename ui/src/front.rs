@@ -135,6 +135,8 @@ pub struct Front {
     pub message: Option<String>,
     /// Every operator event sent, in order.
     pub sent: Vec<OperatorEvent>,
+    /// Real devices: the session runs in real time and the pace cannot be changed.
+    pub pace_locked: bool,
 }
 
 impl Front {
@@ -147,6 +149,7 @@ impl Front {
             manual: String::new(),
             message: None,
             sent: Vec::new(),
+            pace_locked: false,
         }
     }
 
@@ -158,6 +161,7 @@ impl Front {
             manual: String::new(),
             message: None,
             sent: Vec::new(),
+            pace_locked: false,
         }
     }
 
@@ -262,6 +266,10 @@ impl Front {
 
     /// Chooses entry `i` of [`SPEEDS`].
     pub fn set_speed(&mut self, i: usize) {
+        if self.pace_locked {
+            self.message = Some("real devices run in real time: the pace is fixed at 1×".into());
+            return;
+        }
         self.speed = i.min(SPEEDS.len() - 1);
         let pace = match SPEEDS[self.speed] {
             Some(s) => Pace::RealTime { speed: s },

@@ -7,12 +7,13 @@ use anyhow::{Context, Result, anyhow, bail};
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::machine::Session;
 use pourlab::session::sim::SimDevices;
+use pourlab_hardware::devices::Devices;
 use pourlab_hardware::runner::{self, Pace, RunnerOptions};
 use pourlab_hardware::storage::FileStorage;
 
 use crate::front::Front;
 use crate::gui::{self, DEMO_SPEED, GuiApp, Replay};
-use crate::session_cmd::{read_config, read_session};
+use crate::session_cmd::{DeviceArgs, open_devices, read_config, read_session};
 use crate::tui::{self, TuiApp};
 
 /// The demo configuration: 9 epochs of the combined learner against the simulated robot,
@@ -38,12 +39,18 @@ pub fn live_app(session: Session, out: &Path, speed: f64) -> Result<GuiApp> {
     Ok(GuiApp { front, ui: Default::default() })
 }
 
-/// A front end over a runner on `session`, saved to `out`, at `speed`.
+/// A front end over a runner on `session` with the simulated devices, saved to `out`, at
+/// `speed`.
 pub fn live_front(session: Session, out: &Path, speed: f64) -> Result<Front> {
+    let devices = Box::new(SimDevices::new(session.config()));
+    live_front_on(session, devices, out, speed)
+}
+
+/// A front end over a runner on `session` with `devices`, saved to `out`, at `speed`.
+pub fn live_front_on(session: Session, devices: Box<dyn Devices>, out: &Path, speed: f64) -> Result<Front> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let devices = Box::new(SimDevices::new(session.config()));
     let handle = runner::spawn(
         session,
         devices,
@@ -70,8 +77,26 @@ pub fn demo(which: Ui, out: Option<PathBuf>) -> Result<()> {
     open(front, which, "pourlab — demo session (simulated PA-10 and scale)")
 }
 
-/// `pourlab gui|tui [--demo] [--session FILE] [--config FILE] [--out FILE]`.
-pub fn live(which: Ui, session: Option<PathBuf>, config: Option<PathBuf>, out: Option<PathBuf>) -> Result<()> {
+/// A front end on the devices `args` name (real ones lock the pace at 1×).
+fn front_on(session: Session, args: &DeviceArgs, out: &Path) -> Result<Front> {
+    if !args.real(session.config()) {
+        return live_front(session, out, 1.0);
+    }
+    let (devices, _) = open_devices(args, session.config())?;
+    let mut front = live_front_on(session, devices, out, 1.0)?;
+    front.pace_locked = true;
+    Ok(front)
+}
+
+/// `pourlab gui|tui [--demo] [--session FILE] [--config FILE] [--out FILE] [--scale URL
+/// --robot URL [--hardware FILE]]`.
+pub fn live(
+    which: Ui,
+    devices: DeviceArgs,
+    session: Option<PathBuf>,
+    config: Option<PathBuf>,
+    out: Option<PathBuf>,
+) -> Result<()> {
     match (session, config) {
         (Some(file), _) => {
             let f = read_session(&file)?;
@@ -80,7 +105,7 @@ pub fn live(which: Ui, session: Option<PathBuf>, config: Option<PathBuf>, out: O
             }
             let s = f.restore().map_err(|e| anyhow!("{}: {e}", file.display()))?;
             let out = out.unwrap_or(file);
-            let front = live_front(s, &out, 1.0)?;
+            let front = front_on(s, &devices, &out)?;
             open(front, which, &format!("pourlab — {}", out.display()))
         }
         (None, Some(cfg)) => {
@@ -94,8 +119,11 @@ pub fn live(which: Ui, session: Option<PathBuf>, config: Option<PathBuf>, out: O
                 );
             }
             let s = Session::new(c).map_err(|e| anyhow!("{}: {e}", cfg.display()))?;
-            let front = live_front(s, &out, 1.0)?;
+            let front = front_on(s, &devices, &out)?;
             open(front, which, &format!("pourlab — {}", out.display()))
+        }
+        (None, None) if devices.real(&SessionConfig::default()) => {
+            bail!("--scale/--robot run a session: give --config FILE (a new one) or --session FILE (to continue)")
         }
         (None, None) => demo(which, out),
     }

@@ -210,6 +210,27 @@ struct LiveArgs {
     /// Where a new session is saved (default out/gui-session.ron; the demos: out/gui-demo-session.ron, out/tui-demo-session.ron).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Run on the real scale at this URL (serial:///dev/ttyUSB0?baud=9600 or tcp://host:port)
+    /// instead of the simulated devices; needs --robot.
+    #[arg(long, requires = "robot", conflicts_with = "demo")]
+    scale: Option<String>,
+    /// Run on the robot bridge at this URL (tcp://host:port); needs --scale.
+    #[arg(long, requires = "scale", conflicts_with = "demo")]
+    robot: Option<String>,
+    /// Hardware config for the real devices (limits, timeouts).
+    #[arg(long, requires = "robot")]
+    hardware: Option<PathBuf>,
+}
+
+impl LiveArgs {
+    fn devices(&self) -> session_cmd::DeviceArgs {
+        session_cmd::DeviceArgs {
+            sim: false,
+            scale: self.scale.clone(),
+            robot: self.robot.clone(),
+            hardware: self.hardware.clone(),
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -248,8 +269,8 @@ fn main() -> Result<()> {
         None if gui::display_available() => gui_cmd::demo(Ui::Gui, None),
         None if std::io::stdout().is_terminal() && std::io::stdin().is_terminal() => gui_cmd::demo(Ui::Tui, None),
         None => session_cmd::demo(),
-        Some(Command::Gui(a)) => gui_cmd::live(Ui::Gui, a.session, a.config, a.out),
-        Some(Command::Tui(a)) => gui_cmd::live(Ui::Tui, a.session, a.config, a.out),
+        Some(Command::Gui(a)) => gui_cmd::live(Ui::Gui, a.devices(), a.session, a.config, a.out),
+        Some(Command::Tui(a)) => gui_cmd::live(Ui::Tui, a.devices(), a.session, a.config, a.out),
         Some(Command::Replay { file, gui: _, tui, compare }) => {
             gui_cmd::replay(if tui { Ui::Tui } else { Ui::Gui }, &file, compare.as_deref())
         }
@@ -271,13 +292,10 @@ fn main() -> Result<()> {
                 config,
                 resume,
                 out,
-                sim,
-                scale,
-                robot,
+                devices: session_cmd::DeviceArgs { sim, scale, robot, hardware },
                 auto_accept,
                 epochs,
                 speed,
-                hardware,
                 force,
                 verbose: !quiet,
             })?;

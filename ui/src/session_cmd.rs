@@ -135,12 +135,8 @@ pub struct RunOptions {
     pub resume: Option<PathBuf>,
     /// Where to save (default: the resumed file).
     pub out: Option<PathBuf>,
-    /// Simulated devices.
-    pub sim: bool,
-    /// Real scale URL.
-    pub scale: Option<String>,
-    /// Real robot bridge URL.
-    pub robot: Option<String>,
+    /// The devices.
+    pub devices: DeviceArgs,
     /// Accept valid readings without asking; flagged ones are retried, then rejected.
     pub auto_accept: bool,
     /// Override the number of epochs.
@@ -148,8 +144,6 @@ pub struct RunOptions {
     /// Session seconds per wall second (0: as fast as possible; default 0 with
     /// --auto-accept, 1 otherwise).
     pub speed: Option<f64>,
-    /// Hardware config (limits the robot client enforces, device settings).
-    pub hardware: Option<PathBuf>,
     /// Overwrite `out` if it exists.
     pub force: bool,
     /// Print one line per trial.
@@ -199,12 +193,12 @@ pub fn run(opts: RunOptions) -> Result<()> {
         (None, None) => bail!("give --config FILE for a new session or --resume FILE.ron"),
     };
     let headless = session.config().policy.auto_accept;
-    let (devices, device_flags) = devices_for(&opts, session.config())?;
+    let (devices, device_flags) = open_devices(&opts.devices, session.config())?;
     let pace = match opts.speed {
         Some(s) if s > 0.0 => Pace::RealTime { speed: s },
-        Some(_) if !opts.sim => bail!("--speed 0 (as fast as possible) needs the simulated devices (--sim)"),
+        Some(_) if !opts.devices.sim => bail!("--speed 0 (as fast as possible) needs the simulated devices (--sim)"),
         Some(_) => Pace::AsFastAsPossible,
-        None if headless && opts.sim => Pace::AsFastAsPossible,
+        None if headless && opts.devices.sim => Pace::AsFastAsPossible,
         None => Pace::REAL,
     };
     let storage: Box<dyn Storage> = Box::new(FileStorage::new(&out));
@@ -245,26 +239,47 @@ pub fn run(opts: RunOptions) -> Result<()> {
     Ok(())
 }
 
-/// The devices of a run: the in-process simulators with `--sim`, else the MT-SICS scale
-/// and the bridge at the URLs of the flags (or of the session config's `hardware`
+/// Which devices a session runs on (the flags of `run`, `gui` and `tui`).
+#[derive(Debug, Clone, Default)]
+pub struct DeviceArgs {
+    /// The in-process simulators.
+    pub sim: bool,
+    /// Scale URL.
+    pub scale: Option<String>,
+    /// Robot bridge URL.
+    pub robot: Option<String>,
+    /// Hardware config.
+    pub hardware: Option<PathBuf>,
+}
+
+impl DeviceArgs {
+    /// True when the session runs on the real drivers (URLs given by flags or by the
+    /// session config's `hardware` section) rather than the in-process simulators.
+    pub fn real(&self, cfg: &SessionConfig) -> bool {
+        !self.sim && (self.scale.is_some() || self.robot.is_some() || cfg.hardware.scale.is_some())
+    }
+}
+
+/// The devices of a session: the in-process simulators with `--sim`, else the MT-SICS
+/// scale and the bridge at the URLs of the flags (or of the session config's `hardware`
 /// section), with the hardware config's limits. Also the flags that name them again (for
 /// the resume hint).
-fn devices_for(opts: &RunOptions, cfg: &SessionConfig) -> Result<(Box<dyn Devices>, String)> {
-    if opts.sim {
+pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig) -> Result<(Box<dyn Devices>, String)> {
+    if args.sim {
         return Ok((Box::new(SimDevices::new(cfg)), "--sim".into()));
     }
-    let scale = opts.scale.clone().or_else(|| cfg.hardware.scale.clone());
-    let robot = opts.robot.clone().or_else(|| cfg.hardware.robot.clone());
+    let scale = args.scale.clone().or_else(|| cfg.hardware.scale.clone());
+    let robot = args.robot.clone().or_else(|| cfg.hardware.robot.clone());
     let (Some(scale), Some(robot)) = (scale, robot) else {
         bail!(
             "no devices: give --sim for the simulated ones, or --scale URL and --robot URL (or `hardware: (scale: Some(\"…\"), robot: Some(\"…\"))` in the session config); `pourlab sim-hardware` starts simulators that speak the real protocols"
         );
     };
-    let hw = match &opts.hardware {
+    let hw = match &args.hardware {
         Some(p) => read_hardware(p)?,
         None => HardwareConfig::default(),
     };
-    let hw_flag = opts.hardware.as_ref().map(|p| format!(" --hardware {}", p.display())).unwrap_or_default();
+    let hw_flag = args.hardware.as_ref().map(|p| format!(" --hardware {}", p.display())).unwrap_or_default();
     let devices = HardwareDevices::new(&scale, &robot, hw)?;
     Ok((Box::new(devices), format!("--scale {scale} --robot {robot}{hw_flag}")))
 }

@@ -190,3 +190,48 @@ fn bad_device_urls_and_fault_specs_are_refused_by_name() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("hw.ron:2:") && err.contains("did you mean `max_speed`"), "{err}");
 }
+
+/// The operator UIs' front end on the real drivers (against the simulators in-process):
+/// the view shows both devices connected and the session running, and the pace stays at
+/// real time whatever the operator clicks.
+#[test]
+fn the_operator_front_end_runs_on_the_real_drivers_with_the_pace_locked() {
+    use pourlab::session::config::SessionConfig;
+    use pourlab::session::machine::Session;
+    use pourlab_hardware::config::HardwareConfig;
+    use pourlab_hardware::devices::HardwareDevices;
+    use pourlab_hardware::simulators::{Lab, LabOptions};
+
+    let cfg: SessionConfig = ron::from_str(&std::fs::read_to_string(CONFIG).unwrap()).unwrap();
+    let lab = Lab::start(&LabOptions::loopback(cfg.clone())).unwrap();
+    let devices = HardwareDevices::new(
+        &format!("tcp://{}", lab.scale_addr().unwrap()),
+        &format!("tcp://{}", lab.robot_addr().unwrap()),
+        HardwareConfig::default(),
+    )
+    .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("gui-hw.ron");
+    let mut front =
+        pourlab_ui::gui_cmd::live_front_on(Session::new(cfg).unwrap(), Box::new(devices), &out, 1.0).unwrap();
+    front.pace_locked = true;
+    let t0 = std::time::Instant::now();
+    loop {
+        assert!(t0.elapsed() < std::time::Duration::from_secs(30), "the devices did not connect");
+        front.refresh();
+        if let Some(v) = front.view()
+            && v.devices.arm.connected
+            && v.devices.arm.ready
+            && v.devices.scale.device.as_deref().is_some_and(|d| d.contains("SN"))
+        {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let before = front.speed;
+    front.set_speed(before + 2);
+    assert_eq!(front.speed, before, "the pace did not change");
+    assert!(front.message.as_deref().unwrap_or("").contains("real time"), "{:?}", front.message);
+    front.close();
+    lab.stop();
+}
