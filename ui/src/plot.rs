@@ -68,11 +68,23 @@ fn bounds(series: &[Series<'_>]) -> ((f64, f64), (f64, f64)) {
         xr = (0.0, 1.0);
         yr = (0.0, 1.0);
     }
-    let pad = |r: (f64, f64)| {
+    let pad = |r: (f64, f64), top: f64| {
         let w = (r.1 - r.0).abs().max(1e-9);
-        (r.0 - 0.05 * w, r.1 + 0.05 * w)
+        (r.0 - 0.05 * w, r.1 + top * w)
     };
-    (pad(xr), pad(yr))
+    // headroom above the data for the legend (upper right), so it covers no point
+    (pad(xr, 0.05), pad(yr, 0.3))
+}
+
+/// A tick label: whole numbers without a decimal point (trial 5, not 5.0), others with
+/// the digits they need (at most 3 decimals).
+pub fn tick(v: &f64) -> String {
+    if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
+        format!("{:.0}", v.round())
+    } else {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    }
 }
 
 /// Fails with a plain message naming `path` when the PNG cannot be created there (a
@@ -104,6 +116,8 @@ pub fn panels_png(path: &Path, panels: &[Panel<'_>], cols: usize, width: u32, he
             .x_desc(panel.x_label.as_str())
             .y_desc(panel.y_label.as_str())
             .label_style(("sans-serif", 13))
+            .x_label_formatter(&tick)
+            .y_label_formatter(&tick)
             .light_line_style(RGBColor(235, 235, 235))
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
@@ -130,10 +144,14 @@ pub fn panels_png(path: &Path, panels: &[Panel<'_>], cols: usize, width: u32, he
                     .map_err(|e| anyhow!("{e}"))?
                     .label(s.label.as_str())
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+                // a value between two gaps has no neighbour to draw a line to: a dot
+                let lone = s.points.split(|p| !p.1.is_finite()).filter(|run| run.len() == 1).map(|run| run[0]);
+                chart.draw_series(lone.map(|p| Circle::new(p, 3, color.filled()))).map_err(|e| anyhow!("{e}"))?;
             }
         }
         chart
             .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
             .background_style(WHITE.mix(0.85))
             .border_style(BLACK)
             .label_font(("sans-serif", 13))
@@ -142,4 +160,15 @@ pub fn panels_png(path: &Path, panels: &[Panel<'_>], cols: usize, width: u32, he
     }
     root.present().with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn ticks_show_whole_numbers_without_a_decimal_point() {
+        assert_eq!(super::tick(&5.0), "5");
+        assert_eq!(super::tick(&2.5), "2.5");
+        assert_eq!(super::tick(&0.125), "0.125");
+        assert_eq!(super::tick(&-1.0), "-1");
+    }
 }
