@@ -250,11 +250,13 @@ impl Evaluator {
         Ok(self.cost.total())
     }
 
-    /// Rolls the three DMPs out without running the pouring model.
+    /// Rolls the three DMPs out without running the pouring model, with the trial's
+    /// leading-kernel noise and acceleration noise (NAC's exploration), so the trajectory
+    /// is the one the learner is told about.
     pub fn roll(&mut self, shape: &TrialShape<'_>) -> Result<(), TaskError> {
         for i in 0..DOFS {
             let start = DmpState::at_rest(self.task.start[i]);
-            self.rollout.run_dof(
+            self.rollout.run_dof_perturbed(
                 &self.task.dmp,
                 &self.basis,
                 i,
@@ -262,6 +264,7 @@ impl Evaluator {
                 shape.goal[i],
                 shape.weights[i],
                 shape.noise[i],
+                shape.accel_noise[i],
             )?;
         }
         Ok(())
