@@ -33,5 +33,6 @@ pub mod pouring;
 pub mod rng;
 pub mod session;
 pub mod task;
+pub mod two_phase;
 
 pub use error::ParamError;
