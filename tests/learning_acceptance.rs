@@ -3,6 +3,8 @@
 //! the CLI's default seed, so the README's table and these assertions agree.
 
 use pourlab::experiments::learning::{self, Fig5Row, fig5_rows};
+use pourlab::learn::nac::NacConfig;
+use pourlab::learn::schedule::ShapeConfig;
 
 const SEED: u64 = 1;
 const RUNS: u64 = 20;
@@ -43,6 +45,22 @@ fn nac_ends_worse_than_pi2() {
     let nac = median(final_costs(&row(7)));
     let pi2 = median(final_costs(&row(5)));
     assert!(nac > 2.0 * pi2, "NAC {nac} vs PI² {pi2}");
+}
+
+/// README, "NAC is worse at the end": with its acceleration noise reaching the rollout,
+/// NAC's step size dominates. With RAS's γ_N ∈ [0.1, 1] it stays near where it started
+/// (measured median 1.72 after 6 epochs); with γ_N ∈ [1000, 10⁴] it learns (0.37), and
+/// still ends worse than PI² (row 5).
+#[test]
+fn nac_learns_only_with_learning_rates_far_above_the_papers() {
+    let paper = median(final_costs(&row(7)));
+    let mut large = row(7);
+    large.config.shape = ShapeConfig::Nac(NacConfig { gamma_min: 1000.0, gamma_max: 10000.0, ..NacConfig::default() });
+    let large = median(final_costs(&large));
+    let pi2 = median(final_costs(&row(5)));
+    assert!(paper > 1.5, "NAC with γ_N ∈ [0.1, 1] reached {paper}");
+    assert!(large < 0.5, "NAC with γ_N ∈ [1000, 10⁴] reached only {large}");
+    assert!(large > pi2, "NAC {large} vs PI² {pi2}");
 }
 
 /// RAS §3.1: goal and weight learning together beat goal first, then weights.

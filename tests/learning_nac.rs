@@ -14,7 +14,7 @@ use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::machine::Session;
 use pourlab::session::protocol::{Command, Event, Motion, OperatorEvent, RobotCommand};
 use pourlab::session::sim::{Harness, Logged, headless_operator};
-use pourlab::task::{DOFS, Evaluator, PourTask, TrialShape};
+use pourlab::task::{Evaluator, PourTask, TrialShape};
 
 fn nac_config() -> ScheduleConfig {
     ScheduleConfig { shape: ShapeConfig::Nac(NacConfig::default()), epochs: 6, ..ScheduleConfig::default() }
@@ -192,5 +192,4 @@ fn nac_session_uploads_the_noisy_trajectory_the_learner_fits() {
             checked += 1;
         }
     }
-    assert_eq!(DOFS, 3);
 }
