@@ -13,7 +13,7 @@
 //!   its client, which re-checks every trajectory against the hardware config's limits
 //!   (the second line of defence) before a byte is sent.
 //! * [`config`] — the hardware config file: limits and device settings.
-//! * [`faults`], [`bench`], [`sim_scale`], [`sim_bridge`], [`simulators`] — device simulators
+//! * [`faults`], [`bench`](mod@bench), [`sim_scale`], [`sim_bridge`], [`simulators`] — device simulators
 //!   that speak the same protocols on loopback (and a pseudo-terminal), backed by the
 //!   pouring model, with fault injection.
 //! * [`storage`] — where session files go: atomic writes to disk, or memory for tests.
