@@ -70,7 +70,7 @@ pub struct RunnerStatus {
     pub wall_elapsed_s: f64,
     /// Where files are saved.
     pub storage: String,
-    /// The devices.
+    /// The devices and the state of their links, as of this snapshot.
     pub devices: String,
     /// Saves that succeeded.
     pub saves: usize,
@@ -395,6 +395,8 @@ impl Worker {
         self.revision += 1;
         self.status.wall_elapsed_s = self.started.elapsed().as_secs_f64();
         self.status.pace = self.clock.pace;
+        // the drivers' link state (endpoint, connected or not, timeouts, discarded lines)
+        self.status.devices = self.devices.describe();
         let opts = ViewOptions { field_slice_phi_rad: self.field_slice, now_s: Some(self.now_s) };
         self.views.publish(Snapshot {
             revision: self.revision,

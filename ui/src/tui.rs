@@ -503,7 +503,14 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
             .wrap(Wrap { trim: true })
             .block(Block::default().borders(Borders::ALL).title(" hardware "));
     }
-    let mut lines = vec![
+    let mut lines = Vec::new();
+    if app.front.pace_locked
+        && let Some(snap) = app.front.snapshot()
+    {
+        // real devices: the links themselves (endpoints, connected or not, timeouts)
+        lines.push(Line::from(format!("devices: {}", snap.runner.devices)));
+    }
+    lines.extend([
         Line::from(format!(
             "arm {} · {}{}",
             if d.arm.connected { "connected" } else { "NOT CONNECTED" },
@@ -522,7 +529,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
                 d.scale.device.clone().unwrap_or("no report".into())
             }
         )),
-    ];
+    ]);
     if let Some(r) = &d.scale.last {
         let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
         let text = format!(

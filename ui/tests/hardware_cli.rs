@@ -228,6 +228,8 @@ fn the_operator_front_end_runs_on_the_real_drivers_with_the_pace_locked() {
         }
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
+    let links = front.snapshot().unwrap().runner.devices.clone();
+    assert!(links.contains(&lab.robot_addr().unwrap().to_string()), "the hardware panel names the links: {links}");
     let before = front.speed;
     front.set_speed(before + 2);
     assert_eq!(front.speed, before, "the pace did not change");

@@ -268,6 +268,9 @@ impl GuiApp {
             self.front.act(Action::EStop);
         }
         ui.small("software protective stop — the arm's hard-wired e-stop stays mandatory");
+        if let Some(snap) = self.front.snapshot() {
+            ui.small(format!("devices: {}", snap.runner.devices));
+        }
         let Some(view) = self.view().cloned() else { return };
         let d = &view.devices;
         ui.heading("arm");
