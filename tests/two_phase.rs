@@ -82,11 +82,8 @@ fn the_join_is_the_same_sequencing_as_fig2() {
         }
         let out = tp.run(&start(), &GOAL).unwrap();
         for (i, &goal) in GOAL.iter().enumerate() {
-            let first = Segment {
-                params: DmpParams { steps: 60, ..tp.approach.clone() },
-                goal,
-                weights: vec![0.0; 15],
-            };
+            let first =
+                Segment { params: DmpParams { steps: 60, ..tp.approach.clone() }, goal, weights: vec![0.0; 15] };
             let second = Segment {
                 params: tp.pour.params.clone(),
                 goal: goal + tp.pour.dofs[i].displacement,
