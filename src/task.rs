@@ -157,7 +157,8 @@ impl PourTask {
     }
 }
 
-/// Start pose of the simulated task: wrist at y = −0.10 m, z = 0.10 m, bottle upright.
+/// Start pose of the simulated task: wrist at y = −0.18 m, z = 0.10 m, bottle upright
+/// (7 cm beside the glass axis, see README "Pouring model geometry").
 pub const SIM_START: [f64; DOFS] = [-0.18, 0.10, 0.0];
 /// Initial goals of the simulated task (see README, "Pouring model geometry").
 pub const SIM_INITIAL_GOAL: [f64; DOFS] = [-0.28, -0.05, 2.6];

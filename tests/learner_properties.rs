@@ -109,7 +109,7 @@ proptest! {
             if s.plan().is_none() {
                 break;
             }
-            let outcome = o.map(|c| TrialOutcome { cost: CostTrace { per_step: vec![c / steps as f64; steps], terminal: c }, reward: 1.0 - c / 10.0 });
+            let outcome = o.map(|c| TrialOutcome::new(CostTrace { per_step: vec![c / steps as f64; steps], terminal: c }, 1.0 - c / 10.0));
             s.report(outcome.as_ref()).unwrap();
             prop_assert!(s.weights().iter().flatten().all(|w| w.is_finite()));
         }

@@ -57,8 +57,7 @@ fn nac_exploration_noise_reaches_the_rollout() {
 
         let noisy_cost = ev.evaluate(&plan.shape()).unwrap();
         let noisy = ev.tracks().to_vec();
-        let outcome =
-            pourlab::learn::schedule::TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+        let outcome = pourlab::learn::schedule::TrialOutcome::new(ev.cost().clone(), ev.pour().total_target());
         let w = &plan.weights;
         let plain_cost = ev.evaluate(&TrialShape::plain(plan.goal, [&w[0], &w[1], &w[2]])).unwrap();
         let plain = ev.tracks().to_vec();

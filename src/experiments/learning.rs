@@ -46,7 +46,11 @@ pub fn run(cfg: &ScheduleConfig, seed: u64, run: u64) -> Result<RunResult, Sched
     while let Some(plan) = schedule.plan() {
         let plan = plan.clone();
         ev.evaluate(&plan.shape())?;
-        let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+        let outcome = TrialOutcome {
+            cost: ev.cost().clone(),
+            reward: ev.pour().total_target(),
+            poured_per_step: Some(ev.pour().target.clone()),
+        };
         let rep = schedule.report(Some(&outcome))?;
         skipped_updates.extend(rep.skipped.iter().map(|e| e.to_string()));
     }

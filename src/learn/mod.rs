@@ -228,6 +228,12 @@ pub(crate) fn gaussian_vector(rng: &mut Rng, sigma: f64, len: usize) -> Vec<f64>
     (0..len).map(|_| crate::rng::normal(rng, sigma)).collect()
 }
 
+/// True for a value equal to its default: configuration options added later are left out
+/// of written files while they keep their default, so older files stay byte-identical.
+pub(crate) fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
+
 /// Checks that every value is finite.
 pub(crate) fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())

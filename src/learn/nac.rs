@@ -7,7 +7,10 @@
 //! with `a_t` the basis row (σ_N is annealed independently, not learned, as in RAS).
 //!
 //! Update (Appendix steps 1–11; `η_{k,t} = Σ_{j≤t} δ_{k,j}`, rewards `r_{k,t} = −q_{k,t}`
-//! with the terminal cost in the last step, so NAC optimises the same cost as PI²):
+//! with the terminal cost in the last step, so NAC optimises the same cost as PI² —
+//! [`NacReward::NegativeCost`], the default; RAS §2.4.2 uses "the correctly poured amount
+//! of liquid in each discrete time step", [`NacReward::PouredPerStep`], for which the
+//! schedule hands NAC the cost `q_t = −a_target(t)`):
 //!
 //! ```text
 //! F = Σ_k Σ_t η_{k,t} η_{k,t}ᵀ          g = Σ_k Σ_t η_{k,t} r_{k,t}
@@ -36,6 +39,18 @@ use crate::error;
 use crate::pouring::CostTrace;
 use crate::rng::{self, Rng};
 
+/// NAC's immediate reward `r_t`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum NacReward {
+    /// `r_t = −q_t`, terminal cost in the last step: the cost PI² minimises (the code's
+    /// reading, kept as default so the published numbers stay bit for bit).
+    #[default]
+    NegativeCost,
+    /// `r_t` = volume poured into the glass at step `t` (RAS §2.4.2). On the robot only
+    /// the total is known; it is given to the last step.
+    PouredPerStep,
+}
+
 /// NAC parameters (RAS Table 1: K = 7, D = 10, σ_N = 10, decay 0.85, γ_N ∈ [0.1, 1]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -54,11 +69,23 @@ pub struct NacConfig {
     pub gamma_max: f64,
     /// Relative singular-value cut-off of the pseudo-inverses.
     pub pinv_eps: f64,
+    /// The immediate reward (default: −cost).
+    #[serde(skip_serializing_if = "super::is_default")]
+    pub reward: NacReward,
 }
 
 impl Default for NacConfig {
     fn default() -> Self {
-        Self { sigma: 10.0, sigma_decay: 0.85, trials: 7, probes: 10, gamma_min: 0.1, gamma_max: 1.0, pinv_eps: 1e-10 }
+        Self {
+            sigma: 10.0,
+            sigma_decay: 0.85,
+            trials: 7,
+            probes: 10,
+            gamma_min: 0.1,
+            gamma_max: 1.0,
+            pinv_eps: 1e-10,
+            reward: NacReward::NegativeCost,
+        }
     }
 }
 
@@ -113,6 +140,11 @@ impl Nac {
             gradient: None,
             probe_costs: Vec::new(),
         })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &NacConfig {
+        &self.cfg
     }
 
     /// The last natural gradient, if computed this epoch.

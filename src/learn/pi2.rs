@@ -1,4 +1,7 @@
-//! PI² — policy improvement with path integrals, exactly as in the RAS Appendix.
+//! PI² — policy improvement with path integrals, as in the RAS Appendix (steps 1–6 as
+//! printed) with two guards the Appendix does not have (below: a time step whose costs-to-go
+//! are all equal contributes nothing; an epoch with fewer than two valid trials makes no
+//! update).
 //!
 //! Exploration: for trial `k` draw `ε_k ∈ ℝ^L` from `N(0, σ_P²)`; at sample `t` only the
 //! leading kernel `l(t)` is perturbed, `ε_{k,t} = ε_{k,l(t)} e_{l(t)}`, so each kernel's
@@ -12,13 +15,23 @@
 //! 3. `P_{k,t} = exp(−c (S_{k,t} − min_k S)/(max_k S − min_k S))` normalised over `k`,
 //!    `c = 10`;
 //! 4. `δω_t = Σ_k P_{k,t} M_{k,t} ε_{k,t}`;
-//! 5. `δω = Σ_t (T − t) δω_t / Σ_t (T − t)`;
+//! 5. `δω = Σ_t (T − t) δω_t / Σ_t (T − t)` (RAS as printed, [`Pi2Average::Ras`]); or,
+//!    with [`Pi2Average::KernelActivation`], Theodorou et al. 2010 (eq. of the parameter
+//!    update, their Table 1): per kernel `l`, also weighted by its activation
+//!    `a_{t,l}` (the basis row used for `M`),
+//!    `δω_l = Σ_t (T − t) a_{t,l} δω_{t,l} / Σ_t (T − t) a_{t,l}`;
 //! 6. `ω ← ω + γ_P δω`.
+//!
+//! σ_P is read as the standard deviation of the noise ([`NoiseReading::StdDev`], the
+//! Appendix's `N(0, σ_P)`); Table 1 calls it a variance, [`NoiseReading::Variance`] draws
+//! with standard deviation `√σ_P` instead.
 //!
 //! `R = r·I` with `r = 10⁻⁹` (Table 1). A time step at which the task costs-to-go of all
 //! trials are equal carries no information and contributes `δω_t = 0` (otherwise the
 //! min–max normalisation would blow the 10⁻⁹ control term up to full weight); an epoch with fewer than two valid
-//! trials makes no update.
+//! trials makes no update. (These two guards are ours; the Appendix does not say what
+//! to do when `max_k S = min_k S`.) A kernel whose activation-weighted sum is zero gets
+//! `δω_l = 0` under the Theodorou average.
 
 use serde::{Deserialize, Serialize};
 
@@ -30,6 +43,37 @@ use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
 use crate::rng::Rng;
+
+/// Step 5 of the PI² update: how the per-time-step updates are averaged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Pi2Average {
+    /// RAS Appendix step 5 as printed: over time, weighted by `T − t`.
+    #[default]
+    Ras,
+    /// Theodorou et al. 2010: per kernel, weighted by `T − t` and by the kernel's
+    /// activation.
+    KernelActivation,
+}
+
+/// How an exploration noise parameter (σ_P) is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum NoiseReading {
+    /// σ is the standard deviation (the Appendix's `N(0, σ_P)`; the code's reading).
+    #[default]
+    StdDev,
+    /// σ is the variance (RAS Table 1: "noise variance σ_P"): standard deviation `√σ`.
+    Variance,
+}
+
+impl NoiseReading {
+    /// The standard deviation for a noise parameter `sigma`.
+    pub fn std_dev(self, sigma: f64) -> f64 {
+        match self {
+            NoiseReading::StdDev => sigma,
+            NoiseReading::Variance => sigma.sqrt(),
+        }
+    }
+}
 
 /// PI² parameters (RAS Table 1 defaults: σ_P = 30, γ_P = 10 (opt.), R = 10⁻⁹, K = 7).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -49,11 +93,27 @@ pub struct Pi2Config {
     pub gamma_decay: f64,
     /// Factor applied to σ_P after every epoch (1 = constant; RAS Fig. 7D uses 0.85).
     pub sigma_decay: f64,
+    /// Step 5's average (default: RAS as printed).
+    #[serde(skip_serializing_if = "super::is_default")]
+    pub average: Pi2Average,
+    /// Whether σ_P is a standard deviation (default) or a variance.
+    #[serde(skip_serializing_if = "super::is_default")]
+    pub sigma_reading: NoiseReading,
 }
 
 impl Default for Pi2Config {
     fn default() -> Self {
-        Self { sigma: 30.0, gamma: 10.0, control_penalty: 1e-9, c: 10.0, trials: 7, gamma_decay: 1.0, sigma_decay: 1.0 }
+        Self {
+            sigma: 30.0,
+            gamma: 10.0,
+            control_penalty: 1e-9,
+            c: 10.0,
+            trials: 7,
+            gamma_decay: 1.0,
+            sigma_decay: 1.0,
+            average: Pi2Average::Ras,
+            sigma_reading: NoiseReading::StdDev,
+        }
     }
 }
 
@@ -136,6 +196,8 @@ impl Pi2 {
         let mut delta = vec![0.0; l_count];
         let mut informative = false;
         let mut weight_sum = 0.0;
+        let kernel_average = cfg.average == Pi2Average::KernelActivation;
+        let mut kernel_weight_sum = vec![0.0; l_count];
         for t in 0..t_count {
             let psi = basis.activation(t);
             let psi_sq: f64 = psi.iter().map(|v| v * v).sum();
@@ -154,6 +216,11 @@ impl Pi2 {
             }
             let time_weight = (t_count - t) as f64;
             weight_sum += time_weight;
+            if kernel_average {
+                for (acc, a) in kernel_weight_sum.iter_mut().zip(psi) {
+                    *acc += time_weight * a;
+                }
+            }
             // no information at t when the task costs-to-go of all trials are equal
             // (the tiny control term alone must not decide, min–max would magnify it)
             let (lo, hi) = (0..k_count)
@@ -166,15 +233,22 @@ impl Pi2 {
             for k in 0..k_count {
                 let row = &m_eps[k * l_count..(k + 1) * l_count];
                 for l in 0..l_count {
-                    delta[l] += time_weight * p[k] * row[l];
+                    let w = if kernel_average { time_weight * psi[l] } else { time_weight };
+                    delta[l] += w * p[k] * row[l];
                 }
             }
         }
         if !informative {
             return Ok(None);
         }
-        for d in &mut delta {
-            *d /= weight_sum;
+        if kernel_average {
+            for (d, w) in delta.iter_mut().zip(&kernel_weight_sum) {
+                *d = if *w > 0.0 { *d / w } else { 0.0 };
+            }
+        } else {
+            for d in &mut delta {
+                *d /= weight_sum;
+            }
         }
         Ok(Some(delta))
     }
@@ -198,7 +272,8 @@ impl ShapeLearner for Pi2 {
     }
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
-        Perturbation::LeadingKernel(super::gaussian_vector(rng, self.sigma, self.weights.len()))
+        let std_dev = self.cfg.sigma_reading.std_dev(self.sigma);
+        Perturbation::LeadingKernel(super::gaussian_vector(rng, std_dev, self.weights.len()))
     }
 
     fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {
@@ -274,6 +349,60 @@ mod tests {
         for (w, e) in l.weights().iter().zip(&expected) {
             assert!((w - 2.0 * e).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn theodorou_average_weights_each_kernel_by_its_activation() {
+        // The hand case above under both step-5 readings. With (almost) one-hot rows each
+        // kernel leads over its own stretch of time, where δω_{t,l} = ε_l (P_A − P_B).
+        // RAS: Σ_t (T−t) δω_t / Σ_t (T−t) shrinks each kernel by its share of the time
+        // weights (4/10, 3/10, 3/10); Theodorou: the per-kernel average of a constant is
+        // that constant, so δω = ε (P_A − P_B) = (1, 2, 3) q.
+        let b = tiny_basis();
+        let trials = vec![
+            trial([1.0, 2.0, 3.0], [0.0, 0.0, 0.0, 0.0], 0.0),
+            trial([-1.0, -2.0, -3.0], [1.0, 0.0, 0.0, 0.0], 1.0),
+        ];
+        let pa = 1.0 / (1.0 + (-10.0f64).exp());
+        let q = pa - (1.0 - pa);
+        let ras = Pi2Config { control_penalty: 0.0, ..Pi2Config::default() };
+        let theo = Pi2Config { average: Pi2Average::KernelActivation, ..ras.clone() };
+        let d_ras = Pi2::delta(&b, &[0.0; 3], &trials, &ras).unwrap().unwrap();
+        let d_theo = Pi2::delta(&b, &[0.0; 3], &trials, &theo).unwrap().unwrap();
+        let want_ras = [0.4 * q, 0.6 * q, 0.9 * q];
+        let want_theo = [q, 2.0 * q, 3.0 * q];
+        for l in 0..3 {
+            assert!((d_ras[l] - want_ras[l]).abs() < 1e-9, "{d_ras:?}");
+            assert!((d_theo[l] - want_theo[l]).abs() < 1e-9, "{d_theo:?}");
+        }
+    }
+
+    #[test]
+    fn variance_reading_draws_with_the_square_root() {
+        let draw = |reading| {
+            let cfg = Pi2Config { sigma: 30.0, sigma_reading: reading, ..Pi2Config::default() };
+            let mut l = Pi2::new(cfg, vec![0.0; 5]).unwrap();
+            match l.explore(&mut crate::rng::stream(3, 0, 0), 4) {
+                Perturbation::LeadingKernel(v) => v,
+                _ => unreachable!("PI² perturbs the leading kernel"),
+            }
+        };
+        let (sd, var) = (draw(NoiseReading::StdDev), draw(NoiseReading::Variance));
+        // same stream: the draws differ exactly by the factor σ / √σ = √30
+        for (a, b) in sd.iter().zip(&var) {
+            assert!((a - b * 30f64.sqrt()).abs() < 1e-9 * a.abs().max(1.0), "{sd:?} {var:?}");
+        }
+        assert_eq!(NoiseReading::Variance.std_dev(100.0), 10.0);
+        assert_eq!(NoiseReading::StdDev.std_dev(100.0), 100.0);
+    }
+
+    #[test]
+    fn config_is_strict_and_defaults_to_ras() {
+        let c: Pi2Config = ron::from_str("()").unwrap();
+        assert_eq!((c.average, c.sigma_reading), (Pi2Average::Ras, NoiseReading::StdDev));
+        let t: Pi2Config = ron::from_str("(average: KernelActivation, sigma_reading: Variance)").unwrap();
+        assert_eq!((t.average, t.sigma_reading), (Pi2Average::KernelActivation, NoiseReading::Variance));
+        assert!(ron::from_str::<Pi2Config>("(normalisation: Ras)").is_err());
     }
 
     #[test]

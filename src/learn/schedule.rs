@@ -16,7 +16,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use super::nac::{Nac, NacConfig};
+use super::nac::{Nac, NacConfig, NacReward};
 use super::pi2::{Pi2, Pi2Config};
 use super::pibb::{PiBB, PiBBConfig};
 use super::power::{Power, PowerConfig};
@@ -235,6 +235,40 @@ pub struct TrialOutcome {
     pub cost: CostTrace,
     /// Reward of the goal learner: amount poured into the glass.
     pub reward: f64,
+    /// Amount poured into the glass in each step, when known (the pouring model); NAC's
+    /// reward under [`NacReward::PouredPerStep`]. `None` on the robot (scale total only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub poured_per_step: Option<Vec<f64>>,
+}
+
+impl TrialOutcome {
+    /// An outcome whose per-step pour is unknown (the robot).
+    pub fn new(cost: CostTrace, reward: f64) -> Self {
+        Self { cost, reward, poured_per_step: None }
+    }
+
+    /// The cost a shape learner sees: the trial cost, or for NAC with
+    /// [`NacReward::PouredPerStep`] `q_t = −poured(t)` (so `r_t = −q_t` is the amount
+    /// poured in step `t`; without a per-step record the total goes to the last step).
+    fn learner_cost(&self, learner: &AnyShapeLearner) -> std::borrow::Cow<'_, CostTrace> {
+        match learner {
+            AnyShapeLearner::Nac(n) if n.config().reward == NacReward::PouredPerStep => {
+                let steps = self.cost.per_step.len();
+                let per_step = match &self.poured_per_step {
+                    Some(p) if p.len() == steps => p.iter().map(|a| -a).collect(),
+                    _ => {
+                        let mut v = vec![0.0; steps];
+                        if let Some(last) = v.last_mut() {
+                            *last = -self.reward;
+                        }
+                        v
+                    }
+                };
+                std::borrow::Cow::Owned(CostTrace { per_step, terminal: 0.0 })
+            }
+            _ => std::borrow::Cow::Borrowed(&self.cost),
+        }
+    }
 }
 
 /// The record of one trial.
@@ -636,7 +670,8 @@ impl Schedule {
                 }
                 if self.shape_active() {
                     for (dof, l) in &mut self.shape {
-                        l.observe_explore(&plan.perturbation[*dof], outcome.map(|o| &o.cost));
+                        let cost = outcome.map(|o| o.learner_cost(l));
+                        l.observe_explore(&plan.perturbation[*dof], cost.as_deref());
                     }
                 }
                 self.explored += 1;
@@ -652,7 +687,8 @@ impl Schedule {
             }
             Stage::Probe(d) => {
                 for (_, l) in &mut self.shape {
-                    l.observe_probe(d, outcome.map(|o| &o.cost));
+                    let cost = outcome.map(|o| o.learner_cost(l));
+                    l.observe_probe(d, cost.as_deref());
                 }
                 if let Some(slot) = self.probe_costs.get_mut(d) {
                     *slot = outcome.map(|o| o.cost.total());
@@ -710,7 +746,11 @@ mod tests {
         while let Some(plan) = s.plan() {
             let plan = plan.clone();
             ev.evaluate(&plan.shape()).unwrap();
-            let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+            let outcome = TrialOutcome {
+                cost: ev.cost().clone(),
+                reward: ev.pour().total_target(),
+                poured_per_step: Some(ev.pour().target.clone()),
+            };
             s.report(Some(&outcome)).unwrap();
         }
         s
@@ -752,7 +792,7 @@ mod tests {
         while let Some(plan) = s.plan() {
             let plan = plan.clone();
             ev.evaluate(&plan.shape()).unwrap();
-            let outcome = TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target() };
+            let outcome = TrialOutcome::new(ev.cost().clone(), ev.pour().total_target());
             // every third reading rejected; one NaN reading
             let o = if n % 3 == 0 {
                 None
@@ -775,6 +815,68 @@ mod tests {
         assert!(s.weights().iter().flatten().all(|w| *w == 0.0));
         let last_epoch: Vec<_> = s.history().iter().filter(|r| r.epoch == 2).map(|r| r.goal).collect();
         assert!(last_epoch.windows(2).all(|w| w[0] == w[1]), "goal frozen in epoch 3");
+    }
+
+    #[test]
+    fn nac_poured_reward_sees_the_pour_not_the_cost() {
+        let outcome = TrialOutcome {
+            cost: CostTrace { per_step: vec![0.5, 0.25, 0.0], terminal: 0.1 },
+            reward: 0.7,
+            poured_per_step: Some(vec![0.0, 0.3, 0.4]),
+        };
+        let task = PourTask::simulation();
+        let nac = |reward| {
+            AnyShapeLearner::new(
+                &ShapeConfig::Nac(NacConfig { reward, ..NacConfig::default() }),
+                &task,
+                vec![0.0; task.dmp.kernels],
+            )
+            .unwrap()
+        };
+        // default: the trial cost itself
+        assert_eq!(*outcome.learner_cost(&nac(NacReward::NegativeCost)), outcome.cost);
+        // RAS: q_t = −poured(t), so r_t = −q_t is the amount poured in step t
+        let poured = outcome.learner_cost(&nac(NacReward::PouredPerStep)).into_owned();
+        assert_eq!(poured, CostTrace { per_step: vec![-0.0, -0.3, -0.4], terminal: 0.0 });
+        assert_eq!(Nac::rewards(&poured), vec![0.0, 0.3, 0.4]);
+        // the robot: only the total, in the last step
+        let robot = TrialOutcome::new(outcome.cost.clone(), 0.7);
+        let c = robot.learner_cost(&nac(NacReward::PouredPerStep)).into_owned();
+        assert_eq!(c.per_step, vec![0.0, 0.0, -0.7]);
+        // PI² is never affected
+        let pi2 = AnyShapeLearner::new(&ShapeConfig::default(), &task, vec![0.0; task.dmp.kernels]).unwrap();
+        assert_eq!(*outcome.learner_cost(&pi2), outcome.cost);
+        // and a whole epoch learns differently
+        let cfg = |reward| ScheduleConfig {
+            epochs: 1,
+            shape: ShapeConfig::Nac(NacConfig { reward, ..NacConfig::default() }),
+            ..ScheduleConfig::default()
+        };
+        let (a, b) = (run(cfg(NacReward::NegativeCost), 3), run(cfg(NacReward::PouredPerStep), 3));
+        assert_ne!(a.weights()[2], b.weights()[2]);
+    }
+
+    #[test]
+    fn redundant_sigma_scales_the_yz_weight_noise() {
+        let plan_noise = |redundant_sigma| {
+            let cfg = ScheduleConfig { mode: Mode::Redundant, redundant_sigma, ..ScheduleConfig::default() };
+            let mut s = Schedule::new(cfg, 7, 0).unwrap();
+            let plan = s.plan().unwrap().clone();
+            plan.perturbation.map(|p| match p {
+                Perturbation::LeadingKernel(v) => v,
+                _ => Vec::new(),
+            })
+        };
+        let ras = plan_noise([3.0, 3.0, 30.0]);
+        let low = plan_noise([0.3, 0.3, 30.0]);
+        // φ unchanged, y and z ten times smaller, drawn from the same stream
+        assert_eq!(ras[2], low[2]);
+        for dof in 0..2 {
+            assert!(!ras[dof].is_empty());
+            for (a, b) in ras[dof].iter().zip(&low[dof]) {
+                assert!((a - 10.0 * b).abs() <= 1e-12 * a.abs().max(1.0));
+            }
+        }
     }
 
     #[test]

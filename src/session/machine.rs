@@ -424,10 +424,10 @@ impl Session {
     fn outcome_of(&self, t: &SessionTrial) -> Option<TrialOutcome> {
         let grams = t.accepted_g?;
         let steps = self.cfg.schedule.task.dmp.steps;
-        Some(TrialOutcome {
-            cost: CostTrace::terminal_only(steps, crate::pouring::robot_cost_g(self.cfg.fill_g, grams)),
-            reward: grams,
-        })
+        Some(TrialOutcome::new(
+            CostTrace::terminal_only(steps, crate::pouring::robot_cost_g(self.cfg.fill_g, grams)),
+            grams,
+        ))
     }
 
     // ---- accessors -----------------------------------------------------------------------
