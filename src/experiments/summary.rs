@@ -46,6 +46,20 @@ pub fn trials_to_reach(res: &RunResult, threshold: f64) -> Option<usize> {
     test_trials(res).into_iter().find(|(_, c)| c.is_some_and(|c| c <= threshold)).map(|(t, _)| t)
 }
 
+/// Sample efficiency over runs: the median of the trials each run needed to reach a test
+/// cost ≤ `threshold` (runs that never do count as +∞, so the median is `None` when half or
+/// more never get there), and how many runs reach it.
+pub fn reach_over_runs(runs: &[RunResult], threshold: f64) -> (Option<f64>, usize) {
+    let reach: Vec<f64> = runs.iter().filter_map(|r| trials_to_reach(r, threshold).map(|t| t as f64)).collect();
+    let median = summary_median_padded(&reach, runs.len());
+    (median, reach.len())
+}
+
+fn summary_median_padded(values: &[f64], total: usize) -> Option<f64> {
+    let m = quartiles_padded(values, total).1;
+    m.is_finite().then_some(m)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -56,5 +70,37 @@ mod tests {
         assert_eq!(quartiles(&[4.0, 1.0]), (1.75, 2.5, 3.25));
         assert!(quartiles(&[]).1.is_nan());
         assert_eq!(quartiles_padded(&[1.0], 3).1, f64::INFINITY);
+    }
+
+    #[test]
+    fn reach_over_runs_counts_runs_and_pads_the_median() {
+        use crate::learn::schedule::{Stage, TrialRecord};
+        // a run of 3 epochs of 2 trials each with the given test costs
+        let run = |tests: [Option<f64>; 3]| RunResult {
+            trials: (0..6)
+                .map(|i| TrialRecord {
+                    index: i,
+                    epoch: i / 2,
+                    stage: if i % 2 == 1 { Stage::Test } else { Stage::Explore(0) },
+                    goal: [0.0; 3],
+                    cost: Some(1.0),
+                    reward: Some(0.0),
+                })
+                .collect(),
+            epoch_tests: tests.to_vec(),
+            before: Vec::new(),
+            after: Vec::new(),
+            final_goal: [0.0; 3],
+            final_weights: [Vec::new(), Vec::new(), Vec::new()],
+            vfa: None,
+            skipped_updates: Vec::new(),
+        };
+        let fast = run([Some(0.05), Some(0.01), Some(0.01)]); // reaches after 2 trials
+        let slow = run([Some(1.0), None, Some(0.1)]); // after 6 (≤ 0.1 counts)
+        let never = run([Some(1.0), Some(0.5), Some(0.2)]);
+        assert_eq!(reach_over_runs(&[fast.clone(), slow.clone(), never.clone()], 0.1), (Some(6.0), 2));
+        assert_eq!(reach_over_runs(&[fast.clone(), slow], 0.1), (Some(4.0), 2));
+        assert_eq!(reach_over_runs(&[fast, never.clone(), never], 0.1), (None, 1));
+        assert_eq!(reach_over_runs(&[], 0.1), (None, 0));
     }
 }

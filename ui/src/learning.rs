@@ -439,7 +439,13 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
     Ok(text)
 }
 
-/// `compare`: every shape learner on the combined task with the same seeds.
+/// The test cost `compare` measures sample efficiency against.
+const REACH_COST: f64 = 0.1;
+
+/// `compare`: every shape learner on the combined task with the same seeds; per method
+/// the final test cost and the trials to a test cost ≤ 0.1 (median over runs, runs that
+/// never get there counted as never; and how many runs reach it), also in
+/// `compare_summary.csv`.
 pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let methods = learning::compare_methods();
     let jobs: Vec<(ScheduleConfig, u64)> =
@@ -447,6 +453,17 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let results = run_jobs(&jobs, seed, "compare")?;
     let mut w = csv_writer(&out.join("compare.csv"))?;
     w.write_record(["method", "run", "trial", "test_cost"])?;
+    let mut sw = csv_writer(&out.join("compare_summary.csv"))?;
+    sw.write_record([
+        "method",
+        "runs",
+        "trials",
+        "median_final_cost",
+        "q1_final_cost",
+        "q3_final_cost",
+        "median_trials_to_cost_0.1",
+        "runs_reaching_cost_0.1",
+    ])?;
     let mut text = String::new();
     let mut curves = Vec::new();
     for (mi, (name, _)) in methods.iter().enumerate() {
@@ -466,14 +483,34 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
         let curve: Vec<(f64, f64)> = by_epoch.iter().map(|(t, c)| (*t, summary::quartiles(c).1)).collect();
         let last =
             by_epoch.last().map(|(t, c)| (*t, summary::quartiles(c))).unwrap_or((0.0, (f64::NAN, f64::NAN, f64::NAN)));
+        let (reach_median, reached) = summary::reach_over_runs(rs, REACH_COST);
+        let reach_text = match reach_median {
+            Some(m) => format!("{m:.0}"),
+            None => "never (median)".into(),
+        };
         writeln!(
             text,
-            "{name}: median test cost {:.3} [{:.3}, {:.3}] after {:.0} trials",
-            last.1.1, last.1.0, last.1.2, last.0
+            "{name}: median test cost {:.3} [{:.3}, {:.3}] after {:.0} trials; trials to test cost ≤ {REACH_COST}: {reach_text} ({reached} of {} runs reach it)",
+            last.1.1,
+            last.1.0,
+            last.1.2,
+            last.0,
+            rs.len()
         )?;
+        sw.write_record([
+            name.to_string(),
+            rs.len().to_string(),
+            format!("{:.0}", last.0),
+            format!("{:.6}", last.1.1),
+            format!("{:.6}", last.1.0),
+            format!("{:.6}", last.1.2),
+            reach_median.map_or_else(|| "never".into(), |m| format!("{m:.1}")),
+            reached.to_string(),
+        ])?;
         curves.push((name.to_string(), curve));
     }
     w.flush()?;
+    sw.flush()?;
     let series: Vec<Series<'_>> = curves
         .iter()
         .enumerate()
