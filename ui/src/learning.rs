@@ -122,12 +122,19 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
         let tr = if stage_after { &res.after[which] } else { &res.before[which] };
         tr.position.iter().enumerate().map(|(s, p)| (s as f64 * dt, if which == 2 { *p / 10.0 } else { *p })).collect()
     };
+    // one hue per DOF (y blue, z green, φ red), before learning light, after dark: six
+    // entries, six colours
+    const DOF_SHADES: [(&str, RGBColor, RGBColor); 3] = [
+        ("y", RGBColor(120, 170, 230), RGBColor(20, 60, 160)),
+        ("z", RGBColor(130, 210, 130), RGBColor(20, 110, 40)),
+        ("phi/10", RGBColor(240, 150, 140), RGBColor(170, 20, 20)),
+    ];
     let mut traj_series = Vec::new();
     for res in [a, c] {
         let mut v = Vec::new();
-        for (which, name) in [(0, "y"), (1, "z"), (2, "phi/10")] {
-            v.push((format!("{name} before"), traj(res, which, false), COLORS[1]));
-            v.push((format!("{name} after"), traj(res, which, true), COLORS[0]));
+        for (which, (name, light, dark)) in DOF_SHADES.iter().enumerate() {
+            v.push((format!("{name} before (light)"), traj(res, which, false), *light));
+            v.push((format!("{name} after (dark)"), traj(res, which, true), *dark));
         }
         traj_series.push(v);
     }
@@ -148,7 +155,7 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
             series: lines(&a_all, &a_test),
         },
         Panel {
-            title: "B: trajectories before (red) / after (black)".into(),
+            title: "B: trajectories before (light) / after (dark) learning, run 0".into(),
             x_label: "t [s]".into(),
             y_label: "y, z [m]; φ/10 [rad]".into(),
             series: traj_panel(&traj_series[0]),
@@ -160,7 +167,7 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
             series: lines(&c_all, &c_test),
         },
         Panel {
-            title: "D: trajectories, redundant".into(),
+            title: "D: trajectories before (light) / after (dark), redundant, run 0".into(),
             x_label: "t [s]".into(),
             y_label: "y, z [m]; φ/10 [rad]".into(),
             series: traj_panel(&traj_series[1]),
@@ -277,7 +284,10 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
         };
         writeln!(text, "{} | {} | {} | {ok}/{} | {reach_text}", row.row, row.label, cells.join(" | "), rs.len())?;
     }
-    histograms_png(&out.join("fig5.png"), &rows, &hist_panels)?;
+    let caption = format!(
+        "RAS Fig. 5 in the pouring model: test cost (eq. 13) of {runs} runs (seed {seed}) after 3, 6, 9 epochs (NAC: 2, 4, 6); bins of 0.1; red bar = all runs with cost ≥ 2"
+    );
+    histograms_png(&out.join("fig5.png"), &rows, &hist_panels, &caption)?;
     let skipped: usize = results.iter().map(|r| r.skipped_updates.len()).sum();
     if skipped > 0 {
         writeln!(
@@ -288,12 +298,16 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
     Ok(text)
 }
 
-fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)]) -> Result<()> {
+fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)], caption: &str) -> Result<()> {
     init_font();
     crate::plot::ensure_writable(path)?;
-    let root = BitMapBackend::new(path, (1200, 160 * rows.len() as u32)).into_drawing_area();
+    let root = BitMapBackend::new(path, (1200, 30 + 180 * rows.len() as u32)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let areas = root.split_evenly((rows.len(), 3));
+    let (header, body) = root.split_vertically(30);
+    header
+        .draw(&Text::new(caption.to_string(), (10, 8), ("sans-serif", 15).into_font().color(&BLACK)))
+        .map_err(|e| anyhow!("{e}"))?;
+    let areas = body.split_evenly((rows.len(), 3));
     // bins of 0.1 up to 2, then one bin for everything ≥ 2
     let edges: Vec<f64> = (0..=20).map(|i| i as f64 * 0.1).collect();
     for ((title, costs), area) in panels.iter().zip(areas.iter()) {
@@ -306,8 +320,8 @@ fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)]) 
         let mut chart = ChartBuilder::on(area)
             .caption(title, ("sans-serif", 13))
             .margin(4)
-            .x_label_area_size(18)
-            .y_label_area_size(26)
+            .x_label_area_size(30)
+            .y_label_area_size(38)
             .build_cartesian_2d(0.0..2.2f64, 0u32..top + 1)
             .map_err(|e| anyhow!("{e}"))?;
         chart
@@ -316,7 +330,11 @@ fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)]) 
             .disable_y_mesh()
             .x_labels(6)
             .y_labels(3)
+            .x_label_formatter(&|v| if *v >= 1.95 { "≥ 2".into() } else { format!("{v:.1}") })
+            .x_desc("test cost (eq. 13)")
+            .y_desc("runs")
             .label_style(("sans-serif", 10))
+            .axis_desc_style(("sans-serif", 11))
             .draw()
             .map_err(|e| anyhow!("{e}"))?;
         chart
