@@ -69,3 +69,258 @@ pub fn pour_movement(demo: &UniformDemo, order: Order) -> Result<PourMovement, H
     let pour = PourMovement::fit(&params, &[("y", y), ("z", z), ("phi", phi)], FitMethod::LeastSquares)?;
     Ok(pour.with_still_dof(0, "x"))
 }
+
+/// Which robot's plane is explored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Plane {
+    /// HOAP-3: state `(x, y)`, height from eq. 13.
+    Hoap3,
+    /// PA-10: state `(y, z)` at a fixed `x`.
+    Pa10,
+}
+
+/// One plane's learning set-up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlaneConfig {
+    /// Which plane.
+    pub plane: Plane,
+    /// Exploratory paths ("trials" in Humanoids).
+    pub trials: usize,
+    /// Pouring attempts per path.
+    pub attempts: usize,
+    /// VFA parameters.
+    pub vfa: VfaConfig,
+    /// The learner's first goal (state coordinates, m).
+    pub first_goal: [f64; 2],
+    /// Range of the first state coordinate (x for HOAP-3, y for PA-10).
+    pub range_0: Range,
+    /// Range of the second state coordinate (y for HOAP-3, z for PA-10).
+    pub range_1: Range,
+    /// Wrist position `(x, y, z)` at the start of every approach (at rest, upright).
+    pub start_pose_m: [f64; 3],
+    /// Fixed forward position of the PA-10 wrist (m; ignored for HOAP-3).
+    pub fixed_x_m: f64,
+    /// Glass axis `(x, y)` (m).
+    pub glass_m: [f64; 2],
+    /// Glass rim height (m).
+    pub glass_rim_z_m: f64,
+    /// Samples of the approach before the pour takes over.
+    pub join_steps: usize,
+    /// Order of both phases.
+    pub order: Order,
+}
+
+impl PlaneConfig {
+    /// HOAP-3 (σ_V = 0.5 cm, N = 2000, 10 × 8); join at 0.8 s, before the approach rests.
+    pub fn hoap3() -> Self {
+        Self {
+            plane: Plane::Hoap3,
+            trials: 10,
+            attempts: 8,
+            vfa: VfaConfig { kernels: 2000, sigma_m: 0.005, step_m: 0.02, ..VfaConfig::default() },
+            first_goal: [0.12, -0.12],
+            range_0: Range::new(0.08, 0.22),
+            range_1: Range::new(-0.26, -0.06),
+            start_pose_m: [0.10, -0.08, 0.08],
+            fixed_x_m: 0.15,
+            glass_m: [0.15, -0.18],
+            glass_rim_z_m: -0.05,
+            join_steps: 48,
+            order: Order::Third,
+        }
+    }
+
+    /// PA-10 (σ_V = 2.1 cm, N = 2000, 10 × 8) at the glass's x: explores `(y, z)`.
+    pub fn pa10() -> Self {
+        Self {
+            plane: Plane::Pa10,
+            vfa: VfaConfig { kernels: 2000, sigma_m: 0.021, ..VfaConfig::default() },
+            first_goal: [-0.10, 0.10],
+            range_0: Range::new(-0.30, -0.02),
+            range_1: Range::new(-0.02, 0.20),
+            ..Self::hoap3()
+        }
+    }
+
+    /// Approach goal `(x, y, z)` for a state.
+    pub fn wrist_goal(&self, s: [f64; 2]) -> [f64; 3] {
+        match self.plane {
+            Plane::Hoap3 => [s[0], s[1], hoap3_plane_z(s[0], s[1])],
+            Plane::Pa10 => [self.fixed_x_m, s[0], s[1]],
+        }
+    }
+
+    /// Stream of random numbers of this plane (HOAP-3 and PA-10 draw from different ones).
+    fn stream_tag(&self) -> u64 {
+        match self.plane {
+            Plane::Hoap3 => 0,
+            Plane::Pa10 => 1 << 32,
+        }
+    }
+}
+
+/// Height of the HOAP-3 wrist on the plane of Humanoids eq. 13.
+pub fn hoap3_plane_z(x_m: f64, y_m: f64) -> f64 {
+    0.5 * ((x_m - 0.1) + (-0.14 - y_m)) + 0.01
+}
+
+/// The two-phase trial on one plane with reusable buffers: goal in, reward out.
+#[derive(Debug, Clone)]
+pub struct PlaneTask {
+    cfg: PlaneConfig,
+    two_phase: TwoPhase,
+    work: TwoPhaseWork,
+    trial: TwoPhaseTrial,
+    trace: PourTrace,
+    geometry: PourGeometry,
+}
+
+impl PlaneTask {
+    /// Builds the trial from the set-up and the fitted pour (DOFs `[x, y, z, phi]`).
+    pub fn new(cfg: &PlaneConfig, pour: &PourMovement) -> Result<Self, Hoap3Error> {
+        let order = pour.params.order;
+        let two_phase = TwoPhase {
+            approach: phase_params(order, pour.params.dt_s, 2),
+            join_steps: cfg.join_steps,
+            pour: pour.clone(),
+        };
+        let work = two_phase.work()?;
+        let geometry = PourGeometry {
+            glass_center_y_m: cfg.glass_m[1],
+            glass_rim_z_m: cfg.glass_rim_z_m,
+            pour_direction: -1.0,
+            ..PourGeometry::simulation()
+        };
+        geometry.validate()?;
+        Ok(Self {
+            cfg: cfg.clone(),
+            two_phase,
+            work,
+            trial: TwoPhaseTrial { tracks: Vec::new(), join: 0, joins: Vec::new() },
+            trace: PourTrace::default(),
+            geometry,
+        })
+    }
+
+    /// The set-up.
+    pub fn two_phase(&self) -> &TwoPhase {
+        &self.two_phase
+    }
+
+    /// Runs the trial to state `s` and returns the fraction of the fill in the glass.
+    pub fn reward(&mut self, s: [f64; 2]) -> Result<f64, Hoap3Error> {
+        let [gx, gy, gz] = self.cfg.wrist_goal(s);
+        let [sx, sy, sz] = self.cfg.start_pose_m;
+        let start = [DmpState::at_rest(sx), DmpState::at_rest(sy), DmpState::at_rest(sz), DmpState::at_rest(0.0)];
+        self.two_phase.run_into(&mut self.work, &start, &[gx, gy, gz, 0.0], &mut self.trial)?;
+        let [x, y, z, phi] = match self.trial.tracks.as_slice() {
+            [x, y, z, phi] => [x, y, z, phi],
+            _ => {
+                return Err(
+                    TwoPhaseError::Length { what: "trial DOFs", got: self.trial.tracks.len(), expected: 4 }.into()
+                );
+            }
+        };
+        let flow_start = phi.position.iter().position(|p| *p > std::f64::consts::FRAC_PI_2).unwrap_or(0);
+        let x_at_flow = x.position.get(flow_start).copied().unwrap_or(gx);
+        let geom = PourGeometry { glass_offset_x_m: x_at_flow - self.cfg.glass_m[0], ..self.geometry.clone() };
+        simulate_into(
+            &geom,
+            &y.position,
+            &z.position,
+            &phi.position,
+            self.two_phase.pour.params.dt_s,
+            &mut self.trace,
+        )?;
+        Ok(self.trace.total_target())
+    }
+
+    /// The last trial's output (DOFs `[x, y, z, phi]`) and join.
+    pub fn last_trial(&self) -> &TwoPhaseTrial {
+        &self.trial
+    }
+}
+
+/// One learning run on a plane.
+#[derive(Debug, Clone)]
+pub struct PlaneRun {
+    /// Rewards `[path][attempt]`.
+    pub rewards: Vec<Vec<f64>>,
+    /// The goal learner at the end (value function, goals tried).
+    pub vfa: Vfa,
+    /// Largest |acceleration jump| at the join over the DOFs (same for every attempt:
+    /// it does not depend on the goal), in m/s² (rad/s² for φ).
+    pub acceleration_jump: f64,
+}
+
+/// Runs one learning run: `trials` paths × `attempts`, random numbers from
+/// `rng::stream(seed, run, tag + k)`.
+pub fn run_plane(cfg: &PlaneConfig, pour: &PourMovement, seed: u64, run: u64) -> Result<PlaneRun, Hoap3Error> {
+    let mut task = PlaneTask::new(cfg, pour)?;
+    let mut vfa = Vfa::new(
+        cfg.vfa.clone(),
+        vec![GoalDim { range: cfg.range_0, scale: 1.0 }, GoalDim { range: cfg.range_1, scale: 1.0 }],
+        &cfg.first_goal,
+    )?;
+    let mut rewards = Vec::with_capacity(cfg.trials);
+    let mut acceleration_jump: f64 = 0.0;
+    for trial in 0..cfg.trials {
+        let mut row = Vec::with_capacity(cfg.attempts);
+        for attempt in 0..cfg.attempts {
+            let g = [vfa.current()[0], vfa.current().get(1).copied().unwrap_or(0.0)];
+            let reward = task.reward(g)?;
+            acceleration_jump = acceleration_jump.max(task.last_trial().largest_acceleration_jump());
+            let k = (trial * cfg.attempts + attempt) as u64;
+            let mut rng = crate::rng::stream(seed, run, cfg.stream_tag() + k);
+            vfa.observe(&g, reward, &mut rng);
+            row.push(reward);
+        }
+        vfa.end_epoch();
+        rewards.push(row);
+    }
+    Ok(PlaneRun { rewards, vfa, acceleration_jump })
+}
+
+/// The reward of the two-phase trial sampled on a grid over the explored plane.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Contour {
+    /// Grid along the first state coordinate (m).
+    pub xs: Vec<f64>,
+    /// Grid along the second state coordinate (m).
+    pub ys: Vec<f64>,
+    /// Reward at `(xs[i], ys[j])`, row-major by `j` (`rewards[j * xs.len() + i]`).
+    pub rewards: Vec<f64>,
+}
+
+impl Contour {
+    /// Best sampled reward and where it is.
+    pub fn best(&self) -> (f64, [f64; 2]) {
+        let mut best = (f64::NEG_INFINITY, [f64::NAN, f64::NAN]);
+        for (j, y) in self.ys.iter().enumerate() {
+            for (i, x) in self.xs.iter().enumerate() {
+                let r = self.rewards[j * self.xs.len() + i];
+                if r > best.0 {
+                    best = (r, [*x, *y]);
+                }
+            }
+        }
+        best
+    }
+}
+
+/// Samples the reward on an `n0 × n1` grid spanning the plane's ranges.
+pub fn contour(cfg: &PlaneConfig, pour: &PourMovement, n0: usize, n1: usize) -> Result<Contour, Hoap3Error> {
+    let mut task = PlaneTask::new(cfg, pour)?;
+    let span = |r: Range, n: usize| -> Vec<f64> {
+        let n = n.max(2);
+        (0..n).map(|i| if i == n - 1 { r.max } else { r.min + r.width() * i as f64 / (n - 1) as f64 }).collect()
+    };
+    let (xs, ys) = (span(cfg.range_0, n0), span(cfg.range_1, n1));
+    let mut rewards = Vec::with_capacity(xs.len() * ys.len());
+    for y in &ys {
+        for x in &xs {
+            rewards.push(task.reward([*x, *y])?);
+        }
+    }
+    Ok(Contour { xs, ys, rewards })
+}

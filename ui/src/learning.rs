@@ -10,7 +10,7 @@ use std::path::Path;
 use anyhow::{Context, Result, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
-use pourlab::experiments::learning::{self, Fig5Row, Hoap3Config, RunResult};
+use pourlab::experiments::learning::{self, Fig5Row, RunResult};
 use pourlab::experiments::summary;
 use pourlab::learn::schedule::ScheduleConfig;
 use rayon::prelude::*;
@@ -349,112 +349,324 @@ fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)], 
     Ok(())
 }
 
-/// `hoap3`: Humanoids goal-only learning on the eq. 13 plane.
+/// Reads `sessions/demo-pour.csv` (the fixed pouring movement) and resamples it uniformly.
+fn pour_demo() -> Result<pourlab::experiments::hoap3::UniformDemo> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sessions/demo-pour.csv");
+    let demo = crate::demo::read_demo(&path)
+        .or_else(|_| crate::demo::read_demo(Path::new("sessions/demo-pour.csv")))
+        .context("reading the pouring demonstration sessions/demo-pour.csv")?;
+    let n = demo.t.len();
+    let mut dt_s = 0.0;
+    let mut columns = Vec::new();
+    for (name, c) in demo.names.iter().zip(&demo.columns) {
+        let (dt, v) = pourlab::lfd::resample_uniform(&demo.t, c, n)?;
+        dt_s = dt;
+        columns.push((name.clone(), v));
+    }
+    Ok(pourlab::experiments::hoap3::UniformDemo { dt_s, columns })
+}
+
+/// Grid of the reward contours (per axis).
+const CONTOUR_GRID: usize = 41;
+
+/// `hoap3`: Humanoids 2009 goal learning with the two-phase trial (approach to the learned
+/// goal, then the demonstrated pour) on the HOAP-3 plane of eq. 13 and the PA-10 y–z plane;
+/// reward contours by sampling; second vs third order.
 pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
-    let cfg = Hoap3Config::default();
-    let pb = progress(runs, "hoap3");
-    let results: Result<Vec<Vec<Vec<f64>>>> = (0..runs as u64)
-        .into_par_iter()
-        .map(|r| {
-            let res = learning::hoap3_run(&cfg, seed, r).map_err(|e| anyhow!("run {r}: {e}"));
+    use pourlab::dmp::Order;
+    use pourlab::experiments::hoap3::{self as h, PlaneConfig, PlaneRun};
+    let demo = pour_demo()?;
+    let orders = [Order::Third, Order::Second];
+    let pours: Vec<_> = orders.iter().map(|o| h::pour_movement(&demo, *o)).collect::<Result<_, _>>()?;
+    let planes = [PlaneConfig::hoap3(), PlaneConfig::pa10()];
+    // jobs: (order, plane, run), collected in job order
+    let jobs: Vec<(usize, usize, u64)> =
+        (0..2).flat_map(|o| (0..2).flat_map(move |p| (0..runs as u64).map(move |r| (o, p, r)))).collect();
+    let pb = progress(jobs.len(), "hoap3");
+    let results: Result<Vec<PlaneRun>> = jobs
+        .par_iter()
+        .map(|&(o, p, r)| {
+            let cfg = PlaneConfig { order: orders[o], ..planes[p].clone() };
+            let res = h::run_plane(&cfg, &pours[o], seed, r).map_err(|e| anyhow!("run {r}: {e}"));
             pb.inc(1);
             res
         })
         .collect();
     pb.finish_and_clear();
     let results = results?;
-    let mut w = csv_writer(&out.join("hoap3.csv"))?;
-    w.write_record(["run", "trial", "attempt", "reward"])?;
-    for (r, trials) in results.iter().enumerate() {
-        for (t, attempts) in trials.iter().enumerate() {
-            for (a, reward) in attempts.iter().enumerate() {
-                w.write_record([r.to_string(), (t + 1).to_string(), (a + 1).to_string(), format!("{reward:.6}")])?;
+    let contours: Vec<h::Contour> = [(0usize, 0usize), (0, 1), (1, 0), (1, 1)]
+        .par_iter()
+        .map(|&(o, p)| {
+            let cfg = PlaneConfig { order: orders[o], ..planes[p].clone() };
+            h::contour(&cfg, &pours[o], CONTOUR_GRID, CONTOUR_GRID).map_err(|e| anyhow!("contour: {e}"))
+        })
+        .collect::<Result<_>>()?;
+    let runs_of = |o: usize, p: usize| &results[(o * 2 + p) * runs..(o * 2 + p + 1) * runs];
+    // CSVs: the paper's (third-order) runs, the contours, the order comparison
+    for (p, name) in [(0, "hoap3"), (1, "hoap3_pa10")] {
+        let mut w = csv_writer(&out.join(format!("{name}.csv")))?;
+        w.write_record(["run", "trial", "attempt", "reward"])?;
+        for (r, res) in runs_of(0, p).iter().enumerate() {
+            for (t, attempts) in res.rewards.iter().enumerate() {
+                for (a, reward) in attempts.iter().enumerate() {
+                    w.write_record([r.to_string(), (t + 1).to_string(), (a + 1).to_string(), format!("{reward:.6}")])?;
+                }
+            }
+        }
+        w.flush()?;
+        let c = &contours[p];
+        let mut w = csv_writer(&out.join(format!("{name}_contour.csv")))?;
+        w.write_record(["x_or_y", "y_or_z", "reward"])?;
+        for (j, y) in c.ys.iter().enumerate() {
+            for (i, x) in c.xs.iter().enumerate() {
+                w.write_record([
+                    format!("{x:.4}"),
+                    format!("{y:.4}"),
+                    format!("{:.6}", c.rewards[j * c.xs.len() + i]),
+                ])?;
+            }
+        }
+        w.flush()?;
+    }
+    let mut w = csv_writer(&out.join("hoap3_order.csv"))?;
+    w.write_record(["order", "plane", "run", "trial", "attempt", "reward"])?;
+    for (o, order) in ["3", "2"].iter().enumerate() {
+        for (p, plane) in ["hoap3", "pa10"].iter().enumerate() {
+            for (r, res) in runs_of(o, p).iter().enumerate() {
+                for (t, attempts) in res.rewards.iter().enumerate() {
+                    for (a, reward) in attempts.iter().enumerate() {
+                        w.write_record([
+                            order.to_string(),
+                            plane.to_string(),
+                            r.to_string(),
+                            (t + 1).to_string(),
+                            (a + 1).to_string(),
+                            format!("{reward:.6}"),
+                        ])?;
+                    }
+                }
             }
         }
     }
     w.flush()?;
-    let per_trial: Vec<(f64, f64)> = (0..cfg.trials)
-        .map(|t| {
-            let v: Vec<f64> = results.iter().flat_map(|r| r[t].iter().copied()).collect();
-            ((t + 1) as f64, v.iter().sum::<f64>() / v.len().max(1) as f64)
-        })
-        .collect();
-    let seqs: Vec<Vec<(f64, f64)>> = results
+    // mean reward per path, and as a fraction of the best sampled reward
+    let per_path = |rs: &[PlaneRun]| -> Vec<(f64, f64)> {
+        let paths = rs.first().map(|r| r.rewards.len()).unwrap_or(0);
+        (0..paths)
+            .map(|t| {
+                let v: Vec<f64> = rs.iter().flat_map(|r| r.rewards[t].iter().copied()).collect();
+                ((t + 1) as f64, v.iter().sum::<f64>() / v.len().max(1) as f64)
+            })
+            .collect()
+    };
+    let mean_of = |curve: &[(f64, f64)], from: usize, to: usize| -> f64 {
+        let v: Vec<f64> = curve.iter().filter(|(t, _)| *t >= from as f64 && *t <= to as f64).map(|(_, m)| *m).collect();
+        v.iter().sum::<f64>() / v.len().max(1) as f64
+    };
+    let curves: Vec<Vec<(f64, f64)>> = (0..4).map(|k| per_path(runs_of(k / 2, k % 2))).collect();
+    let best: Vec<f64> = contours.iter().map(|c| c.best().0).collect();
+    let fractions: Vec<Vec<(f64, f64)>> = curves
         .iter()
-        .take(10)
-        .map(|r| r.iter().flatten().enumerate().map(|(i, v)| ((i + 1) as f64, *v)).collect())
+        .zip(&best)
+        .map(|(c, b)| c.iter().map(|(t, m)| (*t, if *b > 0.0 { m / b } else { f64::NAN })).collect())
         .collect();
-    let mut series: Vec<Series<'_>> = seqs
+    let seqs: Vec<Vec<(f64, f64)>> = runs_of(0, 0)
+        .iter()
+        .take(4)
+        .map(|r| r.rewards.iter().flatten().enumerate().map(|(i, v)| ((i + 1) as f64, *v)).collect())
+        .collect();
+    let series: Vec<Series<'_>> = seqs
         .iter()
         .enumerate()
         .map(|(i, s)| Series { label: format!("run {i}"), points: s, color: COLORS[2 + i % 4], dots: false })
         .collect();
-    series.truncate(4);
+    let labels = ["HOAP-3 3rd order", "PA-10 3rd order", "HOAP-3 2nd order", "PA-10 2nd order"];
+    let mean_series: Vec<Series<'_>> = fractions
+        .iter()
+        .enumerate()
+        .map(|(k, f)| Series { label: labels[k].into(), points: f, color: COLORS[1 + k], dots: k >= 2 })
+        .collect();
     let panels = [
         Panel {
-            title: "Reward of successive attempts (runs 0–3)".into(),
+            title: "HOAP-3 plane: reward of successive attempts (runs 0–3)".into(),
             x_label: "attempt".into(),
             y_label: "poured into glass (fraction)".into(),
             series,
         },
         Panel {
-            title: format!("Mean reward per exploratory path over {runs} runs"),
+            title: format!("Mean reward per exploratory path over {runs} runs, / best sampled reward"),
             x_label: "path (8 attempts)".into(),
-            y_label: "mean reward".into(),
-            series: vec![Series {
-                label: "HOAP-3 plane (eq. 13)".into(),
-                points: &per_trial,
-                color: COLORS[1],
-                dots: false,
-            }],
+            y_label: "mean reward / best sampled".into(),
+            series: mean_series,
         },
     ];
-    // the PA-10 variant (Humanoids Fig. 7–8): goal-only learning of (y, z) in the pouring model
-    let pa10 = learning::pa10_goal_only();
-    let jobs: Vec<(ScheduleConfig, u64)> = (0..runs as u64).map(|r| (pa10.clone(), r)).collect();
-    let pa10_runs = run_jobs(&jobs, seed, "pa10")?;
-    let mut w = csv_writer(&out.join("hoap3_pa10.csv"))?;
-    w.write_record(["run", "trial", "attempt", "reward"])?;
-    let per_path = pa10.explore_trials + 1;
-    let mut pa10_means = vec![(0.0, 0usize); pa10.epochs];
-    for (r, res) in pa10_runs.iter().enumerate() {
-        for t in &res.trials {
-            let reward = t.reward.unwrap_or(f64::NAN);
-            w.write_record([
-                r.to_string(),
-                (t.epoch + 1).to_string(),
-                (t.index % per_path + 1).to_string(),
-                format!("{reward:.6}"),
-            ])?;
-            if reward.is_finite() {
-                pa10_means[t.epoch].0 += reward;
-                pa10_means[t.epoch].1 += 1;
+    panels_png(&out.join("hoap3.png"), &panels, 1, 900, 800)?;
+    let names = [("HOAP-3 plane (eq. 13)", "x [m]", "y [m]"), ("PA-10 at fixed x", "y [m]", "z [m]")];
+    let fields: Vec<FieldPanel<'_>> = (0..2)
+        .map(|p| FieldPanel {
+            title: format!("{}: reward contours by sampling, paths of run 0, final grad V", names[p].0),
+            x_label: names[p].1,
+            y_label: names[p].2,
+            contour: &contours[p],
+            vfa: runs_of(0, p).first().map(|r| &r.vfa),
+        })
+        .collect();
+    contour_field_png(&out.join("hoap3_field.png"), &fields)?;
+    let mut text = String::new();
+    for (k, label) in labels.iter().enumerate() {
+        let c = &curves[k];
+        let means: Vec<String> = c.iter().map(|(_, m)| format!("{m:.3}")).collect();
+        writeln!(text, "{label}: mean reward per path {}", means.join(" "))?;
+    }
+    for (p, name) in ["HOAP-3", "PA-10"].iter().enumerate() {
+        let (b, at) = contours[p].best();
+        writeln!(text, "{name}: best sampled reward {b:.3} at ({:.3}, {:.3}) m (3rd order)", at[0], at[1])?;
+        writeln!(text, "{name}: best sampled reward {:.3} (2nd order)", contours[2 + p].best().0)?;
+    }
+    for (o, order) in ["3rd", "2nd"].iter().enumerate() {
+        let (h3, pa) = (mean_of(&fractions[o * 2], 3, 10), mean_of(&fractions[o * 2 + 1], 8, 10));
+        let jump = runs_of(o, 0).iter().chain(runs_of(o, 1)).map(|r| r.acceleration_jump).fold(0.0, f64::max);
+        writeln!(
+            text,
+            "{order} order: mean reward of paths 3–10 (HOAP-3) = {h3:.3} of the best sampled; of paths 8–10 (PA-10) = {pa:.3}; largest acceleration jump at the join {jump:.3e} m/s²"
+        )?;
+    }
+    writeln!(text, "wrote {0}/hoap3_contour.csv, {0}/hoap3_pa10_contour.csv and {0}/hoap3_order.csv", out.display())?;
+    Ok(text)
+}
+
+/// One panel of `hoap3_field.png`.
+struct FieldPanel<'a> {
+    title: String,
+    x_label: &'static str,
+    y_label: &'static str,
+    contour: &'a pourlab::experiments::hoap3::Contour,
+    vfa: Option<&'a pourlab::learn::vfa::Vfa>,
+}
+
+/// Reward contours (filled cells, colour bar) under the exploratory paths and the final
+/// value-function gradient (arrows with heads), as Humanoids Fig. 5A / 6A / 7.
+fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>]) -> Result<()> {
+    init_font();
+    crate::plot::ensure_writable(path)?;
+    let root = BitMapBackend::new(path, (1500, 720)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let (main, bar) = root.split_horizontally(1400);
+    let areas = main.split_evenly((1, panels.len().max(1)));
+    let colour = |u: f64| {
+        let u = u.clamp(0.0, 1.0);
+        RGBColor((255.0 - 235.0 * u) as u8, (255.0 - 100.0 * u) as u8, (255.0 - 30.0 * u) as u8)
+    };
+    for (area, p) in areas.iter().zip(panels) {
+        let c = p.contour;
+        let (nx, ny) = (c.xs.len(), c.ys.len());
+        if nx < 2 || ny < 2 {
+            continue;
+        }
+        let (x0, x1, y0, y1) = (c.xs[0], c.xs[nx - 1], c.ys[0], c.ys[ny - 1]);
+        let (dx, dy) = ((x1 - x0) / (nx - 1) as f64, (y1 - y0) / (ny - 1) as f64);
+        let mut chart = ChartBuilder::on(area)
+            .caption(&p.title, ("sans-serif", 15))
+            .margin(10)
+            .x_label_area_size(36)
+            .y_label_area_size(56)
+            .build_cartesian_2d(x0 - dx / 2.0..x1 + dx / 2.0, y0 - dy / 2.0..y1 + dy / 2.0)
+            .map_err(|e| anyhow!("{e}"))?;
+        chart.configure_mesh().x_desc(p.x_label).y_desc(p.y_label).draw().map_err(|e| anyhow!("{e}"))?;
+        chart
+            .draw_series(c.rewards.iter().enumerate().map(|(k, r)| {
+                let (x, y) = (c.xs[k % nx], c.ys[k / nx]);
+                Rectangle::new([(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)], colour(*r).filled())
+            }))
+            .map_err(|e| anyhow!("{e}"))?;
+        let Some(vfa) = p.vfa else { continue };
+        let field = pourlab::session::view::FieldView::of(vfa, 20, None);
+        for (o, t) in &field.arrows {
+            let (ux, uy) = (t[0] - o[0], t[1] - o[1]);
+            let len = (ux * ux + uy * uy).sqrt();
+            if len < 1e-9 {
+                continue;
             }
+            // head: two strokes of 35 % of the shaft, ±25° from it
+            let (hx, hy) = (-ux * 0.35, -uy * 0.35);
+            let rot = |a: f64| (t[0] + hx * a.cos() - hy * a.sin(), t[1] + hx * a.sin() + hy * a.cos());
+            let style = BLACK.stroke_width(1);
+            chart
+                .draw_series([
+                    PathElement::new(vec![(o[0], o[1]), (t[0], t[1])], style),
+                    PathElement::new(vec![rot(0.44), (t[0], t[1]), rot(-0.44)], style),
+                ])
+                .map_err(|e| anyhow!("{e}"))?;
+        }
+        let goals: Vec<(f64, f64)> = vfa.path().iter().map(|g| (g[0], g.get(1).copied().unwrap_or(0.0))).collect();
+        chart
+            .draw_series(goals.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], COLORS[1].stroke_width(2))))
+            .map_err(|e| anyhow!("{e}"))?
+            .label("goals tried (run 0)")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[1].stroke_width(2)));
+        chart.draw_series(goals.iter().map(|g| Circle::new(*g, 3, COLORS[1].filled()))).map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
+    }
+    // colour bar: reward 0 … 1 (fraction of the fill in the glass)
+    let mut cb = ChartBuilder::on(&bar)
+        .margin_top(40)
+        .margin_bottom(46)
+        .margin_right(8)
+        .y_label_area_size(44)
+        .caption("reward", ("sans-serif", 14))
+        .build_cartesian_2d(0.0..1.0, 0.0..1.0)
+        .map_err(|e| anyhow!("{e}"))?;
+    cb.configure_mesh().disable_x_mesh().disable_y_mesh().x_labels(0).y_labels(6).draw().map_err(|e| anyhow!("{e}"))?;
+    cb.draw_series((0..50).map(|i| {
+        let v = i as f64 / 50.0;
+        Rectangle::new([(0.0, v), (1.0, v + 0.02)], colour(v + 0.01).filled())
+    }))
+    .map_err(|e| anyhow!("{e}"))?;
+    root.present().with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+/// `findings`: every finding of RAS §3–4 (see [`pourlab::experiments::findings`]) under
+/// each of the 16 combinations of the open readings; `findings.csv` (one line per finding
+/// and combination) and `findings.md` (the README's table), which is also returned.
+pub fn findings(out: &Path, runs: usize, seed: u64) -> Result<String> {
+    use pourlab::experiments::findings::{self as fd, Readings};
+    let readings = Readings::all();
+    let setups = fd::setups();
+    let jobs: Vec<(ScheduleConfig, u64)> = readings
+        .iter()
+        .flat_map(|r| setups.iter().map(move |(_, c)| r.apply(c)))
+        .flat_map(|c| (0..runs as u64).map(move |i| (c.clone(), i)))
+        .collect();
+    let results = run_jobs(&jobs, seed, "findings")?;
+    let mut per_reading = Vec::new();
+    let mut chunks = results.chunks(runs.max(1));
+    for r in &readings {
+        let tests: Vec<(String, Vec<Vec<Option<f64>>>)> = setups
+            .iter()
+            .map(|(name, _)| {
+                (name.clone(), chunks.next().unwrap_or(&[]).iter().map(|x| x.epoch_tests.clone()).collect())
+            })
+            .collect();
+        per_reading.push((*r, fd::evaluate(&tests)));
+    }
+    let mut w = csv_writer(&out.join("findings.csv"))?;
+    w.write_record(["finding", "claim", "readings", "criterion", "numbers", "holds"])?;
+    for (r, fs) in &per_reading {
+        for f in fs {
+            w.write_record([f.id, f.claim, &r.label(), f.criterion, &f.numbers, if f.holds { "yes" } else { "no" }])?;
         }
     }
     w.flush()?;
-    let pa10_curve: Vec<(f64, f64)> =
-        pa10_means.iter().enumerate().map(|(e, (s, n))| ((e + 1) as f64, s / (*n).max(1) as f64)).collect();
-    let mut panels = panels.into_iter().collect::<Vec<_>>();
-    panels[1].series.push(Series {
-        label: "PA-10 y–z (pouring model)".into(),
-        points: &pa10_curve,
-        color: COLORS[2],
-        dots: false,
-    });
-    panels_png(&out.join("hoap3.png"), &panels, 1, 900, 800)?;
-    if let Some(vfa) = pa10_runs.first().and_then(|r| r.vfa.as_ref()) {
-        value_field_png(
-            &out.join("hoap3_field.png"),
-            vfa,
-            "PA-10 goal learning: value function V (blue), grad V (arrows), goals tried (run 0)",
-        )?;
-    }
-    let mut text = String::new();
-    for ((t, m), (_, p)) in per_trial.iter().zip(&pa10_curve) {
-        writeln!(text, "path {t:.0}: mean reward HOAP-3 plane {m:.3}, PA-10 y–z {p:.3}")?;
-    }
-    Ok(text)
+    let md = fd::markdown(&per_reading, runs, seed);
+    std::fs::write(out.join("findings.md"), &md)
+        .with_context(|| format!("writing {}", out.join("findings.md").display()))?;
+    Ok(md)
 }
 
 /// The test cost `compare` measures sample efficiency against.

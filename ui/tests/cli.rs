@@ -145,6 +145,14 @@ fn hoap3_writes_both_planes_and_the_value_field() {
         assert_eq!(text.lines().next().unwrap(), "run,trial,attempt,reward");
         assert_eq!(text.lines().count(), 1 + 2 * 10 * 8, "{csv}: 2 runs × 10 paths × 8 attempts");
     }
+    for csv in ["hoap3_contour.csv", "hoap3_pa10_contour.csv"] {
+        let text = std::fs::read_to_string(dir.path().join(csv)).unwrap();
+        assert_eq!(text.lines().next().unwrap(), "x_or_y,y_or_z,reward");
+        assert_eq!(text.lines().count(), 1 + 41 * 41, "{csv}: a 41 × 41 grid");
+    }
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("best sampled reward"), "{text}");
+    assert!(text.contains("of the best sampled"), "{text}");
     for png in ["hoap3.png", "hoap3_field.png"] {
         assert_eq!(&std::fs::read(dir.path().join(png)).unwrap()[1..4], b"PNG");
     }

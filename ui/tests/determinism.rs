@@ -32,6 +32,13 @@ fn experiments_are_byte_identical_on_one_and_two_threads() {
         assert!(a.len() > 100, "{csv} is too small to mean anything");
         assert!(a == b, "{csv} differs between 1 and 2 threads");
     }
+    // hoap3 writes more than its main CSV: the other plane, the contours, the order comparison
+    for csv in ["hoap3_pa10.csv", "hoap3_contour.csv", "hoap3_pa10_contour.csv", "hoap3_order.csv"] {
+        let a = std::fs::read(one.path().join(csv)).unwrap();
+        let b = std::fs::read(two.path().join(csv)).unwrap();
+        assert!(a.len() > 100, "{csv} is too small to mean anything");
+        assert!(a == b, "{csv} differs between 1 and 2 threads");
+    }
     // and a different seed gives different numbers
     let other = tempfile::tempdir().unwrap();
     run(&["experiment", "fig5", "--runs", "3", "--seed", "8", "--out", other.path().to_str().unwrap()]);
