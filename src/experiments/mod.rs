@@ -3,6 +3,7 @@
 //! and spreading runs over threads is the binary's job (`pourlab-ui`).
 
 pub mod fig2;
+pub mod findings;
 pub mod hoap3;
 pub mod learning;
 pub mod robot;

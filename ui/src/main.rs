@@ -251,6 +251,8 @@ enum ExperimentName {
     Hoap3,
     /// Every shape learner on the combined task, same seeds.
     Compare,
+    /// RAS §3–4's findings as criteria under every combination of the open readings.
+    Findings,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -454,6 +456,10 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
         ExperimentName::Compare => {
             print!("{}", learning::compare(&out, runs.unwrap_or(20), seed)?);
             println!("wrote {0}/compare.csv and {0}/compare.png", out.display());
+        }
+        ExperimentName::Findings => {
+            print!("{}", learning::findings(&out, runs.unwrap_or(20), seed)?);
+            println!("wrote {0}/findings.csv and {0}/findings.md", out.display());
         }
     }
     Ok(())
