@@ -10,8 +10,7 @@ use crate::learn::pi2::Pi2Config;
 use crate::learn::pibb::PiBBConfig;
 use crate::learn::power::PowerConfig;
 use crate::learn::schedule::{Mode, Schedule, ScheduleConfig, ScheduleError, ShapeConfig, TrialOutcome, TrialRecord};
-use crate::learn::vfa::VfaConfig;
-use crate::task::{DOFS, Evaluator, PourTask, TrialShape};
+use crate::task::{DOFS, Evaluator, TrialShape};
 
 /// Everything one run produced.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -140,105 +139,4 @@ pub fn compare_methods() -> Vec<(&'static str, ScheduleConfig)> {
         ("power", ScheduleConfig { shape: ShapeConfig::Power(PowerConfig::default()), ..base.clone() }),
         ("pibb", ScheduleConfig { shape: ShapeConfig::PiBB(PiBBConfig::default()), ..base }),
     ]
-}
-
-/// Humanoids 2009 §III.D on the PA-10: goal-only learning of (y, z) in the pouring model
-/// with the Humanoids VFA (σ = 2.1 cm, N = 2000), 10 exploratory paths of 8 attempts.
-pub fn pa10_goal_only() -> ScheduleConfig {
-    ScheduleConfig {
-        mode: Mode::GoalOnly,
-        epochs: 10,
-        goal_epochs: 10,
-        vfa: VfaConfig { kernels: 2000, sigma_m: 0.021, ..VfaConfig::default() },
-        ..ScheduleConfig::default()
-    }
-}
-
-/// Humanoids 2009 goal-only learning: a fixed pouring movement from a start pose on the
-/// HOAP-3 plane of eq. 13; the learner explores `(x, y)` and the height follows
-/// `z = 0.5 ((x − 0.1) + (−0.14 − y)) + 0.01`. See [`hoap3_run`].
-#[derive(Debug, Clone, PartialEq)]
-pub struct Hoap3Config {
-    /// Exploratory paths ("trials" in Humanoids).
-    pub trials: usize,
-    /// Pouring attempts per path.
-    pub attempts: usize,
-    /// VFA parameters (σ = 0.5 cm, N = 2000 as in Humanoids §III.B).
-    pub vfa: VfaConfig,
-    /// Start `(x, y)` (m).
-    pub start: [f64; 2],
-    /// Glass position `(x, y)` (m) in the robot frame.
-    pub glass: [f64; 2],
-    /// Range of x and y explored (m).
-    pub x_range: crate::task::Range,
-    /// Range of y.
-    pub y_range: crate::task::Range,
-}
-
-impl Default for Hoap3Config {
-    fn default() -> Self {
-        Self {
-            trials: 10,
-            attempts: 8,
-            vfa: VfaConfig { kernels: 2000, sigma_m: 0.005, step_m: 0.015, ..VfaConfig::default() },
-            start: [0.12, -0.12],
-            glass: [0.15, -0.18],
-            x_range: crate::task::Range::new(0.08, 0.22),
-            y_range: crate::task::Range::new(-0.26, -0.06),
-        }
-    }
-}
-
-/// Height of the HOAP-3 wrist on the plane of Humanoids eq. 13.
-pub fn hoap3_plane_z(x_m: f64, y_m: f64) -> f64 {
-    0.5 * ((x_m - 0.1) + (-0.14 - y_m)) + 0.01
-}
-
-/// One hoap3 run: rewards `[trial][attempt]` (fraction of the fill in the glass).
-///
-/// The robot pours with a fixed movement (zero weights, tilt to 2.4 rad) while its wrist
-/// stays at the goal; the stream leaves sideways along y (towards −y) and lands at the
-/// glass's x offset unchanged. The glass opening is a disc of radius 3.5 cm in (x, y).
-pub fn hoap3_run(cfg: &Hoap3Config, seed: u64, run: u64) -> Result<Vec<Vec<f64>>, ScheduleError> {
-    use crate::learn::vfa::{GoalDim, Vfa};
-    use crate::pouring::{PourGeometry, simulate_into};
-    let mut vfa = Vfa::new(
-        cfg.vfa.clone(),
-        vec![GoalDim { range: cfg.x_range, scale: 1.0 }, GoalDim { range: cfg.y_range, scale: 1.0 }],
-        &cfg.start,
-    )?;
-    let task = PourTask { initial_goal: [0.0, 0.0, 2.4], ..PourTask::simulation() };
-    let basis = crate::dmp::Basis::new(&task.dmp)?;
-    let mut rollout = crate::dmp::Rollout::new(&basis, 1);
-    let zero = vec![0.0; task.dmp.kernels];
-    rollout
-        .run_dof(&task.dmp, &basis, 0, crate::dmp::DmpState::at_rest(0.0), 2.4, &zero, None)
-        .map_err(crate::task::TaskError::from)?;
-    let phi = rollout.tracks[0].position.clone();
-    let mut trace = crate::pouring::PourTrace::default();
-    let mut out = Vec::with_capacity(cfg.trials);
-    for trial in 0..cfg.trials {
-        let mut rewards = Vec::with_capacity(cfg.attempts);
-        for attempt in 0..cfg.attempts {
-            let g = vfa.current().to_vec();
-            let z = hoap3_plane_z(g[0], g[1]);
-            let geom = PourGeometry {
-                glass_center_y_m: cfg.glass[1],
-                glass_offset_x_m: g[0] - cfg.glass[0],
-                glass_rim_z_m: -0.05,
-                pour_direction: -1.0,
-                ..PourGeometry::simulation()
-            };
-            let n = phi.len();
-            simulate_into(&geom, &vec![g[1]; n], &vec![z; n], &phi, task.dmp.dt_s, &mut trace)
-                .map_err(crate::task::TaskError::from)?;
-            let reward = trace.total_target();
-            let mut rng = crate::rng::stream(seed, run, (trial * cfg.attempts + attempt) as u64);
-            vfa.observe(&g, reward, &mut rng);
-            rewards.push(reward);
-        }
-        vfa.end_epoch();
-        out.push(rewards);
-    }
-    Ok(out)
 }

@@ -451,11 +451,15 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
         }
         ExperimentName::Hoap3 => {
             print!("{}", learning::hoap3(&out, runs.unwrap_or(20), seed)?);
-            println!("wrote {0}/hoap3.csv, {0}/hoap3_pa10.csv, {0}/hoap3.png and {0}/hoap3_field.png", out.display());
+            println!(
+                "wrote {0}/hoap3.csv, {0}/hoap3_pa10.csv, {0}/hoap3_contour.csv, {0}/hoap3_pa10_contour.csv, \
+                 {0}/hoap3_order.csv, {0}/hoap3.png and {0}/hoap3_field.png",
+                out.display()
+            );
         }
         ExperimentName::Compare => {
             print!("{}", learning::compare(&out, runs.unwrap_or(20), seed)?);
-            println!("wrote {0}/compare.csv and {0}/compare.png", out.display());
+            println!("wrote {0}/compare.csv, {0}/compare_summary.csv and {0}/compare.png", out.display());
         }
         ExperimentName::Findings => {
             print!("{}", learning::findings(&out, runs.unwrap_or(20), seed)?);
