@@ -864,6 +864,21 @@ pub struct RobotClient {
 }
 
 impl RobotClient {
+    /// A client without a thread: it reports one `Fault` saying `why` and refuses every
+    /// command.
+    fn not_started(addr: String, events: Receiver<RobotEvent>, status: Arc<Mutex<String>>, why: String) -> RobotClient {
+        let first = RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: why.clone() };
+        RobotClient {
+            addr,
+            tx: None,
+            events,
+            local: Mutex::new(VecDeque::from([first])),
+            status,
+            worker: None,
+            not_started: Some(why),
+        }
+    }
+
     /// Starts a client of the bridge at `addr` (`"host:port"`) that re-checks uploads
     /// against `limits`. With invalid limits or settings no thread starts: the client
     /// reports one `Fault` saying why, refuses every command, and [`Self::describe`]
@@ -875,17 +890,8 @@ impl RobotClient {
             Ok(core) => core,
             Err(e) => {
                 let why = format!("robot client not started: {e}");
-                let first = RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: why.clone() };
                 set_status(&status, format!("PA-10 bridge at {addr}: {why}"));
-                return RobotClient {
-                    addr,
-                    tx: None,
-                    events,
-                    local: Mutex::new(VecDeque::from([first])),
-                    status,
-                    worker: None,
-                    not_started: Some(why),
-                };
+                return Self::not_started(addr, events, status, why);
             }
         };
         let (tx, rx) = mpsc::channel();
@@ -905,19 +911,12 @@ impl RobotClient {
                 worker: Some(handle),
                 not_started: None,
             },
-            Err(e) => {
-                let why = format!("robot client not started: cannot start its thread: {e}");
-                let first = RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: why.clone() };
-                RobotClient {
-                    addr,
-                    tx: None,
-                    events,
-                    local: Mutex::new(VecDeque::from([first])),
-                    status,
-                    worker: None,
-                    not_started: Some(why),
-                }
-            }
+            Err(e) => Self::not_started(
+                addr,
+                events,
+                status,
+                format!("robot client not started: cannot start its thread: {e}"),
+            ),
         }
     }
 
