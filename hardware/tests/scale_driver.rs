@@ -583,8 +583,11 @@ fn a_late_reply_is_discarded_and_the_next_read_is_right() {
     assert_eq!(read(&c, 2, ReadMode::Immediate), ScaleEvent::Timeout { id: RequestId(2) });
     assert!(sent.elapsed() < Duration::from_secs(1), "timed out before the late reply");
     bench.pour(100.0);
-    // the late reply (about 0 g) arrives while the client is idle, and is discarded
-    std::thread::sleep(Duration::from_millis(1500).saturating_sub(sent.elapsed()));
+    // the late reply (about 0 g, due 1 s after the request) arrives while the client is
+    // idle and is discarded before the next command; wait 3 s so that a loaded machine
+    // still delivers it first (MT-SICS has no ids: a reply later than the next command's
+    // drain would be taken for it — the window this driver narrows, README)
+    std::thread::sleep(Duration::from_millis(3000).saturating_sub(sent.elapsed()));
     let (g, _) = reading(&c, 3, ReadMode::Immediate);
     assert!((90.0..=110.0).contains(&g), "took the late reply: {g}");
     assert!(c.describe().contains("1 timeouts, 1 stray lines discarded"), "{}", c.describe());
