@@ -109,5 +109,72 @@ fn session_files(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, rollout_and_pour, pi2_update, learning_runs, session_files);
+/// A smooth 3-DOF demonstration of `n` samples over 2 s (minimum-jerk moves plus bumps).
+fn demo_3dof(n: usize) -> Vec<Vec<f64>> {
+    (0..3)
+        .map(|d| {
+            (0..n)
+                .map(|i| {
+                    let s = i as f64 / (n - 1) as f64;
+                    let mj = 10.0 * s.powi(3) - 15.0 * s.powi(4) + 6.0 * s.powi(5);
+                    0.1 * d as f64 + 0.3 * mj + 0.05 * (std::f64::consts::PI * (d + 1) as f64 * s).sin().powi(2)
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Issue 11 item 8: the two workloads named there.
+fn fit_and_rollout(c: &mut Criterion) {
+    use pourlab::dmp::{Basis, DmpParams, DmpState, DofRun, Rollout};
+    use pourlab::lfd::{self, FitMethod};
+    // fit: 1001 samples, 3 DOF, 20 kernels, least squares, with fit-demo's parameters
+    // (τ = 1, dt = 2 ms, σ_D = 0.6 × the centre spacing in phase)
+    let n = 1001;
+    let span = 2.0;
+    let x_end = (-0.1f64 * span).exp();
+    let p = DmpParams {
+        kernels: 20,
+        steps: n,
+        dt_s: span / (n - 1) as f64,
+        sigma_d: 0.6 * (1.0 - x_end) / 19.0,
+        ..DmpParams::simulation()
+    };
+    let demo = demo_3dof(n);
+    let columns: Vec<(&str, &[f64])> =
+        ["y", "z", "phi"].iter().copied().zip(demo.iter().map(|c| c.as_slice())).collect();
+    // the whole fit: basis, derivatives, targets, regression, reproduction and RMS
+    c.bench_function("fit_lsq_3dof_T1001_L20", |b| {
+        b.iter(|| black_box(lfd::fit_set(black_box(&p), &columns, FitMethod::LeastSquares).unwrap()))
+    });
+    // the regression alone on a given basis: normal equations, factorisation with the
+    // condition estimate, three right-hand sides
+    let basis = Basis::new(&p).unwrap();
+    let targets: Vec<Vec<f64>> = demo.iter().map(|c| lfd::target_forcing(&p, c, c[n - 1]).unwrap()).collect();
+    c.bench_function("fit_lsq_3dof_T1001_L20_regression_only", |b| {
+        b.iter(|| {
+            let ls = lfd::LeastSquares::new(black_box(&basis)).unwrap();
+            black_box(targets.iter().map(|f| ls.solve(&basis, f).unwrap()).collect::<Vec<_>>())
+        })
+    });
+    // rollout: 3 DOF, T = 300, L = 15 (robot settings), DMP integration only
+    let p = DmpParams::robot();
+    let basis = Basis::new(&p).unwrap();
+    let w: Vec<f64> = (0..15).map(|i| (i as f64 - 7.0) * 3.0).collect();
+    let mut ws = Rollout::new(&basis, 3);
+    c.bench_function("dmp_rollout_3dof_T300_L15", |b| {
+        b.iter(|| {
+            let runs: [DofRun<'_>; 3] = std::array::from_fn(|i| DofRun {
+                start: DmpState::at_rest(0.1 * i as f64),
+                goal: black_box(0.5),
+                weights: &w,
+                noise: None,
+                accel_noise: None,
+            });
+            black_box(ws.run_dofs(&p, &basis, &runs).unwrap()[2])
+        })
+    });
+}
+
+criterion_group!(benches, fit_and_rollout, rollout_and_pour, pi2_update, learning_runs, session_files);
 criterion_main!(benches);

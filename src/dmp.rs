@@ -165,6 +165,9 @@ pub struct Basis {
     centres: Vec<f64>,
     /// Row-major `T × L`.
     activation: Vec<f64>,
+    /// The same, column-major (`L × T`): kernel `l`'s activations over time, so that the
+    /// forcing of many samples is computed side by side.
+    by_kernel: Vec<f64>,
     /// Index of the kernel with the largest activation at each sample.
     leading: Vec<usize>,
 }
@@ -195,27 +198,39 @@ impl Basis {
             .collect();
         let inv_two_var = 1.0 / (2.0 * params.sigma_d * params.sigma_d);
         let mut activation = vec![0.0; steps * l_count];
+        let mut by_kernel = vec![0.0; steps * l_count];
         let mut leading = vec![0; steps];
         let mut exponents = vec![0.0; l_count];
         for (t, &x) in phase.iter().enumerate() {
             // Normalise in log space: ψ_l / Σψ = exp(a_l − a_max) / Σ exp(a_j − a_max),
             // exact and free of underflow even for very narrow kernels.
+            for (e, c) in exponents.iter_mut().zip(&centres) {
+                *e = -(x - c) * (x - c) * inv_two_var;
+            }
+            // the first of the largest
             let mut best = 0;
-            for (l, c) in centres.iter().enumerate() {
-                exponents[l] = -(x - c) * (x - c) * inv_two_var;
-                if exponents[l] > exponents[best] {
+            for (l, &e) in exponents.iter().enumerate() {
+                if e > exponents[best] {
                     best = l;
                 }
             }
             let a_max = exponents[best];
-            let sum: f64 = exponents.iter().map(|a| (a - a_max).exp()).sum();
             let row = &mut activation[t * l_count..(t + 1) * l_count];
             for (r, a) in row.iter_mut().zip(&exponents) {
-                *r = (a - a_max).exp() / sum * x;
+                *r = (a - a_max).exp();
+            }
+            let sum: f64 = row.iter().sum();
+            for r in row.iter_mut() {
+                *r = *r / sum * x;
             }
             leading[t] = best;
         }
-        Ok(Self { kernels: l_count, sigma_d: params.sigma_d, steps, phase, centres, activation, leading })
+        for (t, row) in activation.chunks_exact(l_count).enumerate() {
+            for (l, &a) in row.iter().enumerate() {
+                by_kernel[l * steps + t] = a;
+            }
+        }
+        Ok(Self { kernels: l_count, sigma_d: params.sigma_d, steps, phase, centres, activation, by_kernel, leading })
     }
 
     /// Number of kernels `L`.
@@ -243,6 +258,12 @@ impl Basis {
         &self.activation[t * self.kernels..(t + 1) * self.kernels]
     }
 
+    /// The whole activation matrix column-major (`L` columns of `T` samples: kernel `l`
+    /// over time is `[l T, (l + 1) T)`).
+    pub fn activations_by_kernel(&self) -> &[f64] {
+        &self.by_kernel
+    }
+
     /// The whole `T × L` activation matrix, row-major.
     pub fn activations(&self) -> &[f64] {
         &self.activation
@@ -262,9 +283,7 @@ impl Basis {
     /// Writes `f_t = activation(t) · weights` for every sample into `out` (length `T`).
     pub fn forcing_into(&self, weights: &[f64], out: &mut [f64]) -> Result<(), DmpError> {
         self.check_lengths(weights, out)?;
-        for (t, f) in out.iter_mut().enumerate() {
-            *f = dot(self.activation(t), weights);
-        }
+        self.dot_all(weights, out);
         Ok(())
     }
 
@@ -277,12 +296,22 @@ impl Basis {
         if noise.len() != self.kernels {
             return Err(DmpError::Length { what: "noise", got: noise.len(), expected: self.kernels });
         }
-        for (t, f) in out.iter_mut().enumerate() {
-            let row = self.activation(t);
-            let lead = self.leading[t];
-            *f = dot(row, weights) + row[lead] * noise[lead];
-        }
+        self.dot_all(weights, out);
+        self.add_leading_noise(noise, out);
         Ok(())
+    }
+
+    /// `out[t] += a_{t, l(t)} ε_{l(t)}` (lengths checked by the caller).
+    fn add_leading_noise(&self, noise: &[f64], out: &mut [f64]) {
+        for (t, f) in out.iter_mut().enumerate() {
+            let lead = self.leading[t];
+            *f += self.activation[t * self.kernels + lead] * noise[lead];
+        }
+    }
+
+    /// `out[t] = Σ_l a_{t,l} ω_l` for every `t` ([`forcing_all`]).
+    fn dot_all(&self, weights: &[f64], out: &mut [f64]) {
+        forcing_all(&self.by_kernel, &self.activation, self.steps, weights, out);
     }
 
     fn check_lengths(&self, weights: &[f64], out: &[f64]) -> Result<(), DmpError> {
@@ -296,8 +325,38 @@ impl Basis {
     }
 }
 
+/// `out[t] = Σ_l a_{t,l} ω_l` for every `t`, summed in the order `l = 0 … L−1` from
+/// `−0.0` (exactly [`dot`] of each row), but sixteen samples at a time from the
+/// column-major copy `by_kernel`, which the compiler turns into vector instructions.
+/// Compiled for several instruction sets and chosen at run time; the lanes are samples,
+/// so every version computes the same sums in the same order and the result does not
+/// depend on the CPU.
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn forcing_all(by_kernel: &[f64], rows: &[f64], steps: usize, weights: &[f64], out: &mut [f64]) {
+    const BLOCK: usize = 16;
+    let kernels = weights.len();
+    let mut blocks = out.chunks_exact_mut(BLOCK);
+    let mut t0 = 0;
+    for block in &mut blocks {
+        let mut acc = [-0.0f64; BLOCK];
+        for (l, &w) in weights.iter().enumerate() {
+            let col = &by_kernel[l * steps + t0..l * steps + t0 + BLOCK];
+            for j in 0..BLOCK {
+                acc[j] += col[j] * w;
+            }
+        }
+        block.copy_from_slice(&acc);
+        t0 += BLOCK;
+    }
+    for (j, f) in blocks.into_remainder().iter_mut().enumerate() {
+        let t = t0 + j;
+        *f = dot(&rows[t * kernels..(t + 1) * kernels], weights);
+    }
+}
+
+/// `Σ a_i b_i` in index order from `−0.0` (the neutral element `Iterator::sum` uses).
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    a.iter().zip(b).fold(-0.0, |s, (x, y)| s + x * y)
 }
 
 /// Full state of one degree of freedom: `v` (scaled velocity), `y` (spring position)
@@ -425,25 +484,196 @@ pub fn integrate(
     forcing: &[f64],
     out: &mut Track,
 ) -> Result<DmpState, DmpError> {
+    integrate_with(params, start, goal, forcing.len(), |t| forcing[t], out)
+}
+
+/// Like [`integrate`] for `steps` samples, with the forcing of sample `t` computed by
+/// `forcing_at(t)` inside the loop (so a rollout needs no forcing buffer and the
+/// forcing of later samples is computed while the recursion waits on earlier ones).
+///
+/// The arithmetic is that of [`output_derivatives`] and [`euler_step`], operation for
+/// operation, with one change that cannot alter a bit: a division by `τ` or `τ²` is a
+/// multiplication by the reciprocal when `τ` is a power of two (the reciprocal is then
+/// exact and both round the same real number). `τ = 1` and `τ = 2` (RAS Table 1) take
+/// that path; a test compares both paths with the step functions bit for bit.
+pub fn integrate_with(
+    params: &DmpParams,
+    start: DmpState,
+    goal: f64,
+    steps: usize,
+    forcing_at: impl FnMut(usize) -> f64,
+    out: &mut Track,
+) -> Result<DmpState, DmpError> {
     if !start.is_finite() {
         return Err(DmpError::NonFinite { what: "start state" });
     }
     if !goal.is_finite() {
         return Err(DmpError::NonFinite { what: "goal" });
     }
-    let steps = forcing.len();
     if out.len() != steps {
         *out = Track::with_steps(steps);
     }
-    let mut s = start;
-    for (t, &f) in forcing.iter().enumerate() {
-        let (vel, acc) = output_derivatives(params, &s, goal, f);
-        out.position[t] = s.output(params.order);
-        out.velocity[t] = vel;
-        out.acceleration[t] = acc;
-        s = euler_step(params, &s, goal, f);
+    let c = StepConstants::new(params);
+    Ok(match (params.order, c.exact) {
+        (Order::Second, true) => run_steps::<false, true>(&c, start, goal, forcing_at, out),
+        (Order::Second, false) => run_steps::<false, false>(&c, start, goal, forcing_at, out),
+        (Order::Third, true) => run_steps::<true, true>(&c, start, goal, forcing_at, out),
+        (Order::Third, false) => run_steps::<true, false>(&c, start, goal, forcing_at, out),
+    })
+}
+
+/// `1/x` when it is exact (x a positive power of two with a normal reciprocal).
+fn exact_reciprocal(x: f64) -> Option<f64> {
+    let r = 1.0 / x;
+    let mantissa_zero = |v: f64| v.to_bits() & ((1u64 << 52) - 1) == 0;
+    (x.is_normal() && r.is_normal() && x > 0.0 && mantissa_zero(x) && mantissa_zero(r)).then_some(r)
+}
+
+/// Loop invariants of [`euler_step`] and [`output_derivatives`], computed as they are.
+struct StepConstants {
+    k: f64,
+    d: f64,
+    dt: f64,
+    tau: f64,
+    tau2: f64,
+    inv_tau: f64,
+    inv_tau2: f64,
+    /// `H / τ` (third order).
+    h_over_tau: f64,
+    /// `dt · H / τ` (third order).
+    dt_h_over_tau: f64,
+    /// Whether `1/τ` and `1/τ²` are exact.
+    exact: bool,
+}
+
+impl StepConstants {
+    fn new(p: &DmpParams) -> Self {
+        let tau = p.tau_s;
+        Self {
+            k: p.k,
+            d: p.d,
+            dt: p.dt_s,
+            tau,
+            tau2: tau * tau,
+            inv_tau: 1.0 / tau,
+            inv_tau2: 1.0 / (tau * tau),
+            h_over_tau: p.filter_h / tau,
+            dt_h_over_tau: p.dt_s * p.filter_h / tau,
+            exact: exact_reciprocal(tau).is_some() && exact_reciprocal(tau * tau).is_some(),
+        }
     }
-    Ok(s)
+}
+
+/// The Euler loop, monomorphised on the order and on whether `τ` divides exactly.
+#[inline(always)]
+fn run_steps<const THIRD: bool, const EXACT: bool>(
+    c: &StepConstants,
+    start: DmpState,
+    goal: f64,
+    mut forcing_at: impl FnMut(usize) -> f64,
+    out: &mut Track,
+) -> DmpState {
+    let mut s = start;
+    let samples = out.position.iter_mut().zip(out.velocity.iter_mut()).zip(out.acceleration.iter_mut());
+    for (t, ((pos, vel), acc)) in samples.enumerate() {
+        let (sample, next) = step::<THIRD, EXACT>(c, s, goal, forcing_at(t));
+        (*pos, *vel, *acc) = sample;
+        s = next;
+    }
+    s
+}
+
+/// One sample and one Euler step: `(position, velocity, acceleration)` of the output at
+/// `s` ([`output_derivatives`]) and the next state ([`euler_step`]).
+#[inline(always)]
+fn step<const THIRD: bool, const EXACT: bool>(
+    c: &StepConstants,
+    s: DmpState,
+    goal: f64,
+    f: f64,
+) -> ((f64, f64, f64), DmpState) {
+    let by_tau = |x: f64| if EXACT { x * c.inv_tau } else { x / c.tau };
+    let by_tau2 = |x: f64| if EXACT { x * c.inv_tau2 } else { x / c.tau2 };
+    let DmpState { v, y, q } = s;
+    let spring = c.k * (goal - y) - c.d * v + f;
+    let sample = if THIRD {
+        let qdot = c.h_over_tau * (y - q);
+        (q, qdot, c.h_over_tau * (by_tau(v) - qdot))
+    } else {
+        (y, by_tau(v), by_tau2(spring))
+    };
+    let v_next = v + c.dt * by_tau(spring);
+    let y_next = y + c.dt * by_tau(v);
+    let q_next = if THIRD { q + c.dt_h_over_tau * (y - q) } else { y_next };
+    (sample, DmpState { v: v_next, y: y_next, q: q_next })
+}
+
+/// The Euler loops of several degrees of freedom interleaved sample by sample (their
+/// recursions are independent, so the processor overlaps them), on the precomputed
+/// forcing (`forcing[d]`, length `T`) plus `τ ξ_t` where there is acceleration noise.
+/// `states` holds the start states on entry and the final states on return.
+#[inline(always)]
+fn run_steps_interleaved<const THIRD: bool, const EXACT: bool>(
+    c: &StepConstants,
+    runs: &[DofRun<'_>],
+    forcing: &[Vec<f64>],
+    tracks: &mut [Track],
+    states: &mut [DmpState],
+) {
+    let steps = forcing.first().map_or(0, Vec::len);
+    for t in 0..steps {
+        for (((run, f), track), state) in runs.iter().zip(forcing).zip(tracks.iter_mut()).zip(states.iter_mut()) {
+            let mut f = f[t];
+            if let Some(xi) = run.accel_noise {
+                f += c.tau * xi[t];
+            }
+            let (sample, next) = step::<THIRD, EXACT>(c, *state, run.goal, f);
+            track.position[t] = sample.0;
+            track.velocity[t] = sample.1;
+            track.acceleration[t] = sample.2;
+            *state = next;
+        }
+    }
+}
+
+/// One degree of freedom of a [`Rollout::run_dofs`] call.
+#[derive(Debug, Clone, Copy)]
+pub struct DofRun<'a> {
+    /// Start state.
+    pub start: DmpState,
+    /// Goal.
+    pub goal: f64,
+    /// Weights (length `L`).
+    pub weights: &'a [f64],
+    /// Leading-kernel exploration noise (length `L`), see [`Basis::forcing_leading_noise_into`].
+    pub noise: Option<&'a [f64]>,
+    /// Per-sample acceleration noise (length `T`), see [`Rollout::run_dof_perturbed`].
+    pub accel_noise: Option<&'a [f64]>,
+}
+
+impl DofRun<'_> {
+    fn check(&self, basis: &Basis) -> Result<(), DmpError> {
+        if self.weights.len() != basis.kernels {
+            return Err(DmpError::Length { what: "weights", got: self.weights.len(), expected: basis.kernels });
+        }
+        if let Some(eps) = self.noise
+            && eps.len() != basis.kernels
+        {
+            return Err(DmpError::Length { what: "noise", got: eps.len(), expected: basis.kernels });
+        }
+        if let Some(xi) = self.accel_noise
+            && xi.len() != basis.steps
+        {
+            return Err(DmpError::Length { what: "acceleration noise", got: xi.len(), expected: basis.steps });
+        }
+        if !self.start.is_finite() {
+            return Err(DmpError::NonFinite { what: "start state" });
+        }
+        if !self.goal.is_finite() {
+            return Err(DmpError::NonFinite { what: "goal" });
+        }
+        Ok(())
+    }
 }
 
 /// One degree of freedom of a movement: where it starts, where it goes, its shape.
@@ -506,13 +736,20 @@ impl DmpSet {
 pub struct Rollout {
     /// One output track per DOF.
     pub tracks: Vec<Track>,
-    forcing: Vec<f64>,
+    /// One forcing buffer per DOF.
+    forcing: Vec<Vec<f64>>,
+    /// Final states of the last [`Rollout::run_dofs`].
+    states: Vec<DmpState>,
 }
 
 impl Rollout {
     /// Buffers for `dofs` degrees of freedom over the basis's `T` samples.
     pub fn new(basis: &Basis, dofs: usize) -> Self {
-        Self { tracks: vec![Track::with_steps(basis.steps()); dofs], forcing: vec![0.0; basis.steps()] }
+        Self {
+            tracks: vec![Track::with_steps(basis.steps()); dofs],
+            forcing: vec![vec![0.0; basis.steps()]; dofs],
+            states: Vec::with_capacity(dofs),
+        }
     }
 
     /// Integrates DOF `index` with weights `weights`, optionally with leading-kernel
@@ -546,25 +783,66 @@ impl Rollout {
         noise: Option<&[f64]>,
         accel_noise: Option<&[f64]>,
     ) -> Result<DmpState, DmpError> {
-        match noise {
-            None => basis.forcing_into(weights, &mut self.forcing)?,
-            Some(eps) => basis.forcing_leading_noise_into(weights, eps, &mut self.forcing)?,
+        let run = DofRun { start, goal, weights, noise, accel_noise };
+        if index >= self.tracks.len() {
+            return Err(DmpError::Length { what: "DOF index", got: index, expected: self.tracks.len() });
         }
-        if let Some(xi) = accel_noise {
-            if xi.len() != self.forcing.len() {
-                return Err(DmpError::Length {
-                    what: "acceleration noise",
-                    got: xi.len(),
-                    expected: self.forcing.len(),
-                });
+        // one DOF through the same loop as all of them
+        self.forcing.resize(self.tracks.len(), Vec::new());
+        let (tracks, forcing) = (&mut self.tracks[index..index + 1], &mut self.forcing[index..index + 1]);
+        let mut state = [start];
+        Self::run_into(params, basis, &[run], tracks, forcing, &mut state)?;
+        Ok(state[0])
+    }
+
+    /// Rolls out DOFs `0..runs.len()` at once, interleaved sample by sample (the rollout
+    /// of [`crate::task::Evaluator`] and of a fitted set). Each DOF gets exactly the
+    /// samples and final state [`Rollout::run_dof_perturbed`] would give it alone.
+    /// Returns the final states.
+    pub fn run_dofs(
+        &mut self,
+        params: &DmpParams,
+        basis: &Basis,
+        runs: &[DofRun<'_>],
+    ) -> Result<&[DmpState], DmpError> {
+        let d = runs.len();
+        if self.tracks.len() < d {
+            return Err(DmpError::Length { what: "DOF count", got: d, expected: self.tracks.len() });
+        }
+        self.forcing.resize(self.tracks.len(), Vec::new());
+        self.states.clear();
+        self.states.extend(runs.iter().map(|r| r.start));
+        Self::run_into(params, basis, runs, &mut self.tracks[..d], &mut self.forcing[..d], &mut self.states)?;
+        Ok(&self.states)
+    }
+
+    fn run_into(
+        params: &DmpParams,
+        basis: &Basis,
+        runs: &[DofRun<'_>],
+        tracks: &mut [Track],
+        forcing: &mut [Vec<f64>],
+        states: &mut [DmpState],
+    ) -> Result<(), DmpError> {
+        for ((run, track), f) in runs.iter().zip(tracks.iter_mut()).zip(forcing.iter_mut()) {
+            run.check(basis)?;
+            if track.len() != basis.steps {
+                *track = Track::with_steps(basis.steps);
             }
-            for (f, x) in self.forcing.iter_mut().zip(xi) {
-                *f += params.tau_s * x;
+            f.resize(basis.steps, 0.0);
+            basis.dot_all(run.weights, f);
+            if let Some(eps) = run.noise {
+                basis.add_leading_noise(eps, f);
             }
         }
-        let track =
-            self.tracks.get_mut(index).ok_or(DmpError::Length { what: "DOF index", got: index, expected: 0 })?;
-        integrate(params, start, goal, &self.forcing, track)
+        let c = StepConstants::new(params);
+        match (params.order, c.exact) {
+            (Order::Second, true) => run_steps_interleaved::<false, true>(&c, runs, forcing, tracks, states),
+            (Order::Second, false) => run_steps_interleaved::<false, false>(&c, runs, forcing, tracks, states),
+            (Order::Third, true) => run_steps_interleaved::<true, true>(&c, runs, forcing, tracks, states),
+            (Order::Third, false) => run_steps_interleaved::<true, false>(&c, runs, forcing, tracks, states),
+        }
+        Ok(())
     }
 }
 
@@ -640,6 +918,140 @@ mod tests {
 
     fn critically_damped(order: Order) -> DmpParams {
         DmpParams { d: 12.0, order, steps: 1000, dt_s: 0.01, ..DmpParams::simulation() }
+    }
+
+    /// The rollout as the step functions define it: one call of each per sample.
+    fn reference_integrate(p: &DmpParams, start: DmpState, goal: f64, forcing: &[f64]) -> (Track, DmpState) {
+        let mut tr = Track::default();
+        let mut s = start;
+        for &f in forcing {
+            let (vel, acc) = output_derivatives(p, &s, goal, f);
+            tr.position.push(s.output(p.order));
+            tr.velocity.push(vel);
+            tr.acceleration.push(acc);
+            s = euler_step(p, &s, goal, f);
+        }
+        (tr, s)
+    }
+
+    fn same_bits(a: &[f64], b: &[f64]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    }
+
+    proptest::proptest! {
+        /// The fast loop (reciprocals for power-of-two τ, monomorphised per order) gives
+        /// the step functions' samples and final state bit for bit, for τ that are and
+        /// are not powers of two.
+        #[test]
+        fn integrate_is_the_step_functions_bit_for_bit(
+            tau_index in 0usize..6,
+            third in proptest::bool::ANY,
+            k in 1.0f64..100.0,
+            d in 0.0f64..20.0,
+            goal in -2.0f64..2.0,
+            v0 in -1.0f64..1.0,
+            y0 in -1.0f64..1.0,
+            forcing in proptest::collection::vec(-50.0f64..50.0, 2..200),
+        ) {
+            let tau_s = [1.0, 2.0, 0.5, 4.0, 1.3, 0.7][tau_index];
+            let order = if third { Order::Third } else { Order::Second };
+            let p = DmpParams { k, d, tau_s, order, steps: forcing.len(), ..DmpParams::simulation() };
+            let start = DmpState { v: v0, y: y0, q: y0 * 0.5 };
+            let (want, want_end) = reference_integrate(&p, start, goal, &forcing);
+            let mut got = Track::default();
+            let end = integrate(&p, start, goal, &forcing, &mut got).unwrap();
+            proptest::prop_assert!(same_bits(&got.position, &want.position));
+            proptest::prop_assert!(same_bits(&got.velocity, &want.velocity));
+            proptest::prop_assert!(same_bits(&got.acceleration, &want.acceleration));
+            proptest::prop_assert!(same_bits(&[end.v, end.y, end.q], &[want_end.v, want_end.y, want_end.q]));
+        }
+
+        /// The blocked, column-major forcing is each row's dot product (summed with
+        /// `Iterator::sum`) bit for bit, for any T (whole blocks and a remainder) and with
+        /// leading-kernel noise.
+        #[test]
+        fn blocked_forcing_is_the_row_dot_products_bit_for_bit(
+            steps in 2usize..90,
+            kernels in 1usize..25,
+            seed in 0u64..1000,
+            sigma_d in 0.001f64..0.05,
+        ) {
+            let p = DmpParams { steps, kernels, sigma_d, ..DmpParams::simulation() };
+            let basis = Basis::new(&p).unwrap();
+            let mut rng = crate::rng::seeded(seed);
+            let w: Vec<f64> = (0..kernels).map(|_| crate::rng::normal(&mut rng, 30.0)).collect();
+            let eps: Vec<f64> = (0..kernels).map(|_| crate::rng::normal(&mut rng, 5.0)).collect();
+            let mut got = vec![0.0; steps];
+            basis.forcing_into(&w, &mut got).unwrap();
+            let want: Vec<f64> =
+                (0..steps).map(|t| basis.activation(t).iter().zip(&w).map(|(a, b)| a * b).sum()).collect();
+            proptest::prop_assert!(same_bits(&got, &want));
+            basis.forcing_leading_noise_into(&w, &eps, &mut got).unwrap();
+            let want: Vec<f64> = (0..steps)
+                .map(|t| {
+                    let row = basis.activation(t);
+                    let lead = basis.leading()[t];
+                    row.iter().zip(&w).map(|(a, b)| a * b).sum::<f64>() + row[lead] * eps[lead]
+                })
+                .collect();
+            proptest::prop_assert!(same_bits(&got, &want));
+        }
+    }
+
+    /// `run_dofs` (all DOFs interleaved, as the task evaluator runs them) gives each DOF
+    /// what it gets alone, and alone is the forcing buffer plus `τ ξ` through `integrate`.
+    #[test]
+    fn interleaved_rollout_gives_each_dof_what_it_gets_alone() {
+        for (order, tau_s) in [(Order::Second, 2.0), (Order::Third, 1.0), (Order::Second, 1.3)] {
+            let p = DmpParams { order, tau_s, steps: 77, ..DmpParams::robot() };
+            let basis = Basis::new(&p).unwrap();
+            let mut rng = crate::rng::seeded(7);
+            let w: Vec<Vec<f64>> =
+                (0..3).map(|_| (0..p.kernels).map(|_| crate::rng::normal(&mut rng, 20.0)).collect()).collect();
+            let eps: Vec<f64> = (0..p.kernels).map(|_| crate::rng::normal(&mut rng, 5.0)).collect();
+            let xi: Vec<f64> = (0..p.steps).map(|_| crate::rng::normal(&mut rng, 1.0)).collect();
+            let runs = [
+                DofRun { start: DmpState::at_rest(0.1), goal: 0.4, weights: &w[0], noise: None, accel_noise: None },
+                DofRun {
+                    start: DmpState::at_rest(-0.2),
+                    goal: 0.0,
+                    weights: &w[1],
+                    noise: Some(&eps),
+                    accel_noise: None,
+                },
+                DofRun {
+                    start: DmpState::at_rest(0.3),
+                    goal: 2.0,
+                    weights: &w[2],
+                    noise: Some(&eps),
+                    accel_noise: Some(&xi),
+                },
+            ];
+            let mut together = Rollout::new(&basis, 3);
+            let ends = together.run_dofs(&p, &basis, &runs).unwrap().to_vec();
+            for (i, run) in runs.iter().enumerate() {
+                let mut alone = Rollout::new(&basis, 3);
+                let end = alone
+                    .run_dof_perturbed(&p, &basis, i, run.start, run.goal, run.weights, run.noise, run.accel_noise)
+                    .unwrap();
+                assert_eq!(end, ends[i], "{order:?} τ {tau_s}: DOF {i}");
+                assert_eq!(alone.tracks[i], together.tracks[i], "{order:?} τ {tau_s}: DOF {i}");
+                // and alone is: forcing buffer, + τ ξ, integrate
+                let mut f = vec![0.0; p.steps];
+                match run.noise {
+                    None => basis.forcing_into(run.weights, &mut f).unwrap(),
+                    Some(e) => basis.forcing_leading_noise_into(run.weights, e, &mut f).unwrap(),
+                }
+                if let Some(xi) = run.accel_noise {
+                    for (fi, x) in f.iter_mut().zip(xi) {
+                        *fi += tau_s * x;
+                    }
+                }
+                let (want, want_end) = reference_integrate(&p, run.start, run.goal, &f);
+                assert_eq!(want_end, end);
+                assert!(same_bits(&want.position, &alone.tracks[i].position));
+            }
+        }
     }
 
     #[test]

@@ -6,8 +6,13 @@
 //!    * second order: `f* = τ² ÿ + D τ ẏ + K (y − g)`,
 //!    * third order (eq. 7): `f* = τ³/H q⃛ + τ²(1 + D/H) q̈ + τ(K/H + D) q̇ + K(q − g)`.
 //! 3. Fit the weights ([`fit_weights`]) so that `A ω ≈ f*`, with `A` the basis matrix
-//!    (eq. 10): global least squares (eq. 8, solved by SVD), recursive least squares
-//!    (eq. 11–12) or locally weighted regression (eq. 9, one independent fit per kernel).
+//!    (eq. 10): global least squares (eq. 8; the `L × L` normal equations `AᵀA ω = Aᵀf*`
+//!    by Cholesky, falling back to an SVD of `A` when `AᵀA` is ill-conditioned, see
+//!    [`LeastSquares`]), recursive least squares (eq. 11–12) or locally weighted
+//!    regression (eq. 9, one independent fit per kernel).
+//!
+//! [`fit_set`] fits several columns sampled together (one demonstration) on one basis
+//! and one factorisation.
 //!
 //! The goal is the last demonstrated position, the start state reproduces the first
 //! sample's position, velocity and acceleration ([`DmpState::from_output`]).
@@ -16,13 +21,14 @@ use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::dmp::{Basis, DmpError, DmpParams, DmpState, DofSpec, Order, Track, integrate};
+use crate::dmp::{Basis, DmpError, DmpParams, DmpState, DofRun, DofSpec, Order, Rollout, Track};
 use crate::error::ParamError;
 
 /// Regression method for the weights.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum FitMethod {
-    /// Global least squares (Humanoids eq. 8–10), solved with nalgebra's SVD.
+    /// Global least squares (Humanoids eq. 8–10): Cholesky of the normal equations, or
+    /// nalgebra's SVD when they are ill-conditioned ([`LeastSquares`]).
     LeastSquares,
     /// Recursive least squares (eq. 11–12) starting from `P₀ = p0 · I`, `ω₀ = 0`.
     /// Large `p0` makes the result equal to batch least squares.
@@ -111,19 +117,25 @@ fn check_samples(pos: &[f64]) -> Result<(), LfdError> {
 fn gradient(y: &[f64], dt: f64) -> Vec<f64> {
     let n = y.len();
     let mut d = vec![0.0; n];
-    for i in 1..n - 1 {
-        d[i] = (y[i + 1] - y[i - 1]) / (2.0 * dt);
+    let two_dt = 2.0 * dt;
+    for (di, (next, prev)) in d[1..n - 1].iter_mut().zip(y[2..].iter().zip(&y[..n - 2])) {
+        *di = (next - prev) / two_dt;
     }
-    d[0] = (-3.0 * y[0] + 4.0 * y[1] - y[2]) / (2.0 * dt);
-    d[n - 1] = (3.0 * y[n - 1] - 4.0 * y[n - 2] + y[n - 3]) / (2.0 * dt);
+    d[0] = (-3.0 * y[0] + 4.0 * y[1] - y[2]) / two_dt;
+    d[n - 1] = (3.0 * y[n - 1] - 4.0 * y[n - 2] + y[n - 3]) / two_dt;
     d
 }
 
 /// The target forcing term `f*` for every sample of the demonstration.
 pub fn target_forcing(params: &DmpParams, pos: &[f64], goal: f64) -> Result<Vec<f64>, LfdError> {
-    let (vel, acc, jerk) = derivatives(pos, params.dt_s)?;
+    let derivs = derivatives(pos, params.dt_s)?;
+    Ok(target_forcing_from(params, pos, &derivs, goal))
+}
+
+/// [`target_forcing`] from derivatives already computed.
+fn target_forcing_from(params: &DmpParams, pos: &[f64], (vel, acc, jerk): &Derivatives, goal: f64) -> Vec<f64> {
     let (k, d, tau) = (params.k, params.d, params.tau_s);
-    Ok(match params.order {
+    match params.order {
         Order::Second => (0..pos.len()).map(|i| tau * tau * acc[i] + d * tau * vel[i] + k * (pos[i] - goal)).collect(),
         Order::Third => {
             let h = params.filter_h;
@@ -136,7 +148,7 @@ pub fn target_forcing(params: &DmpParams, pos: &[f64], goal: f64) -> Result<Vec<
                 })
                 .collect()
         }
-    })
+    }
 }
 
 /// Fits weights to `f_target` (length `T`) on `basis` with `method`.
@@ -149,13 +161,7 @@ pub fn fit_weights(basis: &Basis, f_target: &[f64], method: FitMethod) -> Result
         return Err(LfdError::NonFinite { index, value });
     }
     match method {
-        FitMethod::LeastSquares => {
-            let a = DMatrix::from_row_slice(t_count, l_count, basis.activations());
-            let b = DVector::from_column_slice(f_target);
-            let svd = a.svd(true, true);
-            let w = svd.solve(&b, 1e-12).map_err(LfdError::Solve)?;
-            Ok(w.iter().copied().collect())
-        }
+        FitMethod::LeastSquares => LeastSquares::new(basis)?.solve(basis, f_target),
         FitMethod::Recursive { p0 } => {
             crate::error::positive("p0", p0)?;
             let mut p = DMatrix::<f64>::identity(l_count, l_count) * p0;
@@ -198,6 +204,215 @@ pub fn fit_weights(basis: &Basis, f_target: &[f64], method: FitMethod) -> Result
     }
 }
 
+/// How a least-squares fit was solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LsSolver {
+    /// Cholesky factorisation of the `L × L` normal equations `AᵀA ω = Aᵀf*`.
+    Cholesky,
+    /// Singular value decomposition of the `T × L` basis matrix (minimum-norm solution,
+    /// singular values below `1e-12` treated as zero).
+    Svd,
+}
+
+/// Largest estimated condition number of `AᵀA` solved by Cholesky. The normal equations
+/// square the condition of `A`, so their relative error is about `cond(AᵀA) · 2⁻⁵²`:
+/// at most ≈ 1e-8 here. Worse-conditioned bases (kernels with little support in the
+/// demonstration) go to the SVD.
+pub const CHOLESKY_CONDITION_LIMIT: f64 = 1e8;
+
+/// Global least squares on one basis, factorised once and reused for every column.
+///
+/// Forming `AᵀA` costs `T·L²/2` and its Cholesky `L³/3`, against `≈ 4 T L²` and more
+/// for the SVD of `A`: for a 1001-sample demonstration with 20 kernels the whole 3-DOF
+/// fit drops from 2.3 ms to the figure in the README. The condition of `AᵀA` is
+/// estimated by power iteration (largest eigenvalue) and inverse iteration through the
+/// factor (smallest); above [`CHOLESKY_CONDITION_LIMIT`], or when the factorisation
+/// fails, the SVD of `A` is used instead, so an ill-conditioned basis still gets the
+/// minimum-norm solution it got before.
+#[derive(Debug, Clone)]
+pub struct LeastSquares {
+    factor: Factor,
+    /// Estimated condition number of `AᵀA` (`∞` when it is singular).
+    pub condition: f64,
+}
+
+#[derive(Debug, Clone)]
+enum Factor {
+    Cholesky {
+        chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+        /// Each kernel's samples above [`SUPPORT_FLOOR`].
+        support: Vec<(usize, usize)>,
+    },
+    Svd(Box<nalgebra::SVD<f64, nalgebra::Dyn, nalgebra::Dyn>>),
+}
+
+impl LeastSquares {
+    /// Factorises the normal equations of `basis` (or, if they are ill-conditioned,
+    /// decomposes the basis matrix itself).
+    pub fn new(basis: &Basis) -> Result<Self, LfdError> {
+        let (t_count, l_count) = (basis.steps(), basis.kernels());
+        // column-major T × L: kernel l's activations over time are contiguous
+        let cols = basis.activations_by_kernel();
+        let support = supports(cols, t_count);
+        let gram = gram_matrix(cols, t_count, &support);
+        let largest = largest_eigenvalue(&gram);
+        if let Some(chol) = nalgebra::Cholesky::new(gram) {
+            let smallest = smallest_eigenvalue(&chol);
+            let condition = if smallest > 0.0 { largest / smallest } else { f64::INFINITY };
+            if condition.is_finite() && condition <= CHOLESKY_CONDITION_LIMIT {
+                return Ok(Self { factor: Factor::Cholesky { chol, support }, condition });
+            }
+            let a = DMatrix::from_column_slice(t_count, l_count, cols);
+            return Ok(Self { factor: Factor::Svd(Box::new(a.svd(true, true))), condition });
+        }
+        let a = DMatrix::from_column_slice(t_count, l_count, cols);
+        Ok(Self { factor: Factor::Svd(Box::new(a.svd(true, true))), condition: f64::INFINITY })
+    }
+
+    /// Which solver the basis got.
+    pub fn solver(&self) -> LsSolver {
+        match self.factor {
+            Factor::Cholesky { .. } => LsSolver::Cholesky,
+            Factor::Svd(_) => LsSolver::Svd,
+        }
+    }
+
+    /// The least-squares weights for `f_target` (length `T`, checked by the caller).
+    pub fn solve(&self, basis: &Basis, f_target: &[f64]) -> Result<Vec<f64>, LfdError> {
+        let t_count = basis.steps();
+        let cols = basis.activations_by_kernel();
+        let w = match &self.factor {
+            Factor::Cholesky { chol, support } => {
+                let mut rhs = DVector::zeros(basis.kernels());
+                project(cols, t_count, support, f_target, rhs.as_mut_slice());
+                chol.solve_mut(&mut rhs);
+                rhs
+            }
+            Factor::Svd(svd) => svd.solve(&DVector::from_column_slice(f_target), 1e-12).map_err(LfdError::Solve)?,
+        };
+        if w.iter().any(|v| !v.is_finite()) {
+            return Err(LfdError::Solve("least squares gave non-finite weights"));
+        }
+        Ok(w.iter().copied().collect())
+    }
+}
+
+/// Activations below `ε²` (≈ 4.9e-32) are left out of the normal equations. Activations
+/// are at most 1, so this changes no entry of `AᵀA` or `Aᵀf*` by more than `T ε²` times
+/// the largest `|f*|` — for a 1001-sample demonstration ≈ 5e-29 relative, far below the
+/// rounding of the entries themselves — and it skips the long tails of the Gaussians
+/// (most of the products of a wide basis).
+pub const SUPPORT_FLOOR: f64 = f64::EPSILON * f64::EPSILON;
+
+/// Per kernel, the samples `[lo, hi)` from the first to the last activation above
+/// [`SUPPORT_FLOOR`] (an interval: a kernel's activation rises and falls once).
+fn supports(cols: &[f64], t_count: usize) -> Vec<(usize, usize)> {
+    cols.chunks_exact(t_count)
+        .map(|c| {
+            let lo = c.iter().position(|&a| a > SUPPORT_FLOOR).unwrap_or(0);
+            let hi = c.iter().rposition(|&a| a > SUPPORT_FLOOR).map_or(lo, |i| i + 1);
+            (lo, hi)
+        })
+        .collect()
+}
+
+/// `AᵀA` from the column-major `T × L` matrix `cols` over the kernels' supports (lower
+/// triangle, mirrored).
+fn gram_matrix(cols: &[f64], t_count: usize, support: &[(usize, usize)]) -> DMatrix<f64> {
+    let l_count = support.len();
+    let mut lower = vec![0.0; l_count * l_count];
+    gram_lower(cols, t_count, support, &mut lower);
+    DMatrix::from_fn(l_count, l_count, |i, j| if j <= i { lower[i * l_count + j] } else { lower[j * l_count + i] })
+}
+
+/// The lower triangle of `AᵀA` (row-major into `out`). Compiled for several instruction
+/// sets and chosen at run time; every version computes the same sums in the same order
+/// (the lanes of [`dot_wide`] are explicit), so the result does not depend on the CPU.
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn gram_lower(cols: &[f64], t_count: usize, support: &[(usize, usize)], out: &mut [f64]) {
+    let l_count = support.len();
+    for i in 0..l_count {
+        for j in 0..=i {
+            let (lo, hi) = (support[i].0.max(support[j].0), support[i].1.min(support[j].1));
+            out[i * l_count + j] = if lo < hi {
+                dot_wide(&cols[i * t_count + lo..i * t_count + hi], &cols[j * t_count + lo..j * t_count + hi])
+            } else {
+                0.0
+            };
+        }
+    }
+}
+
+/// `out[l] = Σ_t a_{t,l} f_t` over each kernel's support (see [`gram_lower`] on the
+/// versions).
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn project(cols: &[f64], t_count: usize, support: &[(usize, usize)], f: &[f64], out: &mut [f64]) {
+    for (l, (o, &(lo, hi))) in out.iter_mut().zip(support).enumerate() {
+        *o = dot_wide(&cols[l * t_count + lo..l * t_count + hi], &f[lo..hi]);
+    }
+}
+
+/// Dot product with sixteen running sums in fixed lanes (vectorisable at any width, the
+/// same result at every width), then a fixed reduction order.
+#[inline(always)]
+fn dot_wide(a: &[f64], b: &[f64]) -> f64 {
+    const LANES: usize = 16;
+    let mut acc = [0.0f64; LANES];
+    let (ca, cb) = (a.chunks_exact(LANES), b.chunks_exact(LANES));
+    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..LANES {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut width = LANES;
+    while width > 1 {
+        width /= 2;
+        for k in 0..width {
+            acc[k] += acc[k + width];
+        }
+    }
+    acc[0] + tail
+}
+
+/// Iterations of the power and inverse iterations of the condition estimate.
+const EIGEN_ITERATIONS: usize = 8;
+
+/// Largest eigenvalue of a symmetric positive semi-definite matrix by power iteration.
+fn largest_eigenvalue(m: &DMatrix<f64>) -> f64 {
+    let mut x = DVector::<f64>::from_element(m.nrows(), 1.0 / (m.nrows() as f64).sqrt());
+    let mut y = DVector::<f64>::zeros(m.nrows());
+    let mut lambda = 0.0;
+    for _ in 0..EIGEN_ITERATIONS {
+        m.mul_to(&x, &mut y);
+        lambda = y.norm(); // ‖M x‖ with ‖x‖ = 1
+        if lambda == 0.0 || !lambda.is_finite() {
+            return lambda;
+        }
+        x.copy_from(&y);
+        x /= lambda;
+    }
+    lambda
+}
+
+/// Smallest eigenvalue of `L Lᵀ` by inverse iteration through the factor.
+fn smallest_eigenvalue(chol: &nalgebra::Cholesky<f64, nalgebra::Dyn>) -> f64 {
+    let n = chol.l_dirty().nrows();
+    // a start vector with every eigen-component (alternating signs, growing entries)
+    let mut x = DVector::<f64>::from_fn(n, |i, _| if i % 2 == 0 { 1.0 + i as f64 } else { -1.0 - i as f64 });
+    x /= x.norm();
+    let mut mu = f64::INFINITY;
+    for _ in 0..EIGEN_ITERATIONS {
+        chol.solve_mut(&mut x);
+        mu = x.norm(); // ‖(AᵀA)⁻¹ x‖ with ‖x‖ = 1 → 1/λ_min
+        if mu == 0.0 || !mu.is_finite() {
+            return 0.0;
+        }
+        x /= mu;
+    }
+    1.0 / mu
+}
+
 /// One fitted degree of freedom with its reproduction error.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FittedDof {
@@ -213,26 +428,74 @@ pub struct FittedDof {
 /// `params.steps` must equal `pos.len()`), then rolls the result out to measure the
 /// reproduction error.
 pub fn fit_dof(params: &DmpParams, name: &str, pos: &[f64], method: FitMethod) -> Result<FittedDof, LfdError> {
-    check_samples(pos)?;
-    if params.steps != pos.len() {
-        return Err(LfdError::Mismatched {
-            what: "params.steps vs demonstration samples",
-            a: params.steps,
-            b: pos.len(),
-        });
+    let mut set = fit_set(params, &[(name, pos)], method)?;
+    set.dofs.pop().ok_or(LfdError::Solve("no column was fitted"))
+}
+
+/// Several degrees of freedom fitted on one basis.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FittedSet {
+    /// One per column, in order.
+    pub dofs: Vec<FittedDof>,
+    /// For [`FitMethod::LeastSquares`]: the solver used and the estimated condition
+    /// number of `AᵀA`.
+    pub least_squares: Option<(LsSolver, f64)>,
+}
+
+/// Fits one DMP per column (each `params.steps` samples with spacing `params.dt_s`): one
+/// basis, and for least squares one factorisation, serve every column.
+pub fn fit_set(params: &DmpParams, columns: &[(&str, &[f64])], method: FitMethod) -> Result<FittedSet, LfdError> {
+    for (_, pos) in columns {
+        check_samples(pos)?;
+        if params.steps != pos.len() {
+            return Err(LfdError::Mismatched {
+                what: "params.steps vs demonstration samples",
+                a: params.steps,
+                b: pos.len(),
+            });
+        }
     }
     let basis = Basis::new(params)?;
-    let goal = pos[pos.len() - 1];
-    let f_target = target_forcing(params, pos, goal)?;
-    let weights = fit_weights(&basis, &f_target, method)?;
-    let (vel, acc, _) = derivatives(pos, params.dt_s)?;
-    let start = DmpState::from_output(params, pos[0], vel[0], acc[0]);
-    let mut forcing = vec![0.0; basis.steps()];
-    basis.forcing_into(&weights, &mut forcing)?;
-    let mut reproduction = Track::default();
-    integrate(params, start, goal, &forcing, &mut reproduction)?;
-    let rms_error = rms(&reproduction.position, pos);
-    Ok(FittedDof { spec: DofSpec { name: name.to_string(), start, goal, weights }, rms_error, reproduction })
+    let ls = match method {
+        FitMethod::LeastSquares => Some(LeastSquares::new(&basis)?),
+        _ => None,
+    };
+    let mut fitted = Vec::with_capacity(columns.len());
+    for (name, pos) in columns {
+        let goal = pos[pos.len() - 1];
+        let derivs = derivatives(pos, params.dt_s)?;
+        let f_target = target_forcing_from(params, pos, &derivs, goal);
+        let weights = match &ls {
+            Some(ls) => ls.solve(&basis, &f_target)?,
+            None => fit_weights(&basis, &f_target, method)?,
+        };
+        let start = DmpState::from_output(params, pos[0], derivs.0[0], derivs.1[0]);
+        fitted.push(DofSpec { name: name.to_string(), start, goal, weights });
+    }
+    // the reproductions, all columns in one interleaved rollout
+    let mut rollout = Rollout::new(&basis, fitted.len());
+    let runs: Vec<DofRun<'_>> = fitted
+        .iter()
+        .map(|spec| DofRun {
+            start: spec.start,
+            goal: spec.goal,
+            weights: &spec.weights,
+            noise: None,
+            accel_noise: None,
+        })
+        .collect();
+    rollout.run_dofs(params, &basis, &runs)?;
+    let dofs = fitted
+        .into_iter()
+        .zip(rollout.tracks)
+        .zip(columns)
+        .map(|((spec, reproduction), (_, pos))| FittedDof {
+            rms_error: rms(&reproduction.position, pos),
+            spec,
+            reproduction,
+        })
+        .collect();
+    Ok(FittedSet { dofs, least_squares: ls.map(|ls| (ls.solver(), ls.condition)) })
 }
 
 /// Root-mean-square difference of two equally long series.
@@ -328,6 +591,105 @@ mod tests {
             // amplitude is 0.3; a faithful reproduction is within 1 % of it
             assert!(fit.rms_error < 3e-3, "{order:?}: rms {}", fit.rms_error);
             assert_eq!(fit.spec.goal, pos[119]);
+        }
+    }
+
+    /// fit-demo's basis for `n` samples over 2 s with `kernels` kernels.
+    fn wide_basis_params(n: usize, kernels: usize, order: Order) -> DmpParams {
+        let x_end = (-0.1f64 * 2.0).exp();
+        DmpParams {
+            kernels,
+            steps: n,
+            dt_s: 2.0 / (n - 1) as f64,
+            sigma_d: 0.6 * (1.0 - x_end) / (kernels - 1) as f64,
+            order,
+            ..DmpParams::simulation()
+        }
+    }
+
+    /// The previous solver: nalgebra's SVD of the whole `T × L` basis matrix.
+    fn svd_weights(basis: &Basis, f: &[f64]) -> Vec<f64> {
+        let a = DMatrix::from_row_slice(basis.steps(), basis.kernels(), basis.activations());
+        a.svd(true, true).solve(&DVector::from_column_slice(f), 1e-12).unwrap().iter().copied().collect()
+    }
+
+    fn reproduction_rms(p: &DmpParams, basis: &Basis, pos: &[f64], w: &[f64]) -> f64 {
+        let (vel, acc, _) = derivatives(pos, p.dt_s).unwrap();
+        let start = DmpState::from_output(p, pos[0], vel[0], acc[0]);
+        let mut f = vec![0.0; basis.steps()];
+        basis.forcing_into(w, &mut f).unwrap();
+        let mut tr = Track::default();
+        crate::dmp::integrate(p, start, pos[pos.len() - 1], &f, &mut tr).unwrap();
+        rms(&tr.position, pos)
+    }
+
+    /// Issue 11 item 8: the normal equations by Cholesky give the SVD's weights (to the
+    /// precision their conditioning allows) and a reproduction at least as good, on the
+    /// benchmark's workload (1001 samples, 20 kernels) and on narrower bases.
+    #[test]
+    fn cholesky_least_squares_matches_the_svd_at_equal_or_better_rms() {
+        let cases = [
+            (wide_basis_params(1001, 20, Order::Second), demo(1001, 0.002)),
+            (wide_basis_params(1001, 20, Order::Third), demo(1001, 0.002)),
+            (wide_basis_params(241, 15, Order::Third), demo(241, 2.0 / 240.0)),
+            (DmpParams { steps: 120, sigma_d: 0.004, ..DmpParams::simulation() }, demo(120, 0.01)),
+        ];
+        for (p, pos) in cases {
+            let basis = Basis::new(&p).unwrap();
+            let ls = LeastSquares::new(&basis).unwrap();
+            assert_eq!(
+                ls.solver(),
+                LsSolver::Cholesky,
+                "{} kernels, T {}: condition {:e}",
+                p.kernels,
+                p.steps,
+                ls.condition
+            );
+            let f = target_forcing(&p, &pos, pos[pos.len() - 1]).unwrap();
+            let chol = ls.solve(&basis, &f).unwrap();
+            let svd = svd_weights(&basis, &f);
+            let norm = svd.iter().map(|w| w * w).sum::<f64>().sqrt();
+            let diff = chol.iter().zip(&svd).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+            assert!(diff <= 1e-7 * norm, "T {}: |chol − svd| = {diff:e}, |svd| = {norm:e}", p.steps);
+            let (rms_chol, rms_svd) =
+                (reproduction_rms(&p, &basis, &pos, &chol), reproduction_rms(&p, &basis, &pos, &svd));
+            assert!(rms_chol <= rms_svd * (1.0 + 1e-9) + 1e-15, "T {}: rms {rms_chol:e} vs SVD {rms_svd:e}", p.steps);
+            // and fit_set reports what the solver computed
+            let set = fit_set(&p, &[("y", &pos)], FitMethod::LeastSquares).unwrap();
+            assert_eq!(set.dofs[0].spec.weights, chol);
+            assert_eq!(set.least_squares.map(|(s, _)| s), Some(LsSolver::Cholesky));
+        }
+    }
+
+    /// Kernels far wider than the phase covered have nearly equal columns, and kernels
+    /// with no sample near them have none: either way `AᵀA` is (nearly) singular, the fit
+    /// falls back to the SVD and gets exactly its minimum-norm weights.
+    #[test]
+    fn an_ill_conditioned_basis_falls_back_to_the_svd() {
+        let pos = demo(120, 0.01);
+        for (kernels, sigma_d, steps) in [(15, 0.5, 120), (8, 0.05, 120), (200, 0.00005, 120)] {
+            let p = DmpParams { steps, kernels, sigma_d, ..DmpParams::simulation() };
+            let basis = Basis::new(&p).unwrap();
+            let ls = LeastSquares::new(&basis).unwrap();
+            assert_eq!(ls.solver(), LsSolver::Svd, "L {kernels}, σ {sigma_d}: condition {:e}", ls.condition);
+            assert!(ls.condition > CHOLESKY_CONDITION_LIMIT);
+            let f = target_forcing(&p, &pos, pos[119]).unwrap();
+            assert_eq!(ls.solve(&basis, &f).unwrap(), svd_weights(&basis, &f));
+        }
+    }
+
+    /// The condition estimate (power and inverse iteration) is within a factor 2 of the
+    /// true condition of `AᵀA` and never above it by more than rounding.
+    #[test]
+    fn the_condition_estimate_is_close_to_the_true_condition() {
+        for (n, kernels) in [(1001, 20), (241, 15), (300, 10), (120, 30)] {
+            let p = wide_basis_params(n, kernels, Order::Second);
+            let basis = Basis::new(&p).unwrap();
+            let a = DMatrix::from_row_slice(basis.steps(), basis.kernels(), basis.activations());
+            let eig = nalgebra::SymmetricEigen::new(a.transpose() * &a).eigenvalues;
+            let truth = eig.max() / eig.min();
+            let est = LeastSquares::new(&basis).unwrap().condition;
+            assert!(est <= truth * 1.001 && est >= truth / 2.0, "T {n}, L {kernels}: estimate {est:e}, true {truth:e}");
         }
     }
 

@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::dmp::{Basis, DmpError, DmpParams, DmpState, Rollout, Track};
+use crate::dmp::{Basis, DmpError, DmpParams, DmpState, DofRun, Rollout, Track};
 use crate::error::ParamError;
 use crate::pouring::{self, CostTrace, PourError, PourGeometry, PourTrace};
 
@@ -255,19 +255,14 @@ impl Evaluator {
     /// leading-kernel noise and acceleration noise (NAC's exploration), so the trajectory
     /// is the one the learner is told about.
     pub fn roll(&mut self, shape: &TrialShape<'_>) -> Result<(), TaskError> {
-        for i in 0..DOFS {
-            let start = DmpState::at_rest(self.task.start[i]);
-            self.rollout.run_dof_perturbed(
-                &self.task.dmp,
-                &self.basis,
-                i,
-                start,
-                shape.goal[i],
-                shape.weights[i],
-                shape.noise[i],
-                shape.accel_noise[i],
-            )?;
-        }
+        let runs: [DofRun<'_>; DOFS] = std::array::from_fn(|i| DofRun {
+            start: DmpState::at_rest(self.task.start[i]),
+            goal: shape.goal[i],
+            weights: shape.weights[i],
+            noise: shape.noise[i],
+            accel_noise: shape.accel_noise[i],
+        });
+        self.rollout.run_dofs(&self.task.dmp, &self.basis, &runs)?;
         Ok(())
     }
 

@@ -94,17 +94,18 @@ impl PourMovement {
     /// column `params.steps` long) with `method`; Humanoids uses third order and global
     /// regression (eq. 7–10).
     pub fn fit(params: &DmpParams, columns: &[(&str, &[f64])], method: FitMethod) -> Result<Self, TwoPhaseError> {
-        let mut dofs = Vec::with_capacity(columns.len());
-        for (name, pos) in columns {
-            let fitted = lfd::fit_dof(params, name, pos, method)?;
-            let start = pos.first().copied().unwrap_or(0.0);
-            dofs.push(PourDof {
+        let fitted = lfd::fit_set(params, columns, method)?;
+        let dofs = fitted
+            .dofs
+            .into_iter()
+            .zip(columns)
+            .map(|(fitted, (name, pos))| PourDof {
                 name: (*name).to_string(),
-                displacement: fitted.spec.goal - start,
+                displacement: fitted.spec.goal - pos.first().copied().unwrap_or(0.0),
                 weights: fitted.spec.weights,
                 rms_error: fitted.rms_error,
-            });
-        }
+            })
+            .collect();
         Ok(Self { params: params.clone(), dofs })
     }
 

@@ -85,6 +85,8 @@ pub struct FitReport {
     pub rms: Vec<(String, f64)>,
     /// Set when the timestamps were not uniform and the demo was resampled.
     pub resampled: Option<String>,
+    /// Least squares: the solver used and the estimated condition number of `AᵀA`.
+    pub least_squares: Option<(lfd::LsSolver, f64)>,
 }
 
 /// Options of `fit-demo`.
@@ -136,15 +138,12 @@ pub fn fit(demo: &Demo, opts: &FitOptions) -> Result<FitReport> {
         ..DmpParams::simulation()
     };
     params.validate().context("DMP parameters for this demonstration")?;
-    let mut dofs = Vec::new();
-    let mut rms = Vec::new();
-    for (name, col) in demo.names.iter().zip(&columns) {
-        let fitted =
-            lfd::fit_dof(&params, name, col, opts.method).with_context(|| format!("fitting column `{name}`"))?;
-        rms.push((name.clone(), fitted.rms_error));
-        dofs.push(fitted.spec);
-    }
-    Ok(FitReport { set: DmpSet { params, dofs }, rms, resampled })
+    let named: Vec<(&str, &[f64])> =
+        demo.names.iter().map(String::as_str).zip(columns.iter().map(Vec::as_slice)).collect();
+    let fitted = lfd::fit_set(&params, &named, opts.method).context("fitting the demonstration")?;
+    let rms = fitted.dofs.iter().map(|d| (d.spec.name.clone(), d.rms_error)).collect();
+    let dofs = fitted.dofs.into_iter().map(|d| d.spec).collect();
+    Ok(FitReport { set: DmpSet { params, dofs }, rms, resampled, least_squares: fitted.least_squares })
 }
 
 /// Writes a DMP set as pretty RON.

@@ -330,6 +330,15 @@ fn main() -> Result<()> {
             for (name, rms) in &report.rms {
                 println!("{name}: reproduction RMS error {rms:.6}");
             }
+            match report.least_squares {
+                Some((pourlab::lfd::LsSolver::Cholesky, cond)) => {
+                    println!("least squares: normal equations by Cholesky (condition of AᵀA ≈ {cond:.1e})")
+                }
+                Some((pourlab::lfd::LsSolver::Svd, cond)) => println!(
+                    "least squares: SVD of the basis (AᵀA is ill-conditioned, condition ≈ {cond:.1e}: some kernels have little support; fewer kernels or a larger --sigma-d fit better)"
+                ),
+                None => {}
+            }
             demo::write_set(&out, &report.set)?;
             println!(
                 "wrote {} ({} DOFs, {} kernels, {} samples)",
