@@ -133,7 +133,7 @@ pub fn fig8(demo_positions: Option<[Vec<f64>; DOFS]>) -> Result<Vec<RobotPanel>,
     second.seed = 2000;
     let mut panels = vec![RobotPanel {
         panel: "A",
-        label: "relearning after a bottle change (neck 1.2 → 1.6 cm)".into(),
+        label: "relearning after a bottle change (neck radius 1.2 cm, then 1.6 cm)".into(),
         stages: vec![first, second],
         chain: true,
     }];

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use pourlab::dmp::Order;
 use pourlab::experiments::fig2;
 
-use crate::plot::{COLORS, Panel, Series, panels_png};
+use crate::plot::{COLORS, Mark, Panel, Series, experiment_caption, panels_png};
 
 /// Largest acceleration jump at the join, per order, as printed by the command.
 pub struct Fig2Summary {
@@ -62,16 +62,16 @@ pub fn run(out: &Path) -> Result<Fig2Summary> {
                     label: format!("{} order", if order_number(r.order) == 2 { "2nd" } else { "3rd" }),
                     points: pts,
                     color: COLORS[k + 1],
-                    dots: false,
+                    mark: if order_number(r.order) == 2 { Mark::Dashed } else { Mark::Line },
                 })
                 .collect(),
         }
     }
     let panels = [
-        panel(&runs, "Position (two sequenced primitives)", "position", &pos),
+        panel(&runs, "Position (two sequenced primitives)", "position (unitless)", &pos),
         panel(&runs, "Velocity", "velocity [1/s]", &vel),
         panel(&runs, "Acceleration", "acceleration [1/s²]", &acc),
     ];
-    panels_png(&out.join("fig2.png"), &panels, 1, 900, 1000)?;
+    panels_png(&out.join("fig2.png"), &panels, 1, (900, 1000), &experiment_caption("fig2", 0, None))?;
     Ok(Fig2Summary { jumps: runs.iter().map(|r| (order_number(r.order), r.sequenced.acceleration_jump())).collect() })
 }

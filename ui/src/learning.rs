@@ -15,12 +15,14 @@ use pourlab::experiments::summary;
 use pourlab::learn::schedule::ScheduleConfig;
 use rayon::prelude::*;
 
-use crate::plot::{COLORS, Panel, Series, init_font, panels_png};
+use crate::plot::{
+    COLORS, LegendEntry, Mark, Panel, Series, draw_legend, experiment_caption, figure, finish, panels_png,
+};
 
 /// Points of one plotted line.
 type Points = Vec<(f64, f64)>;
-/// A labelled, coloured line.
-type NamedLine = (String, Points, RGBColor);
+/// A labelled, coloured line with its mark.
+type NamedLine = (String, Points, RGBColor, Mark);
 
 fn progress(len: usize, what: &str) -> ProgressBar {
     let pb = ProgressBar::new(len as u64);
@@ -122,30 +124,27 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
         let tr = if stage_after { &res.after[which] } else { &res.before[which] };
         tr.position.iter().enumerate().map(|(s, p)| (s as f64 * dt, if which == 2 { *p / 10.0 } else { *p })).collect()
     };
-    // one hue per DOF (y blue, z green, φ red), before learning light, after dark: six
-    // entries, six colours
-    const DOF_SHADES: [(&str, RGBColor, RGBColor); 3] = [
-        ("y", RGBColor(120, 170, 230), RGBColor(20, 60, 160)),
-        ("z", RGBColor(130, 210, 130), RGBColor(20, 110, 40)),
-        ("phi/10", RGBColor(240, 150, 140), RGBColor(170, 20, 20)),
-    ];
+    // one colour per DOF (y blue, z green, φ red), one line style per stage (before
+    // dashed, after solid)
+    const DOF_COLOURS: [(&str, RGBColor); 3] =
+        [("y", RGBColor(31, 119, 180)), ("z", RGBColor(44, 160, 44)), ("φ/10", RGBColor(214, 39, 40))];
     let mut traj_series = Vec::new();
     for res in [a, c] {
         let mut v = Vec::new();
-        for (which, (name, light, dark)) in DOF_SHADES.iter().enumerate() {
-            v.push((format!("{name} before (light)"), traj(res, which, false), *light));
-            v.push((format!("{name} after (dark)"), traj(res, which, true), *dark));
+        for (which, (name, colour)) in DOF_COLOURS.iter().enumerate() {
+            v.push((format!("{name} before"), traj(res, which, false), *colour, Mark::Dashed));
+            v.push((format!("{name} after"), traj(res, which, true), *colour, Mark::Line));
         }
         traj_series.push(v);
     }
     fn lines<'a>(all: &'a [(f64, f64)], tests: &'a [(f64, f64)]) -> Vec<Series<'a>> {
         vec![
-            Series { label: "all trials".into(), points: all, color: COLORS[0], dots: false },
-            Series { label: "noise-free test".into(), points: tests, color: COLORS[1], dots: true },
+            Series { label: "all trials".into(), points: all, color: COLORS[0], mark: Mark::Line },
+            Series { label: "noise-free test".into(), points: tests, color: COLORS[1], mark: Mark::Dots },
         ]
     }
     fn traj_panel(series: &[NamedLine]) -> Vec<Series<'_>> {
-        series.iter().map(|(n, p, c)| Series { label: n.clone(), points: p, color: *c, dots: false }).collect()
+        series.iter().map(|(n, p, c, m)| Series { label: n.clone(), points: p, color: *c, mark: *m }).collect()
     }
     let panels_fig = vec![
         Panel {
@@ -155,7 +154,7 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
             series: lines(&a_all, &a_test),
         },
         Panel {
-            title: "B: trajectories before (light) / after (dark) learning, run 0".into(),
+            title: "B: trajectories before (dashed) / after (solid) learning, run 0".into(),
             x_label: "t [s]".into(),
             y_label: "y, z [m]; φ/10 [rad]".into(),
             series: traj_panel(&traj_series[0]),
@@ -167,70 +166,14 @@ pub fn fig4(out: &Path, runs: usize, seed: u64) -> Result<String> {
             series: lines(&c_all, &c_test),
         },
         Panel {
-            title: "D: trajectories before (light) / after (dark), redundant, run 0".into(),
+            title: "D: trajectories before (dashed) / after (solid), redundant, run 0".into(),
             x_label: "t [s]".into(),
             y_label: "y, z [m]; φ/10 [rad]".into(),
             series: traj_panel(&traj_series[1]),
         },
     ];
-    panels_png(&out.join("fig4.png"), &panels_fig, 2, 1400, 900)?;
+    panels_png(&out.join("fig4.png"), &panels_fig, 2, (1500, 900), &experiment_caption("fig4", runs, Some(seed)))?;
     Ok(summary_text)
-}
-
-/// The value function as a heat map with its gradient field and the path of goals
-/// (Humanoids Fig. 5–7), from [`pourlab::learn::vfa::Vfa::field`].
-pub fn value_field_png(path: &Path, vfa: &pourlab::learn::vfa::Vfa, title: &str) -> Result<()> {
-    init_font();
-    // the core's view model: the same numbers and arrow scaling the GUI and TUI draw
-    let field = pourlab::session::view::FieldView::of(vfa, 40, None);
-    let (nx, ny) = (field.xs.len(), field.ys.len());
-    let (x0, x1) = (field.xs[0], field.xs[nx - 1]);
-    let (y0, y1) = (field.ys[0], field.ys[ny - 1]);
-    let vmax = field.v_max.max(1e-12);
-    crate::plot::ensure_writable(path)?;
-    let root = BitMapBackend::new(path, (900, 820)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 18))
-        .margin(10)
-        .x_label_area_size(36)
-        .y_label_area_size(56)
-        .build_cartesian_2d(x0..x1, y0..y1)
-        .map_err(|e| anyhow!("{e}"))?;
-    chart.configure_mesh().x_desc(field.x_label).y_desc(field.y_label).draw().map_err(|e| anyhow!("{e}"))?;
-    let [dx, dy] = field.cell;
-    chart
-        .draw_series(field.values.iter().enumerate().map(|(k, v)| {
-            let (x, y) = (field.xs[k % nx], field.ys[k / nx]);
-            let u = (v / vmax).clamp(0.0, 1.0);
-            let color = RGBColor((255.0 - 200.0 * u) as u8, (255.0 - 120.0 * u) as u8, 255);
-            Rectangle::new([(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)], color.filled())
-        }))
-        .map_err(|e| anyhow!("{e}"))?;
-    for (o, t) in &field.arrows {
-        chart
-            .draw_series(std::iter::once(PathElement::new(vec![(o[0], o[1]), (t[0], t[1])], COLORS[0].stroke_width(1))))
-            .map_err(|e| anyhow!("{e}"))?;
-        chart
-            .draw_series(std::iter::once(Circle::new((t[0], t[1]), 2, COLORS[0].filled())))
-            .map_err(|e| anyhow!("{e}"))?;
-    }
-    let goals: Vec<(f64, f64)> = vfa.path().iter().map(|g| (g[0], g.get(1).copied().unwrap_or(0.0))).collect();
-    // one element per segment: plotters' mitred joins spike where a thick polyline turns back
-    chart
-        .draw_series(goals.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], COLORS[1].stroke_width(2))))
-        .map_err(|e| anyhow!("{e}"))?
-        .label("goals tried")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[1].stroke_width(2)));
-    chart.draw_series(goals.iter().map(|p| Circle::new(*p, 3, COLORS[1].filled()))).map_err(|e| anyhow!("{e}"))?;
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| anyhow!("{e}"))?;
-    root.present().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
 }
 
 /// `fig5`: test-cost statistics of the ten rows after 3/6/9 epochs (NAC 2/4/6).
@@ -284,10 +227,10 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
         };
         writeln!(text, "{} | {} | {} | {ok}/{} | {reach_text}", row.row, row.label, cells.join(" | "), rs.len())?;
     }
-    let caption = format!(
+    let title = format!(
         "RAS Fig. 5 in the pouring model: test cost (eq. 13) of {runs} runs (seed {seed}) after 3, 6, 9 epochs (NAC: 2, 4, 6); bins of 0.1; red bar = all runs with cost ≥ 2"
     );
-    histograms_png(&out.join("fig5.png"), &rows, &hist_panels, &caption)?;
+    histograms_png(&out.join("fig5.png"), &rows, &hist_panels, &title, &experiment_caption("fig5", runs, Some(seed)))?;
     let skipped: usize = results.iter().map(|r| r.skipped_updates.len()).sum();
     if skipped > 0 {
         writeln!(
@@ -298,14 +241,17 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
     Ok(text)
 }
 
-fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)], caption: &str) -> Result<()> {
-    init_font();
-    crate::plot::ensure_writable(path)?;
-    let root = BitMapBackend::new(path, (1200, 30 + 180 * rows.len() as u32)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let (header, body) = root.split_vertically(30);
+fn histograms_png(
+    path: &Path,
+    rows: &[Fig5Row],
+    panels: &[(String, Vec<f64>)],
+    title: &str,
+    caption: &str,
+) -> Result<()> {
+    let (root, all) = figure(path, (1200, 30 + 180 * rows.len() as u32), caption)?;
+    let (header, body) = all.split_vertically(30);
     header
-        .draw(&Text::new(caption.to_string(), (10, 8), ("sans-serif", 15).into_font().color(&BLACK)))
+        .draw(&Text::new(title.to_string(), (10, 8), ("sans-serif", 15).into_font().color(&BLACK)))
         .map_err(|e| anyhow!("{e}"))?;
     let areas = body.split_evenly((rows.len(), 3));
     // bins of 0.1 up to 2, then one bin for everything ≥ 2
@@ -345,8 +291,7 @@ fn histograms_png(path: &Path, rows: &[Fig5Row], panels: &[(String, Vec<f64>)], 
             }))
             .map_err(|e| anyhow!("{e}"))?;
     }
-    root.present().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    finish(&root, path)
 }
 
 /// Reads `sessions/demo-pour.csv` (the fixed pouring movement) and resamples it uniformly.
@@ -478,13 +423,19 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let series: Vec<Series<'_>> = seqs
         .iter()
         .enumerate()
-        .map(|(i, s)| Series { label: format!("run {i}"), points: s, color: COLORS[2 + i % 4], dots: false })
+        .map(|(i, s)| Series { label: format!("run {i}"), points: s, color: COLORS[2 + i % 4], mark: Mark::Line })
         .collect();
     let labels = ["HOAP-3 3rd order", "PA-10 3rd order", "HOAP-3 2nd order", "PA-10 2nd order"];
     let mean_series: Vec<Series<'_>> = fractions
         .iter()
         .enumerate()
-        .map(|(k, f)| Series { label: labels[k].into(), points: f, color: COLORS[1 + k], dots: k >= 2 })
+        .map(|(k, f)| Series {
+            label: labels[k].into(),
+            points: f,
+            // one colour per plane, one line style per order (3rd solid, 2nd dashed)
+            color: COLORS[1 + k % 2],
+            mark: if k >= 2 { Mark::Dashed } else { Mark::Line },
+        })
         .collect();
     let panels = [
         Panel {
@@ -500,7 +451,7 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
             series: mean_series,
         },
     ];
-    panels_png(&out.join("hoap3.png"), &panels, 1, 900, 800)?;
+    panels_png(&out.join("hoap3.png"), &panels, 1, (1000, 800), &experiment_caption("hoap3", runs, Some(seed)))?;
     let names = [("HOAP-3 plane (eq. 13)", "x [m]", "y [m]"), ("PA-10 at fixed x", "y [m]", "z [m]")];
     let fields: Vec<FieldPanel<'_>> = (0..2)
         .map(|p| FieldPanel {
@@ -511,7 +462,7 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
             vfa: runs_of(0, p).first().map(|r| &r.vfa),
         })
         .collect();
-    contour_field_png(&out.join("hoap3_field.png"), &fields)?;
+    contour_field_png(&out.join("hoap3_field.png"), &fields, &experiment_caption("hoap3", runs, Some(seed)))?;
     let mut text = String::new();
     for (k, label) in labels.iter().enumerate() {
         let c = &curves[k];
@@ -546,12 +497,10 @@ struct FieldPanel<'a> {
 
 /// Reward contours (filled cells, colour bar) under the exploratory paths and the final
 /// value-function gradient (arrows with heads), as Humanoids Fig. 5A / 6A / 7.
-fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>]) -> Result<()> {
-    init_font();
-    crate::plot::ensure_writable(path)?;
-    let root = BitMapBackend::new(path, (1500, 720)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
-    let (main, bar) = root.split_horizontally(1400);
+fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> Result<()> {
+    let (root, body) = figure(path, (1500, 720), caption)?;
+    let (main, side) = body.split_horizontally(1330);
+    let (bar, legend) = side.split_vertically(560);
     let areas = main.split_evenly((1, panels.len().max(1)));
     let colour = |u: f64| {
         let u = u.clamp(0.0, 1.0);
@@ -572,7 +521,14 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>]) -> Result<()> {
             .y_label_area_size(56)
             .build_cartesian_2d(x0 - dx / 2.0..x1 + dx / 2.0, y0 - dy / 2.0..y1 + dy / 2.0)
             .map_err(|e| anyhow!("{e}"))?;
-        chart.configure_mesh().x_desc(p.x_label).y_desc(p.y_label).draw().map_err(|e| anyhow!("{e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc(p.x_label)
+            .y_desc(p.y_label)
+            .x_label_formatter(&crate::plot::tick)
+            .y_label_formatter(&crate::plot::tick)
+            .draw()
+            .map_err(|e| anyhow!("{e}"))?;
         chart
             .draw_series(c.rewards.iter().enumerate().map(|(k, r)| {
                 let (x, y) = (c.xs[k % nx], c.ys[k / nx]);
@@ -601,17 +557,18 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>]) -> Result<()> {
         let goals: Vec<(f64, f64)> = vfa.path().iter().map(|g| (g[0], g.get(1).copied().unwrap_or(0.0))).collect();
         chart
             .draw_series(goals.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], COLORS[1].stroke_width(2))))
-            .map_err(|e| anyhow!("{e}"))?
-            .label("goals tried (run 0)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], COLORS[1].stroke_width(2)));
-        chart.draw_series(goals.iter().map(|g| Circle::new(*g, 3, COLORS[1].filled()))).map_err(|e| anyhow!("{e}"))?;
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
             .map_err(|e| anyhow!("{e}"))?;
+        chart.draw_series(goals.iter().map(|g| Circle::new(*g, 3, COLORS[1].filled()))).map_err(|e| anyhow!("{e}"))?;
     }
+    draw_legend(
+        &legend,
+        &[
+            LegendEntry { label: "goals tried", color: COLORS[1], mark: Mark::Line },
+            LegendEntry { label: "(run 0)", color: WHITE, mark: Mark::Dots },
+            LegendEntry { label: "grad V (final)", color: BLACK, mark: Mark::Line },
+        ],
+        0,
+    )?;
     // colour bar: reward 0 … 1 (fraction of the fill in the glass)
     let mut cb = ChartBuilder::on(&bar)
         .margin_top(40)
@@ -621,14 +578,20 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>]) -> Result<()> {
         .caption("reward", ("sans-serif", 14))
         .build_cartesian_2d(0.0..1.0, 0.0..1.0)
         .map_err(|e| anyhow!("{e}"))?;
-    cb.configure_mesh().disable_x_mesh().disable_y_mesh().x_labels(0).y_labels(6).draw().map_err(|e| anyhow!("{e}"))?;
+    cb.configure_mesh()
+        .disable_x_mesh()
+        .disable_y_mesh()
+        .x_labels(0)
+        .y_labels(6)
+        .y_label_formatter(&crate::plot::tick)
+        .draw()
+        .map_err(|e| anyhow!("{e}"))?;
     cb.draw_series((0..50).map(|i| {
         let v = i as f64 / 50.0;
         Rectangle::new([(0.0, v), (1.0, v + 0.02)], colour(v + 0.01).filled())
     }))
     .map_err(|e| anyhow!("{e}"))?;
-    root.present().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    finish(&root, path)
 }
 
 /// `findings`: every finding of RAS §3–4 (see [`pourlab::experiments::findings`]) under
@@ -744,7 +707,7 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let series: Vec<Series<'_>> = curves
         .iter()
         .enumerate()
-        .map(|(i, (n, c))| Series { label: n.clone(), points: c, color: COLORS[i + 1], dots: false })
+        .map(|(i, (n, c))| Series { label: n.clone(), points: c, color: COLORS[i + 1], mark: Mark::Line })
         .collect();
     panels_png(
         &out.join("compare.png"),
@@ -755,8 +718,8 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
             series,
         }],
         1,
-        900,
-        550,
+        (1000, 550),
+        &experiment_caption("compare", runs, Some(seed)),
     )?;
     Ok(text)
 }
@@ -856,14 +819,20 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                     label: "all trials (gaps: rejected readings)".into(),
                     points: all,
                     color: COLORS[0],
-                    dots: false,
+                    mark: Mark::Line,
                 },
-                Series { label: "noise-free test".into(), points: tests, color: COLORS[1], dots: true },
+                Series { label: "noise-free test".into(), points: tests, color: COLORS[1], mark: Mark::Dots },
             ],
         })
         .collect();
     let cols = if panels_fig.len() > 1 { 2 } else { 1 };
     let rows = panels_fig.len().div_ceil(cols) as u32;
-    panels_png(&out.join(format!("{name}.png")), &panels_fig, cols, 700 * cols as u32, 380 * rows)?;
+    panels_png(
+        &out.join(format!("{name}.png")),
+        &panels_fig,
+        cols,
+        (800 * cols as u32, 380 * rows),
+        &experiment_caption(name, runs, Some(seed)),
+    )?;
     Ok(text)
 }

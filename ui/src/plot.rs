@@ -1,10 +1,18 @@
 //! PNG figures with plotters. Text is drawn with a font compiled into the binary
 //! (egui's Ubuntu-Light), so no system font library is needed.
+//!
+//! Every PNG the binary writes has the same look: axis labels with units, whole-number
+//! ticks without a decimal point, the legend in its own column beside the data (never
+//! over it), one colour per quantity and one line style per variant (solid / dashed),
+//! lone points between gaps drawn as dots, and a caption line under the figure naming
+//! the command, seed and runs that made it ([`figure`], [`experiment_caption`]).
 
 use std::path::Path;
 use std::sync::Once;
 
 use anyhow::{Context, Result, anyhow};
+use plotters::coord::Shift;
+use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
 
@@ -19,6 +27,18 @@ pub fn init_font() {
     });
 }
 
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Mark {
+    /// A solid line (a lone point between gaps as a dot).
+    Line,
+    /// A dashed line: the other variant of a quantity drawn solid (before / after,
+    /// second / third order).
+    Dashed,
+    /// Dots only.
+    Dots,
+}
+
 /// One series of a line panel.
 pub struct Series<'a> {
     /// Legend label.
@@ -27,8 +47,8 @@ pub struct Series<'a> {
     pub points: &'a [(f64, f64)],
     /// Colour.
     pub color: RGBColor,
-    /// Draw dots instead of a line.
-    pub dots: bool,
+    /// Line, dashed line or dots.
+    pub mark: Mark,
 }
 
 /// One panel: title, axis labels, series.
@@ -68,23 +88,93 @@ fn bounds(series: &[Series<'_>]) -> ((f64, f64), (f64, f64)) {
         xr = (0.0, 1.0);
         yr = (0.0, 1.0);
     }
-    let pad = |r: (f64, f64), top: f64| {
+    let pad = |r: (f64, f64)| {
         let w = (r.1 - r.0).abs().max(1e-9);
-        (r.0 - 0.05 * w, r.1 + top * w)
+        (r.0 - 0.05 * w, r.1 + 0.05 * w)
     };
-    // headroom above the data for the legend (upper right), so it covers no point
-    (pad(xr, 0.05), pad(yr, 0.3))
+    (pad(xr), pad(yr))
 }
 
 /// A tick label: whole numbers without a decimal point (trial 5, not 5.0), others with
 /// the digits they need (at most 3 decimals).
 pub fn tick(v: &f64) -> String {
-    if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
+    let s = if (v - v.round()).abs() < 1e-9 * v.abs().max(1.0) {
         format!("{:.0}", v.round())
     } else {
         let s = format!("{v:.3}");
         s.trim_end_matches('0').trim_end_matches('.').to_string()
+    };
+    // a tick at (or rounding to) zero reads "0", never "-0"
+    if s == "-0" { "0".into() } else { s }
+}
+
+/// The caption line of an experiment's figure: the command that makes it again (`seed`
+/// `None` for a deterministic experiment, which has neither runs nor a seed).
+pub fn experiment_caption(name: &str, runs: usize, seed: Option<u64>) -> String {
+    let args = match seed {
+        Some(seed) => format!(" --runs {runs} --seed {seed}"),
+        None => " (deterministic: no runs, no seed)".into(),
+    };
+    format!("pourlab experiment {name}{args}   ·   pourlab {}", env!("CARGO_PKG_VERSION"))
+}
+
+/// Height of the caption strip under every figure (px).
+const CAPTION_PX: u32 = 26;
+
+/// A drawing area of a figure being drawn.
+pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+
+/// Starts a `width × height` PNG at `path` (checked writable first): white, with
+/// `caption` in a strip along the bottom. Returns the root (to `present`) and the area
+/// above the caption to draw in.
+pub fn figure<'a>(path: &'a Path, (width, height): (u32, u32), caption: &str) -> Result<(Area<'a>, Area<'a>)> {
+    init_font();
+    ensure_writable(path)?;
+    let root = BitMapBackend::new(path, (width, height + CAPTION_PX)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+    let (body, foot) = root.split_vertically(height);
+    foot.draw(&Text::new(caption.to_string(), (10, 6), ("sans-serif", 13).into_font().color(&RGBColor(90, 90, 90))))
+        .map_err(|e| anyhow!("{e}"))?;
+    Ok((root, body))
+}
+
+/// Writes the figure out.
+pub fn finish(root: &Area<'_>, path: &Path) -> Result<()> {
+    root.present().with_context(|| format!("writing {}", path.display()))
+}
+
+/// Width of a legend column for these labels (px).
+fn legend_width(labels: &[&str]) -> u32 {
+    let chars = labels.iter().map(|l| l.chars().count()).max().unwrap_or(0) as u32;
+    (44 + 7 * chars).clamp(90, 300)
+}
+
+/// One legend entry: its label, colour and mark.
+pub struct LegendEntry<'a> {
+    /// Text.
+    pub label: &'a str,
+    /// Colour.
+    pub color: RGBColor,
+    /// Mark drawn before the text.
+    pub mark: Mark,
+}
+
+/// Draws a legend into its own column `area`, top-aligned next to the plot, so it
+/// covers no data whatever the data do.
+pub fn draw_legend(area: &Area<'_>, entries: &[LegendEntry<'_>], top_px: i32) -> Result<()> {
+    let font = ("sans-serif", 13).into_font().color(&BLACK);
+    for (i, e) in entries.iter().enumerate() {
+        let y = top_px + 18 * i as i32 + 8;
+        let style = e.color.stroke_width(2);
+        match e.mark {
+            Mark::Line => area.draw(&PathElement::new(vec![(6, y), (30, y)], style)),
+            Mark::Dashed => area.draw(&DashedPathElement::new(vec![(6, y), (30, y)], 5, 3, style)),
+            Mark::Dots => area.draw(&Circle::new((18, y), 3, e.color.filled())),
+        }
+        .map_err(|e| anyhow!("{e}"))?;
+        area.draw(&Text::new(e.label.to_string(), (36, y - 7), font.clone())).map_err(|e| anyhow!("{e}"))?;
     }
+    Ok(())
 }
 
 /// Fails with a plain message naming `path` when the PNG cannot be created there (a
@@ -94,17 +184,24 @@ pub fn ensure_writable(path: &Path) -> Result<()> {
     std::fs::File::create(path).map(drop).with_context(|| format!("creating the image {}", path.display()))
 }
 
-/// Draws `panels` stacked in a grid of `cols` columns into a PNG of `width × height`.
-pub fn panels_png(path: &Path, panels: &[Panel<'_>], cols: usize, width: u32, height: u32) -> Result<()> {
-    init_font();
-    ensure_writable(path)?;
-    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
+/// Draws `panels` stacked in a grid of `cols` columns into a PNG of `width × height`
+/// (plus the caption strip), each panel with its legend in a column to its right.
+pub fn panels_png(
+    path: &Path,
+    panels: &[Panel<'_>],
+    cols: usize,
+    (width, height): (u32, u32),
+    caption: &str,
+) -> Result<()> {
+    let (root, body) = figure(path, (width, height), caption)?;
     let rows = panels.len().div_ceil(cols.max(1));
-    let areas = root.split_evenly((rows, cols.max(1)));
+    let areas = body.split_evenly((rows, cols.max(1)));
     for (panel, area) in panels.iter().zip(areas.iter()) {
+        let labels: Vec<&str> = panel.series.iter().map(|s| s.label.as_str()).collect();
+        let (plot_area, legend_area) =
+            area.split_horizontally(area.dim_in_pixel().0.saturating_sub(legend_width(&labels)));
         let ((x0, x1), (y0, y1)) = bounds(&panel.series);
-        let mut chart = ChartBuilder::on(area)
+        let mut chart = ChartBuilder::on(&plot_area)
             .caption(&panel.title, ("sans-serif", 18))
             .margin(8)
             .x_label_area_size(34)
@@ -123,52 +220,93 @@ pub fn panels_png(path: &Path, panels: &[Panel<'_>], cols: usize, width: u32, he
             .map_err(|e| anyhow!("{e}"))?;
         for s in &panel.series {
             let color = s.color;
-            if s.dots {
+            let dot = |p: (f64, f64)| Circle::new(p, 3, color.filled());
+            if s.mark == Mark::Dots {
+                chart
+                    .draw_series(s.points.iter().filter(|p| p.1.is_finite()).map(|&p| dot(p)))
+                    .map_err(|e| anyhow!("{e}"))?;
+                continue;
+            }
+            // split at NaN so that missing values show as gaps
+            let runs = || s.points.split(|p| !p.1.is_finite());
+            if s.mark == Mark::Dashed {
                 chart
                     .draw_series(
-                        s.points.iter().filter(|p| p.1.is_finite()).map(|&p| Circle::new(p, 3, color.filled())),
+                        runs()
+                            .filter(|r| r.len() > 1)
+                            .map(|r| DashedPathElement::new(r.to_vec(), 6, 4, color.stroke_width(2))),
                     )
-                    .map_err(|e| anyhow!("{e}"))?
-                    .label(s.label.as_str())
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 3, color.filled()));
+                    .map_err(|e| anyhow!("{e}"))?;
             } else {
-                // split at NaN so that missing values show as gaps; one element per segment,
-                // because plotters' mitred joins spike where a thick polyline turns back
-                let segments = s
-                    .points
-                    .split(|p| !p.1.is_finite())
-                    .flat_map(|run| run.windows(2))
+                // one element per segment, because plotters' mitred joins spike where a
+                // thick polyline turns back
+                let segments = runs()
+                    .flat_map(|r| r.windows(2))
                     .map(|w| PathElement::new(vec![w[0], w[1]], color.stroke_width(2)));
-                chart
-                    .draw_series(segments)
-                    .map_err(|e| anyhow!("{e}"))?
-                    .label(s.label.as_str())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-                // a value between two gaps has no neighbour to draw a line to: a dot
-                let lone = s.points.split(|p| !p.1.is_finite()).filter(|run| run.len() == 1).map(|run| run[0]);
-                chart.draw_series(lone.map(|p| Circle::new(p, 3, color.filled()))).map_err(|e| anyhow!("{e}"))?;
+                chart.draw_series(segments).map_err(|e| anyhow!("{e}"))?;
             }
+            // a value between two gaps has no neighbour to draw a line to: a dot
+            chart.draw_series(runs().filter(|r| r.len() == 1).map(|r| dot(r[0]))).map_err(|e| anyhow!("{e}"))?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(|e| anyhow!("{e}"))?;
+        let entries: Vec<LegendEntry<'_>> =
+            panel.series.iter().map(|s| LegendEntry { label: &s.label, color: s.color, mark: s.mark }).collect();
+        draw_legend(&legend_area, &entries, 40)?;
     }
-    root.present().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    finish(&root, path)
 }
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+
+    /// Item 7 of issue 11: data in the upper-right corner (where a legend inside the plot
+    /// sits) stay visible, the legend is drawn in its own column, and the caption line
+    /// is under the figure.
+    #[test]
+    fn the_legend_sits_beside_the_data_and_the_caption_under_the_figure() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.png");
+        // along the top edge, then down the right edge
+        let pts: Vec<(f64, f64)> = (0..=100)
+            .map(|i| (i as f64 / 100.0, 1.0))
+            .chain((0..=100).map(|i| (1.0, 1.0 - i as f64 / 100.0)))
+            .collect();
+        let label = "a long legend label for the corner data";
+        let panel = Panel {
+            title: "corner".into(),
+            x_label: "x [m]".into(),
+            y_label: "y [m]".into(),
+            series: vec![Series { label: label.into(), points: &pts, color: RGBColor(255, 0, 255), mark: Mark::Line }],
+        };
+        panels_png(&path, &[panel], 1, (600, 400), "the caption line").unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert_eq!((img.width(), img.height()), (600, 400 + CAPTION_PX));
+        let legend_x = 600 - legend_width(&[label]);
+        let magenta: Vec<(u32, u32)> =
+            img.enumerate_pixels().filter(|(_, _, p)| p.0 == [255, 0, 255]).map(|(x, y, _)| (x, y)).collect();
+        let data: Vec<&(u32, u32)> = magenta.iter().filter(|(x, _)| *x < legend_x).collect();
+        let right = data.iter().map(|p| p.0).max().unwrap();
+        let top = data.iter().map(|p| p.1).min().unwrap();
+        assert!(
+            data.iter().any(|(x, y)| *x + 3 >= right && *y <= top + 3),
+            "the top-right corner of the data ({right}, {top}) is covered"
+        );
+        // in the legend column only the legend's sample line (24 × 2 px)
+        let in_legend = magenta.len() - data.len();
+        assert!((24..=80).contains(&in_legend), "{in_legend} magenta pixels in the legend column");
+        // caption: dark text pixels in the strip, no data there
+        let dark_in_caption = img.enumerate_pixels().filter(|(_, y, p)| *y >= 400 && p.0[0] < 150).count();
+        assert!(dark_in_caption > 50, "{dark_in_caption} text pixels in the caption strip");
+        assert!(magenta.iter().all(|(_, y)| *y < 400));
+    }
+
     #[test]
     fn ticks_show_whole_numbers_without_a_decimal_point() {
         assert_eq!(super::tick(&5.0), "5");
         assert_eq!(super::tick(&2.5), "2.5");
         assert_eq!(super::tick(&0.125), "0.125");
         assert_eq!(super::tick(&-1.0), "-1");
+        assert_eq!(super::tick(&-0.0), "0");
+        assert_eq!(super::tick(&-1e-17), "0");
     }
 }

@@ -478,7 +478,7 @@ pub fn export_csv(f: &SessionFile, out: &Path) -> Result<()> {
 
 /// Draws the session's cost curve (gaps for rejected readings, tests as red dots).
 pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
-    use crate::plot::{COLORS, Panel, Series, panels_png};
+    use crate::plot::{COLORS, Mark, Panel, Series, panels_png};
     let timeline = pourlab::session::replay::Timeline::new(f.clone()).map_err(|e| anyhow!("{e}"))?;
     let frame = timeline.view(usize::MAX).map_err(|e| anyhow!("{e}"))?;
     let all: Vec<(f64, f64)> =
@@ -486,7 +486,7 @@ pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
     let tests: Vec<(f64, f64)> =
         frame.costs.iter().filter(|c| c.test).map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
     let panel = Panel {
-        title: format!("{} — spilled per trial", f.config.name),
+        title: "Spilled per trial".into(),
         x_label: "trial".into(),
         y_label: "spilled [g] (eq. 14)".into(),
         series: vec![
@@ -494,12 +494,22 @@ pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
                 label: "all trials (gaps: rejected readings)".into(),
                 points: &all,
                 color: COLORS[0],
-                dots: false,
+                mark: Mark::Line,
             },
-            Series { label: "noise-free test".into(), points: &tests, color: COLORS[1], dots: true },
+            Series { label: "noise-free test".into(), points: &tests, color: COLORS[1], mark: Mark::Dots },
         ],
     };
-    panels_png(out, &[panel], 1, 900, 450)
+    // the session's name can be a sentence: at most 90 characters of it in the caption
+    let name: String = f.config.name.chars().take(90).collect();
+    let more = if f.config.name.chars().count() > 90 { "…" } else { "" };
+    let caption = format!(
+        "session \"{name}{more}\" (seed {}): {} trials, {} accepted   ·   pourlab {}",
+        f.config.seed,
+        frame.costs.len(),
+        frame.costs.iter().filter(|c| c.cost_g.is_some()).count(),
+        env!("CARGO_PKG_VERSION")
+    );
+    panels_png(out, &[panel], 1, (1100, 450), &caption)
 }
 
 /// `pourlab check-session FILE [--digest] [--csv OUT] [--png OUT]`.
