@@ -11,7 +11,7 @@ fn run(args: &[&str]) {
 fn experiments_are_byte_identical_on_one_and_two_threads() {
     let one = tempfile::tempdir().unwrap();
     let two = tempfile::tempdir().unwrap();
-    for (name, runs) in [("fig5", "3"), ("compare", "2"), ("fig4", "1"), ("hoap3", "3"), ("fig7", "2")] {
+    for (name, runs) in [("fig5", "3"), ("compare", "2"), ("fig4", "1"), ("hoap3", "20"), ("fig7", "2")] {
         for (dir, threads) in [(&one, "1"), (&two, "2")] {
             run(&[
                 "experiment",
