@@ -48,18 +48,19 @@ fn nac_ends_worse_than_pi2() {
 }
 
 /// README, "NAC is worse at the end": with its acceleration noise reaching the rollout,
-/// NAC's step size dominates. With RAS's γ_N ∈ [0.1, 1] it stays near where it started
-/// (measured median 1.72 after 6 epochs); with γ_N ∈ [1000, 10⁴] it learns (0.37), and
-/// still ends worse than PI² (row 5).
+/// NAC's step size dominates. With RAS's γ_N ∈ [0.1, 1] and RAS's reward (the amount
+/// poured per step) it stays near where it started (measured median 1.72 after 6 epochs);
+/// with γ_N ∈ [10⁴, 10⁵] it learns (0.95), and still ends worse than PI² (row 5).
 #[test]
 fn nac_learns_only_with_learning_rates_far_above_the_papers() {
     let paper = median(final_costs(&row(7)));
     let mut large = row(7);
-    large.config.shape = ShapeConfig::Nac(NacConfig { gamma_min: 1000.0, gamma_max: 10000.0, ..NacConfig::default() });
+    large.config.shape =
+        ShapeConfig::Nac(NacConfig { gamma_min: 10_000.0, gamma_max: 100_000.0, ..NacConfig::default() });
     let large = median(final_costs(&large));
     let pi2 = median(final_costs(&row(5)));
     assert!(paper > 1.5, "NAC with γ_N ∈ [0.1, 1] reached {paper}");
-    assert!(large < 0.5, "NAC with γ_N ∈ [1000, 10⁴] reached only {large}");
+    assert!(large < paper - 0.5, "NAC with γ_N ∈ [10⁴, 10⁵] reached only {large} (paper's γ_N: {paper})");
     assert!(large > pi2, "NAC {large} vs PI² {pi2}");
 }
 

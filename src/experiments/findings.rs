@@ -28,13 +28,14 @@ pub struct Readings {
 }
 
 impl Readings {
-    /// The defaults (RAS as printed where the code follows it; see README).
+    /// The defaults of the learners' configurations (see README).
     pub fn default_readings() -> Self {
+        let pi2 = crate::learn::pi2::Pi2Config::default();
         Self {
-            average: Pi2Average::Ras,
-            sigma_reading: NoiseReading::StdDev,
+            average: pi2.average,
+            sigma_reading: pi2.sigma_reading,
             redundant_yz_sigma: 3.0,
-            nac_reward: NacReward::NegativeCost,
+            nac_reward: crate::learn::nac::NacConfig::default().reward,
         }
     }
 
@@ -44,7 +45,7 @@ impl Readings {
         for average in [Pi2Average::Ras, Pi2Average::KernelActivation] {
             for sigma_reading in [NoiseReading::StdDev, NoiseReading::Variance] {
                 for redundant_yz_sigma in [3.0, 0.3] {
-                    for nac_reward in [NacReward::NegativeCost, NacReward::PouredPerStep] {
+                    for nac_reward in [NacReward::PouredPerStep, NacReward::NegativeCost] {
                         out.push(Self { average, sigma_reading, redundant_yz_sigma, nac_reward });
                     }
                 }

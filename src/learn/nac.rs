@@ -6,11 +6,11 @@
 //! log-policy derivative with respect to `ω_l` is `δ_{k,t,l} = ξ_{k,t}/σ_N² · a_{t,l}/τ`
 //! with `a_t` the basis row (σ_N is annealed independently, not learned, as in RAS).
 //!
-//! Update (Appendix steps 1–11; `η_{k,t} = Σ_{j≤t} δ_{k,j}`, rewards `r_{k,t} = −q_{k,t}`
-//! with the terminal cost in the last step, so NAC optimises the same cost as PI² —
-//! [`NacReward::NegativeCost`], the default; RAS §2.4.2 uses "the correctly poured amount
-//! of liquid in each discrete time step", [`NacReward::PouredPerStep`], for which the
-//! schedule hands NAC the cost `q_t = −a_target(t)`):
+//! Update (Appendix steps 1–11; `η_{k,t} = Σ_{j≤t} δ_{k,j}`, rewards `r_{k,t} = −q_{k,t}`).
+//! By default the reward is RAS §2.4.2's "correctly poured amount of liquid in each
+//! discrete time step" ([`NacReward::PouredPerStep`], for which the schedule hands NAC the
+//! cost `q_t = −a_target(t)`); [`NacReward::NegativeCost`] gives it eq. 13's cost with the
+//! terminal cost in the last step, so that NAC optimises the same cost as PI²:
 //!
 //! ```text
 //! F = Σ_k Σ_t η_{k,t} η_{k,t}ᵀ          g = Σ_k Σ_t η_{k,t} r_{k,t}
@@ -42,12 +42,13 @@ use crate::rng::{self, Rng};
 /// NAC's immediate reward `r_t`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum NacReward {
-    /// `r_t = −q_t`, terminal cost in the last step: the cost PI² minimises (the code's
-    /// reading, kept as default so the published numbers stay bit for bit).
-    #[default]
+    /// `r_t = −q_t`, terminal cost in the last step: the cost PI² minimises (the reading
+    /// of the code before the readings became options).
     NegativeCost,
-    /// `r_t` = volume poured into the glass at step `t` (RAS §2.4.2). On the robot only
-    /// the total is known; it is given to the last step.
+    /// `r_t` = volume poured into the glass at step `t` (RAS §2.4.2, "the correctly poured
+    /// amount of liquid in each discrete time step"): the default. On the robot only the
+    /// total is known; it is given to the last step.
+    #[default]
     PouredPerStep,
 }
 
@@ -69,7 +70,7 @@ pub struct NacConfig {
     pub gamma_max: f64,
     /// Relative singular-value cut-off of the pseudo-inverses.
     pub pinv_eps: f64,
-    /// The immediate reward (default: −cost).
+    /// The immediate reward (default: the amount poured per step, RAS §2.4.2).
     #[serde(skip_serializing_if = "super::is_default")]
     pub reward: NacReward,
 }
@@ -84,7 +85,7 @@ impl Default for NacConfig {
             gamma_min: 0.1,
             gamma_max: 1.0,
             pinv_eps: 1e-10,
-            reward: NacReward::NegativeCost,
+            reward: NacReward::PouredPerStep,
         }
     }
 }

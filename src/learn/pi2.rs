@@ -58,7 +58,9 @@ pub enum Pi2Average {
 /// How an exploration noise parameter (σ_P) is read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum NoiseReading {
-    /// σ is the standard deviation (the Appendix's `N(0, σ_P)`; the code's reading).
+    /// σ is the standard deviation: the default, although RAS Table 1 says variance —
+    /// read as a variance, Table 1's values do not reproduce RAS's own Fig. 5 (README,
+    /// "Readings the papers leave open").
     #[default]
     StdDev,
     /// σ is the variance (RAS Table 1: "noise variance σ_P"): standard deviation `√σ`.
