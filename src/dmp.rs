@@ -477,31 +477,17 @@ impl Track {
 /// primitive continues.
 ///
 /// Allocation-free when `out` already has `T` samples.
-pub fn integrate(
-    params: &DmpParams,
-    start: DmpState,
-    goal: f64,
-    forcing: &[f64],
-    out: &mut Track,
-) -> Result<DmpState, DmpError> {
-    integrate_with(params, start, goal, forcing.len(), |t| forcing[t], out)
-}
-
-/// Like [`integrate`] for `steps` samples, with the forcing of sample `t` computed by
-/// `forcing_at(t)` inside the loop (so a rollout needs no forcing buffer and the
-/// forcing of later samples is computed while the recursion waits on earlier ones).
 ///
 /// The arithmetic is that of [`output_derivatives`] and [`euler_step`], operation for
 /// operation, with one change that cannot alter a bit: a division by `τ` or `τ²` is a
 /// multiplication by the reciprocal when `τ` is a power of two (the reciprocal is then
 /// exact and both round the same real number). `τ = 1` and `τ = 2` (RAS Table 1) take
 /// that path; a test compares both paths with the step functions bit for bit.
-pub fn integrate_with(
+pub fn integrate(
     params: &DmpParams,
     start: DmpState,
     goal: f64,
-    steps: usize,
-    forcing_at: impl FnMut(usize) -> f64,
+    forcing: &[f64],
     out: &mut Track,
 ) -> Result<DmpState, DmpError> {
     if !start.is_finite() {
@@ -510,23 +496,23 @@ pub fn integrate_with(
     if !goal.is_finite() {
         return Err(DmpError::NonFinite { what: "goal" });
     }
-    if out.len() != steps {
-        *out = Track::with_steps(steps);
+    if out.len() != forcing.len() {
+        *out = Track::with_steps(forcing.len());
     }
     let c = StepConstants::new(params);
     Ok(match (params.order, c.exact) {
-        (Order::Second, true) => run_steps::<false, true>(&c, start, goal, forcing_at, out),
-        (Order::Second, false) => run_steps::<false, false>(&c, start, goal, forcing_at, out),
-        (Order::Third, true) => run_steps::<true, true>(&c, start, goal, forcing_at, out),
-        (Order::Third, false) => run_steps::<true, false>(&c, start, goal, forcing_at, out),
+        (Order::Second, true) => run_steps::<false, true>(&c, start, goal, forcing, out),
+        (Order::Second, false) => run_steps::<false, false>(&c, start, goal, forcing, out),
+        (Order::Third, true) => run_steps::<true, true>(&c, start, goal, forcing, out),
+        (Order::Third, false) => run_steps::<true, false>(&c, start, goal, forcing, out),
     })
 }
 
-/// `1/x` when it is exact (x a positive power of two with a normal reciprocal).
-fn exact_reciprocal(x: f64) -> Option<f64> {
+/// Whether `1/x` is exact (x a positive power of two with a normal reciprocal).
+fn has_exact_reciprocal(x: f64) -> bool {
     let r = 1.0 / x;
     let mantissa_zero = |v: f64| v.to_bits() & ((1u64 << 52) - 1) == 0;
-    (x.is_normal() && r.is_normal() && x > 0.0 && mantissa_zero(x) && mantissa_zero(r)).then_some(r)
+    x.is_normal() && r.is_normal() && x > 0.0 && mantissa_zero(x) && mantissa_zero(r)
 }
 
 /// Loop invariants of [`euler_step`] and [`output_derivatives`], computed as they are.
@@ -559,7 +545,7 @@ impl StepConstants {
             inv_tau2: 1.0 / (tau * tau),
             h_over_tau: p.filter_h / tau,
             dt_h_over_tau: p.dt_s * p.filter_h / tau,
-            exact: exact_reciprocal(tau).is_some() && exact_reciprocal(tau * tau).is_some(),
+            exact: has_exact_reciprocal(tau) && has_exact_reciprocal(tau * tau),
         }
     }
 }
@@ -570,13 +556,13 @@ fn run_steps<const THIRD: bool, const EXACT: bool>(
     c: &StepConstants,
     start: DmpState,
     goal: f64,
-    mut forcing_at: impl FnMut(usize) -> f64,
+    forcing: &[f64],
     out: &mut Track,
 ) -> DmpState {
     let mut s = start;
     let samples = out.position.iter_mut().zip(out.velocity.iter_mut()).zip(out.acceleration.iter_mut());
-    for (t, ((pos, vel), acc)) in samples.enumerate() {
-        let (sample, next) = step::<THIRD, EXACT>(c, s, goal, forcing_at(t));
+    for (&f, ((pos, vel), acc)) in forcing.iter().zip(samples) {
+        let (sample, next) = step::<THIRD, EXACT>(c, s, goal, f);
         (*pos, *vel, *acc) = sample;
         s = next;
     }

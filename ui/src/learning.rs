@@ -563,8 +563,7 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
     draw_legend(
         &legend,
         &[
-            LegendEntry { label: "goals tried", color: COLORS[1], mark: Mark::Line },
-            LegendEntry { label: "(run 0)", color: WHITE, mark: Mark::Dots },
+            LegendEntry { label: "goals tried (run 0)", color: COLORS[1], mark: Mark::Line },
             LegendEntry { label: "grad V (final)", color: BLACK, mark: Mark::Line },
         ],
         0,
