@@ -1,6 +1,8 @@
 //! Random event sequences, in any order and with right or wrong ids, never panic, never
 //! make the session command motion while a fault is active, a reading is pending, a save
-//! is unconfirmed or the last save failed — and `actions()` agrees with `handle()`.
+//! is unconfirmed, the last save failed or the bridge has not said `READY` since it last
+//! reported a fault, an e-stop, a reset or a (re)connection; a reading is requested only
+//! after `STARTED` and `DONE` of the same motion — and `actions()` agrees with `handle()`.
 
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::fault::FaultKind;
@@ -38,7 +40,7 @@ fn template() -> impl Strategy<Value = Template> {
         .prop_map(Template::Op),
         (proptest::sample::select(Action::ALL.to_vec()), prop_oneof![Just(f64::NAN), Just(-1.0), 0.0..400.0f64])
             .prop_map(|(a, g)| Template::Answer(a, g)),
-        (0u8..12, any::<bool>()).prop_map(|(k, r)| Template::Robot(k, r)),
+        (0u8..14, any::<bool>()).prop_map(|(k, r)| Template::Robot(k, r)),
         (0u8..7, prop_oneof![Just(f64::NAN), Just(f64::INFINITY), -50.0..400.0f64], any::<bool>())
             .prop_map(|(k, g, r)| Template::Scale(k, g, r)),
         (any::<bool>(), any::<bool>()).prop_map(|(ok, r)| Template::Saved(ok, r)),
@@ -67,6 +69,10 @@ fn build(t: &Template, s: &Session) -> Event {
                 8 => RobotEvent::Fault { id: None, kind: FaultKind::Watchdog, message: "heartbeat".into() },
                 9 => RobotEvent::EStop,
                 10 => RobotEvent::EStopReleased,
+                11 => {
+                    RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: "FAULT - SERVO_ALARM".into() }
+                }
+                12 => RobotEvent::Done { id, pose: s.trajectory().map(|t| t.last_pose()).unwrap_or(pose) },
                 _ => RobotEvent::Disconnected,
             })
         }
@@ -108,9 +114,39 @@ proptest! {
         }
         let mut s = Session::new(cfg).unwrap();
         let mut now = 0.0;
+        // an independent mirror of the bridge: ready only after READY, and no longer after
+        // anything that takes it back
+        let mut bridge_ready = false;
+        let mut connected = false;
+        let mut estop = false;
+        let mut started: Vec<RequestId> = Vec::new();
         for (t, dt) in events {
             now += dt;
             let e = build(&t, &s);
+            let in_flight = s.robot_request();
+            match &e {
+                Event::Robot(RobotEvent::Connected { .. }) => {
+                    connected = true;
+                    bridge_ready = false;
+                }
+                Event::Robot(RobotEvent::Ready) => bridge_ready = connected && !estop,
+                Event::Robot(RobotEvent::Fault { id, .. }) if id.is_none() || *id == in_flight => bridge_ready = false,
+                Event::Robot(RobotEvent::EStopReleased) => {
+                    bridge_ready = false;
+                    estop = false;
+                }
+                Event::Operator(OperatorEvent::EStop) | Event::Robot(RobotEvent::EStop) => {
+                    bridge_ready = false;
+                    estop = true;
+                }
+                Event::Robot(RobotEvent::Disconnected) => {
+                    bridge_ready = false;
+                    connected = false;
+                    estop = false;
+                }
+                Event::Robot(RobotEvent::Started { id }) if Some(*id) == in_flight => started.push(*id),
+                _ => {}
+            }
             // what handle will do with an operator event is what actions() says now
             let expect = match &e {
                 Event::Operator(op) => Some(s.allows(op.action())),
@@ -131,10 +167,19 @@ proptest! {
                     prop_assert!(r.as_ref().is_err_and(|e| e.is_refusal()), "{:?} is not in actions() but was taken", e);
                 }
             }
+            if let Event::Robot(RobotEvent::Done { id, .. }) = &e
+                && matches!(s.state(), State::Settling | State::Reading)
+            {
+                prop_assert!(started.contains(id), "DONE {id} taken without STARTED");
+            }
             let mut motion = false;
             while let Some(c) = s.poll_command() {
                 if c.is_motion() {
                     motion = true;
+                    prop_assert!(bridge_ready, "{c:?} although the bridge has not said READY, after {e:?}");
+                }
+                if let (Command::Scale(pourlab::session::protocol::ScaleCommand::Read { .. }), Event::Robot(RobotEvent::Done { id, .. })) = (&c, &e) {
+                    prop_assert!(started.contains(id), "a reading after DONE {id} without STARTED");
                 }
                 if let Command::Robot(RobotCommand::Upload { trajectory, .. }) = &c {
                     let l = &s.config().safety;
@@ -185,4 +230,91 @@ fn listed_actions_are_accepted_along_a_whole_session() {
     }
     assert!(checked > 1000);
     assert_eq!(h.session.state(), State::Finished);
+}
+
+/// A whole headless session on the simulated devices, with bridge reports injected at
+/// random times (unsolicited faults, `READY`s, e-stops and resets, disconnects and
+/// reconnects): every `TRAJ` and `START` is emitted while an independent mirror of the
+/// bridge's reports says it last said `READY`.
+mod injected {
+    use super::*;
+    use pourlab::session::protocol::OperatorEvent;
+    use pourlab::session::sim::{Harness, Logged, headless_operator};
+
+    fn report(k: u8) -> Vec<RobotEvent> {
+        let pose = Pose::new(-0.18, 0.10, 0.0);
+        match k {
+            0 => {
+                vec![RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: "FAULT - SERVO_ALARM".into() }]
+            }
+            1 => vec![RobotEvent::Ready],
+            2 => vec![RobotEvent::EStop],
+            3 => vec![RobotEvent::EStopReleased, RobotEvent::Connected { pose }, RobotEvent::Ready],
+            4 => vec![RobotEvent::Disconnected],
+            _ => vec![RobotEvent::Connected { pose }, RobotEvent::Ready],
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+        #[test]
+        fn random_bridge_reports_never_move_an_unready_arm(
+            injections in proptest::collection::vec((0.0..120.0f64, 0u8..6), 1..20),
+        ) {
+            let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+            cfg.schedule.epochs = 1;
+            cfg.sim.robot_fault_trials = vec![1, 3];
+            let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
+            for (at, k) in &injections {
+                for (i, ev) in report(*k).into_iter().enumerate() {
+                    h.devices.inject(*at + 0.01 * i as f64, Event::Robot(ev));
+                }
+            }
+            h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
+            h.run(20_000);
+            let (mut ready, mut connected, mut estop) = (false, false, false);
+            let mut in_flight: Option<RequestId> = None;
+            let mut moves = 0;
+            for l in &h.log {
+                match l {
+                    Logged::Command(_, c) => {
+                        if c.is_motion() {
+                            moves += 1;
+                            let what = match c {
+                                Command::Robot(RobotCommand::Upload { id, motion, .. }) => format!("TRAJ {id} ({motion:?})"),
+                                other => format!("{other:?}"),
+                            };
+                            prop_assert!(ready, "{what} while the bridge's last word was not READY");
+                        }
+                        if let Command::Robot(rc) = c {
+                            in_flight = Some(match rc {
+                                RobotCommand::Upload { id, .. }
+                                | RobotCommand::Start { id, .. }
+                                | RobotCommand::Stop { id }
+                                | RobotCommand::Reset { id } => *id,
+                                RobotCommand::EStop { .. } => continue,
+                            });
+                        }
+                    }
+                    Logged::Event(_, Event::Robot(ev), _) => match ev {
+                        // a (re)connection reports the bridge's mode afresh (an e-stop it holds
+                        // follows as `EStop`)
+                        RobotEvent::Connected { .. } => { connected = true; ready = false; estop = false; }
+                        RobotEvent::Ready => ready = connected && !estop,
+                        RobotEvent::Fault { id, .. } if id.is_none() || *id == in_flight => ready = false,
+                        RobotEvent::EStop => { ready = false; estop = true; }
+                        RobotEvent::EStopReleased => { ready = false; estop = false; }
+                        RobotEvent::Disconnected => { ready = false; connected = false; estop = false; }
+                        _ => {}
+                    },
+                    Logged::Event(_, Event::Operator(OperatorEvent::EStop), _) => { ready = false; estop = true; }
+                    _ => {}
+                }
+            }
+            // not vacuous: a session left alone for its first trial moves
+            if injections.iter().all(|(at, _)| *at > 20.0) {
+                prop_assert!(moves > 0, "the session never moved: the test would prove nothing");
+            }
+        }
+    }
 }

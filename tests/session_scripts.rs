@@ -301,7 +301,7 @@ fn robot_fault_mid_trial_stops_waits_for_the_operator_then_returns_and_retries()
     let prompt_at = cmds.iter().rposition(|c| matches!(c, Command::Operator(_))).unwrap();
     assert!(stop_at < prompt_at, "the arm is stopped before the operator is told");
     // the arm stopped half-way along the trajectory, far from its start
-    let stopped = h.session.arm().pose.unwrap();
+    let stopped = h.session.arm().pose().unwrap();
     let start = h.session.trajectory().unwrap().first_pose();
     assert!((stopped.phi_rad - start.phi_rad).abs() > 0.5, "{stopped:?} vs {start:?}");
     // nothing moves until the operator decides
@@ -349,11 +349,18 @@ fn e_stop_and_disconnect_are_never_retried_without_the_operator() {
         let p = last_prompt(&h).unwrap();
         let kind = if ev == RobotEvent::EStop { FaultKind::EStop } else { FaultKind::RobotDisconnected };
         assert!(matches!(p.kind, PromptKind::Fault { kind: k, .. } if k == kind), "{p:?}");
-        // skipping the trial makes it a gap; the session waits for the arm
+        // skipping the trial makes it a gap; the session waits for the arm, then (after
+        // `arm_ready_s`) asks a person again
         h.feed(Event::Operator(p.answer(Answer::SkipTrial))).unwrap();
         assert_eq!(h.session.trials()[0].status, TrialStatus::Skipped);
+        assert!(h.run_until(|s| s.state() == State::WaitingForRobot), "{ev:?}");
+        let waiting_since = h.session.now_s();
         h.run(100_000);
-        assert_eq!(h.session.state(), State::WaitingForRobot, "{ev:?}");
+        assert_eq!(h.session.state(), State::Faulted, "{ev:?}");
+        assert!(matches!(last_prompt(&h).unwrap().kind, PromptKind::Fault { kind: FaultKind::ArmNotReady, .. }));
+        let waited = h.session.now_s() - waiting_since;
+        assert!((waited - h.session.config().timeouts.arm_ready_s).abs() < 1e-9, "{ev:?}: waited {waited} s");
+        assert_eq!(trial_uploads(&commands(&h)), moved, "{ev:?}: nothing moved again");
     }
     // a servo fault of the same session is retried by the policy
     let mut cfg = short_config();
@@ -381,7 +388,7 @@ fn e_stop_holds_until_released_and_reset() {
     assert!(h.session.actions().contains(&Action::ResetEStop));
     h.feed(Event::Operator(OperatorEvent::ResetEStop)).unwrap();
     h.run(20);
-    assert!(!h.session.arm().estop && h.session.arm().ready);
+    assert!(h.session.arm().may_move(), "{:?}", h.session.arm());
     let p = last_prompt(&h).unwrap();
     h.feed(Event::Operator(p.answer(Answer::RetryTrial))).unwrap();
     h.run(100_000);

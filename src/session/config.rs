@@ -233,11 +233,14 @@ pub struct Timeouts {
     pub reading_s: f64,
     /// The bridge confirming a stop.
     pub stop_s: f64,
+    /// A planned trial waiting for the arm to become ready (the bridge's `READY` after a
+    /// connect, a fault or a reset): then a person decides (`FaultKind::ArmNotReady`).
+    pub arm_ready_s: f64,
 }
 
 impl Default for Timeouts {
     fn default() -> Self {
-        Self { tare_s: 10.0, upload_s: 5.0, motion_margin_s: 5.0, reading_s: 10.0, stop_s: 3.0 }
+        Self { tare_s: 10.0, upload_s: 5.0, motion_margin_s: 5.0, reading_s: 10.0, stop_s: 3.0, arm_ready_s: 30.0 }
     }
 }
 
@@ -248,6 +251,7 @@ impl Timeouts {
         error::positive("timeouts.motion_margin_s", self.motion_margin_s)?;
         error::positive("timeouts.reading_s", self.reading_s)?;
         error::positive("timeouts.stop_s", self.stop_s)?;
+        error::positive("timeouts.arm_ready_s", self.arm_ready_s)?;
         Ok(())
     }
 }

@@ -50,11 +50,20 @@ pub enum FaultKind {
     /// The core failed (a learner or trajectory generation error); the session can be saved
     /// and resumed.
     Internal,
+    /// The bridge reported something that cannot be true of the motion in flight: `DONE`
+    /// before `STARTED`, a pose that is not finite, outside the workspace, or (at `DONE`)
+    /// away from the trajectory's end. A bridge that says so cannot be trusted without a
+    /// person looking.
+    BadReport,
+    /// The arm did not become ready (the bridge's `READY`) within `timeouts.arm_ready_s`
+    /// while a trial waited for it: a fault that does not clear, a bridge that cannot be
+    /// reached, an e-stop nobody resets.
+    ArmNotReady,
 }
 
 impl FaultKind {
     /// Every kind, for exhaustive tests and UIs.
-    pub const ALL: [FaultKind; 17] = [
+    pub const ALL: [FaultKind; 19] = [
         Self::RobotFault,
         Self::EStop,
         Self::RobotDisconnected,
@@ -72,6 +81,8 @@ impl FaultKind {
         Self::SaveFailed,
         Self::OperatorStop,
         Self::Internal,
+        Self::BadReport,
+        Self::ArmNotReady,
     ];
 
     /// The stable code written to session files. Codes of format version 2 (free text
@@ -95,6 +106,8 @@ impl FaultKind {
             Self::SaveFailed => "save failed",
             Self::OperatorStop => "operator stop",
             Self::Internal => "internal",
+            Self::BadReport => "implausible bridge report",
+            Self::ArmNotReady => "arm not ready",
         }
     }
 
@@ -124,7 +137,9 @@ impl FaultKind {
             | Self::ScaleDisconnected
             | Self::SaveFailed
             | Self::OperatorStop
-            | Self::Internal => false,
+            | Self::Internal
+            | Self::BadReport
+            | Self::ArmNotReady => false,
         }
     }
 
@@ -148,6 +163,8 @@ impl FaultKind {
                 | Self::ReturnRefused
                 | Self::PoseMismatch
                 | Self::OperatorStop
+                | Self::BadReport
+                | Self::ArmNotReady
         )
     }
 }

@@ -160,22 +160,161 @@ impl SessionError {
     }
 }
 
-/// What the session knows about the arm.
+/// What the session knows about the arm, for the UIs: a summary of [`ArmState`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ArmStatus {
     /// Connected to the bridge.
     pub connected: bool,
-    /// Enabled and able to move.
+    /// The bridge last said `READY` and nothing since took it back.
     pub ready: bool,
     /// An e-stop is active.
     pub estop: bool,
+    /// The fault the bridge holds (until it says `READY` again).
+    pub held_fault: Option<FaultKind>,
     /// Last reported pose (`None` while moving or after a disconnect, until reported).
     pub pose: Option<Pose>,
 }
 
-impl ArmStatus {
-    fn can_move(&self) -> bool {
-        self.connected && self.ready && !self.estop && self.pose.is_some()
+/// The arm as the session mirrors it from the bridge's reports: one state, so that "the
+/// bridge last said it may move" is a single fact, never a combination of flags.
+///
+/// * `Connected` → [`ArmState::NotReady`]; only the bridge's `READY` (the client's
+///   `Ready` event) makes it [`ArmState::Ready`].
+/// * Any fault the bridge reports → [`ArmState::Faulted`]; an e-stop → [`ArmState::EStop`];
+///   a reset after either → `NotReady`; a disconnect → [`ArmState::Disconnected`]. None of
+///   these is left except by the bridge's `READY` (after a reset, as `hardware/PROTOCOL.md`
+///   defines), so a retry after a fault waits for the arm, not for a timer.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum ArmState {
+    /// No connection to the bridge.
+    #[default]
+    Disconnected,
+    /// Connected, but the bridge has not said `READY` (since connecting or a reset).
+    NotReady {
+        /// Last reported pose.
+        pose: Option<Pose>,
+    },
+    /// The bridge last said `READY`; nothing since took it back.
+    Ready {
+        /// Last reported pose (`None` while a motion runs, until reported).
+        pose: Option<Pose>,
+    },
+    /// The bridge reported a fault and holds the arm.
+    Faulted {
+        /// Which fault.
+        kind: FaultKind,
+        /// When it was reported (session time, s).
+        since_s: f64,
+        /// Last reported pose.
+        pose: Option<Pose>,
+    },
+    /// E-stop active: nothing moves until it is released and reset.
+    EStop {
+        /// When it was reported (session time, s).
+        since_s: f64,
+    },
+}
+
+impl ArmState {
+    /// The arm's last reported pose, if it is known.
+    pub fn pose(&self) -> Option<Pose> {
+        match self {
+            Self::NotReady { pose } | Self::Ready { pose } | Self::Faulted { pose, .. } => *pose,
+            Self::Disconnected | Self::EStop { .. } => None,
+        }
+    }
+
+    /// Connected to the bridge.
+    pub fn is_connected(&self) -> bool {
+        !matches!(self, Self::Disconnected)
+    }
+
+    /// The one predicate behind every upload and start: the bridge last said `READY`,
+    /// nothing took it back, and the pose is known.
+    pub fn may_move(&self) -> bool {
+        matches!(self, Self::Ready { pose: Some(_) })
+    }
+
+    /// A new pose report (`PROGRESS`, `DONE`, `STOPPED`); ignored while disconnected or
+    /// in e-stop, where the pose is unknown.
+    fn set_pose(&mut self, new: Option<Pose>) {
+        match self {
+            Self::NotReady { pose } | Self::Ready { pose } | Self::Faulted { pose, .. } => *pose = new,
+            Self::Disconnected | Self::EStop { .. } => {}
+        }
+    }
+
+    /// The summary the UIs show.
+    pub fn status(&self) -> ArmStatus {
+        ArmStatus {
+            connected: self.is_connected(),
+            ready: matches!(self, Self::Ready { .. }),
+            estop: matches!(self, Self::EStop { .. }),
+            held_fault: match self {
+                Self::Faulted { kind, .. } => Some(*kind),
+                _ => None,
+            },
+            pose: self.pose(),
+        }
+    }
+
+    /// Why the arm may not move, in words (`None` when it may).
+    pub fn why_not(&self) -> Option<String> {
+        Some(match self {
+            Self::Disconnected => "the arm is not connected".into(),
+            Self::EStop { .. } => "e-stop active: release it and reset".into(),
+            Self::Faulted { kind, .. } => format!("the bridge holds a fault ({kind}): waiting for its READY"),
+            Self::NotReady { .. } => "the arm is not ready (waiting for the bridge's READY)".into(),
+            Self::Ready { pose: None } => "the arm's pose is unknown".into(),
+            Self::Ready { pose: Some(_) } => return None,
+        })
+    }
+}
+
+/// What the session's trajectory ends at and how long it runs, carried by the request.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct MotionPlan {
+    pub(super) motion: Motion,
+    pub(super) duration_s: f64,
+    /// The trajectory's last sample: where `DONE` must report the arm.
+    pub(super) end: Pose,
+}
+
+/// The robot request in flight, with what the session observed of it. Upload, start and
+/// the motion are one sequence: `Uploading` → (`ACCEPTED`) `Starting` → (`STARTED`)
+/// `Moving` → (`DONE`) none; a `DONE` counts only in `Moving`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum RobotRequest {
+    /// A trajectory is uploaded; waiting for `ACCEPTED`.
+    Uploading { id: RequestId, plan: MotionPlan, since_s: f64 },
+    /// `START` sent; waiting for `STARTED`.
+    Starting { id: RequestId, plan: MotionPlan, since_s: f64 },
+    /// `STARTED` observed at `started_s`; waiting for `DONE`.
+    Moving { id: RequestId, plan: MotionPlan, started_s: f64 },
+    /// A stop sent; waiting for `STOPPED`.
+    Stopping { id: RequestId },
+    /// A reset sent (after an e-stop or a held fault); waiting for `RELEASED`.
+    Resetting { id: RequestId },
+}
+
+impl RobotRequest {
+    pub(super) fn id(&self) -> RequestId {
+        match self {
+            Self::Uploading { id, .. }
+            | Self::Starting { id, .. }
+            | Self::Moving { id, .. }
+            | Self::Stopping { id }
+            | Self::Resetting { id } => *id,
+        }
+    }
+
+    /// The motion it belongs to, with when that phase began (upload or start).
+    pub(super) fn motion(&self) -> Option<(MotionPlan, f64)> {
+        match self {
+            Self::Uploading { plan, since_s, .. } | Self::Starting { plan, since_s, .. } => Some((*plan, *since_s)),
+            Self::Moving { plan, started_s, .. } => Some((*plan, *started_s)),
+            Self::Stopping { .. } | Self::Resetting { .. } => None,
+        }
     }
 }
 
@@ -193,14 +332,6 @@ pub struct ScaleStatus {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) enum RobotRequest {
-    Upload(Motion),
-    Start(Motion),
-    Stop,
-    Reset,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum ScaleRequest {
     Tare,
     Read,
@@ -211,14 +342,6 @@ pub(super) enum ScaleRequest {
 pub(super) enum AfterSave {
     BeginTrial,
     Abort,
-}
-
-/// A motion under way (for the view).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(super) struct MotionInfo {
-    pub(super) motion: Motion,
-    pub(super) since_s: f64,
-    pub(super) duration_s: f64,
 }
 
 /// A trial's trajectory with what the pouring model predicts for it.
@@ -259,14 +382,14 @@ pub struct Session {
     commands: VecDeque<Command>,
     pub(super) timers: TimerTable,
     next_id: u64,
-    pub(super) robot_req: Option<(RequestId, RobotRequest)>,
+    pub(super) robot_req: Option<RobotRequest>,
     pub(super) scale_req: Option<(RequestId, ScaleRequest)>,
     pub(super) save_req: Option<RequestId>,
     after_save: Option<AfterSave>,
     pub(super) save_failed: bool,
     pub(super) prompt: Option<Prompt>,
     pub(super) fault: Option<FaultRecord>,
-    pub(super) arm: ArmStatus,
+    pub(super) arm: ArmState,
     pub(super) scale: ScaleStatus,
     pub(super) trials: Vec<SessionTrial>,
     pub(super) interrupted: Vec<SessionTrial>,
@@ -280,7 +403,6 @@ pub struct Session {
     pub(super) shown: Option<ShownTrajectory>,
     pub(super) initial: Option<ShownTrajectory>,
     pub(super) best: Option<(f64, ShownTrajectory)>,
-    pub(super) motion: Option<MotionInfo>,
     pub(super) reading_attempts: u32,
     reading_retries: u32,
     returns: u32,
@@ -315,7 +437,7 @@ impl Session {
             save_failed: false,
             prompt: None,
             fault: None,
-            arm: ArmStatus::default(),
+            arm: ArmState::Disconnected,
             scale: ScaleStatus::default(),
             trials: Vec::new(),
             interrupted: Vec::new(),
@@ -329,7 +451,6 @@ impl Session {
             shown: None,
             initial: None,
             best: None,
-            motion: None,
             reading_attempts: 0,
             reading_retries: 0,
             returns: 0,
@@ -538,8 +659,8 @@ impl Session {
         self.fault.as_ref()
     }
 
-    /// What the session knows about the arm.
-    pub fn arm(&self) -> ArmStatus {
+    /// The arm as the session mirrors it.
+    pub fn arm(&self) -> ArmState {
         self.arm
     }
 
@@ -555,7 +676,7 @@ impl Session {
 
     /// The robot request in flight.
     pub fn robot_request(&self) -> Option<RequestId> {
-        self.robot_req.map(|r| r.0)
+        self.robot_req.map(|r| r.id())
     }
 
     /// The scale request in flight.
@@ -604,7 +725,8 @@ impl Session {
             Action::Abort => !terminal,
             Action::EStop => true,
             Action::ResetEStop => {
-                self.arm.estop && self.arm.connected && !matches!(self.robot_req, Some((_, RobotRequest::Reset)))
+                matches!(self.arm, ArmState::EStop { .. } | ArmState::Faulted { .. })
+                    && !matches!(self.robot_req, Some(RobotRequest::Resetting { .. }))
             }
             answer => {
                 let Some(p) = &self.prompt else { return false };
@@ -627,7 +749,9 @@ impl Session {
                         self.save_failed && self.save_req.is_none()
                     }
                     (PromptKind::Fault { kind, .. }, Action::RetryTrial) => {
-                        *kind != FaultKind::SaveFailed && !self.save_failed && !self.arm.estop
+                        *kind != FaultKind::SaveFailed
+                            && !self.save_failed
+                            && !matches!(self.arm, ArmState::EStop { .. })
                     }
                     (PromptKind::Fault { kind, .. }, Action::SkipTrial) => {
                         *kind != FaultKind::SaveFailed && self.current.is_some()
@@ -639,7 +763,10 @@ impl Session {
     }
 
     fn motion_in_progress(&self) -> bool {
-        matches!(self.robot_req, Some((_, RobotRequest::Upload(_) | RobotRequest::Start(_))))
+        matches!(
+            self.robot_req,
+            Some(RobotRequest::Uploading { .. } | RobotRequest::Starting { .. } | RobotRequest::Moving { .. })
+        )
     }
 
     // ---- handle ----------------------------------------------------------------------------
@@ -738,7 +865,7 @@ impl Session {
             }
             OperatorEvent::ResetEStop => {
                 let id = self.new_id();
-                self.robot_req = Some((id, RobotRequest::Reset));
+                self.robot_req = Some(RobotRequest::Resetting { id });
                 self.commands.push_back(Command::Robot(RobotCommand::Reset { id }));
                 Ok(())
             }
@@ -809,30 +936,35 @@ impl Session {
         match ev {
             RobotEvent::Connected { pose } => {
                 self.connection(DeviceKind::Robot, true, format!("arm at {}", fmt_pose(pose)));
-                self.arm.connected = true;
-                self.arm.pose = Some(*pose);
+                self.arm = ArmState::NotReady { pose: Some(*pose) };
                 self.note(false, format!("arm connected at {}", fmt_pose(pose)));
-                self.robot_became_available()
+                Ok(())
             }
             RobotEvent::Ready => {
-                if !self.arm.connected {
-                    return self.refuse(event, Refused::NotNow);
+                match self.arm {
+                    ArmState::Disconnected | ArmState::EStop { .. } => return self.refuse(event, Refused::NotNow),
+                    ArmState::Faulted { kind, .. } => {
+                        self.note(false, format!("arm ready: the bridge cleared its fault ({kind})"))
+                    }
+                    ArmState::NotReady { .. } => self.note(false, "arm ready".into()),
+                    ArmState::Ready { .. } => {}
                 }
-                self.arm.ready = true;
-                self.note(false, "arm ready".into());
+                self.arm = ArmState::Ready { pose: self.arm.pose() };
                 self.robot_became_available()
             }
             RobotEvent::EStopReleased => {
-                self.arm.estop = false;
-                self.arm.ready = false;
-                if matches!(self.robot_req, Some((_, RobotRequest::Reset))) {
+                if !self.arm.is_connected() {
+                    return self.refuse(event, Refused::NotNow);
+                }
+                self.arm = ArmState::NotReady { pose: None };
+                if matches!(self.robot_req, Some(RobotRequest::Resetting { .. })) {
                     self.robot_req = None;
                 }
-                self.note(false, "e-stop released (waiting for the arm to be ready)".into());
+                self.note(false, "reset done (waiting for the arm to be ready)".into());
                 Ok(())
             }
             RobotEvent::EStop => {
-                let was = self.arm.estop;
+                let was = matches!(self.arm, ArmState::EStop { .. });
                 self.arm_stopped_hard();
                 if self.state.is_terminal() || (was && self.fault.as_ref().is_some_and(|f| f.kind == FaultKind::EStop))
                 {
@@ -844,12 +976,11 @@ impl Session {
             }
             RobotEvent::Disconnected => {
                 self.connection(DeviceKind::Robot, false, "connection to the robot bridge lost".into());
-                self.arm = ArmStatus::default();
+                self.arm = ArmState::Disconnected;
                 self.robot_req = None;
                 self.timers.stop(Timer::Upload);
                 self.timers.stop(Timer::Motion);
                 self.timers.stop(Timer::Stop);
-                self.motion = None;
                 if self.state.is_terminal() {
                     self.note(true, "arm disconnected".into());
                 } else {
@@ -859,30 +990,34 @@ impl Session {
             }
             RobotEvent::Fault { id, kind, message } => {
                 if let Some(id) = id
-                    && self.robot_req.map(|r| r.0) != Some(*id)
+                    && self.robot_request() != Some(*id)
                 {
                     return self.ignore(event, Refused::StaleReply { id: *id, in_flight: self.robot_request() });
                 }
                 let kind = if kind.is_robot() { *kind } else { FaultKind::RobotFault };
-                if matches!(kind, FaultKind::Watchdog) {
-                    self.arm.ready = false;
+                // whatever the bridge reports, the arm is not ready until it says READY again
+                if self.arm.is_connected() && kind != FaultKind::RobotDisconnected {
+                    self.arm = ArmState::Faulted { kind, since_s: self.now_s, pose: self.arm.pose() };
                 }
                 self.raise(kind, message.clone());
                 Ok(())
             }
             RobotEvent::Accepted { id } => {
-                let Some(motion) = self.expect_robot(*id, event, |r| match r {
-                    RobotRequest::Upload(m) => Some(m),
+                let Some((plan, _)) = self.expect_robot(*id, event, |r| match r {
+                    RobotRequest::Uploading { plan, since_s, .. } => Some((plan, since_s)),
                     _ => None,
                 })?
                 else {
                     return Ok(());
                 };
                 self.timers.stop(Timer::Upload);
-                self.start_motion(motion)
+                self.start_motion(plan)
             }
             RobotEvent::Rejected { id, reason } => {
-                if self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Upload(_)).then_some(()))?.is_none() {
+                if self
+                    .expect_robot(*id, event, |r| matches!(r, RobotRequest::Uploading { .. }).then_some(()))?
+                    .is_none()
+                {
                     return Ok(());
                 }
                 self.robot_req = None;
@@ -891,28 +1026,66 @@ impl Session {
                 Ok(())
             }
             RobotEvent::Started { id } => {
-                self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Start(_)).then_some(()))?;
-                Ok(())
-            }
-            RobotEvent::Progress { id, pose, .. } => {
-                if self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Start(_)).then_some(()))?.is_some() {
-                    self.arm.pose = Some(*pose);
-                }
-                Ok(())
-            }
-            RobotEvent::Done { id, pose } => {
-                let Some(motion) = self.expect_robot(*id, event, |r| match r {
-                    RobotRequest::Start(m) => Some(m),
+                let Some(plan) = self.expect_robot(*id, event, |r| match r {
+                    RobotRequest::Starting { plan, .. } => Some(plan),
                     _ => None,
                 })?
                 else {
                     return Ok(());
                 };
+                self.robot_req = Some(RobotRequest::Moving { id: *id, plan, started_s: self.now_s });
+                Ok(())
+            }
+            RobotEvent::Progress { id, pose, .. } => {
+                let Some(plan) = self.expect_robot(*id, event, |r| match r {
+                    RobotRequest::Moving { plan, .. } => Some(plan),
+                    _ => None,
+                })?
+                else {
+                    return Ok(());
+                };
+                if let Some(problem) = self.implausible_pose(pose, None) {
+                    self.raise(
+                        FaultKind::BadReport,
+                        format!("PROGRESS of {} reports the arm {problem}", motion_words(plan.motion)),
+                    );
+                    return Ok(());
+                }
+                self.arm.set_pose(Some(*pose));
+                Ok(())
+            }
+            RobotEvent::Done { id, pose } => {
+                if let Some(RobotRequest::Starting { id: rid, plan, .. }) = self.robot_req
+                    && rid == *id
+                {
+                    self.raise(
+                        FaultKind::BadReport,
+                        format!(
+                            "the bridge reported DONE for {} before STARTED: a motion that was not observed \
+                             to start does not count",
+                            motion_words(plan.motion)
+                        ),
+                    );
+                    return Ok(());
+                }
+                let Some(plan) = self.expect_robot(*id, event, |r| match r {
+                    RobotRequest::Moving { plan, .. } => Some(plan),
+                    _ => None,
+                })?
+                else {
+                    return Ok(());
+                };
+                if let Some(problem) = self.implausible_pose(pose, Some(plan.end)) {
+                    self.raise(
+                        FaultKind::BadReport,
+                        format!("DONE of {} reports the arm {problem}", motion_words(plan.motion)),
+                    );
+                    return Ok(());
+                }
                 self.robot_req = None;
                 self.timers.stop(Timer::Motion);
-                self.arm.pose = Some(*pose);
-                self.motion = None;
-                match motion {
+                self.arm.set_pose(Some(*pose));
+                match plan.motion {
                     Motion::Return => self.approach(),
                     Motion::Trial(_) => {
                         self.settle();
@@ -921,16 +1094,67 @@ impl Session {
                 }
             }
             RobotEvent::Stopped { id, pose } => {
-                if self.expect_robot(*id, event, |r| matches!(r, RobotRequest::Stop).then_some(()))?.is_none() {
+                if self
+                    .expect_robot(*id, event, |r| matches!(r, RobotRequest::Stopping { .. }).then_some(()))?
+                    .is_none()
+                {
                     return Ok(());
                 }
                 self.robot_req = None;
                 self.timers.stop(Timer::Stop);
-                self.arm.pose = Some(*pose);
-                self.note(false, format!("arm stopped at {}", fmt_pose(pose)));
+                match self.implausible_pose(pose, None) {
+                    Some(problem) => {
+                        self.arm.set_pose(None);
+                        self.note(true, format!("STOPPED reports the arm {problem}: its pose is taken as unknown"));
+                    }
+                    None => {
+                        self.arm.set_pose(Some(*pose));
+                        self.note(false, format!("arm stopped at {}", fmt_pose(pose)));
+                    }
+                }
                 self.robot_became_available()
             }
         }
+    }
+
+    /// What is wrong with a pose the bridge reports during or at the end of a motion: not
+    /// finite, outside the workspace (the safety box widened by the start tolerance), or
+    /// — for `DONE` — farther from the trajectory's last sample than the start tolerance.
+    fn implausible_pose(&self, pose: &Pose, end: Option<Pose>) -> Option<String> {
+        let lim = &self.cfg.safety;
+        let values = [("y", pose.y_m, lim.y_m, lim.start_tolerance_m, "m")];
+        let values = values.into_iter().chain([
+            ("z", pose.z_m, lim.z_m, lim.start_tolerance_m, "m"),
+            ("φ", pose.phi_rad, lim.phi_rad, lim.start_tolerance_rad, "rad"),
+        ]);
+        for (axis, v, range, tol, unit) in values {
+            if !v.is_finite() {
+                return Some(format!("at {axis} = {v}, which is not a number"));
+            }
+            if v < range.min - tol || v > range.max + tol {
+                return Some(format!(
+                    "at {axis} = {v} {unit}, outside the workspace [{}, {}] {unit}",
+                    range.min, range.max
+                ));
+            }
+        }
+        let end = end?;
+        let dy = (pose.y_m - end.y_m).abs();
+        let dz = (pose.z_m - end.z_m).abs();
+        let dphi = (pose.phi_rad - end.phi_rad).abs();
+        (dy > lim.start_tolerance_m || dz > lim.start_tolerance_m || dphi > lim.start_tolerance_rad).then(|| {
+            format!(
+                "at {}, {:.4} m / {:.4} m / {:.4} rad (y / z / φ) from the trajectory's last sample {} \
+                 (tolerance {} m, {} rad)",
+                fmt_pose(pose),
+                dy,
+                dz,
+                dphi,
+                fmt_pose(&end),
+                lim.start_tolerance_m,
+                lim.start_tolerance_rad
+            )
+        })
     }
 
     /// Checks that `id` is the robot request in flight and of the kind `pick` accepts;
@@ -942,11 +1166,11 @@ impl Session {
         pick: impl Fn(RobotRequest) -> Option<T>,
     ) -> Result<Option<T>, SessionError> {
         match self.robot_req {
-            Some((rid, r)) if rid == id => match pick(r) {
+            Some(r) if r.id() == id => match pick(r) {
                 Some(t) => Ok(Some(t)),
-                None => self.ignore(event, Refused::StaleReply { id, in_flight: Some(rid) }).map(|_| None),
+                None => self.ignore(event, Refused::StaleReply { id, in_flight: Some(r.id()) }).map(|_| None),
             },
-            other => self.ignore(event, Refused::StaleReply { id, in_flight: other.map(|r| r.0) }).map(|_| None),
+            other => self.ignore(event, Refused::StaleReply { id, in_flight: other.map(|r| r.id()) }).map(|_| None),
         }
     }
 
@@ -1084,13 +1308,22 @@ impl Session {
                 self.raise(FaultKind::UploadTimeout, "the bridge did not accept the upload in time".into());
                 Ok(())
             }
+            Timer::Arm => {
+                let why = self.arm.why_not().unwrap_or_else(|| "waiting for a stop to be confirmed".into());
+                let message = format!(
+                    "the arm did not become ready within {} s ({why}); a person decides",
+                    self.cfg.timeouts.arm_ready_s
+                );
+                self.raise(FaultKind::ArmNotReady, message);
+                Ok(())
+            }
             Timer::Motion => {
                 self.raise(FaultKind::MotionTimeout, "no completion before the deadline".into());
                 Ok(())
             }
             Timer::Stop => {
                 self.robot_req = None;
-                self.arm.pose = None;
+                self.arm.set_pose(None);
                 self.raise(FaultKind::StopTimeout, "the arm did not confirm the stop in time".into());
                 Ok(())
             }
@@ -1256,14 +1489,15 @@ impl Session {
         if self.current.is_none() {
             return Ok(());
         }
-        if !self.arm.can_move() || self.robot_req.is_some() {
-            self.state = State::WaitingForRobot;
+        if !self.arm.may_move() || self.robot_req.is_some() {
+            self.wait_for_robot();
             return Ok(());
         }
+        self.timers.stop(Timer::Arm);
         let Some(first) = self.trajectory.as_ref().map(SafeTrajectory::first_pose) else {
             return Err(SessionError::Internal("no trajectory for the trial in flight".into()));
         };
-        let Some(pose) = self.arm.pose else { return Ok(()) };
+        let Some(pose) = self.arm.pose() else { return Ok(()) };
         let lim = &self.cfg.safety;
         let near = (pose.y_m - first.y_m).abs() <= lim.start_tolerance_m
             && (pose.z_m - first.z_m).abs() <= lim.start_tolerance_m
@@ -1296,6 +1530,14 @@ impl Session {
         Ok(())
     }
 
+    /// The trial waits for the arm (`timeouts.arm_ready_s`, then a person decides).
+    fn wait_for_robot(&mut self) {
+        self.state = State::WaitingForRobot;
+        if self.timers.get(Timer::Arm).is_none() {
+            self.timers.set(Timer::Arm, self.now_s + self.cfg.timeouts.arm_ready_s);
+        }
+    }
+
     fn robot_became_available(&mut self) -> Step {
         if self.state == State::WaitingForRobot { self.approach() } else { Ok(()) }
     }
@@ -1323,8 +1565,8 @@ impl Session {
             return Err(SessionError::Internal("no trajectory to upload".into()));
         };
         // the arm must still be where the trajectory starts (it was checked before the tare)
-        let Some(pose) = self.arm.pose.filter(|_| self.arm.can_move()) else {
-            self.state = State::WaitingForRobot;
+        let Some(pose) = self.arm.pose().filter(|_| self.arm.may_move()) else {
+            self.wait_for_robot();
             return Ok(());
         };
         if let Err(refusal) = safe.recheck(&self.cfg.safety, pose) {
@@ -1336,24 +1578,50 @@ impl Session {
         Ok(())
     }
 
+    /// The only place an upload is commanded: the arm mirrored ready, no fault, no
+    /// request in flight, the last save confirmed.
     fn upload(&mut self, motion: Motion, trajectory: SafeTrajectory) {
-        debug_assert!(self.fault.is_none() && !self.save_failed && self.save_req.is_none());
+        if let Some(why) = self.blocked() {
+            self.note(true, format!("upload held back: {why}"));
+            self.wait_for_robot();
+            return;
+        }
+        self.timers.stop(Timer::Arm);
         let id = self.new_id();
         self.state = if motion == Motion::Return { State::Returning } else { State::Uploading };
-        self.robot_req = Some((id, RobotRequest::Upload(motion)));
-        self.motion = Some(MotionInfo { motion, since_s: self.now_s, duration_s: trajectory.duration_s() });
+        let plan = MotionPlan { motion, duration_s: trajectory.duration_s(), end: trajectory.last_pose() };
+        self.robot_req = Some(RobotRequest::Uploading { id, plan, since_s: self.now_s });
         self.timers.set(Timer::Upload, self.now_s + self.cfg.timeouts.upload_s);
         self.commands.push_back(Command::Robot(RobotCommand::Upload { id, motion, trajectory }));
     }
 
-    fn start_motion(&mut self, motion: Motion) -> Step {
+    /// Why nothing may be commanded to move now (`None` when it may): the one check
+    /// behind every upload and start.
+    fn blocked(&self) -> Option<String> {
+        if let Some(why) = self.arm.why_not() {
+            return Some(why);
+        }
+        if let Some(f) = &self.fault {
+            return Some(format!("a fault is active ({})", f.kind));
+        }
+        if self.save_failed || self.save_req.is_some() {
+            return Some("the last save is not confirmed".into());
+        }
+        None
+    }
+
+    fn start_motion(&mut self, plan: MotionPlan) -> Step {
+        if let Some(why) = self.blocked() {
+            self.robot_req = None;
+            self.raise(FaultKind::RobotFault, format!("START not sent after ACCEPTED: {why}"));
+            return Ok(());
+        }
         let id = self.new_id();
-        let duration = self.motion.map(|m| m.duration_s).unwrap_or(0.0);
+        let motion = plan.motion;
         self.state = if motion == Motion::Return { State::Returning } else { State::Moving };
-        self.robot_req = Some((id, RobotRequest::Start(motion)));
-        self.motion = Some(MotionInfo { motion, since_s: self.now_s, duration_s: duration });
-        self.arm.pose = None;
-        self.timers.set(Timer::Motion, self.now_s + duration + self.cfg.timeouts.motion_margin_s);
+        self.robot_req = Some(RobotRequest::Starting { id, plan, since_s: self.now_s });
+        self.arm.set_pose(None);
+        self.timers.set(Timer::Motion, self.now_s + plan.duration_s + self.cfg.timeouts.motion_margin_s);
         self.commands.push_back(Command::Robot(RobotCommand::Start { id, motion }));
         Ok(())
     }
@@ -1522,8 +1790,8 @@ impl Session {
     fn raise(&mut self, kind: FaultKind, message: String) {
         if self.motion_in_progress() && kind != FaultKind::EStop {
             let id = self.new_id();
-            self.robot_req = Some((id, RobotRequest::Stop));
-            self.arm.pose = None;
+            self.robot_req = Some(RobotRequest::Stopping { id });
+            self.arm.set_pose(None);
             self.commands.push_back(Command::Robot(RobotCommand::Stop { id }));
             self.timers.clear();
             self.timers.set(Timer::Stop, self.now_s + self.cfg.timeouts.stop_s);
@@ -1534,7 +1802,6 @@ impl Session {
                 self.timers.set(Timer::Stop, at);
             }
         }
-        self.motion = None;
         if self.scale_req.is_some() {
             self.scale_req = None;
         }
@@ -1564,11 +1831,10 @@ impl Session {
     }
 
     fn arm_stopped_hard(&mut self) {
-        self.arm.estop = true;
-        self.arm.ready = false;
-        self.arm.pose = None;
+        if !matches!(self.arm, ArmState::EStop { .. }) {
+            self.arm = ArmState::EStop { since_s: self.now_s };
+        }
         self.robot_req = None;
-        self.motion = None;
         self.timers.stop(Timer::Upload);
         self.timers.stop(Timer::Motion);
         self.timers.stop(Timer::Stop);
@@ -1671,14 +1937,13 @@ impl Session {
     fn abort(&mut self) {
         if self.motion_in_progress() {
             let id = self.new_id();
-            self.robot_req = Some((id, RobotRequest::Stop));
+            self.robot_req = Some(RobotRequest::Stopping { id });
             self.commands.push_back(Command::Robot(RobotCommand::Stop { id }));
         }
         self.aborted = true;
         self.timers.clear();
         self.prompt = None;
         self.fault = None;
-        self.motion = None;
         if let Some(mut c) = self.current.take() {
             c.finished_s = self.now_s;
             c.decisions.push(DecisionRecord {
@@ -1724,6 +1989,13 @@ impl Session {
             h.f64(r.cost.unwrap_or(f64::NAN));
         }
         h.finish()
+    }
+}
+
+fn motion_words(m: Motion) -> String {
+    match m {
+        Motion::Trial(t) => format!("trial {}'s motion", t + 1),
+        Motion::Return => "the move back to the start pose".into(),
     }
 }
 

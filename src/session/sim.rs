@@ -172,6 +172,7 @@ impl SimDevices {
                             message: "no trajectory uploaded".into(),
                         }),
                     );
+                    self.push(now_s + 0.2, Event::Robot(RobotEvent::Ready));
                     return;
                 };
                 let duration = traj.duration_s();
@@ -197,6 +198,7 @@ impl SimDevices {
                                 message: e.to_string(),
                             }),
                         );
+                        self.push(now_s + 0.2, Event::Robot(RobotEvent::Ready));
                         return;
                     }
                     self.in_glass_g = self.trace.total_target() * self.cfg.fill_g;
@@ -244,9 +246,10 @@ impl SimDevices {
             Event::Robot(RobotEvent::Fault { id: Some(id), .. })
                 if self.running.as_ref().is_some_and(|r| r.id == *id) =>
             {
-                // the arm holds where the fault struck
+                // the arm holds where the fault struck, and is ready again 0.2 s later
                 let at = self.running.as_ref().map(|r| r.since_s + r.trajectory.duration_s() / 2.0).unwrap_or(0.0);
                 self.halt(at);
+                self.push(at + 0.2, Event::Robot(RobotEvent::Ready));
             }
             _ => {}
         }

@@ -19,11 +19,14 @@ pub enum Timer {
     Settle,
     /// The scale's answer to a reading request.
     Reading,
+    /// The arm becoming ready while a trial waits for it (`timeouts.arm_ready_s`).
+    Arm,
 }
 
 impl Timer {
     /// Every kind, in a fixed order (ties resolve in this order).
-    pub const ALL: [Timer; 6] = [Timer::Stop, Timer::Tare, Timer::Upload, Timer::Motion, Timer::Settle, Timer::Reading];
+    pub const ALL: [Timer; 7] =
+        [Timer::Stop, Timer::Tare, Timer::Upload, Timer::Motion, Timer::Settle, Timer::Reading, Timer::Arm];
 
     fn slot(self) -> usize {
         match self {
@@ -33,6 +36,7 @@ impl Timer {
             Timer::Motion => 3,
             Timer::Settle => 4,
             Timer::Reading => 5,
+            Timer::Arm => 6,
         }
     }
 }
@@ -40,7 +44,7 @@ impl Timer {
 /// The session's deadlines (session time, s).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct TimerTable {
-    at_s: [Option<f64>; 6],
+    at_s: [Option<f64>; 7],
 }
 
 impl TimerTable {
@@ -56,7 +60,7 @@ impl TimerTable {
 
     /// Stops every timer.
     pub fn clear(&mut self) {
-        self.at_s = [None; 6];
+        self.at_s = [None; 7];
     }
 
     /// When `timer` expires, if set.

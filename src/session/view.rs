@@ -15,7 +15,7 @@ use std::cell::RefCell;
 use std::sync::Arc;
 
 use super::fault::FaultKind;
-use super::machine::{ArmStatus, LogEntry, MotionInfo, ScaleStatus, Session, ShownTrajectory, State};
+use super::machine::{ArmStatus, LogEntry, ScaleStatus, Session, ShownTrajectory, State};
 use super::protocol::{Action, Motion, Prompt, RequestId};
 use super::record::{DecisionRecord, FaultRecord, Flag, IgnoredEvent, RawReading, TiltAttempt, TrialStatus};
 use super::safety::Trajectory;
@@ -481,7 +481,7 @@ impl Session {
             goals,
             learner: self.learner_view(opts),
             devices: DevicesView {
-                arm: self.arm,
+                arm: self.arm.status(),
                 robot_request: self.robot_request(),
                 scale: self.scale.clone(),
                 scale_request: self.scale_request(),
@@ -513,20 +513,22 @@ impl Session {
     }
 
     fn phase(&self) -> Phase {
-        let motion = |m: Option<MotionInfo>| m.map(|m| (m.since_s, m.duration_s)).unwrap_or((self.now_s, 0.0));
+        let motion = |r: Option<super::machine::RobotRequest>| {
+            r.and_then(|r| r.motion()).map(|(p, since_s)| (since_s, p.duration_s)).unwrap_or((self.now_s, 0.0))
+        };
         match self.state {
             State::Idle if self.paused => Phase::Paused,
             State::Idle => Phase::Idle,
             State::WaitingForRobot => Phase::WaitingForRobot { why: self.waiting_why() },
             State::Returning => {
-                let (since_s, duration_s) = motion(self.motion);
+                let (since_s, duration_s) = motion(self.robot_req);
                 Phase::Returning { since_s, duration_s }
             }
             State::Preparing => Phase::Preparing,
             State::Taring => Phase::Taring,
             State::Uploading => Phase::Uploading,
             State::Moving => {
-                let (since_s, duration_s) = motion(self.motion);
+                let (since_s, duration_s) = motion(self.robot_req);
                 Phase::Moving { since_s, duration_s }
             }
             State::Settling => Phase::Settling { until_s: self.timers.get(Timer::Settle).unwrap_or(self.now_s) },
@@ -550,17 +552,10 @@ impl Session {
     }
 
     fn waiting_why(&self) -> String {
-        let a = &self.arm;
-        if !a.connected {
-            "the arm is not connected".into()
-        } else if a.estop {
-            "e-stop active: release it and reset".into()
-        } else if !a.ready {
-            "the arm is not ready".into()
+        if let Some(why) = self.arm.why_not() {
+            why
         } else if self.robot_req.is_some() {
             "waiting for the arm to confirm the stop".into()
-        } else if a.pose.is_none() {
-            "the arm's pose is unknown".into()
         } else {
             "waiting".into()
         }
@@ -601,9 +596,10 @@ impl Session {
         };
         let shown = self.shown.as_ref().filter(|s| s.trial == t.index);
         let motion_t_s = self
-            .motion
-            .filter(|m| m.motion == Motion::Trial(t.index) && self.state == State::Moving)
-            .map(|m| (now_s - m.since_s).clamp(0.0, m.duration_s));
+            .robot_req
+            .and_then(|r| r.motion())
+            .filter(|(p, _)| p.motion == Motion::Trial(t.index) && self.state == State::Moving)
+            .map(|(p, since_s)| (now_s - since_s).clamp(0.0, p.duration_s));
         Some(TrialView {
             index: t.index,
             epoch: t.epoch,
