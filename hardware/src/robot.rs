@@ -93,6 +93,9 @@ pub struct RobotSettings {
     pub connect_timeout_s: f64,
     /// Wait between connection attempts (s).
     pub reconnect_interval_s: f64,
+    /// Longest the link may stay down or in its handshake before the session is told, with
+    /// the cause (nothing listening, no `WELCOME`, a link that keeps dropping) (s).
+    pub connect_deadline_s: f64,
     /// The fixed x of the wrist plane the trajectories are in (m), sent with every upload.
     pub x_m: f64,
 }
@@ -105,6 +108,7 @@ impl Default for RobotSettings {
             reply_timeout_s: 2.0,
             connect_timeout_s: 3.0,
             reconnect_interval_s: 1.0,
+            connect_deadline_s: 10.0,
             x_m: 0.0,
         }
     }
@@ -129,33 +133,85 @@ pub enum RobotError {
 }
 
 impl RobotSettings {
-    /// Checks every field: intervals and timeouts finite and > 0, the watchdog longer than
-    /// the heartbeat interval, `x_m` finite. The error names the field.
+    /// The range every field must lie in, `(field, min, max, unit)`; `validate` checks
+    /// them. Upper bounds keep every conversion to a `Duration` exact and the watchdog a
+    /// watchdog (a silence of minutes is not one).
+    pub const RANGES: [(&'static str, f64, f64, &'static str); 7] = [
+        ("heartbeat_interval_s", 0.01, 5.0, "s"),
+        ("watchdog_s", 0.05, 30.0, "s"),
+        ("reply_timeout_s", 0.01, 60.0, "s"),
+        ("connect_timeout_s", 0.01, 60.0, "s"),
+        ("reconnect_interval_s", 0.01, 600.0, "s"),
+        ("connect_deadline_s", 0.1, 3600.0, "s"),
+        ("x_m", -2.0, 2.0, "m"),
+    ];
+
+    fn field(&self, name: &str) -> f64 {
+        match name {
+            "heartbeat_interval_s" => self.heartbeat_interval_s,
+            "watchdog_s" => self.watchdog_s,
+            "reply_timeout_s" => self.reply_timeout_s,
+            "connect_timeout_s" => self.connect_timeout_s,
+            "reconnect_interval_s" => self.reconnect_interval_s,
+            "connect_deadline_s" => self.connect_deadline_s,
+            _ => self.x_m,
+        }
+    }
+
+    /// Checks every field against [`Self::RANGES`], the watchdog at least twice the
+    /// heartbeat interval, and the connect deadline at least one connection attempt long.
+    /// The error names the field, its value and the range.
     pub fn validate(&self) -> Result<(), RobotError> {
-        let positive = |field: &'static str, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(())
-            } else {
-                Err(RobotError::Setting { field, value, expected: "finite and > 0".into() })
+        for (field, min, max, unit) in Self::RANGES {
+            let value = self.field(field);
+            if !(value.is_finite() && value >= min && value <= max) {
+                return Err(RobotError::Setting { field, value, expected: format!("in [{min}, {max}] {unit}") });
             }
-        };
-        positive("heartbeat_interval_s", self.heartbeat_interval_s)?;
-        positive("watchdog_s", self.watchdog_s)?;
-        positive("reply_timeout_s", self.reply_timeout_s)?;
-        positive("connect_timeout_s", self.connect_timeout_s)?;
-        positive("reconnect_interval_s", self.reconnect_interval_s)?;
-        if self.watchdog_s <= self.heartbeat_interval_s {
+        }
+        if self.watchdog_s < 2.0 * self.heartbeat_interval_s {
             return Err(RobotError::Setting {
                 field: "watchdog_s",
                 value: self.watchdog_s,
-                expected: format!("longer than heartbeat_interval_s = {} s", self.heartbeat_interval_s),
+                expected: format!(
+                    "at least twice heartbeat_interval_s = {} s (a heartbeat may be late)",
+                    self.heartbeat_interval_s
+                ),
             });
         }
-        if !self.x_m.is_finite() {
-            return Err(RobotError::Setting { field: "x_m", value: self.x_m, expected: "a finite number".into() });
+        if self.connect_deadline_s < self.connect_timeout_s {
+            return Err(RobotError::Setting {
+                field: "connect_deadline_s",
+                value: self.connect_deadline_s,
+                expected: format!("at least connect_timeout_s = {} s", self.connect_timeout_s),
+            });
         }
         Ok(())
     }
+}
+
+/// Why the client refused to put a session command on the wire (the third gate, after
+/// the session's and before the bridge's). The event the session gets carries its text.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ClientRefusal {
+    /// The link is down or its handshake is not finished.
+    #[error("client: {what} was not sent: {} the robot bridge", if *connecting { "still connecting to" } else { "not connected to" })]
+    NotConnected {
+        /// The command (`"TRAJ"`, `"START"`).
+        what: &'static str,
+        /// The handshake is under way.
+        connecting: bool,
+    },
+    /// The bridge's mode, as last reported, does not allow motion.
+    #[error("client: {what} was not sent: the bridge last reported {} (motion needs READY)", mode.map(|m| m.token()).unwrap_or("no mode since its last fault, stop or reset"))]
+    NotReady {
+        /// The command.
+        what: &'static str,
+        /// The mode the bridge last reported (`None`: unknown, a `STATE` is asked).
+        mode: Option<ArmMode>,
+    },
+    /// The client's own check of the trajectory against the hardware limits.
+    #[error("{0}")]
+    Check(String),
 }
 
 /// Where the link to the bridge is.
@@ -196,6 +252,9 @@ enum Internal {
     Hello,
     Limits,
     State,
+    /// A `STATE` that only refreshes the mirrored mode (after an `ERR`, a `STOPPED` or a
+    /// `RELEASED`), without announcing a new connection.
+    Refresh,
     Enable,
     EStop,
 }
@@ -205,7 +264,7 @@ impl Internal {
         match self {
             Self::Hello => "HELLO",
             Self::Limits => "LIMITS",
-            Self::State => "STATE",
+            Self::State | Self::Refresh => "STATE",
             Self::Enable => "ENABLE",
             Self::EStop => "ESTOP",
         }
@@ -260,6 +319,11 @@ pub struct ClientCore {
     in_flight: Option<RequestId>,
     estop_latched: bool,
     last_problem: Option<String>,
+    last_refusal: Option<ClientRefusal>,
+    /// Since when the link has not been up (session clock), and whether the session was
+    /// told about this outage.
+    down_since_s: Option<f64>,
+    outage_reported: bool,
     stats: ClientStats,
 }
 
@@ -291,6 +355,9 @@ impl ClientCore {
             in_flight: None,
             estop_latched: false,
             last_problem: None,
+            last_refusal: None,
+            down_since_s: None,
+            outage_reported: false,
             stats: ClientStats::default(),
         })
     }
@@ -422,6 +489,9 @@ impl ClientCore {
 
     fn go_down(&mut self, problem: String, fault: Option<FaultKind>) {
         if self.announced {
+            // a new outage starts (its clock at the next `handle_timeout`)
+            self.down_since_s = None;
+            self.outage_reported = false;
             if let Some(kind) = fault {
                 self.events.push_back(RobotEvent::Fault { id: self.in_flight, kind, message: problem.clone() });
             }
@@ -470,7 +540,7 @@ impl ClientCore {
         self.send(match what {
             Internal::Hello => ClientMsg::Hello { id, version: PROTOCOL_VERSION },
             Internal::Limits => ClientMsg::Limits { id },
-            Internal::State => ClientMsg::State { id },
+            Internal::State | Internal::Refresh => ClientMsg::State { id },
             Internal::Enable => ClientMsg::Enable { id },
             Internal::EStop => ClientMsg::EStop { id },
         });
@@ -494,24 +564,36 @@ impl ClientCore {
         self.in_flight = Some(id);
     }
 
-    /// Carries out one of the session's commands at `now_s`.
+    /// Carries out one of the session's commands at `now_s`. `TRAJ` and `START` go on
+    /// the wire only while the link is up and the bridge's last reported mode is `READY`
+    /// (the third gate); otherwise they are refused at once with a [`ClientRefusal`]
+    /// (`Rejected` for an upload, `Fault` for a start).
     pub fn command(&mut self, cmd: &RobotCommand, _now_s: f64) {
         let up = self.link == LinkState::Up;
         match cmd {
             RobotCommand::Upload { id, trajectory, .. } => {
-                if !up {
-                    self.events.push_back(RobotEvent::Rejected { id: *id, reason: self.not_up("the upload") });
-                    return;
-                }
-                if let Err(reason) = self.client_check(trajectory) {
-                    self.stats.client_refusals += 1;
-                    self.events.push_back(RobotEvent::Rejected { id: *id, reason });
+                let refusal = self.motion_refusal("TRAJ").or_else(|| self.client_check(trajectory).err());
+                if let Some(r) = refusal {
+                    if matches!(r, ClientRefusal::Check(_)) {
+                        self.stats.client_refusals += 1;
+                    }
+                    self.events.push_back(RobotEvent::Rejected { id: *id, reason: r.to_string() });
+                    self.last_refusal = Some(r);
                     return;
                 }
                 self.remember(*id, SessionReq::Upload);
                 self.transmit.extend(encode_upload(*id, self.settings.x_m, trajectory));
             }
-            RobotCommand::Start { id, .. } => self.simple(*id, SessionReq::Start, up, ClientMsg::Start { id: *id }),
+            RobotCommand::Start { id, .. } => {
+                if let Some(r) = self.motion_refusal("START") {
+                    let kind = if up { FaultKind::RobotFault } else { FaultKind::RobotDisconnected };
+                    self.events.push_back(RobotEvent::Fault { id: Some(*id), kind, message: r.to_string() });
+                    self.last_refusal = Some(r);
+                    return;
+                }
+                self.remember(*id, SessionReq::Start);
+                self.send(ClientMsg::Start { id: *id });
+            }
             RobotCommand::Stop { id } => self.simple(*id, SessionReq::Stop, up, ClientMsg::Stop { id: *id }),
             RobotCommand::Reset { id } => self.simple(*id, SessionReq::Reset, up, ClientMsg::Reset { id: *id }),
             RobotCommand::EStop { id } => {
@@ -535,6 +617,21 @@ impl ClientCore {
         }
     }
 
+    /// Why `what` (`TRAJ` or `START`) may not go on the wire now, if it may not.
+    fn motion_refusal(&self, what: &'static str) -> Option<ClientRefusal> {
+        match self.link {
+            LinkState::Down => Some(ClientRefusal::NotConnected { what, connecting: false }),
+            LinkState::Handshake => Some(ClientRefusal::NotConnected { what, connecting: true }),
+            LinkState::Up if self.mode == Some(ArmMode::Ready) => None,
+            LinkState::Up => Some(ClientRefusal::NotReady { what, mode: self.mode }),
+        }
+    }
+
+    /// The last refusal of the client's own gates.
+    pub fn last_refusal(&self) -> Option<&ClientRefusal> {
+        self.last_refusal.as_ref()
+    }
+
     fn simple(&mut self, id: RequestId, what: SessionReq, up: bool, msg: ClientMsg) {
         if up {
             self.remember(id, what);
@@ -552,14 +649,24 @@ impl ClientCore {
 
     /// The second line of defence: the trajectory against the hardware limits and the
     /// last reported pose.
-    fn client_check(&self, trajectory: &SafeTrajectory) -> Result<(), String> {
+    fn client_check(&self, trajectory: &SafeTrajectory) -> Result<(), ClientRefusal> {
         let Some(pose) = self.last_pose else {
-            return Err(format!("{CLIENT_CHECK}: the arm's pose is unknown (the bridge never reported one)"));
+            return Err(ClientRefusal::Check(format!(
+                "{CLIENT_CHECK}: the arm's pose is unknown (the bridge never reported one)"
+            )));
         };
         trajectory.recheck(&self.limits, pose).map_err(|r| {
             let list: Vec<String> = r.violations.iter().map(ToString::to_string).collect();
-            format!("{CLIENT_CHECK}: {}", list.join("; "))
+            ClientRefusal::Check(format!("{CLIENT_CHECK}: {}", list.join("; ")))
         })
+    }
+
+    /// Asks the bridge for its mode (after something that leaves it unknown).
+    fn refresh_mode(&mut self, now_s: f64) {
+        self.mode = None;
+        if self.announced && !self.internal.iter().any(|(_, w, _)| *w == Internal::Refresh) {
+            self.internal_request(Internal::Refresh, now_s);
+        }
     }
 
     // ---------------------------------------------------------------- incoming
@@ -655,6 +762,8 @@ impl ClientCore {
                 self.last_pose = Some(pose);
                 if self.take_internal(id, Internal::State) {
                     self.synced(mode, pose, now_s);
+                } else if self.take_internal(id, Internal::Refresh) {
+                    self.refreshed(mode);
                 } else {
                     self.stray();
                 }
@@ -692,6 +801,10 @@ impl ClientCore {
             }
             BridgeMsg::Stopped { id, pose } => {
                 self.last_pose = Some(pose);
+                // a stop ends a motion in READY; a held fault or an e-stop stays
+                if self.mode == Some(ArmMode::Moving) {
+                    self.mode = Some(ArmMode::Ready);
+                }
                 self.answered(id);
                 self.deliver(RobotEvent::Stopped { id, pose });
             }
@@ -724,13 +837,27 @@ impl ClientCore {
                 if self.announced {
                     self.mode = Some(ArmMode::Fault);
                 }
+                // a fault names the START it interrupts; any other id (an old motion's) is
+                // still a fault of the arm, reported as unsolicited
+                let id = id.filter(|id| self.in_flight == Some(*id));
                 if let Some(id) = id {
                     self.answered(id);
                 }
                 let message = if text.is_empty() { code.token().to_string() } else { format!("{code} {text}") };
                 self.deliver(RobotEvent::Fault { id, kind: code.kind(), message });
             }
-            BridgeMsg::Err { id, code, text } => self.on_err(id, code, &text),
+            BridgeMsg::Err { id, code, text } => self.on_err(id, code, &text, now_s),
+        }
+    }
+
+    /// The reply to a mode refresh: the mirrored mode, and `Ready` for the session if the
+    /// bridge is ready.
+    fn refreshed(&mut self, mode: ArmMode) {
+        self.mode = Some(mode);
+        match mode {
+            ArmMode::Ready => self.deliver(RobotEvent::Ready),
+            ArmMode::EStop => self.deliver(RobotEvent::EStop),
+            ArmMode::Disabled | ArmMode::Fault | ArmMode::Moving => {}
         }
     }
 
@@ -744,6 +871,8 @@ impl ClientCore {
         }
         self.announced = true;
         self.link = LinkState::Up;
+        self.down_since_s = None;
+        self.outage_reported = false;
         self.mode = Some(mode);
         self.events.push_back(RobotEvent::Connected { pose });
         match mode {
@@ -755,7 +884,7 @@ impl ClientCore {
         }
     }
 
-    fn on_err(&mut self, id: Option<RequestId>, code: ErrorCode, text: &str) {
+    fn on_err(&mut self, id: Option<RequestId>, code: ErrorCode, text: &str, now_s: f64) {
         let reason = bridge_reason(code, text);
         let Some(id) = id else {
             let message = format!("bridge could not read a line the client sent: {reason}");
@@ -766,7 +895,7 @@ impl ClientCore {
             let problem = format!("bridge refused {}: {reason}", what.keyword());
             return match what {
                 Internal::Hello | Internal::State => self.fail_link(FaultKind::RobotFault, problem),
-                Internal::Limits => self.last_problem = Some(problem),
+                Internal::Limits | Internal::Refresh => self.last_problem = Some(problem),
                 Internal::Enable | Internal::EStop => {
                     self.last_problem = Some(problem.clone());
                     self.deliver(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: problem });
@@ -775,10 +904,14 @@ impl ClientCore {
         }
         self.answered(id);
         match self.requests.get(&id).copied() {
-            Some(SessionReq::Upload) => self.deliver(RobotEvent::Rejected { id, reason }),
+            Some(SessionReq::Upload) => {
+                self.deliver(RobotEvent::Rejected { id, reason });
+                self.refresh_mode(now_s);
+            }
             Some(what) => {
                 let message = format!("bridge refused {}: {reason}", what.keyword());
                 self.deliver(RobotEvent::Fault { id: Some(id), kind: FaultKind::RobotFault, message });
+                self.refresh_mode(now_s);
             }
             None => {
                 let message = format!("{reason} (an ERR for {id}, which the client did not send)");
@@ -789,21 +922,49 @@ impl ClientCore {
 
     // ---------------------------------------------------------------- time
 
-    /// When [`Self::handle_timeout`] is due next (heartbeat, watchdog, a handshake reply);
-    /// `None` while the link is down.
+    /// When [`Self::handle_timeout`] is due next (heartbeat, watchdog, a handshake reply,
+    /// the connect deadline of an outage).
     pub fn poll_timeout(&self) -> Option<f64> {
+        let outage = match (self.link, self.down_since_s) {
+            (LinkState::Up, _) => None,
+            _ if self.outage_reported => None,
+            (_, Some(since)) => Some(since + self.settings.connect_deadline_s),
+            // the clock of this outage starts at the next `handle_timeout`
+            (_, None) => None,
+        };
         if self.link == LinkState::Down {
-            return None;
+            return outage;
         }
         let mut t = self.next_hb_s.min(self.last_rx_s + self.settings.watchdog_s);
         for (_, _, deadline) in &self.internal {
             t = t.min(*deadline);
         }
-        Some(t)
+        Some(outage.map_or(t, |o| o.min(t)))
     }
 
-    /// Lets time pass to `now_s`: the watchdog, handshake reply timeouts, heartbeats.
+    /// Lets time pass to `now_s`: the connect deadline of an outage, the watchdog,
+    /// handshake reply timeouts, heartbeats.
+    ///
+    /// An outage (the link down or its handshake unfinished) that lasts
+    /// `connect_deadline_s` is reported once, as `Fault { id: None, RobotDisconnected }`
+    /// with the last cause (connection refused, no `WELCOME`, a link that keeps dropping):
+    /// a session waiting for the arm is told instead of waiting in silence.
     pub fn handle_timeout(&mut self, now_s: f64) {
+        if self.link != LinkState::Up {
+            let since = *self.down_since_s.get_or_insert(now_s);
+            if !self.outage_reported && now_s >= since + self.settings.connect_deadline_s {
+                self.outage_reported = true;
+                let cause = self.last_problem.clone().unwrap_or_else(|| "no connection attempt finished".into());
+                let message = format!(
+                    "the robot bridge has not been reachable for {:.1} s (connect_deadline_s {} s, {} \
+                     connection(s) made): {cause}",
+                    now_s - since,
+                    self.settings.connect_deadline_s,
+                    self.stats.connections
+                );
+                self.events.push_back(RobotEvent::Fault { id: None, kind: FaultKind::RobotDisconnected, message });
+            }
+        }
         if self.link == LinkState::Down {
             return;
         }
@@ -897,9 +1058,19 @@ impl RobotClient {
         let (tx, rx) = mpsc::channel();
         let worker = {
             let (addr, tx, status) = (addr.clone(), tx.clone(), status.clone());
-            std::thread::Builder::new()
-                .name("robot-client".into())
-                .spawn(move || Worker::new(addr, core, rx, tx, events_tx, status).run())
+            let (panic_events, panic_status) = (events_tx.clone(), status.clone());
+            std::thread::Builder::new().name("robot-client".into()).spawn(move || {
+                let worker = std::panic::AssertUnwindSafe(|| Worker::new(addr, core, rx, tx, events_tx, status).run());
+                if let Err(payload) = std::panic::catch_unwind(worker) {
+                    // never a silent hang: the session is told, and every later command is
+                    // refused because the worker's channel is gone
+                    let what = panic_text(payload.as_ref());
+                    let message = format!("the robot client's thread failed ({what}); the link is closed");
+                    set_status(&panic_status, format!("PA-10 bridge: {message}"));
+                    let _ = panic_events.send(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message });
+                    let _ = panic_events.send(RobotEvent::Disconnected);
+                }
+            })
         };
         match worker {
             Ok(handle) => RobotClient {
@@ -986,6 +1157,17 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     }
 }
 
+/// The message of a panic payload.
+pub(crate) fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "a panic without a message".into()
+    }
+}
+
 fn set_status(status: &Mutex<String>, s: String) {
     *lock(status) = s;
 }
@@ -1037,12 +1219,19 @@ impl Worker {
                 break;
             }
             self.close_stream();
-            self.publish();
+            self.tick();
             if let Next::Quit = self.idle(self.core.settings().reconnect_interval_s) {
                 break;
             }
         }
         self.close_stream();
+        self.publish();
+    }
+
+    /// Lets the core see the time (the connect deadline while down) and publishes.
+    fn tick(&mut self) {
+        let now = self.now();
+        self.core.handle_timeout(now);
         self.publish();
     }
 
@@ -1070,12 +1259,15 @@ impl Worker {
 
     /// Waits `wait_s` while taking commands (refused while down).
     fn idle(&mut self, wait_s: f64) -> Next {
-        let until = Instant::now() + Duration::from_secs_f64(wait_s);
+        let until_s = self.now() + wait_s;
         loop {
-            let left = until.saturating_duration_since(Instant::now());
-            if left.is_zero() {
+            let now = self.now();
+            if now >= until_s {
                 return Next::Continue;
             }
+            // wake for the core's deadlines too (the connect deadline of an outage)
+            let wake_s = self.core.poll_timeout().map_or(until_s, |t| t.min(until_s));
+            let left = Duration::try_from_secs_f64((wake_s - now).clamp(0.0, wait_s)).unwrap_or(Duration::ZERO);
             match self.rx.recv_timeout(left) {
                 Ok(input) => {
                     if let Next::Quit = self.other(input) {
@@ -1083,7 +1275,7 @@ impl Worker {
                     }
                     self.publish();
                 }
-                Err(RecvTimeoutError::Timeout) => return Next::Continue,
+                Err(RecvTimeoutError::Timeout) => self.tick(),
                 Err(RecvTimeoutError::Disconnected) => return Next::Quit,
             }
         }
@@ -1094,7 +1286,7 @@ impl Worker {
         self.attempt += 1;
         let attempt = self.attempt;
         let (addr, tx) = (self.addr.clone(), self.tx.clone());
-        let timeout = Duration::from_secs_f64(self.core.settings().connect_timeout_s);
+        let timeout = Duration::try_from_secs_f64(self.core.settings().connect_timeout_s).unwrap_or(Duration::ZERO);
         let spawned = std::thread::Builder::new().name("robot-connect".into()).spawn(move || {
             let _ = tx.send(Input::Connect(attempt, open(&addr, timeout)));
         });
@@ -1109,7 +1301,7 @@ impl Worker {
                         Ok(stream) => self.start(stream),
                         Err(e) => self.core.note_problem(format!("cannot connect to {}: {e}", self.addr)),
                     }
-                    self.publish();
+                    self.tick();
                     return Next::Continue;
                 }
                 Ok(input) => {
@@ -1125,7 +1317,8 @@ impl Worker {
 
     fn start(&mut self, stream: TcpStream) {
         let _ = stream.set_nodelay(true);
-        let write_timeout = Duration::from_secs_f64(self.core.settings().watchdog_s.max(0.05));
+        let write_timeout =
+            Duration::try_from_secs_f64(self.core.settings().watchdog_s.max(0.05)).unwrap_or(Duration::from_secs(1));
         let _ = stream.set_write_timeout(Some(write_timeout));
         let reading = match stream.try_clone() {
             Ok(r) => r,

@@ -197,9 +197,10 @@ fn replies_map_to_events_with_the_ids_of_the_commands() {
         ("PROGRESS 8 0.5 -0.3 0.02 1.0", RobotEvent::Progress { id: id(8), t_s: 0.5, pose: p }),
         ("DONE 8 -0.3 0.02 1.0", RobotEvent::Done { id: id(8), pose: p }),
         ("STOPPED 9 -0.3 0.02 1.0", RobotEvent::Stopped { id: id(9), pose: p }),
+        // a FAULT naming a START that is not in flight is the arm's fault all the same
         (
             "FAULT 8 SERVO_ALARM J5",
-            RobotEvent::Fault { id: Some(id(8)), kind: FaultKind::RobotFault, message: "SERVO_ALARM J5".into() },
+            RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: "SERVO_ALARM J5".into() },
         ),
         (
             "FAULT - WATCHDOG client silent",
@@ -213,7 +214,10 @@ fn replies_map_to_events_with_the_ids_of_the_commands() {
         assert_eq!(events(&mut c), [expected], "{line}");
     }
     assert_eq!(c.last_pose(), Some(p));
-    // An ERR is mapped to the command it refuses.
+    // An ERR is mapped to the command it refuses (READY first: the client sends no START
+    // to an arm in e-stop).
+    c.line_in("READY", 0.29);
+    assert_eq!(events(&mut c), [RobotEvent::Ready]);
     c.command(&RobotCommand::Start { id: id(20), motion: Motion::Trial(0) }, 0.3);
     let safe = gated(p, p, &SafetyLimits::default(), 0.1);
     c.command(&upload(21, safe), 0.3);
@@ -236,6 +240,19 @@ fn replies_map_to_events_with_the_ids_of_the_commands() {
         matches!(&ev[2], RobotEvent::Fault { id: Some(RequestId(999)), message, .. } if message.contains("did not send"))
     );
     assert!(matches!(&ev[3], RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, .. }));
+    // after an ERR the mode is unknown: the client asks STATE (only once) and passes READY
+    // on if the bridge is ready
+    let refresh = lines_out(&mut c);
+    assert_eq!(refresh.len(), 1, "{refresh:?}");
+    assert!(refresh[0].starts_with("STATE "));
+    let start = RobotCommand::Start { id: id(22), motion: Motion::Trial(0) };
+    c.command(&start, 0.31);
+    assert!(lines_out(&mut c).is_empty(), "no START while the mode is unknown");
+    assert!(
+        matches!(&events(&mut c)[..], [RobotEvent::Fault { id: Some(RequestId(22)), message, .. }] if message.contains("motion needs READY"))
+    );
+    bridge(&mut c, BridgeMsg::State { id: id_of(&refresh[0]), mode: ArmMode::EStop, pose: p }, 0.32);
+    assert_eq!(events(&mut c), [RobotEvent::EStop]);
     // RESET: RELEASED, then the client asks STATE and reports Connected and Ready again.
     c.command(&RobotCommand::Reset { id: id(30) }, 0.4);
     assert_eq!(lines_out(&mut c), ["RESET 30"]);
@@ -802,6 +819,7 @@ fn settings() -> RobotSettings {
         reply_timeout_s: 5.0,
         connect_timeout_s: 5.0,
         reconnect_interval_s: 0.2,
+        connect_deadline_s: 60.0,
         x_m: 0.0,
     }
 }
