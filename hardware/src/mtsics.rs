@@ -2,7 +2,7 @@
 //! bytes, line framing of what the scale sends, and reply parsing. No I/O here — the
 //! driver ([`crate::scale`]) and the simulator ([`crate::sim_scale`]) do that.
 //!
-//! * [`Request`] — `@`, `I2`, `S`, `SI`, `Z`, `T`, each sent as ASCII ending CR LF.
+//! * [`Request`] — `@`, `I2`, `I4`, `S`, `SI`, `Z`, `T`, each sent as ASCII ending CR LF.
 //! * [`LineReader`] — cuts a byte stream into lines. A line ends at CR LF, bare LF or bare
 //!   CR (a CR LF split across two reads is one ending); lines are capped at
 //!   [`MAX_LINE_BYTES`]; a line with bytes that are not printable ASCII is reported as
@@ -27,6 +27,9 @@ pub enum Request {
     Reset,
     /// `I2`: type and capacity.
     Identify,
+    /// `I4`: the serial number, `I4 A "<sn>"`, with no side effect. The driver's
+    /// resynchronisation marker: its reply cannot be mistaken for a weight or a tare.
+    SerialNumber,
     /// `S`: a stable weight (may take seconds).
     Stable,
     /// `SI`: the weight now, stable or not.
@@ -43,6 +46,7 @@ impl Request {
         match self {
             Self::Reset => b"@\r\n",
             Self::Identify => b"I2\r\n",
+            Self::SerialNumber => b"I4\r\n",
             Self::Stable => b"S\r\n",
             Self::Immediate => b"SI\r\n",
             Self::Zero => b"Z\r\n",
@@ -55,6 +59,7 @@ impl Request {
         match self {
             Self::Reset => "@",
             Self::Identify => "I2",
+            Self::SerialNumber => "I4",
             Self::Stable => "S",
             Self::Immediate => "SI",
             Self::Zero => "Z",
@@ -69,6 +74,7 @@ impl Request {
         match self {
             Self::Reset => &["I4", "@"],
             Self::Identify => &["I2"],
+            Self::SerialNumber => &["I4"],
             Self::Stable => &["S"],
             Self::Immediate => &["S", "SI"],
             Self::Zero => &["Z"],
@@ -500,6 +506,8 @@ mod tests {
     fn requests_encode_with_crlf_and_know_their_reply_prefixes() {
         assert_eq!(Request::Stable.encode(), b"S\r\n");
         assert_eq!(Request::Reset.encode(), b"@\r\n");
+        assert_eq!(Request::SerialNumber.encode(), b"I4\r\n");
+        assert!(Request::SerialNumber.accepts("I4") && !Request::SerialNumber.accepts("@"));
         assert!(Request::Reset.accepts("I4") && Request::Reset.accepts("@"));
         assert!(Request::Immediate.accepts("S") && !Request::Tare.accepts("S"));
         assert!(Request::Zero.accepts("EL"));
