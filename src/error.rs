@@ -32,6 +32,17 @@ pub fn non_negative(name: &'static str, value: f64) -> Result<f64, ParamError> {
     }
 }
 
+/// Checks that `value` lies in `[min, max]` (`expected` says so in words, e.g.
+/// `"in [0.1, 600] s"`). The upper bounds of durations keep every conversion to a
+/// `Duration` or an `Instant` exact, and a deadline a deadline.
+pub fn in_range(name: &'static str, value: f64, min: f64, max: f64, expected: &'static str) -> Result<f64, ParamError> {
+    if value.is_finite() && value >= min && value <= max {
+        Ok(value)
+    } else {
+        Err(ParamError { name, value, expected })
+    }
+}
+
 /// Checks that `value` is finite.
 pub fn finite(name: &'static str, value: f64) -> Result<f64, ParamError> {
     if value.is_finite() { Ok(value) } else { Err(ParamError { name, value, expected: "a finite number" }) }

@@ -68,7 +68,7 @@ impl Script {
     }
 
     /// Start, connect, ready, tare: returns the trial's upload id.
-    fn to_upload(&mut self) -> RequestId {
+    fn run_to_upload(&mut self) -> RequestId {
         self.feed(0.0, Event::Operator(OperatorEvent::Start));
         let pose = self.start_pose();
         self.robot(0.1, RobotEvent::Connected { pose });
@@ -79,8 +79,8 @@ impl Script {
     }
 
     /// Through `ACCEPTED`: returns the start id.
-    fn to_start(&mut self) -> RequestId {
-        let up = self.to_upload();
+    fn run_to_start(&mut self) -> RequestId {
+        let up = self.run_to_upload();
         let out = self.robot(0.05, RobotEvent::Accepted { id: up });
         start_id(&out).expect("START after ACCEPTED")
     }
@@ -139,7 +139,7 @@ fn connected_is_not_ready_until_the_bridge_says_ready() {
 #[test]
 fn a_fault_that_never_clears_moves_nothing_and_then_asks_a_person() {
     let mut t = Script::new();
-    let start = t.to_start();
+    let start = t.run_to_start();
     t.robot(0.0, RobotEvent::Started { id: start });
     let moved = t.motions();
     let out = t.robot(
@@ -170,7 +170,7 @@ fn a_fault_that_never_clears_moves_nothing_and_then_asks_a_person() {
 #[test]
 fn a_fault_that_clears_is_retried_on_ready() {
     let mut t = Script::new();
-    let start = t.to_start();
+    let start = t.run_to_start();
     t.robot(0.0, RobotEvent::Started { id: start });
     let out =
         t.robot(1.0, RobotEvent::Fault { id: Some(start), kind: FaultKind::RobotFault, message: "SERVO_ALARM".into() });
@@ -204,7 +204,7 @@ fn an_unsolicited_fault_between_trials_holds_the_next_upload() {
 #[test]
 fn done_before_started_is_a_fault_and_no_trial() {
     let mut t = Script::new();
-    let start = t.to_start();
+    let start = t.run_to_start();
     let end = t.trial_end();
     let out = t.robot(0.01, RobotEvent::Done { id: start, pose: end });
     assert!(stop_id(&out).is_some(), "the motion is stopped: {out:?}");
@@ -225,7 +225,7 @@ fn done_at_an_absurd_or_wrong_pose_is_a_fault_naming_the_distance() {
         (Pose::new(-0.30, 0.0, 1.0), "from the trajectory's last sample"),
     ] {
         let mut t = Script::new();
-        let start = t.to_start();
+        let start = t.run_to_start();
         t.robot(0.0, RobotEvent::Started { id: start });
         let wrong = if words.contains("last sample") {
             let e = t.trial_end();
@@ -250,7 +250,7 @@ fn done_at_an_absurd_or_wrong_pose_is_a_fault_naming_the_distance() {
 #[test]
 fn err_for_the_start_in_flight_is_its_fault() {
     let mut t = Script::new();
-    let start = t.to_start();
+    let start = t.run_to_start();
     let ignored = t.s.ignored().len();
     t.robot(
         0.01,
@@ -265,7 +265,7 @@ fn err_for_the_start_in_flight_is_its_fault() {
 #[test]
 fn an_observed_motion_is_read() {
     let mut t = Script::new();
-    let start = t.to_start();
+    let start = t.run_to_start();
     t.robot(0.0, RobotEvent::Started { id: start });
     let end = t.trial_end();
     t.robot(5.0, RobotEvent::Done { id: start, pose: end });
@@ -279,7 +279,7 @@ fn an_observed_motion_is_read() {
 #[test]
 fn a_held_fault_can_be_reset_by_the_operator() {
     let mut t = Script::new();
-    let start = t.to_start();
+    let start = t.run_to_start();
     t.robot(0.0, RobotEvent::Started { id: start });
     let out = t.robot(1.0, RobotEvent::Fault { id: Some(start), kind: FaultKind::RobotFault, message: "x".into() });
     let stop = stop_id(&out).unwrap();

@@ -186,3 +186,26 @@ fn write_example_session() {
     std::fs::write(path, file.to_ron().unwrap() + "\n").unwrap();
     println!("digest {:016x}", file.restore().unwrap().digest());
 }
+
+/// Out-of-range numbers in a session file are refused on load, naming the field: a time
+/// that overflows, a PI² exponent that underflows every weight, a settle time of ages.
+#[test]
+fn out_of_range_numbers_are_refused_on_load_by_field() {
+    let text = include_str!("../sessions/example-session.ron");
+    let cases = [
+        ("at_s: 7.533333333333333", "at_s: 1e400", "trials[0].readings[0].at_s"),
+        ("at_s: 7.533333333333333", "at_s: -3.0", "trials[0].readings[0].at_s"),
+        ("c: 10.0", "c: 1.8e19", "`c`"),
+        ("settle_s: 1.0", "settle_s: 1e300", "scale.settle_s"),
+        ("arm_ready_s: 30.0", "arm_ready_s: 1e300", "timeouts.arm_ready_s"),
+        ("grams: Some(75.9)", "grams: Some(1e400)", "trials[0].readings[1].grams"),
+    ];
+    for (from, to, field) in cases {
+        assert!(text.contains(from), "{from}");
+        let bad = text.replacen(from, to, 1);
+        match SessionFile::from_ron(&bad) {
+            Ok(_) => panic!("{to} was accepted"),
+            Err(e) => assert!(e.to_string().contains(field), "{to}: {e}"),
+        }
+    }
+}

@@ -9,6 +9,7 @@
 
 use std::path::Path;
 
+use pourlab::session::config::SessionConfig;
 use pourlab::session::safety::{LimitsError, SafetyLimits};
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +29,17 @@ pub struct HardwareConfig {
     pub scale: ScaleSettings,
     /// The bridge client's heartbeat, watchdog and wrist plane.
     pub robot: RobotSettings,
+}
+
+/// How much longer than the driver's worst case a session deadline must be (s).
+pub const DEADLINE_MARGIN_S: f64 = 1.0;
+
+/// A session config and a hardware config that would disagree at run time.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the session config and the hardware config disagree:\n  {}", problems.join("\n  "))]
+pub struct Disagreement {
+    /// Every problem, naming both layers' numbers.
+    pub problems: Vec<String>,
 }
 
 /// A hardware config that cannot be used.
@@ -105,6 +117,64 @@ impl HardwareConfig {
         Ok(())
     }
 
+    /// Checks that this config and a session's agree, before anything connects: every limit
+    /// of the session's gate within this config's (otherwise the session would plan
+    /// trajectories the robot client refuses, trial after trial), and the session's reading
+    /// and tare deadlines longer than the scale driver's worst case (resync + the command's
+    /// own timeout + polling) plus [`DEADLINE_MARGIN_S`], so that the driver always answers
+    /// before the session gives up. Every problem names both layers' numbers.
+    pub fn agree_with(&self, session: &SessionConfig) -> Result<(), Disagreement> {
+        let mut problems = Vec::new();
+        let (s, h) = (&session.safety, &self.limits);
+        for (axis, unit, sr, hr) in
+            [("y", "m", s.y_m, h.y_m), ("z", "m", s.z_m, h.z_m), ("φ", "rad", s.phi_rad, h.phi_rad)]
+        {
+            if sr.min < hr.min || sr.max > hr.max {
+                problems.push(format!(
+                    "{axis}: the session's safety allows [{}, {}] {unit}, the hardware config only [{}, {}] {unit}",
+                    sr.min, sr.max, hr.min, hr.max
+                ));
+            }
+        }
+        let pairs = [
+            ("max_speed.y", "m/s", s.max_speed.y, h.max_speed.y),
+            ("max_speed.z", "m/s", s.max_speed.z, h.max_speed.z),
+            ("max_speed.phi", "rad/s", s.max_speed.phi, h.max_speed.phi),
+            ("max_accel.y", "m/s²", s.max_accel.y, h.max_accel.y),
+            ("max_accel.z", "m/s²", s.max_accel.z, h.max_accel.z),
+            ("max_accel.phi", "rad/s²", s.max_accel.phi, h.max_accel.phi),
+            ("start_tolerance_m", "m", s.start_tolerance_m, h.start_tolerance_m),
+            ("start_tolerance_rad", "rad", s.start_tolerance_rad, h.start_tolerance_rad),
+            ("max_duration_s", "s", s.max_duration_s, h.max_duration_s),
+            ("max_samples", "", s.max_samples as f64, h.max_samples as f64),
+        ];
+        for (field, unit, sv, hv) in pairs {
+            if sv > hv {
+                problems
+                    .push(format!("{field}: the session's safety allows {sv} {unit}, the hardware config {hv} {unit}"));
+            }
+        }
+        let read_worst = self.scale.worst_case_reply_s(session.scale.mode);
+        if session.timeouts.reading_s < read_worst + DEADLINE_MARGIN_S {
+            problems.push(format!(
+                "timeouts.reading_s = {} s in the session, but the scale driver may take {read_worst:.2} s to answer \
+                 a reading (resync + timeout + polling): give the session at least {:.2} s",
+                session.timeouts.reading_s,
+                read_worst + DEADLINE_MARGIN_S
+            ));
+        }
+        let tare_worst = self.scale.worst_case_tare_s();
+        if session.timeouts.tare_s < tare_worst + DEADLINE_MARGIN_S {
+            problems.push(format!(
+                "timeouts.tare_s = {} s in the session, but the scale driver may take {tare_worst:.2} s to answer a \
+                 tare: give the session at least {:.2} s",
+                session.timeouts.tare_s,
+                tare_worst + DEADLINE_MARGIN_S
+            ));
+        }
+        if problems.is_empty() { Ok(()) } else { Err(Disagreement { problems }) }
+    }
+
     /// The config as RON, every field spelled out.
     pub fn to_ron(&self) -> String {
         let pretty = ron::ser::PrettyConfig::default().struct_names(false);
@@ -123,6 +193,21 @@ mod tests {
         assert_eq!(cfg.limits, SafetyLimits::default());
         assert_eq!(cfg.scale, ScaleSettings::default());
         assert_eq!(cfg.robot, RobotSettings::default());
+    }
+
+    #[test]
+    fn the_default_session_and_hardware_configs_agree_and_a_disagreement_names_both_numbers() {
+        let hw = HardwareConfig::default();
+        assert_eq!(hw.agree_with(&SessionConfig::default()), Ok(()));
+        let mut s = SessionConfig::default();
+        s.timeouts.reading_s = 10.0;
+        s.safety.max_speed.y = 2.0;
+        s.safety.y_m.max = 0.1;
+        let e = hw.agree_with(&s).unwrap_err();
+        assert_eq!(e.problems.len(), 3, "{e}");
+        assert!(e.problems[0].contains("[-0.45, 0.1]") && e.problems[0].contains("[-0.45, 0]"), "{e}");
+        assert!(e.problems[1].contains("max_speed.y") && e.problems[1].contains("2 m/s"), "{e}");
+        assert!(e.problems[2].contains("10 s") && e.problems[2].contains("13.04 s"), "{e}");
     }
 
     #[test]

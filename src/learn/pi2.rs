@@ -122,10 +122,13 @@ impl Default for Pi2Config {
 impl Pi2Config {
     /// Checks every value.
     pub fn validate(&self) -> Result<(), LearnError> {
-        error::non_negative("sigma", self.sigma)?;
-        error::non_negative("gamma", self.gamma)?;
-        error::non_negative("control_penalty", self.control_penalty)?;
+        error::in_range("sigma", self.sigma, 0.0, 1e6, "in [0, 1e6]")?;
+        error::in_range("gamma", self.gamma, 0.0, 1e6, "in [0, 1e6]")?;
+        error::in_range("control_penalty", self.control_penalty, 0.0, 1e6, "in [0, 1e6]")?;
         error::positive("c", self.c)?;
+        // exp(−c·S) of normalised costs S ∈ [0, 1]: beyond c ≈ 700 every weight but the
+        // best's underflows to 0, and PI² degenerates to "keep the best trial"
+        error::in_range("c", self.c, 0.0, 700.0, "in (0, 700] (larger underflows exp(−c·S))")?;
         error::count_at_least("trials", self.trials, 1)?;
         error::positive("gamma_decay", self.gamma_decay)?;
         error::positive("sigma_decay", self.sigma_decay)?;

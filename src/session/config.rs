@@ -76,12 +76,14 @@ impl SessionConfig {
     /// Checks every value, naming the first bad one.
     pub fn validate(&self) -> Result<(), ConfigError> {
         error::positive("fill_g", self.fill_g)?;
+        error::in_range("fill_g", self.fill_g, 0.0, 10_000.0, "in (0, 10000] g")?;
         self.validation.validate()?;
         self.tilt.validate()?;
         self.timeouts.validate()?;
-        error::non_negative("scale.settle_s", self.scale.settle_s)?;
+        error::in_range("scale.settle_s", self.scale.settle_s, 0.0, 600.0, "in [0, 600] s")?;
         self.safety.validate()?;
-        error::non_negative("sim.noise_g", self.sim.noise_g)?;
+        self.policy.validate()?;
+        error::in_range("sim.noise_g", self.sim.noise_g, 0.0, 1000.0, "in [0, 1000] g")?;
         Ok(())
     }
 }
@@ -119,8 +121,8 @@ impl Default for ValidationConfig {
 
 impl ValidationConfig {
     fn validate(&self) -> Result<(), ParamError> {
-        error::non_negative("validation.zero_threshold_g", self.zero_threshold_g)?;
-        error::non_negative("validation.tolerance_g", self.tolerance_g)?;
+        error::in_range("validation.zero_threshold_g", self.zero_threshold_g, 0.0, 1000.0, "in [0, 1000] g")?;
+        error::in_range("validation.tolerance_g", self.tolerance_g, 0.0, 1000.0, "in [0, 1000] g")?;
         Ok(())
     }
 }
@@ -167,6 +169,13 @@ impl Default for Policy {
 }
 
 impl Policy {
+    fn validate(&self) -> Result<(), ParamError> {
+        let max = |name, v: u32| error::in_range(name, f64::from(v), 0.0, 100.0, "in [0, 100]");
+        max("policy.max_reading_retries", self.max_reading_retries)?;
+        max("policy.auto_retry_faults", self.auto_retry_faults)?;
+        Ok(())
+    }
+
     /// The headless policy of `pourlab run --sim --auto-accept`.
     pub fn headless() -> Self {
         Self {
@@ -200,11 +209,11 @@ impl Default for TiltCheck {
 
 impl TiltCheck {
     fn validate(&self) -> Result<(), ParamError> {
-        error::finite("tilt.min_mean_rad", self.min_mean_rad)?;
+        error::in_range("tilt.min_mean_rad", self.min_mean_rad, 0.0, std::f64::consts::PI, "in [0, π] rad")?;
         if !(self.tail_fraction > 0.0 && self.tail_fraction <= 1.0) {
             return Err(ParamError { name: "tilt.tail_fraction", value: self.tail_fraction, expected: "in (0, 1]" });
         }
-        error::count_at_least("tilt.max_attempts", self.max_attempts as usize, 1)?;
+        error::in_range("tilt.max_attempts", f64::from(self.max_attempts), 1.0, 1000.0, "in [1, 1000]")?;
         Ok(())
     }
 
@@ -240,18 +249,19 @@ pub struct Timeouts {
 
 impl Default for Timeouts {
     fn default() -> Self {
-        Self { tare_s: 10.0, upload_s: 5.0, motion_margin_s: 5.0, reading_s: 10.0, stop_s: 3.0, arm_ready_s: 30.0 }
+        Self { tare_s: 10.0, upload_s: 5.0, motion_margin_s: 5.0, reading_s: 15.0, stop_s: 3.0, arm_ready_s: 30.0 }
     }
 }
 
 impl Timeouts {
     fn validate(&self) -> Result<(), ParamError> {
-        error::positive("timeouts.tare_s", self.tare_s)?;
-        error::positive("timeouts.upload_s", self.upload_s)?;
-        error::positive("timeouts.motion_margin_s", self.motion_margin_s)?;
-        error::positive("timeouts.reading_s", self.reading_s)?;
-        error::positive("timeouts.stop_s", self.stop_s)?;
-        error::positive("timeouts.arm_ready_s", self.arm_ready_s)?;
+        let range = |name, v| error::in_range(name, v, 0.01, 600.0, "in [0.01, 600] s");
+        range("timeouts.tare_s", self.tare_s)?;
+        range("timeouts.upload_s", self.upload_s)?;
+        range("timeouts.motion_margin_s", self.motion_margin_s)?;
+        range("timeouts.reading_s", self.reading_s)?;
+        range("timeouts.stop_s", self.stop_s)?;
+        error::in_range("timeouts.arm_ready_s", self.arm_ready_s, 0.1, 3600.0, "in [0.1, 3600] s")?;
         Ok(())
     }
 }

@@ -24,6 +24,9 @@ use super::record::{ConnectionRecord, DecisionRecord, EpochSnapshot, FaultRecord
 /// Current format version.
 pub const FORMAT_VERSION: u32 = 3;
 
+/// The latest time a session file may record (s): 10⁹ s, about 30 years.
+pub const MAX_TIME_S: f64 = 1e9;
+
 /// Whether the session was still going when saved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum SessionStatus {
@@ -114,6 +117,16 @@ pub enum FileError {
     /// Serialisation failed.
     #[error("could not serialise the session: {0}")]
     Serialize(String),
+    /// A recorded number out of its range.
+    #[error("`{field}` = {value} is invalid: expected {expected}")]
+    Field {
+        /// The field's path in the file (`trials[3].readings[1].at_s`).
+        field: String,
+        /// Its value.
+        value: f64,
+        /// What a valid value looks like.
+        expected: String,
+    },
 }
 
 impl SessionFile {
@@ -126,8 +139,73 @@ impl SessionFile {
         if file.format_version > FORMAT_VERSION {
             return Err(FileError::TooNew { found: file.format_version });
         }
+        file.validate()?;
         file.migrate()?;
         Ok(file)
+    }
+
+    /// Checks every number the file records: times finite and in `[0, 10⁹]` s (a session
+    /// of 30 years), weights finite, the configuration valid. The error names the field
+    /// (`trials[3].readings[1].at_s`). Nothing out of range is clamped or dropped.
+    pub fn validate(&self) -> Result<(), FileError> {
+        let bad =
+            |field: String, value: f64, expected: &str| FileError::Field { field, value, expected: expected.into() };
+        let time = |field: String, v: f64| {
+            if v.is_finite() && (0.0..=MAX_TIME_S).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(field, v, "a time in [0, 1e9] s"))
+            }
+        };
+        let finite = |field: String, v: f64| if v.is_finite() { Ok(()) } else { Err(bad(field, v, "a finite number")) };
+        self.config.validate().map_err(|e| FileError::Session(SessionError::Config(e)))?;
+        // the learners' parameters (σ, γ, c, …) are checked where the learners are made
+        crate::learn::schedule::Schedule::new(self.config.schedule.clone(), self.config.seed, 0)
+            .map_err(|e| FileError::Session(SessionError::Schedule(e)))?;
+        time("saved_at_s".into(), self.saved_at_s)?;
+        for (list, trials) in [("trials", &self.trials), ("interrupted", &self.interrupted)] {
+            for (i, t) in trials.iter().enumerate() {
+                let at = |f: &str| format!("{list}[{i}].{f}");
+                time(at("started_s"), t.started_s)?;
+                time(at("finished_s"), t.finished_s)?;
+                for (k, g) in t.goal.iter().enumerate() {
+                    finite(at(&format!("goal[{k}]")), *g)?;
+                }
+                for (k, r) in t.readings.iter().enumerate() {
+                    time(at(&format!("readings[{k}].at_s")), r.at_s)?;
+                    if let Some(g) = r.grams {
+                        finite(at(&format!("readings[{k}].grams")), g)?;
+                    }
+                }
+                for (k, d) in t.decisions.iter().enumerate() {
+                    time(at(&format!("decisions[{k}].at_s")), d.at_s)?;
+                    if let Some(p) = d.prompted_at_s {
+                        time(at(&format!("decisions[{k}].prompted_at_s")), p)?;
+                    }
+                }
+                for (k, f) in t.faults.iter().enumerate() {
+                    time(at(&format!("faults[{k}].at_s")), f.at_s)?;
+                }
+                for (name, v) in [("accepted_g", t.accepted_g), ("cost_g", t.cost_g)] {
+                    if let Some(v) = v {
+                        finite(at(name), v)?;
+                    }
+                }
+            }
+        }
+        for (k, f) in self.session_faults.iter().enumerate() {
+            time(format!("session_faults[{k}].at_s"), f.at_s)?;
+        }
+        for (k, d) in self.session_decisions.iter().enumerate() {
+            time(format!("session_decisions[{k}].at_s"), d.at_s)?;
+        }
+        for (k, e) in self.ignored.iter().enumerate() {
+            time(format!("ignored[{k}].at_s"), e.at_s)?;
+        }
+        for (k, c) in self.connections.iter().enumerate() {
+            time(format!("connections[{k}].at_s"), c.at_s)?;
+        }
+        Ok(())
     }
 
     /// Serialises as pretty RON (stable: the same file always gives the same text).

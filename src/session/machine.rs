@@ -975,7 +975,15 @@ impl Session {
                 Ok(())
             }
             RobotEvent::Disconnected => {
-                self.connection(DeviceKind::Robot, false, "connection to the robot bridge lost".into());
+                // the client reports why it dropped a link (a malformed line, the watchdog)
+                // as a fault just before: the loss carries that cause
+                let cause = self
+                    .fault
+                    .as_ref()
+                    .filter(|f| f.at_s == self.now_s && f.kind.is_robot() && f.kind != FaultKind::RobotDisconnected)
+                    .map(|f| format!("connection to the robot bridge lost ({}: {})", f.kind, f.message))
+                    .unwrap_or_else(|| "connection to the robot bridge lost".into());
+                self.connection(DeviceKind::Robot, false, cause.clone());
                 self.arm = ArmState::Disconnected;
                 self.robot_req = None;
                 self.timers.stop(Timer::Upload);
@@ -984,7 +992,7 @@ impl Session {
                 if self.state.is_terminal() {
                     self.note(true, "arm disconnected".into());
                 } else {
-                    self.raise(FaultKind::RobotDisconnected, "connection to the robot bridge lost".into());
+                    self.raise(FaultKind::RobotDisconnected, cause);
                 }
                 Ok(())
             }

@@ -290,7 +290,7 @@ fn main() -> Result<()> {
             force,
             quiet,
         }) => {
-            session_cmd::run(session_cmd::RunOptions {
+            let r = session_cmd::run(session_cmd::RunOptions {
                 config,
                 resume,
                 out,
@@ -300,8 +300,14 @@ fn main() -> Result<()> {
                 speed,
                 force,
                 verbose: !quiet,
-            })?;
-            Ok(())
+            });
+            match r {
+                Err(e) if e.is::<session_cmd::Interrupted>() => {
+                    eprintln!("{e}");
+                    std::process::exit(130)
+                }
+                other => other,
+            }
         }
         Some(Command::CheckSession { file, digest, csv, png }) => {
             session_cmd::check(&file, digest, csv.as_deref(), png.as_deref())

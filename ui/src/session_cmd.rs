@@ -6,6 +6,8 @@
 
 use std::io::{BufRead, Write as _};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -210,6 +212,18 @@ pub fn run(opts: RunOptions) -> Result<()> {
         out.display(),
         if headless { " --auto-accept" } else { "" }
     );
+    // Ctrl-C and SIGTERM on a headless run are an operator abort: the runner stops the
+    // motion, records the interrupted attempt and saves; then the resume hint, exit 130
+    let interrupted = Arc::new(AtomicBool::new(false));
+    if headless {
+        let (flag, controls) = (interrupted.clone(), handle.sender());
+        if let Err(e) = ctrlc::set_handler(move || {
+            flag.store(true, Ordering::SeqCst);
+            let _ = controls.send(Control::Shutdown);
+        }) {
+            eprintln!("note: Ctrl-C cannot be caught ({e}): it would kill the run without saving");
+        }
+    }
     let (session, stop) = drive(handle, headless, opts.verbose)?;
     let s = &session;
     match s.state() {
@@ -233,11 +247,27 @@ pub fn run(opts: RunOptions) -> Result<()> {
             out.display()
         ),
     }
+    if interrupted.load(Ordering::SeqCst) {
+        return Err(Interrupted.into());
+    }
     if let Some(why) = stop {
         bail!("{why}");
     }
     Ok(())
 }
+
+/// A headless run stopped by Ctrl-C or SIGTERM (the session was aborted and saved): the
+/// binary exits with 130, as a shell does for an interrupted command.
+#[derive(Debug)]
+pub struct Interrupted;
+
+impl std::fmt::Display for Interrupted {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("interrupted: the motion was stopped and the session saved")
+    }
+}
+
+impl std::error::Error for Interrupted {}
 
 /// Which devices a session runs on (the flags of `run`, `gui` and `tui`).
 #[derive(Debug, Clone, Default)]
@@ -280,6 +310,9 @@ pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig) -> Result<(Box<dyn D
         None => HardwareConfig::default(),
     };
     let hw_flag = args.hardware.as_ref().map(|p| format!(" --hardware {}", p.display())).unwrap_or_default();
+    // refused before anything connects: limits the client would refuse, or deadlines that
+    // race the scale driver's
+    hw.agree_with(cfg)?;
     let devices = HardwareDevices::new(&scale, &robot, hw)?;
     Ok((Box::new(devices), format!("--scale {scale} --robot {robot}{hw_flag}")))
 }

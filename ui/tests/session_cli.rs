@@ -198,3 +198,45 @@ fn plain_pourlab_runs_the_demo_session() {
     assert_eq!(f.trials.len(), 32);
     assert_eq!(f.status, SessionStatus::Finished);
 }
+
+/// Ctrl-C (SIGINT) during a headless run's motion is an operator abort: the motion is
+/// stopped, the interrupted attempt is in the file, the run exits with 130 naming the
+/// resume command, and `--resume` finishes the session.
+#[cfg(unix)]
+#[test]
+fn ctrl_c_mid_motion_saves_the_interrupted_attempt_and_resume_finishes() {
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.ron");
+    let out_s = out.to_str().unwrap();
+    // real time, so that the first trial's 5 s motion is under way when the signal comes
+    let child = Command::new(env!("CARGO_BIN_EXE_pourlab"))
+        .args(["run", "--config", CONFIG, "--out", out_s, "--sim", "--auto-accept", "--epochs", "1", "--speed", "1"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while !out.exists() {
+        assert!(t0.elapsed() < Duration::from_secs(60), "the run never saved");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    // the first save comes before the first trial: tare 0.5 s, upload, then 5 s of motion
+    std::thread::sleep(Duration::from_millis(2500));
+    let killed = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(killed.success());
+    let o = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(130), "stdout: {stdout}\nstderr: {stderr}");
+    assert!(stdout.contains(&format!("pourlab run --resume {out_s}")), "{stdout}");
+    let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(f.status, SessionStatus::Aborted);
+    assert_eq!(f.trials.len(), 0, "interrupted in the first trial");
+    assert_eq!(f.interrupted.len(), 1, "the interrupted attempt is in the file");
+    let resumed = ok(&pourlab(&["run", "--resume", out_s, "--sim", "--auto-accept"]));
+    assert!(resumed.contains("finished"), "{resumed}");
+    let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(f.status, SessionStatus::Finished);
+    assert_eq!(f.interrupted.len(), 1, "the interrupted attempt stays in the record");
+}
