@@ -88,6 +88,11 @@ struct Run {
 /// Runs a session of `epochs` against the simulators with `faults`, answering every fault
 /// prompt as an operator would: reset an e-stop, then retry the trial once the arm is back.
 fn run(epochs: usize, faults: &str) -> Run {
+    run_within(epochs, faults, Duration::from_secs(240))
+}
+
+/// [`run`], failing if it takes longer than `limit` (wall time).
+fn run_within(epochs: usize, faults: &str, limit: Duration) -> Run {
     let cfg = session_config(epochs);
     let mut opts = LabOptions::loopback(cfg.clone());
     // both watchdogs at 2 s against 0.1 s heartbeats (20×: a loaded test machine must not
@@ -116,7 +121,7 @@ fn run(epochs: usize, faults: &str) -> Run {
     let mut rev = 0;
     let mut sent: Vec<(u64, Action)> = Vec::new();
     while !h.is_done() {
-        assert!(t0.elapsed() < Duration::from_secs(240), "the session did not complete");
+        assert!(t0.elapsed() < limit, "the session did not complete within {limit:?}");
         let Some(s) = h.wait_newer(rev, Duration::from_millis(200)) else { continue };
         rev = s.revision;
         let Some(p) = s.view.prompt.clone() else { continue };
@@ -247,4 +252,54 @@ fn faults_over_the_real_protocols_are_recorded_and_the_session_completes() {
         .collect();
     assert!(robot.iter().filter(|c| !**c).count() >= 2, "losses recorded: {robot:?}");
     assert!(robot.iter().filter(|c| **c).count() >= 3, "reconnects recorded: {robot:?}");
+}
+
+/// Uploads the bridge refused because the session moved before the bridge was ready again.
+fn refused_while_holding(log: &[Entry]) -> usize {
+    log.iter()
+        .filter(|e| {
+            matches!(e, Entry::Ev(Event::Robot(RobotEvent::Rejected { reason, .. })) if reason.contains("holding after a fault"))
+        })
+        .count()
+}
+
+fn fault_stops(log: &[Entry]) -> usize {
+    log.iter().filter(|e| matches!(e, Entry::Ev(Event::Robot(RobotEvent::Fault { .. })))).count()
+}
+
+/// Arm faults at every kind and a high rate: every retry waits for the bridge's READY, so
+/// no upload is refused for "holding after a fault", and no trial is lost.
+#[test]
+fn arm_faults_are_retried_only_once_the_bridge_is_ready() {
+    let r = run(2, "servo-alarm=0.2,limit-switch=0.1,tracking-error=0.1,deadman=0.05,false-zero=0.1");
+    trials_complete(&r.session, 16);
+    assert!(fault_stops(&r.log) >= 3, "the faults fired: {}", fault_stops(&r.log));
+    assert_eq!(refused_while_holding(&r.log), 0, "an upload reached a bridge that still held its fault");
+    nothing_moves_while_faulted(&r.log);
+}
+
+/// The soak of the README ("Real devices"): 13 epochs (104 trials) with heavy arm faults,
+/// the operator retrying after every stop. Prints the figures. About 3 minutes:
+/// `cargo test --release -p pourlab-hardware --test hardware_session soak -- --ignored --nocapture`.
+#[test]
+#[ignore = "a 3-minute soak; run by hand for the README's figures"]
+fn soak_104_trials_with_heavy_arm_faults() {
+    let t0 = std::time::Instant::now();
+    let r = run_within(
+        13,
+        "servo-alarm=0.2,limit-switch=0.1,tracking-error=0.1,deadman=0.05,false-zero=0.1,estop=0.02",
+        Duration::from_secs(1200),
+    );
+    trials_complete(&r.session, 104);
+    let refused = refused_while_holding(&r.log);
+    let stops = fault_stops(&r.log);
+    println!(
+        "soak: {} trials, {stops} fault stops, {} faults recorded, {refused} uploads refused for holding after a fault, \
+         0 lost trials, {:.0} s",
+        r.session.trials().len(),
+        all_faults(&r.session).len(),
+        t0.elapsed().as_secs_f64()
+    );
+    assert_eq!(refused, 0);
+    nothing_moves_while_faulted(&r.log);
 }
