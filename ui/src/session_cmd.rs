@@ -551,7 +551,9 @@ pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<
     let s = f.restore().map_err(|e| anyhow!("{}: {e}", path.display()))?;
     let count = |st: TrialStatus| f.trials.iter().filter(|t| t.status == st).count();
     let readings: usize = f.trials.iter().map(|t| t.readings.len()).sum();
-    let faults: usize = f.trials.iter().map(|t| t.faults.len()).sum::<usize>() + f.session_faults.len();
+    // every fault: of completed trials, of interrupted attempts, and outside any trial
+    let faults: usize =
+        f.trials.iter().chain(&f.interrupted).map(|t| t.faults.len()).sum::<usize>() + f.session_faults.len();
     println!("{}: format {}, {:?}", path.display(), f.format_version, f.status);
     println!(
         "trials {} (accepted {}, rejected {}, skipped {}), interrupted {}, readings {readings}, faults {faults}",
@@ -650,6 +652,17 @@ pub fn demo() -> Result<()> {
     Ok(())
 }
 
+/// An address a client can connect to: a listener on every interface (`0.0.0.0`, `::`)
+/// is reached on the loopback address of its family.
+fn connectable(a: std::net::SocketAddr) -> std::net::SocketAddr {
+    use std::net::{IpAddr, Ipv4Addr, Ipv6Addr, SocketAddr};
+    match a.ip() {
+        IpAddr::V4(ip) if ip.is_unspecified() => SocketAddr::new(IpAddr::V4(Ipv4Addr::LOCALHOST), a.port()),
+        IpAddr::V6(ip) if ip.is_unspecified() => SocketAddr::new(IpAddr::V6(Ipv6Addr::LOCALHOST), a.port()),
+        _ => a,
+    }
+}
+
 /// Options of `pourlab sim-hardware`.
 pub struct SimHardwareOptions {
     /// Scale on TCP.
@@ -695,8 +708,18 @@ pub fn sim_hardware(o: SimHardwareOptions) -> Result<()> {
     };
     let lab = Lab::start(&opts)?;
     println!("pourlab sim-hardware — simulated devices speaking the real protocols (seed {})", o.seed);
+    for (what, a) in [("scale", lab.scale_addr()), ("bridge", lab.robot_addr())] {
+        if let Some(a) = a.filter(|a| !a.ip().is_loopback()) {
+            println!(
+                "warning: the simulated {what} listens on {a}, beyond this machine: anyone who can reach it can \
+                 drive the simulator"
+            );
+        }
+    }
     let mut scale_url = None;
-    if let Some(a) = lab.scale_addr() {
+    let scale_addr = lab.scale_addr().map(connectable);
+    let robot_addr = lab.robot_addr().map(connectable);
+    if let Some(a) = scale_addr {
         println!("scale (MT-SICS) on tcp://{a}");
         scale_url = Some(format!("tcp://{a}"));
     }
@@ -704,7 +727,7 @@ pub fn sim_hardware(o: SimHardwareOptions) -> Result<()> {
         println!("scale (MT-SICS) on serial://{}", p.display());
         scale_url.get_or_insert(format!("serial://{}", p.display()));
     }
-    if let Some(a) = lab.robot_addr() {
+    if let Some(a) = robot_addr {
         println!("robot bridge (hardware/PROTOCOL.md) on tcp://{a}");
     }
     let (sf, rf) = lab.faults();
@@ -715,7 +738,7 @@ pub fn sim_hardware(o: SimHardwareOptions) -> Result<()> {
             o.time_scale, o.time_scale
         );
     }
-    if let (Some(s), Some(r)) = (scale_url, lab.robot_addr()) {
+    if let (Some(s), Some(r)) = (scale_url, robot_addr) {
         let speed = if o.time_scale != 1.0 { format!(" --speed {}", o.time_scale) } else { String::new() };
         println!(
             "connect: pourlab run --config sessions/sim-robot.ron --out s.ron --scale {s} --robot tcp://{r}{speed} --auto-accept"

@@ -240,3 +240,19 @@ fn ctrl_c_mid_motion_saves_the_interrupted_attempt_and_resume_finishes() {
     assert_eq!(f.status, SessionStatus::Finished);
     assert_eq!(f.interrupted.len(), 1, "the interrupted attempt stays in the record");
 }
+
+/// `check-session` counts every fault in the file: of trials, of interrupted attempts and
+/// outside any trial.
+#[test]
+fn check_session_counts_the_faults_of_interrupted_attempts() {
+    let mut f = SessionFile::from_ron(&std::fs::read_to_string(EXAMPLE).unwrap()).unwrap();
+    let with_fault = f.trials.iter().find(|t| !t.faults.is_empty()).unwrap().clone();
+    let in_trials: usize = f.trials.iter().map(|t| t.faults.len()).sum();
+    f.interrupted.push(with_fault.clone());
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("s.ron");
+    std::fs::write(&p, f.to_ron().unwrap()).unwrap();
+    let text = ok(&pourlab(&["check-session", p.to_str().unwrap()]));
+    let expected = in_trials + with_fault.faults.len() + f.session_faults.len();
+    assert!(text.contains(&format!("faults {expected}")), "{text}");
+}
