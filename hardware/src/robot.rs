@@ -5,12 +5,30 @@
 //!
 //! ## The second line of defence
 //!
-//! The core holds [`SafetyLimits`] from the hardware config (not the session's) and the
-//! arm's last reported pose (from `STATE`, `PROGRESS`, `DONE` and `STOPPED`, in arrival
-//! order). Every upload is re-checked with [`SafeTrajectory::recheck`] against those
-//! limits and that pose *before* a byte of it is queued; a refusal, or an unknown pose,
-//! becomes `RobotEvent::Rejected { reason: "client check (hardware limits): …" }` and
-//! nothing goes on the wire.
+//! The core holds [`SafetyLimits`] from the hardware config (not the session's), tightened
+//! by the bridge's own `LIMITS` where those are tighter ([`ClientCore::effective_limits`]),
+//! and the arm's last reported pose (from `STATE`, `PROGRESS`, `DONE` and `STOPPED`, in
+//! arrival order). Every upload is re-checked with [`SafeTrajectory::recheck`] against
+//! those limits and that pose *before* a byte of it is queued; a refusal, or an unknown
+//! pose, becomes `RobotEvent::Rejected { reason: "client check (hardware limits): …" }`
+//! and nothing goes on the wire.
+//!
+//! ## The third gate: the bridge's mode
+//!
+//! The core mirrors the bridge's mode from what the bridge says (`STATE`, `READY`,
+//! `ENABLED`, `STARTED`, `DONE`, `FAULT`, `ESTOP`; a `STOP` ends a motion in `READY`; after
+//! an `ERR` or a `RELEASED` the mode is unknown and a `STATE` is asked). `TRAJ` and `START`
+//! go on the wire only while that mode is `READY`; otherwise they are refused at once with
+//! a [`ClientRefusal`] — whatever the session believes. A `FAULT` that names no `START` in
+//! flight is passed on as the arm's (`id: None`), so the session never takes it for a
+//! stale reply.
+//!
+//! ## No silent outage
+//!
+//! A link that stays down or in its handshake for `connect_deadline_s` (nothing listening,
+//! no `WELCOME`, a link that keeps dropping) is reported once per outage as
+//! `Fault { id: None, RobotDisconnected, "… not reachable for … s: <cause>" }`. A panic of
+//! the worker thread becomes `Fault` and `Disconnected`; later commands are refused.
 //!
 //! ## Decisions (documented in `hardware/PROTOCOL.md` too)
 //!
@@ -305,6 +323,11 @@ pub struct ClientCore {
     last_pose: Option<Pose>,
     mode: Option<ArmMode>,
     bridge_limits: Option<SafetyLimits>,
+    /// What uploads are re-checked against: the hardware config's limits, tightened by the
+    /// bridge's `LIMITS` where those are tighter.
+    effective: SafetyLimits,
+    /// The fields the bridge's `LIMITS` tighten.
+    bridge_tighter: Vec<&'static str>,
     bridge_text: Option<String>,
     transmit: VecDeque<String>,
     events: VecDeque<RobotEvent>,
@@ -334,6 +357,7 @@ impl ClientCore {
         settings.validate()?;
         limits.validate()?;
         Ok(Self {
+            effective: limits.clone(),
             limits,
             settings,
             link: LinkState::Down,
@@ -341,6 +365,7 @@ impl ClientCore {
             last_pose: None,
             mode: None,
             bridge_limits: None,
+            bridge_tighter: Vec::new(),
             bridge_text: None,
             transmit: VecDeque::new(),
             events: VecDeque::new(),
@@ -367,9 +392,15 @@ impl ClientCore {
         &self.settings
     }
 
-    /// The hardware limits uploads are re-checked against.
+    /// The hardware config's limits.
     pub fn limits(&self) -> &SafetyLimits {
         &self.limits
+    }
+
+    /// What uploads are re-checked against: the hardware config's limits tightened by the
+    /// bridge's `LIMITS`, and the fields the bridge sets.
+    pub fn effective_limits(&self) -> (&SafetyLimits, &[&'static str]) {
+        (&self.effective, &self.bridge_tighter)
     }
 
     /// Where the link is.
@@ -445,6 +476,13 @@ impl ClientCore {
             if n > 0 {
                 let _ = write!(s, ", {n} {what}");
             }
+        }
+        if !self.bridge_tighter.is_empty() {
+            let _ = write!(
+                s,
+                "; the bridge's LIMITS are tighter than the hardware config on {} (uploads are checked against them)",
+                self.bridge_tighter.join(", ")
+            );
         }
         if let Some(p) = &self.last_problem {
             let _ = write!(s, "; last problem: {p}");
@@ -655,9 +693,14 @@ impl ClientCore {
                 "{CLIENT_CHECK}: the arm's pose is unknown (the bridge never reported one)"
             )));
         };
-        trajectory.recheck(&self.limits, pose).map_err(|r| {
+        trajectory.recheck(&self.effective, pose).map_err(|r| {
             let list: Vec<String> = r.violations.iter().map(ToString::to_string).collect();
-            ClientRefusal::Check(format!("{CLIENT_CHECK}: {}", list.join("; ")))
+            let by_bridge = if self.bridge_tighter.is_empty() {
+                String::new()
+            } else {
+                format!(" (the bridge's LIMITS set {})", self.bridge_tighter.join(", "))
+            };
+            ClientRefusal::Check(format!("{CLIENT_CHECK}: {}{by_bridge}", list.join("; ")))
         })
     }
 
@@ -753,6 +796,9 @@ impl ClientCore {
             }
             BridgeMsg::Limits { id, limits } => {
                 if self.take_internal(id, Internal::Limits) {
+                    let (effective, tighter) = self.limits.intersect(&limits);
+                    self.effective = effective;
+                    self.bridge_tighter = tighter;
                     self.bridge_limits = Some(limits);
                 } else {
                     self.stray();

@@ -1149,3 +1149,38 @@ fn dropping_the_client_is_prompt_even_while_it_connects() {
     drop(c);
     assert!(t0.elapsed() < Duration::from_secs(2), "{:?}", t0.elapsed());
 }
+
+/// The bridge's `LIMITS`, where tighter than the hardware config, are what uploads are
+/// re-checked against: a trajectory the bridge would refuse never goes on the wire, and
+/// the refusal names the layer.
+#[test]
+fn the_bridges_tighter_limits_are_enforced_by_the_client_and_named() {
+    let hw = SafetyLimits::default();
+    let mut c = ClientCore::new(hw.clone(), RobotSettings::default()).unwrap();
+    c.connected(0.0);
+    let hello = lines_out(&mut c);
+    bridge(&mut c, BridgeMsg::Welcome { id: id_of(&hello[0]), version: 1, text: "tight".into() }, 0.01);
+    let asks = lines_out(&mut c);
+    let tight = SafetyLimits { max_speed: pourlab::session::safety::AxisLimits::new(0.05, 1.0, 6.0), ..hw.clone() };
+    let limits_id = asks.iter().find(|l| l.starts_with("LIMITS")).map(|l| id_of(l)).unwrap();
+    bridge(&mut c, BridgeMsg::Limits { id: limits_id, limits: tight }, 0.02);
+    let state_id = asks.iter().find(|l| l.starts_with("STATE")).map(|l| id_of(l)).unwrap();
+    bridge(&mut c, BridgeMsg::State { id: state_id, mode: ArmMode::Ready, pose: START }, 0.03);
+    events(&mut c);
+    let (effective, set_by_bridge) = c.effective_limits();
+    assert_eq!(effective.max_speed.y, 0.05);
+    assert_eq!(set_by_bridge, ["max_speed.y", "max_speed.phi"]);
+    assert!(c.describe().contains("max_speed.y"), "{}", c.describe());
+    // a move of 10 cm in y over 0.5 s: fine for the hardware config, too fast for the bridge
+    let to = Pose::new(START.y_m - 0.1, START.z_m, START.phi_rad);
+    let safe = gated(START, to, &hw, 0.5);
+    c.command(&upload(40, safe), 0.1);
+    assert!(lines_out(&mut c).is_empty(), "nothing on the wire");
+    match &events(&mut c)[..] {
+        [RobotEvent::Rejected { id, reason }] => {
+            assert_eq!(*id, RequestId(40));
+            assert!(reason.contains("the bridge's LIMITS set max_speed.y"), "{reason}");
+        }
+        other => panic!("{other:?}"),
+    }
+}

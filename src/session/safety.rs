@@ -254,6 +254,55 @@ impl Default for SafetyLimits {
 }
 
 impl SafetyLimits {
+    /// The limits both `self` and `other` allow (the tighter number of each field), and
+    /// the fields where `other` is the tighter one. Two layers of limits (a hardware
+    /// config and a bridge's `LIMITS`) are enforced together by checking against this.
+    pub fn intersect(&self, other: &SafetyLimits) -> (SafetyLimits, Vec<&'static str>) {
+        let mut tighter = Vec::new();
+        let mut lo = |name: &'static str, a: f64, b: f64| {
+            if b > a {
+                tighter.push(name);
+            }
+            a.max(b)
+        };
+        let (y_min, z_min, phi_min) = (
+            lo("y_m.min", self.y_m.min, other.y_m.min),
+            lo("z_m.min", self.z_m.min, other.z_m.min),
+            lo("phi_rad.min", self.phi_rad.min, other.phi_rad.min),
+        );
+        let mut hi = |name: &'static str, a: f64, b: f64| {
+            if b < a {
+                tighter.push(name);
+            }
+            a.min(b)
+        };
+        let out = SafetyLimits {
+            y_m: Range::new(y_min, hi("y_m.max", self.y_m.max, other.y_m.max)),
+            z_m: Range::new(z_min, hi("z_m.max", self.z_m.max, other.z_m.max)),
+            phi_rad: Range::new(phi_min, hi("phi_rad.max", self.phi_rad.max, other.phi_rad.max)),
+            max_speed: AxisLimits::new(
+                hi("max_speed.y", self.max_speed.y, other.max_speed.y),
+                hi("max_speed.z", self.max_speed.z, other.max_speed.z),
+                hi("max_speed.phi", self.max_speed.phi, other.max_speed.phi),
+            ),
+            max_accel: AxisLimits::new(
+                hi("max_accel.y", self.max_accel.y, other.max_accel.y),
+                hi("max_accel.z", self.max_accel.z, other.max_accel.z),
+                hi("max_accel.phi", self.max_accel.phi, other.max_accel.phi),
+            ),
+            start_tolerance_m: hi("start_tolerance_m", self.start_tolerance_m, other.start_tolerance_m),
+            start_tolerance_rad: hi("start_tolerance_rad", self.start_tolerance_rad, other.start_tolerance_rad),
+            max_duration_s: hi("max_duration_s", self.max_duration_s, other.max_duration_s),
+            max_samples: {
+                if other.max_samples < self.max_samples {
+                    tighter.push("max_samples");
+                }
+                self.max_samples.min(other.max_samples)
+            },
+        };
+        (out, tighter)
+    }
+
     /// The allowed range on `axis` (m or rad).
     pub const fn range(&self, axis: Axis) -> Range {
         match axis {
