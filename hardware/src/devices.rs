@@ -65,6 +65,7 @@ pub struct HardwareDevices {
     scale_endpoint: Endpoint,
     robot_addr: String,
     config: HardwareConfig,
+    time_scale: Option<f64>,
     scale: Option<ScaleClient>,
     robot: Option<RobotClient>,
 }
@@ -108,7 +109,16 @@ impl HardwareDevices {
             }
             Err(e) => return Err(DeviceUrlError::Robot { url: robot_url.into(), problem: e.to_string() }),
         };
-        Ok(Self { scale_endpoint, robot_addr, config, scale: None, robot: None })
+        Ok(Self { scale_endpoint, robot_addr, config, time_scale: None, scale: None, robot: None })
+    }
+
+    /// Checks at connect that the bridge runs at `time_scale` (session seconds per wall
+    /// second, the runner's pace): a bridge whose `WELCOME` declares another time scale (a
+    /// real one declares none: 1) is refused with both numbers, so that the session's
+    /// deadlines and the arm's motion run on one clock.
+    pub fn expecting_time_scale(mut self, time_scale: f64) -> Self {
+        self.time_scale = Some(time_scale);
+        self
     }
 
     /// The hardware config in force.
@@ -123,10 +133,11 @@ impl Devices for HardwareDevices {
             self.scale = Some(ScaleClient::spawn(self.scale_endpoint.clone(), self.config.scale));
         }
         if self.robot.is_none() {
-            self.robot = Some(RobotClient::spawn(
+            self.robot = Some(RobotClient::spawn_expecting(
                 self.robot_addr.clone(),
                 self.config.limits.clone(),
                 self.config.robot.clone(),
+                self.time_scale,
             ));
         }
     }

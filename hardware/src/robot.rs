@@ -343,6 +343,8 @@ pub struct ClientCore {
     estop_latched: bool,
     last_problem: Option<String>,
     last_refusal: Option<ClientRefusal>,
+    /// The time scale the session runs at, if the bridge's must be checked against it.
+    expected_time_scale: Option<f64>,
     /// Since when the link has not been up (session clock), and whether the session was
     /// told about this outage.
     down_since_s: Option<f64>,
@@ -381,6 +383,7 @@ impl ClientCore {
             estop_latched: false,
             last_problem: None,
             last_refusal: None,
+            expected_time_scale: None,
             down_since_s: None,
             outage_reported: false,
             stats: ClientStats::default(),
@@ -665,6 +668,16 @@ impl ClientCore {
         }
     }
 
+    /// Refuse a bridge that does not run at `time_scale` (session seconds per wall second).
+    /// A bridge declares its time scale as the last token of its `WELCOME` text,
+    /// `time-scale=<x>` (the simulators do); a bridge that declares none runs in real time
+    /// (1). On a mismatch the link is dropped and the session told once, with both numbers:
+    /// a session at another pace than the arm's would time motions out mid-pour, or wait
+    /// too long for a stopped one.
+    pub fn expect_time_scale(&mut self, time_scale: f64) {
+        self.expected_time_scale = Some(time_scale);
+    }
+
     /// The last refusal of the client's own gates.
     pub fn last_refusal(&self) -> Option<&ClientRefusal> {
         self.last_refusal.as_ref()
@@ -789,6 +802,27 @@ impl ClientCore {
                         FaultKind::RobotFault,
                         format!("bridge speaks protocol version {version}, the client {PROTOCOL_VERSION}"),
                     );
+                }
+                if let Some(expected) = self.expected_time_scale {
+                    let declared = declared_time_scale(&text);
+                    if (declared - expected).abs() > 1e-9 * expected.abs().max(1.0) {
+                        let message = format!(
+                            "the bridge runs at {declared}× real time (its WELCOME: `{}`), this session at \
+                             {expected}×: run the session with --speed {declared} (a real bridge runs in real time: \
+                             --speed 1)",
+                            crate::bridge::sanitize_text(&text, 80)
+                        );
+                        if !self.outage_reported {
+                            self.outage_reported = true;
+                            let ev = RobotEvent::Fault {
+                                id: None,
+                                kind: FaultKind::RobotDisconnected,
+                                message: message.clone(),
+                            };
+                            self.events.push_back(ev);
+                        }
+                        return self.fail_link(FaultKind::RobotFault, message);
+                    }
                 }
                 self.bridge_text = Some(text);
                 self.internal_request(Internal::Limits, now_s);
@@ -1038,6 +1072,17 @@ impl ClientCore {
     }
 }
 
+/// The time scale a bridge declares as the last token of its `WELCOME` text
+/// (`time-scale=10`); 1 (real time) if it declares none or an unreadable one.
+pub fn declared_time_scale(text: &str) -> f64 {
+    text.split_whitespace()
+        .last()
+        .and_then(|t| t.strip_prefix("time-scale="))
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .unwrap_or(1.0)
+}
+
 /// `bridge: CODE text`.
 fn bridge_reason(code: ErrorCode, text: &str) -> String {
     if text.is_empty() { format!("bridge: {code}") } else { format!("bridge: {code} {text}") }
@@ -1091,10 +1136,26 @@ impl RobotClient {
     /// reports one `Fault` saying why, refuses every command, and [`Self::describe`]
     /// says so.
     pub fn spawn(addr: String, limits: SafetyLimits, settings: RobotSettings) -> RobotClient {
+        Self::spawn_expecting(addr, limits, settings, None)
+    }
+
+    /// [`Self::spawn`], refusing a bridge whose declared time scale is not `time_scale`
+    /// ([`ClientCore::expect_time_scale`]).
+    pub fn spawn_expecting(
+        addr: String,
+        limits: SafetyLimits,
+        settings: RobotSettings,
+        time_scale: Option<f64>,
+    ) -> RobotClient {
         let (events_tx, events) = mpsc::channel();
         let status = Arc::new(Mutex::new(format!("PA-10 bridge at {addr}: starting")));
         let core = match ClientCore::new(limits, settings) {
-            Ok(core) => core,
+            Ok(mut core) => {
+                if let Some(t) = time_scale {
+                    core.expect_time_scale(t);
+                }
+                core
+            }
             Err(e) => {
                 let why = format!("robot client not started: {e}");
                 set_status(&status, format!("PA-10 bridge at {addr}: {why}"));

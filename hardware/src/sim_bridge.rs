@@ -427,7 +427,9 @@ impl BridgeSim {
             ClientMsg::Hello { id, version } => {
                 if version == PROTOCOL_VERSION {
                     self.greeted = true;
-                    let text = SIM_BRIDGE_TEXT.to_string();
+                    // the simulator declares its time scale, so that a session at another pace
+                    // is refused at connect
+                    let text = format!("{SIM_BRIDGE_TEXT} time-scale={}", self.time_scale);
                     self.send(BridgeMsg::Welcome { id, version, text }, now_s);
                 } else {
                     let text = format!("this bridge speaks protocol version {PROTOCOL_VERSION}, not {version}");

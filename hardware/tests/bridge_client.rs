@@ -1184,3 +1184,38 @@ fn the_bridges_tighter_limits_are_enforced_by_the_client_and_named() {
         other => panic!("{other:?}"),
     }
 }
+
+/// A bridge that declares another time scale than the session's pace is refused at
+/// connect with both numbers; one that declares none runs in real time.
+#[test]
+fn a_bridge_at_another_time_scale_is_refused_naming_both() {
+    use pourlab_hardware::robot::declared_time_scale;
+    assert_eq!(declared_time_scale("pourlab simulated PA-10 bridge time-scale=10"), 10.0);
+    assert_eq!(declared_time_scale("PA-10 bridge v2"), 1.0);
+    for (declared, expected, refused) in [
+        ("sim time-scale=10", 1.0, true),
+        ("sim time-scale=10", 10.0, false),
+        ("lab bridge", 10.0, true),
+        ("lab bridge", 1.0, false),
+    ] {
+        let mut c = ClientCore::new(SafetyLimits::default(), RobotSettings::default()).unwrap();
+        c.expect_time_scale(expected);
+        c.connected(0.0);
+        let hello = lines_out(&mut c);
+        bridge(&mut c, BridgeMsg::Welcome { id: id_of(&hello[0]), version: 1, text: declared.into() }, 0.01);
+        let ev = events(&mut c);
+        if refused {
+            assert!(c.poll_close().is_some(), "{declared} at {expected}×: the link is dropped");
+            match &ev[..] {
+                [RobotEvent::Fault { id: None, kind: FaultKind::RobotDisconnected, message }] => {
+                    assert!(message.contains(&format!("this session at {expected}×")), "{message}");
+                    assert!(message.contains("--speed"), "{message}");
+                }
+                other => panic!("{declared} at {expected}×: {other:?}"),
+            }
+        } else {
+            assert!(ev.is_empty() && c.poll_close().is_none(), "{declared} at {expected}×: {ev:?}");
+            assert!(lines_out(&mut c).iter().any(|l| l.starts_with("LIMITS")));
+        }
+    }
+}

@@ -195,7 +195,6 @@ pub fn run(opts: RunOptions) -> Result<()> {
         (None, None) => bail!("give --config FILE for a new session or --resume FILE.ron"),
     };
     let headless = session.config().policy.auto_accept;
-    let (devices, device_flags) = open_devices(&opts.devices, session.config())?;
     let pace = match opts.speed {
         Some(s) if s > 0.0 => Pace::RealTime { speed: s },
         Some(_) if !opts.devices.sim => bail!("--speed 0 (as fast as possible) needs the simulated devices (--sim)"),
@@ -203,6 +202,11 @@ pub fn run(opts: RunOptions) -> Result<()> {
         None if headless && opts.devices.sim => Pace::AsFastAsPossible,
         None => Pace::REAL,
     };
+    let speed = match pace {
+        Pace::RealTime { speed } => speed,
+        Pace::AsFastAsPossible => 1.0,
+    };
+    let (devices, device_flags) = open_devices(&opts.devices, session.config(), speed)?;
     let storage: Box<dyn Storage> = Box::new(FileStorage::new(&out));
     let handle = runner::spawn(session, devices, storage, RunnerOptions { pace, start: true })
         .context("starting the session's worker thread")?;
@@ -294,7 +298,11 @@ impl DeviceArgs {
 /// scale and the bridge at the URLs of the flags (or of the session config's `hardware`
 /// section), with the hardware config's limits. Also the flags that name them again (for
 /// the resume hint).
-pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig) -> Result<(Box<dyn Devices>, String)> {
+///
+/// `speed` is the session's pace (session seconds per wall second): the bridge must run at
+/// the same time scale (a real one at 1, a simulator at its `--time-scale`), or the client
+/// refuses it at connect, naming both numbers.
+pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig, speed: f64) -> Result<(Box<dyn Devices>, String)> {
     if args.sim {
         return Ok((Box::new(SimDevices::new(cfg)), "--sim".into()));
     }
@@ -313,7 +321,7 @@ pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig) -> Result<(Box<dyn D
     // refused before anything connects: limits the client would refuse, or deadlines that
     // race the scale driver's
     hw.agree_with(cfg)?;
-    let devices = HardwareDevices::new(&scale, &robot, hw)?;
+    let devices = HardwareDevices::new(&scale, &robot, hw)?.expecting_time_scale(speed);
     Ok((Box::new(devices), format!("--scale {scale} --robot {robot}{hw_flag}")))
 }
 
