@@ -345,6 +345,8 @@ pub struct ClientCore {
     last_refusal: Option<ClientRefusal>,
     /// The time scale the session runs at, if the bridge's must be checked against it.
     expected_time_scale: Option<f64>,
+    /// When the last connection was opened.
+    last_connect_s: f64,
     /// Since when the link has not been up (session clock), and whether the session was
     /// told about this outage.
     down_since_s: Option<f64>,
@@ -384,6 +386,7 @@ impl ClientCore {
             last_problem: None,
             last_refusal: None,
             expected_time_scale: None,
+            last_connect_s: 0.0,
             down_since_s: None,
             outage_reported: false,
             stats: ClientStats::default(),
@@ -505,6 +508,7 @@ impl ClientCore {
         self.close = None;
         self.announced = false;
         self.link = LinkState::Handshake;
+        self.last_connect_s = now_s;
         self.last_rx_s = now_s;
         self.next_hb_s = now_s + self.settings.heartbeat_interval_s;
         self.stats.connections += 1;
@@ -1034,7 +1038,18 @@ impl ClientCore {
             let since = *self.down_since_s.get_or_insert(now_s);
             if !self.outage_reported && now_s >= since + self.settings.connect_deadline_s {
                 self.outage_reported = true;
-                let cause = self.last_problem.clone().unwrap_or_else(|| "no connection attempt finished".into());
+                let cause = match self.link {
+                    // connected, but the handshake is stuck: say on what
+                    LinkState::Handshake => {
+                        let pending: Vec<&str> = self.internal.iter().map(|(_, w, _)| w.keyword()).collect();
+                        format!(
+                            "connected, but the bridge has not answered {} (sent {:.1} s ago)",
+                            if pending.is_empty() { "the handshake".to_string() } else { pending.join(", ") },
+                            now_s - self.last_connect_s
+                        )
+                    }
+                    _ => self.last_problem.clone().unwrap_or_else(|| "no connection attempt finished".into()),
+                };
                 let message = format!(
                     "the robot bridge has not been reachable for {:.1} s (connect_deadline_s {} s, {} \
                      connection(s) made): {cause}",

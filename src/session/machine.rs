@@ -978,8 +978,7 @@ impl Session {
                 // the client reports why it dropped a link (a malformed line, the watchdog)
                 // as a fault just before: the loss carries that cause
                 let cause = self
-                    .fault
-                    .as_ref()
+                    .last_fault_record()
                     .filter(|f| f.at_s == self.now_s && f.kind.is_robot() && f.kind != FaultKind::RobotDisconnected)
                     .map(|f| format!("connection to the robot bridge lost ({}: {})", f.kind, f.message))
                     .unwrap_or_else(|| "connection to the robot bridge lost".into());
@@ -1317,7 +1316,12 @@ impl Session {
                 Ok(())
             }
             Timer::Arm => {
-                let why = self.arm.why_not().unwrap_or_else(|| "waiting for a stop to be confirmed".into());
+                let mut why = self.arm.why_not().unwrap_or_else(|| "waiting for a stop to be confirmed".into());
+                if let ArmState::Faulted { kind, .. } = self.arm
+                    && let Some(f) = self.last_fault_record().filter(|f| f.kind == kind)
+                {
+                    why = format!("{why}; the bridge said: {}", f.message);
+                }
                 let message = format!(
                     "the arm did not become ready within {} s ({why}); a person decides",
                     self.cfg.timeouts.arm_ready_s
@@ -1791,6 +1795,11 @@ impl Session {
             Some(c) => c.decisions.push(rec),
             None => self.session_decisions.push(rec),
         }
+    }
+
+    /// The fault recorded last (in the trial in flight, else outside any trial).
+    fn last_fault_record(&self) -> Option<&FaultRecord> {
+        self.current.as_ref().and_then(|c| c.faults.last()).or(self.session_faults.last())
     }
 
     /// Records a fault, stops motion in progress, and either retries (the headless policy,
