@@ -571,6 +571,23 @@ pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<
         count(TrialStatus::Skipped),
         f.interrupted.len()
     );
+    let mut by_kind: Vec<(pourlab::session::fault::FaultKind, usize)> = Vec::new();
+    let all = f.trials.iter().chain(&f.interrupted).flat_map(|t| &t.faults).chain(&f.session_faults);
+    for rec in all {
+        match by_kind.iter_mut().find(|(k, _)| *k == rec.kind) {
+            Some((_, n)) => *n += 1,
+            None => by_kind.push((rec.kind, 1)),
+        }
+    }
+    if !by_kind.is_empty() {
+        let list: Vec<String> = by_kind.iter().map(|(k, n)| format!("{k} {n}")).collect();
+        println!("faults by kind: {}", list.join(", "));
+    }
+    let reading_errors: Vec<&str> =
+        f.trials.iter().chain(&f.interrupted).flat_map(|t| &t.readings).filter_map(|r| r.error.as_deref()).collect();
+    if !reading_errors.is_empty() {
+        println!("reading errors {}: {}", reading_errors.len(), reading_errors.join("; "));
+    }
     for snap in &f.snapshots {
         println!(
             "epoch {}: test cost {}",

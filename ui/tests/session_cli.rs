@@ -256,3 +256,12 @@ fn check_session_counts_the_faults_of_interrupted_attempts() {
     let expected = in_trials + with_fault.faults.len() + f.session_faults.len();
     assert!(text.contains(&format!("faults {expected}")), "{text}");
 }
+
+/// `check-session` names every fault kind and every reading error the file holds (the
+/// example: a servo alarm in trial 6, a scale timeout in trial 12).
+#[test]
+fn check_session_names_fault_kinds_and_reading_errors() {
+    let text = ok(&pourlab(&["check-session", EXAMPLE]));
+    assert!(text.contains("faults by kind: robot fault 1"), "{text}");
+    assert!(text.contains("reading errors 1: reading deadline passed"), "{text}");
+}
