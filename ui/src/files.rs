@@ -112,7 +112,7 @@ pub fn sniff(path: &Path, text: &str) -> Option<FileKind> {
 /// recognisable kind is passed on, for the parser to report exactly what is wrong).
 /// `what` names the option or argument it was given to (`--config`).
 pub fn read_expecting(path: &Path, want: FileKind, what: &str) -> Result<String> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading {} ({what})", path.display()))?;
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     check_kind(path, &text, want, what)?;
     Ok(text)
 }

@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use std::io::IsTerminal as _;
+
 use anyhow::{Context, Result, anyhow, bail};
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::machine::Session;
@@ -133,16 +135,63 @@ pub fn live(
 pub fn replay(which: Ui, file: &Path, compare: Option<&Path>) -> Result<()> {
     let f = read_session(file)?;
     let r = Replay::new(f, file.display().to_string())?;
+    // the files first (a wrong file is the more useful error), then the mode
+    let compared = match compare {
+        Some(c) => {
+            let other = read_session(c)?;
+            let v = pourlab::session::replay::Timeline::new(other)
+                .and_then(|t| t.view(usize::MAX))
+                .map_err(|e| anyhow!("{}: {e}", c.display()))?;
+            Some((c.display().to_string(), v.costs))
+        }
+        None => None,
+    };
     if which == Ui::Tui {
+        if compared.is_some() {
+            return Err(WrongMode(format!(
+                "`--compare` is drawn by the GUI only: `pourlab replay {} --compare …` with a display, or \
+                 `pourlab check-session` on each file",
+                file.display()
+            ))
+            .into());
+        }
+        needs_terminal(
+            "`pourlab replay --tui`",
+            &format!("run it in a terminal, or `pourlab check-session {}` for a summary", file.display()),
+        )?;
         return tui::run(TuiApp::new(Front::replay(r)));
     }
+    needs_display("`pourlab replay`", &format!("use `pourlab replay {} --tui` in a terminal", file.display()))?;
     let mut app = GuiApp::replay(r);
-    if let Some(c) = compare {
-        let other = read_session(c)?;
-        let v = pourlab::session::replay::Timeline::new(other)
-            .and_then(|t| t.view(usize::MAX))
-            .map_err(|e| anyhow!("{}: {e}", c.display()))?;
-        app.ui.compare = Some((c.display().to_string(), v.costs));
-    }
+    app.ui.compare = compared;
     gui::run(app, &format!("pourlab — replay of {}", file.display()))
+}
+
+/// A front end asked for where it cannot run (a TUI without a terminal, a GUI without a
+/// display): exit 2, with the mode that would work.
+#[derive(Debug)]
+pub struct WrongMode(pub String);
+
+impl std::fmt::Display for WrongMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for WrongMode {}
+
+/// Refuses to start a terminal UI without a terminal, saying what to use instead.
+pub fn needs_terminal(what: &str, instead: &str) -> Result<()> {
+    if std::io::stdout().is_terminal() && std::io::stdin().is_terminal() {
+        return Ok(());
+    }
+    Err(WrongMode(format!("{what} needs a terminal (stdin and stdout are not both one): {instead}")).into())
+}
+
+/// Refuses to start the GUI without a display, saying what to use instead.
+pub fn needs_display(what: &str, instead: &str) -> Result<()> {
+    if gui::display_available() {
+        return Ok(());
+    }
+    Err(WrongMode(format!("{what} needs a display (neither DISPLAY nor WAYLAND_DISPLAY is set): {instead}")).into())
 }

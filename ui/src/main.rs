@@ -265,8 +265,53 @@ enum Method {
     Lwr,
 }
 
-fn main() -> Result<()> {
+/// Errors are for people: one message with its causes, never a backtrace (whatever
+/// `RUST_BACKTRACE` says); exit 1, 2 for a wrong mode, 130 for an interrupted run. A panic
+/// says it is a bug and what to report.
+fn main() -> std::process::ExitCode {
+    std::panic::set_hook(Box::new(|info| {
+        let location = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        let payload = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic without a message".into());
+        eprintln!(
+            "pourlab {} failed inside ({payload}{location}). This is a bug: please report it with the command \
+             you ran and this message. A running session's file was saved after its last trial.",
+            env!("CARGO_PKG_VERSION")
+        );
+    }));
+    match real_main() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) if e.is::<session_cmd::Interrupted>() => {
+            eprintln!("{e}");
+            std::process::ExitCode::from(130)
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            for cause in e.chain().skip(1) {
+                eprintln!("  because: {cause}");
+            }
+            std::process::ExitCode::from(if e.is::<gui_cmd::WrongMode>() { 2 } else { 1 })
+        }
+    }
+}
+
+fn real_main() -> Result<()> {
     let cli = Cli::parse();
+    match &cli.command {
+        Some(Command::Tui(_)) => gui_cmd::needs_terminal(
+            "`pourlab tui`",
+            "run it in a terminal (over SSH: `ssh -t`), or use `pourlab run …` for prompts on plain lines",
+        )?,
+        Some(Command::Gui(_)) => gui_cmd::needs_display(
+            "`pourlab gui`",
+            "use `pourlab tui …` in a terminal (the same session and keys), or `pourlab run …`",
+        )?,
+        _ => {}
+    }
     match cli.command {
         None if gui::display_available() => gui_cmd::demo(Ui::Gui, None),
         None if std::io::stdout().is_terminal() && std::io::stdin().is_terminal() => gui_cmd::demo(Ui::Tui, None),
@@ -289,26 +334,17 @@ fn main() -> Result<()> {
             speed,
             force,
             quiet,
-        }) => {
-            let r = session_cmd::run(session_cmd::RunOptions {
-                config,
-                resume,
-                out,
-                devices: session_cmd::DeviceArgs { sim, scale, robot, hardware },
-                auto_accept,
-                epochs,
-                speed,
-                force,
-                verbose: !quiet,
-            });
-            match r {
-                Err(e) if e.is::<session_cmd::Interrupted>() => {
-                    eprintln!("{e}");
-                    std::process::exit(130)
-                }
-                other => other,
-            }
-        }
+        }) => session_cmd::run(session_cmd::RunOptions {
+            config,
+            resume,
+            out,
+            devices: session_cmd::DeviceArgs { sim, scale, robot, hardware },
+            auto_accept,
+            epochs,
+            speed,
+            force,
+            verbose: !quiet,
+        }),
         Some(Command::CheckSession { file, digest, csv, png }) => {
             session_cmd::check(&file, digest, csv.as_deref(), png.as_deref())
         }

@@ -157,3 +157,54 @@ fn hoap3_writes_both_planes_and_the_value_field() {
         assert_eq!(&std::fs::read(dir.path().join(png)).unwrap()[1..4], b"PNG");
     }
 }
+
+/// A user error prints one message with its causes and no backtrace, even with
+/// `RUST_BACKTRACE=1`, and exits 1.
+#[test]
+fn a_user_error_prints_no_backtrace_whatever_rust_backtrace_says() {
+    let o = Command::new(env!("CARGO_BIN_EXE_pourlab"))
+        .args(["run", "--resume", "surely-missing.ron", "--sim"])
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.starts_with("error: cannot read surely-missing.ron"), "{err}");
+    assert!(err.contains("because: "), "the cause is given: {err}");
+    assert!(!err.to_lowercase().contains("backtrace") && !err.contains("(this command)"), "{err}");
+    assert!(err.lines().count() <= 3, "{err}");
+}
+
+/// `tui` without a terminal and `gui` without a display say so in one line, name what
+/// would work, and exit 2.
+#[test]
+fn wrong_modes_say_what_would_work_and_exit_2() {
+    let o = Command::new(env!("CARGO_BIN_EXE_pourlab")).args(["tui", "--demo"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("needs a terminal") && err.contains("pourlab run"), "{err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_pourlab"))
+        .args(["gui", "--demo"])
+        .env_remove("DISPLAY")
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("needs a display") && err.contains("pourlab tui"), "{err}");
+}
+
+/// `replay --tui --compare` is refused (the TUI draws one file), a missing compare file is
+/// an error, and the file's own problems come before the mode's.
+#[test]
+fn replay_compare_in_the_tui_is_refused_and_a_missing_file_is_an_error() {
+    let example = concat!(env!("CARGO_MANIFEST_DIR"), "/../sessions/example-session.ron");
+    let o = pourlab(&["replay", example, "--tui", "--compare", "surely-missing.ron"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cannot read surely-missing.ron"), "{}", stderr(&o));
+    let o = pourlab(&["replay", example, "--tui", "--compare", example]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("`--compare` is drawn by the GUI only"), "{}", stderr(&o));
+}
