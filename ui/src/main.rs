@@ -430,8 +430,11 @@ Answers at the terminal (each prompt lists the ones it takes):
   c            confirm a flagged typed value; after a failed save: continue unsaved
   y            after a fault: retry the trial (the arm first returns to the start pose); after a failed save: retry it
   s            skip the trial
-  q            abort: motion stops, the file is saved, `pourlab run --resume FILE` continues
-Anything else is not taken as an answer: the prompt is asked again.
+  q            abort, at any time (also while the arm moves: q + Enter): motion stops, the attempt is
+               recorded, the file is saved, `pourlab run --resume FILE` continues
+Anything else is not taken as an answer: the prompt is asked again. Lines typed ahead wait for
+their question. While the arm moves, one line shows how far the motion is.
+Ctrl-C (or SIGTERM) in a headless run (--auto-accept) is an abort too: exit 130.
 The GUI (`pourlab gui`) and the TUI (`pourlab tui`, `?` for its keys) run the same sessions.";
 
 /// What `sim-hardware --help` adds: the faults it can inject.

@@ -375,54 +375,113 @@ fn follow(handle: &RunnerHandle, mut on: impl FnMut(&Snapshot)) {
 /// Prints what the runner's snapshots say, answers prompts (from the terminal, or — in a
 /// headless run — by aborting when a person is needed), until the runner ends. Returns the
 /// session and, if the run had to stop for a person, why.
+///
+/// The terminal is read on its own thread, so a line typed while the arm moves is acted on
+/// at once: `q` aborts (the motion stops, the attempt is recorded, the file saved) without
+/// waiting for the next question. While the arm moves, one line shows how far it is.
 fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session, Option<String>)> {
     let mut printed: Option<usize> = None;
     let mut asked = None;
     let mut stop = None;
-    let stdin = std::io::stdin();
-    follow(&handle, |snap| {
-        print_progress(snap, &mut printed, verbose);
-        if snap.runner.done {
-            return;
-        }
-        let Some(p) = snap.view.prompt.clone() else { return };
-        if asked == Some(p.id) {
-            return;
-        }
-        asked = Some(p.id);
-        if headless {
-            let why = match &p.kind {
-                PromptKind::Fault { kind: FaultKind::SaveFailed, message, .. } => {
-                    format!(
-                        "{message}: stopped before the next motion ({} trials done)",
-                        snap.view.progress.trials_done
-                    )
-                }
-                PromptKind::Fault { kind, message, .. } => format!("{kind}: {message} — a person has to decide"),
-                _ => format!("the session asks \"{}\", and a headless run cannot answer", question(&p).trim_end()),
-            };
-            stop = Some(why);
-            // abort (saving if it can) and end, even if that save fails too
-            handle.control(Control::Shutdown);
-            return;
-        }
-        let ev = loop {
-            print!("{}", question(&p));
-            let _ = std::io::stdout().flush();
-            let mut line = String::new();
-            match stdin.lock().read_line(&mut line) {
-                Ok(0) | Err(_) => {
-                    println!("\nend of input: aborting (the file resumes)");
-                    break OperatorEvent::Abort;
-                }
-                Ok(_) => match answer_of(&p, &line) {
-                    Some(ev) => break ev,
-                    None => println!("`{}` is not an answer here (see `pourlab run --help`)", line.trim()),
-                },
+    let lines = if headless { None } else { Some(stdin_lines()) };
+    let mut prompt: Option<Prompt> = None;
+    let mut answered = None;
+    let mut pending: std::collections::VecDeque<Option<String>> = std::collections::VecDeque::new();
+    let mut aborting = false;
+    let mut moving_shown = false;
+    let mut revision = 0;
+    loop {
+        let snap = handle.wait_newer(revision, Duration::from_millis(50));
+        if let Some(snap) = &snap {
+            revision = snap.revision;
+            if moving_shown && !matches!(snap.view.phase, pourlab::session::view::Phase::Moving { .. }) {
+                println!();
+                moving_shown = false;
             }
-        };
-        handle.send(ev);
-    });
+            print_progress(snap, &mut printed, verbose);
+            if snap.runner.done {
+                break;
+            }
+            if let pourlab::session::view::Phase::Moving { since_s, duration_s } = snap.view.phase
+                && verbose
+                && !headless
+            {
+                let t = (snap.view.now_s - since_s).clamp(0.0, duration_s);
+                print!(
+                    "\r  trial {}: moving {t:4.1} / {duration_s:.1} s (q + Enter aborts)",
+                    snap.view.progress.trials_done + 1
+                );
+                let _ = std::io::stdout().flush();
+                moving_shown = true;
+            }
+            // a prompt already answered stays in the view until the runner took the answer
+            prompt = snap.view.prompt.clone().filter(|p| Some(p.id) != answered);
+            if let Some(p) = &prompt
+                && asked != Some(p.id)
+            {
+                asked = Some(p.id);
+                if headless {
+                    let why = match &p.kind {
+                        PromptKind::Fault { kind: FaultKind::SaveFailed, message, .. } => format!(
+                            "{message}: stopped before the next motion ({} trials done)",
+                            snap.view.progress.trials_done
+                        ),
+                        PromptKind::Fault { kind, message, .. } => {
+                            format!("{kind}: {message} — a person has to decide")
+                        }
+                        _ => {
+                            format!("the session asks \"{}\", and a headless run cannot answer", question(p).trim_end())
+                        }
+                    };
+                    stop = Some(why);
+                    // abort (saving if it can) and end, even if that save fails too
+                    handle.control(Control::Shutdown);
+                } else {
+                    print!("{}", question(p));
+                    let _ = std::io::stdout().flush();
+                }
+            }
+        } else if handle.is_done() {
+            break;
+        }
+        let Some(lines) = &lines else { continue };
+        // lines typed ahead wait for their question; `q` acts at once, also mid-motion
+        pending.extend(lines.try_iter());
+        if prompt.is_none()
+            && !aborting
+            && let Some(k) = pending.iter().position(|l| l.as_deref().is_some_and(|l| l.trim() == "q"))
+        {
+            pending.drain(..=k);
+            println!("\naborting: the motion stops and the session is saved (the file resumes)");
+            aborting = true;
+            handle.send(OperatorEvent::Abort);
+            continue;
+        }
+        while let Some(p) = prompt.clone() {
+            let Some(line) = pending.pop_front() else { break };
+            let ev = match line {
+                None if aborting => break,
+                None => {
+                    println!("\nend of input: aborting (the file resumes)");
+                    OperatorEvent::Abort
+                }
+                Some(l) => match answer_of(&p, &l) {
+                    Some(ev) => ev,
+                    None => {
+                        println!("`{}` is not an answer here (see `pourlab run --help`)", l.trim());
+                        print!("{}", question(&p));
+                        let _ = std::io::stdout().flush();
+                        continue;
+                    }
+                },
+            };
+            aborting |= matches!(ev, OperatorEvent::Abort);
+            // an answer closes its prompt: the next line waits for the next question
+            answered = Some(p.id);
+            prompt = None;
+            handle.send(ev);
+        }
+    }
     let session = handle.join().map_err(|e| anyhow!("{e}"))?;
     if verbose {
         for t in &session.trials()[printed.unwrap_or(0).min(session.trials().len())..] {
@@ -430,6 +489,26 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
         }
     }
     Ok((session, stop))
+}
+
+/// The terminal's lines, read on their own thread (`None` at the end of input).
+fn stdin_lines() -> std::sync::mpsc::Receiver<Option<String>> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let spawned = std::thread::Builder::new().name("stdin".into()).spawn(move || {
+        let stdin = std::io::stdin();
+        loop {
+            let mut line = String::new();
+            let got = stdin.lock().read_line(&mut line);
+            let end = matches!(got, Ok(0) | Err(_));
+            if tx.send((!end).then_some(line)).is_err() || end {
+                return;
+            }
+        }
+    });
+    if let Err(e) = spawned {
+        eprintln!("note: cannot read the terminal ({e}): answer in the GUI or TUI instead");
+    }
+    rx
 }
 
 /// Prints a line for every trial completed since the last call: the detailed one for the

@@ -265,3 +265,65 @@ fn check_session_names_fault_kinds_and_reading_errors() {
     assert!(text.contains("faults by kind: robot fault 1"), "{text}");
     assert!(text.contains("reading errors 1: reading deadline passed"), "{text}");
 }
+
+/// `q` typed while the arm moves in an interactive `run` aborts at once: the motion is cut
+/// short (the attempt ends before the trajectory could have finished, with no reading),
+/// the interrupted attempt is in the file, and the exit names the command that continues.
+#[test]
+fn q_during_a_motion_stops_it_at_once_and_the_file_says_so() {
+    use std::io::Write as _;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s.ron");
+    let out_s = out.to_str().unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_pourlab"))
+        .args(["run", "--config", CONFIG, "--out", out_s, "--sim", "--epochs", "1", "--speed", "1"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let reader = {
+        let (seen, mut pipe) = (seen.clone(), child.stdout.take().unwrap());
+        std::thread::spawn(move || {
+            let mut buf = [0u8; 256];
+            while let Ok(n) = std::io::Read::read(&mut pipe, &mut buf) {
+                if n == 0 {
+                    break;
+                }
+                seen.lock().unwrap().push_str(&String::from_utf8_lossy(&buf[..n]));
+            }
+        })
+    };
+    let wait_for = |what: &str| {
+        let t0 = Instant::now();
+        while !seen.lock().unwrap().contains(what) {
+            assert!(t0.elapsed() < Duration::from_secs(60), "never printed {what:?}: {}", seen.lock().unwrap());
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    };
+    let mut stdin = child.stdin.take().unwrap();
+    // the first trial asks to prepare: Enter; then tare 0.5 s, upload, 5 s of motion
+    wait_for("press Enter");
+    writeln!(stdin).unwrap();
+    wait_for("moving");
+    writeln!(stdin, "q").unwrap();
+    let status = child.wait().unwrap();
+    reader.join().unwrap();
+    let stdout = seen.lock().unwrap().clone();
+    assert!(status.success() || status.code() == Some(1), "{stdout}");
+    assert!(stdout.contains("aborting: the motion stops"), "{stdout}");
+    assert!(stdout.contains(&format!("pourlab run --resume {out_s}")), "{stdout}");
+    let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(f.status, SessionStatus::Aborted, "{stdout}");
+    assert_eq!(f.trials.len(), 0, "{stdout}");
+    let t = &f.interrupted[0];
+    assert!(t.readings.is_empty(), "no reading of a stopped pour: {:?}", t.readings);
+    // the trial was planned at started_s; tare + upload + the whole motion take 5.55 s
+    assert!(
+        t.finished_s - t.started_s < 5.5,
+        "aborted at {} s, after the motion could have ended",
+        t.finished_s - t.started_s
+    );
+}
