@@ -512,10 +512,11 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
     }
     lines.extend([
         Line::from(format!(
-            "arm {} · {}{}",
+            "arm {} · {}{}{}",
             if d.arm.connected { "connected" } else { "NOT CONNECTED" },
             if d.arm.ready { "ready" } else { "not ready" },
-            if d.arm.estop { " · E-STOP" } else { "" }
+            if d.arm.estop { " · E-STOP" } else { "" },
+            d.arm.held_fault.map(|k| format!(" · HOLDS A FAULT ({k}): waits for READY or a reset")).unwrap_or_default()
         )),
         Line::from(match d.arm.pose {
             Some(p) => format!("pose y {:+.3} z {:+.3} φ {:.2}", p.y_m, p.z_m, p.phi_rad),

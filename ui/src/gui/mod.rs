@@ -280,11 +280,20 @@ impl GuiApp {
             if d.arm.ready { "ready" } else { "not ready" },
             if d.arm.estop { "E-STOP ACTIVE" } else { "no e-stop" }
         ));
+        if let Some(k) = d.arm.held_fault {
+            ui.colored_label(
+                Color32::from_rgb(200, 20, 20),
+                format!("the bridge holds a fault ({k}): nothing moves until its READY, or a reset"),
+            );
+        }
         ui.label(match d.arm.pose {
             Some(p) => format!("pose y {:+.3} m, z {:+.3} m, φ {:.2} rad", p.y_m, p.z_m, p.phi_rad),
             None => "pose: moving / unknown".into(),
         });
-        if ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked() {
+        if ui
+            .add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop"))
+            .clicked()
+        {
             self.front.act(Action::ResetEStop);
         }
         ui.heading("scale");
