@@ -16,13 +16,15 @@ struct Script {
     s: Session,
     now_s: f64,
     sent: Vec<Command>,
+    /// Confirm every save at once (off: the test confirms).
+    confirm_saves: bool,
 }
 
 impl Script {
     fn new() -> Self {
         let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
         cfg.schedule.epochs = 1;
-        Self { s: Session::new(cfg).unwrap(), now_s: 0.0, sent: Vec::new() }
+        Self { s: Session::new(cfg).unwrap(), now_s: 0.0, sent: Vec::new(), confirm_saves: true }
     }
 
     fn start_pose(&self) -> Pose {
@@ -37,7 +39,9 @@ impl Script {
         let _ = self.s.handle(ev, self.now_s);
         let mut out = Vec::new();
         while let Some(c) = self.s.poll_command() {
-            if let Command::Notice(Notice::Save { id }) = &c {
+            if let Command::Notice(Notice::Save { id }) = &c
+                && self.confirm_saves
+            {
                 let id = *id;
                 out.push(c);
                 let _ = self.s.handle(Event::Shell(ShellEvent::Saved { id }), self.now_s);
@@ -183,20 +187,46 @@ fn a_fault_that_clears_is_retried_on_ready() {
     assert!(t.s.arm().may_move());
 }
 
-/// `FAULT -` between trials (no request in flight): nothing is uploaded until `READY`.
+/// `FAULT -` between trials (after trial 1 is read, before its save is confirmed): the
+/// operator's retry does not move the arm either; the next upload goes out only on `READY`.
 #[test]
-fn an_unsolicited_fault_between_trials_holds_the_next_upload() {
+fn an_unsolicited_fault_between_trials_holds_the_next_upload_until_ready() {
     let mut t = Script::new();
-    t.feed(0.0, Event::Operator(OperatorEvent::Start));
-    let pose = t.start_pose();
-    t.robot(0.1, RobotEvent::Connected { pose });
-    let out = t.robot(0.1, RobotEvent::Ready);
-    let tare = tare_id(&out).unwrap();
-    t.robot(0.1, RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: "FAULT - LIMIT_SWITCH".into() });
-    let out = t.feed(0.5, Event::Scale(ScaleEvent::Tared { id: tare, tare_g: 150.0 }));
-    assert!(!out.iter().any(Command::is_motion), "{out:?}");
+    let start = t.run_to_start();
+    t.robot(0.0, RobotEvent::Started { id: start });
+    let end = t.trial_end();
+    t.robot(5.0, RobotEvent::Done { id: start, pose: end });
+    let out = t.deadlines_until(t.now_s + 2.0);
+    let read = out
+        .iter()
+        .find_map(|c| if let Command::Scale(ScaleCommand::Read { id, .. }) = c { Some(*id) } else { None })
+        .expect("a reading after the observed motion");
+    t.confirm_saves = false;
+    let out = t.feed(
+        0.1,
+        Event::Scale(ScaleEvent::Reading {
+            id: read,
+            grams: 120.0,
+            stable: true,
+            mode: pourlab::session::protocol::ReadMode::Stable,
+        }),
+    );
+    let save = out
+        .iter()
+        .find_map(|c| if let Command::Notice(Notice::Save { id }) = c { Some(*id) } else { None })
+        .expect("trial 1 is saved");
+    assert_eq!(t.s.trials().len(), 1);
+    let moved = t.motions();
+    t.robot(0.05, RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: "FAULT - LIMIT_SWITCH".into() });
+    t.feed(0.05, Event::Shell(ShellEvent::Saved { id: save }));
+    t.confirm_saves = true;
+    let p = t.s.prompt().cloned().expect("a fault between trials asks a person");
+    let out = t.feed(0.5, Event::Operator(p.answer(pourlab::session::protocol::Answer::RetryTrial)));
+    assert!(!out.iter().any(Command::is_motion), "no motion to a faulted arm after the retry: {out:?}");
+    assert_eq!(t.motions(), moved);
+    assert_eq!(t.s.state(), State::WaitingForRobot);
     let out = t.robot(0.5, RobotEvent::Ready);
-    assert!(tare_id(&out).is_some() || upload_id(&out).is_some(), "goes on after READY: {out:?}");
+    assert!(out.iter().any(Command::is_motion), "the move back goes out on READY: {out:?}");
 }
 
 /// `DONE` for the start in flight before `STARTED` (a bridge that guesses ids): a fault;
@@ -256,9 +286,15 @@ fn err_for_the_start_in_flight_is_its_fault() {
         0.01,
         RobotEvent::Fault { id: Some(start), kind: FaultKind::RobotFault, message: "bridge: NO_TRAJECTORY".into() },
     );
-    assert_eq!(t.s.ignored().len(), ignored);
+    assert_eq!(t.s.ignored().len(), ignored, "the ERR is not an ignored reply");
     assert!(t.s.current().unwrap().faults.iter().any(|f| f.message.contains("NO_TRAJECTORY")));
+    assert!(matches!(t.s.arm(), ArmState::Faulted { .. }), "{:?}", t.s.arm());
+    // a DONE for that start arriving late is a stale reply, never a motion
+    let end = t.trial_end();
+    t.robot(5.0, RobotEvent::Done { id: start, pose: end });
+    t.deadlines_until(t.now_s + 5.0);
     assert_eq!(t.reads(), 0);
+    assert!(t.s.ignored().len() > ignored, "the late DONE is recorded as ignored");
 }
 
 /// A clean motion: STARTED, PROGRESS inside the workspace, DONE at the end → a reading.
@@ -274,10 +310,11 @@ fn an_observed_motion_is_read() {
     assert_eq!(t.reads(), 1);
 }
 
-/// A reset clears a held fault: the bridge's `RELEASED` leaves the arm not ready, its
-/// `READY` then lets the trial go on.
+/// A reset clears a held fault: the bridge's `RELEASED` leaves the arm not ready; its
+/// `READY` makes it ready, but a reset never restarts motion: nothing moves until the
+/// operator resumes.
 #[test]
-fn a_held_fault_can_be_reset_by_the_operator() {
+fn a_held_fault_can_be_reset_by_the_operator_and_only_resume_moves() {
     let mut t = Script::new();
     let start = t.run_to_start();
     t.robot(0.0, RobotEvent::Started { id: start });
@@ -292,5 +329,42 @@ fn a_held_fault_can_be_reset_by_the_operator() {
     assert!(matches!(t.s.arm(), ArmState::NotReady { .. }));
     t.robot(0.1, RobotEvent::Connected { pose: at });
     let out = t.robot(0.1, RobotEvent::Ready);
+    assert!(t.s.arm().may_move());
+    assert!(out.iter().all(|c| !c.is_motion() && tare_id(std::slice::from_ref(c)).is_none()), "{out:?}");
+    assert!(t.s.allows(pourlab::session::protocol::Action::Resume));
+    let out = t.feed(0.5, Event::Operator(OperatorEvent::Resume));
+    assert!(tare_id(&out).is_some(), "the operator's resume goes on: {out:?}");
+}
+
+/// A reset the bridge refuses (`ERR … STATE`: the fault had cleared already) ends the
+/// reset: the session is not stuck waiting for a `RELEASED` that never comes.
+#[test]
+fn a_refused_reset_ends_the_reset_request() {
+    let mut t = Script::new();
+    let start = t.run_to_start();
+    t.robot(0.0, RobotEvent::Started { id: start });
+    let out = t.robot(1.0, RobotEvent::Fault { id: Some(start), kind: FaultKind::RobotFault, message: "x".into() });
+    let stop = stop_id(&out).unwrap();
+    let at = t.start_pose();
+    t.robot(0.05, RobotEvent::Stopped { id: stop, pose: at });
+    let out = t.feed(0.1, Event::Operator(OperatorEvent::ResetEStop));
+    let reset = out
+        .iter()
+        .find_map(|c| if let Command::Robot(RobotCommand::Reset { id }) = c { Some(*id) } else { None })
+        .unwrap();
+    t.robot(
+        0.05,
+        RobotEvent::Fault {
+            id: Some(reset),
+            kind: FaultKind::RobotFault,
+            message: "bridge refused RESET: STATE".into(),
+        },
+    );
+    assert_eq!(t.s.robot_request(), None, "the reset is over");
+    // the bridge is ready after all (the client's STATE says so); the operator asked for a
+    // reset, so nothing moves until they resume
+    let out = t.robot(0.1, RobotEvent::Ready);
+    assert!(out.iter().all(|c| !c.is_motion() && tare_id(std::slice::from_ref(c)).is_none()), "{out:?}");
+    let out = t.feed(0.1, Event::Operator(OperatorEvent::Resume));
     assert!(tare_id(&out).is_some(), "{out:?}");
 }

@@ -270,8 +270,8 @@ enum Internal {
     Hello,
     Limits,
     State,
-    /// A `STATE` that only refreshes the mirrored mode (after an `ERR`, a `STOPPED` or a
-    /// `RELEASED`), without announcing a new connection.
+    /// A `STATE` that only refreshes the mirrored mode (after an `ERR`, a `REJECTED` or a
+    /// `STOPPED`), without announcing a new connection.
     Refresh,
     Enable,
     EStop,
@@ -619,10 +619,19 @@ impl ClientCore {
             RobotCommand::Upload { id, trajectory, .. } => {
                 let refusal = self.motion_refusal("TRAJ").or_else(|| self.client_check(trajectory).err());
                 if let Some(r) = refusal {
-                    if matches!(r, ClientRefusal::Check(_)) {
-                        self.stats.client_refusals += 1;
-                    }
-                    self.events.push_back(RobotEvent::Rejected { id: *id, reason: r.to_string() });
+                    let ev = match &r {
+                        // the bridge is not ready: a fault of the arm, so that the session
+                        // waits for its READY instead of uploading again at once
+                        ClientRefusal::NotReady { .. } => {
+                            RobotEvent::Fault { id: Some(*id), kind: FaultKind::RobotFault, message: r.to_string() }
+                        }
+                        ClientRefusal::Check(_) => {
+                            self.stats.client_refusals += 1;
+                            RobotEvent::Rejected { id: *id, reason: r.to_string() }
+                        }
+                        ClientRefusal::NotConnected { .. } => RobotEvent::Rejected { id: *id, reason: r.to_string() },
+                    };
+                    self.events.push_back(ev);
                     self.last_refusal = Some(r);
                     return;
                 }
@@ -724,6 +733,11 @@ impl ClientCore {
     /// Asks the bridge for its mode (after something that leaves it unknown).
     fn refresh_mode(&mut self, now_s: f64) {
         self.mode = None;
+        self.ask_mode(now_s);
+    }
+
+    /// Asks the bridge for its mode, keeping the mirrored one until the reply.
+    fn ask_mode(&mut self, now_s: f64) {
         if self.announced && !self.internal.iter().any(|(_, w, _)| *w == Internal::Refresh) {
             self.internal_request(Internal::Refresh, now_s);
         }
@@ -868,9 +882,14 @@ impl ClientCore {
             BridgeMsg::Rejected { id, code, text } => {
                 self.answered(id);
                 self.deliver(RobotEvent::Rejected { id, reason: bridge_reason(code, &text) });
+                // a refusal may mean the bridge is not where the client thinks (STATE, BUSY)
+                self.refresh_mode(now_s);
             }
             BridgeMsg::Started { id } => {
-                self.mode = Some(ArmMode::Moving);
+                // only the START in flight moves the mirror: a late or stray STARTED does not
+                if self.in_flight == Some(id) && self.mode == Some(ArmMode::Ready) {
+                    self.mode = Some(ArmMode::Moving);
+                }
                 self.deliver(RobotEvent::Started { id });
             }
             BridgeMsg::Progress { id, t_s, pose } => {
@@ -879,18 +898,24 @@ impl ClientCore {
             }
             BridgeMsg::Done { id, pose } => {
                 self.last_pose = Some(pose);
-                self.mode = Some(ArmMode::Ready);
+                // only the end of the motion in flight makes the mirror READY: a duplicated
+                // or stale DONE after a FAULT must not
+                if self.in_flight == Some(id) && self.mode == Some(ArmMode::Moving) {
+                    self.mode = Some(ArmMode::Ready);
+                }
                 self.answered(id);
                 self.deliver(RobotEvent::Done { id, pose });
             }
             BridgeMsg::Stopped { id, pose } => {
                 self.last_pose = Some(pose);
-                // a stop ends a motion in READY; a held fault or an e-stop stays
+                // a stop ends a motion in READY; a held fault or an e-stop stays until the
+                // bridge's STATE (asked now) says otherwise
                 if self.mode == Some(ArmMode::Moving) {
                     self.mode = Some(ArmMode::Ready);
                 }
                 self.answered(id);
                 self.deliver(RobotEvent::Stopped { id, pose });
+                self.ask_mode(now_s);
             }
             BridgeMsg::EStop { id } => {
                 if let Some(id) = id {
@@ -912,7 +937,8 @@ impl ClientCore {
                 }
             }
             BridgeMsg::Ready => {
-                if self.announced {
+                // an e-stop is left only by RESET (then STATE): a READY in e-stop is not believed
+                if self.announced && self.mode != Some(ArmMode::EStop) {
                     self.mode = Some(ArmMode::Ready);
                 }
                 self.deliver(RobotEvent::Ready);
@@ -972,7 +998,9 @@ impl ClientCore {
         let reason = bridge_reason(code, text);
         let Some(id) = id else {
             let message = format!("bridge could not read a line the client sent: {reason}");
-            return self.deliver(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message });
+            self.deliver(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message });
+            // the session now waits for READY: ask whether the bridge is
+            return self.refresh_mode(now_s);
         };
         if let Some(k) = self.internal.iter().position(|(i, _, _)| *i == id) {
             let (_, what, _) = self.internal.remove(k);
@@ -983,6 +1011,7 @@ impl ClientCore {
                 Internal::Enable | Internal::EStop => {
                     self.last_problem = Some(problem.clone());
                     self.deliver(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: problem });
+                    self.refresh_mode(now_s);
                 }
             };
         }

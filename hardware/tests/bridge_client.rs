@@ -214,12 +214,21 @@ fn replies_map_to_events_with_the_ids_of_the_commands() {
         assert_eq!(events(&mut c), [expected], "{line}");
     }
     assert_eq!(c.last_pose(), Some(p));
-    // An ERR is mapped to the command it refuses (READY first: the client sends no START
-    // to an arm in e-stop).
+    // the STOPPED and the REJECTED above asked the bridge's mode
+    assert!(lines_out(&mut c).iter().all(|l| l.starts_with("STATE ")));
+    // a READY while the bridge is in e-stop is not believed (only RESET, then STATE, leaves
+    // it): no START
     c.line_in("READY", 0.29);
     assert_eq!(events(&mut c), [RobotEvent::Ready]);
+    c.command(&RobotCommand::Start { id: id(19), motion: Motion::Trial(0) }, 0.29);
+    assert!(lines_out(&mut c).is_empty());
+    assert!(
+        matches!(&events(&mut c)[..], [RobotEvent::Fault { id: Some(RequestId(19)), message, .. }] if message.contains("ESTOP"))
+    );
+    // An ERR is mapped to the command it refuses (on a fresh, ready link).
+    let mut c = ready_core(SafetyLimits::default(), START);
     c.command(&RobotCommand::Start { id: id(20), motion: Motion::Trial(0) }, 0.3);
-    let safe = gated(p, p, &SafetyLimits::default(), 0.1);
+    let safe = gated(START, START, &SafetyLimits::default(), 0.1);
     c.command(&upload(21, safe), 0.3);
     lines_out(&mut c);
     c.line_in("ERR 20 ESTOP e-stop active", 0.3);
@@ -449,6 +458,8 @@ fn an_upload_not_starting_at_the_last_reported_pose_is_refused() {
     // The arm reports it moved.
     bridge(&mut c, BridgeMsg::Stopped { id: id(2), pose: Pose::new(-0.3, 0.0, 0.3) }, 0.1);
     events(&mut c);
+    let asked = lines_out(&mut c);
+    assert!(asked.len() == 1 && asked[0].starts_with("STATE "), "a STOPPED asks the mode: {asked:?}");
     let safe = gated(START, Pose::new(-0.3, 0.05, 1.0), &strict(), 0.5);
     c.command(&upload(6, safe), 0.2);
     assert!(lines_out(&mut c).is_empty());
@@ -947,11 +958,14 @@ fn sim_estop_mid_trajectory_holds_until_reset() {
     });
     let held = held.unwrap_or_else(|| panic!("a last PROGRESS with the holding pose: {ev:?}"));
     assert!(held.phi_rad > START.phi_rad && held.phi_rad < 2.2, "halfway: {held:?}");
-    // Motion is refused until RESET.
+    // Motion is refused until RESET: by the client already (its mirror says ESTOP), so
+    // nothing reaches the bridge.
     let from_held = gated(held, START, &SafetyLimits::default(), 1.0);
     c.send(&upload(3, from_held.clone()));
-    let ev = until(&c, "Rejected", |e| matches!(e, RobotEvent::Rejected { .. }));
-    assert!(matches!(ev.last(), Some(RobotEvent::Rejected { id: RequestId(3), reason }) if reason.contains("ESTOP")));
+    let ev = until(&c, "the refusal", |e| matches!(e, RobotEvent::Fault { id: Some(RequestId(3)), .. }));
+    assert!(
+        matches!(ev.last(), Some(RobotEvent::Fault { message, .. }) if message.contains("client: TRAJ was not sent") && message.contains("ESTOP"))
+    );
     c.send(&RobotCommand::Reset { id: id(4) });
     let ev = until(&c, "Ready", |e| *e == RobotEvent::Ready);
     assert_eq!(ev, [RobotEvent::EStopReleased, RobotEvent::Connected { pose: held }, RobotEvent::Ready]);
@@ -1218,4 +1232,59 @@ fn a_bridge_at_another_time_scale_is_refused_naming_both() {
             assert!(lines_out(&mut c).iter().any(|l| l.starts_with("LIMITS")));
         }
     }
+}
+
+/// The mirrored mode moves only with the motion in flight: a duplicated `DONE` after a
+/// `FAULT`, or a late `STARTED` after `DONE`, changes nothing; a `REJECTED` or an `ERR -`
+/// makes the client ask the bridge's mode; a `STOPPED` in `FAULT` keeps `FAULT` until the
+/// bridge's `STATE` says otherwise.
+#[test]
+fn stale_replies_never_open_the_client_gate() {
+    let motion = Motion::Trial(0);
+    let mut c = ready_core(SafetyLimits::default(), START);
+    c.command(&RobotCommand::Start { id: id(5), motion }, 0.1);
+    lines_out(&mut c);
+    c.line_in("STARTED 5", 0.11);
+    c.line_in("DONE 5 -0.34 0.0 0.3", 0.12);
+    assert_eq!(c.bridge_mode(), Some(ArmMode::Ready));
+    c.line_in("FAULT - LIMIT_SWITCH J3", 0.13);
+    c.line_in("DONE 5 -0.34 0.0 0.3", 0.14);
+    assert_eq!(c.bridge_mode(), Some(ArmMode::Fault), "a duplicated DONE does not clear a fault");
+    c.line_in("STARTED 5", 0.15);
+    assert_eq!(c.bridge_mode(), Some(ArmMode::Fault), "nor does a late STARTED");
+    events(&mut c);
+    c.command(&RobotCommand::Start { id: id(6), motion }, 0.16);
+    assert!(lines_out(&mut c).is_empty(), "no START to a faulted bridge");
+    events(&mut c);
+    // a STOP in FAULT: STOPPED keeps FAULT and asks the mode
+    c.command(&RobotCommand::Stop { id: id(7) }, 0.17);
+    assert_eq!(lines_out(&mut c), ["STOP 7"]);
+    c.line_in("STOPPED 7 -0.34 0.0 0.3", 0.18);
+    assert_eq!(c.bridge_mode(), Some(ArmMode::Fault));
+    let asked = lines_out(&mut c);
+    assert!(asked.len() == 1 && asked[0].starts_with("STATE "), "{asked:?}");
+    bridge(&mut c, BridgeMsg::State { id: id_of(&asked[0]), mode: ArmMode::Ready, pose: START }, 0.19);
+    assert_eq!(c.bridge_mode(), Some(ArmMode::Ready));
+    assert!(events(&mut c).contains(&RobotEvent::Ready), "the bridge's READY is passed on");
+    // REJECTED (the bridge was disabled from its console): the mode is asked again
+    let safe = gated(START, START, &SafetyLimits::default(), 0.1);
+    c.command(&upload(8, safe.clone()), 0.2);
+    lines_out(&mut c);
+    c.line_in("REJECTED 8 STATE disabled from the console", 0.21);
+    assert_eq!(c.bridge_mode(), None);
+    let asked = lines_out(&mut c);
+    assert!(asked.len() == 1 && asked[0].starts_with("STATE "), "{asked:?}");
+    events(&mut c);
+    c.command(&upload(9, safe), 0.22);
+    assert!(lines_out(&mut c).is_empty(), "no TRAJ while the mode is unknown");
+    assert!(
+        matches!(&events(&mut c)[..], [RobotEvent::Fault { id: Some(RequestId(9)), .. }]),
+        "a not-ready refusal is a fault (the session waits for READY)"
+    );
+    bridge(&mut c, BridgeMsg::State { id: id_of(&asked[0]), mode: ArmMode::Disabled, pose: START }, 0.23);
+    assert_eq!(c.bridge_mode(), Some(ArmMode::Disabled));
+    // ERR - (the bridge could not read a line): the mode is asked too
+    c.line_in("ERR - SYNTAX unknown message", 0.24);
+    let asked = lines_out(&mut c);
+    assert!(asked.len() == 1 && asked[0].starts_with("STATE "), "{asked:?}");
 }

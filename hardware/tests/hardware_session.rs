@@ -88,7 +88,7 @@ struct Run {
 /// Runs a session of `epochs` against the simulators with `faults`, answering every fault
 /// prompt as an operator would: reset an e-stop, then retry the trial once the arm is back.
 fn run(epochs: usize, faults: &str) -> Run {
-    run_within(epochs, faults, Duration::from_secs(240))
+    run_within(epochs, faults, Duration::from_secs(120))
 }
 
 /// [`run`], failing if it takes longer than `limit` (wall time).
@@ -120,10 +120,20 @@ fn run_within(epochs: usize, faults: &str, limit: Duration) -> Run {
     let t0 = Instant::now();
     let mut rev = 0;
     let mut sent: Vec<(u64, Action)> = Vec::new();
+    let mut last: Option<String> = None;
     while !h.is_done() {
-        assert!(t0.elapsed() < limit, "the session did not complete within {limit:?}");
+        assert!(
+            t0.elapsed() < limit,
+            "the session did not complete within {limit:?}; last: {}",
+            last.as_deref().unwrap_or("no view")
+        );
         let Some(s) = h.wait_newer(rev, Duration::from_millis(200)) else { continue };
         rev = s.revision;
+        let recent: Vec<String> = s.view.log.iter().rev().take(8).map(|l| l.text.clone()).collect();
+        last = Some(format!(
+            "{:?}, prompt {:?}, actions {:?}, arm {:?}, log (newest first) {recent:?}",
+            s.view.phase, s.view.prompt, s.view.actions, s.view.devices.arm
+        ));
         let Some(p) = s.view.prompt.clone() else { continue };
         let (action, event) = match &p.kind {
             PromptKind::Fault { .. } if s.view.actions.contains(&Action::ResetEStop) => {

@@ -366,6 +366,9 @@ pub struct LogEntry {
     pub text: String,
 }
 
+/// How long before a lost link the client's fault may be that loss's cause (s).
+const LINK_CAUSE_WINDOW_S: f64 = 0.5;
+
 /// Lines kept in the session's log.
 pub const LOG_LEN: usize = 200;
 
@@ -406,6 +409,9 @@ pub struct Session {
     pub(super) reading_attempts: u32,
     reading_retries: u32,
     returns: u32,
+    /// A reset (of an e-stop or a held fault) never restarts motion: after one, the arm may
+    /// become ready, but nothing moves until the operator resumes or retries.
+    hold_after_reset: bool,
     pub(super) now_s: f64,
     pub(super) log: VecDeque<LogEntry>,
     pub(super) field_cache: FieldCache,
@@ -454,6 +460,7 @@ impl Session {
             reading_attempts: 0,
             reading_retries: 0,
             returns: 0,
+            hold_after_reset: false,
             now_s: 0.0,
             log: VecDeque::new(),
             field_cache: FieldCache::default(),
@@ -528,6 +535,13 @@ impl Session {
         s.initial = first_plan.and_then(|p| s.shown_of(&p));
         s.shown = last_plan.and_then(|p| s.shown_of(&p));
         s.best = best_plan.and_then(|(c, p)| s.shown_of(&p).map(|sh| (c, sh)));
+        // the clock goes on from the latest time anything was recorded
+        for t in &interrupted {
+            s.now_s = s.now_s.max(t.finished_s);
+        }
+        for f in &session_faults {
+            s.now_s = s.now_s.max(f.at_s);
+        }
         s.interrupted = interrupted;
         s.session_faults = session_faults;
         if s.schedule.is_done() {
@@ -583,6 +597,12 @@ impl Session {
                         | State::Confirming
                         | State::Faulted
                 ))
+    }
+
+    /// True after a reset until the operator resumes or retries: the arm may be ready, but
+    /// nothing moves by itself.
+    pub fn hold_after_reset(&self) -> bool {
+        self.hold_after_reset
     }
 
     /// True while a pause is requested.
@@ -720,13 +740,13 @@ impl Session {
         match action {
             Action::Start => self.state == State::Idle && !self.paused,
             Action::Pause => self.started && !self.paused && !terminal,
-            Action::Resume => self.paused && !terminal,
+            Action::Resume => (self.paused || self.hold_after_reset) && !terminal,
             Action::Stop => self.motion_in_progress(),
             Action::Abort => !terminal,
             Action::EStop => true,
             Action::ResetEStop => {
-                matches!(self.arm, ArmState::EStop { .. } | ArmState::Faulted { .. })
-                    && !matches!(self.robot_req, Some(RobotRequest::Resetting { .. }))
+                // not while another request (a stop) is in flight: its reply must not be lost
+                matches!(self.arm, ArmState::EStop { .. } | ArmState::Faulted { .. }) && self.robot_req.is_none()
             }
             answer => {
                 let Some(p) = &self.prompt else { return false };
@@ -839,6 +859,9 @@ impl Session {
             OperatorEvent::Resume => {
                 self.paused = false;
                 self.note(false, "resumed".into());
+                if std::mem::take(&mut self.hold_after_reset) && self.state == State::WaitingForRobot {
+                    return self.approach();
+                }
                 if self.state == State::Idle && self.started {
                     self.begin_trial()?;
                 }
@@ -864,6 +887,10 @@ impl Session {
                 Ok(())
             }
             OperatorEvent::ResetEStop => {
+                // a reset never restarts motion: nothing moves after it until the operator
+                // resumes or retries
+                self.hold_after_reset = true;
+                self.note(false, "reset requested: once the arm is ready, resume or retry to move it".into());
                 let id = self.new_id();
                 self.robot_req = Some(RobotRequest::Resetting { id });
                 self.commands.push_back(Command::Robot(RobotCommand::Reset { id }));
@@ -906,6 +933,8 @@ impl Session {
             }
             Answer::RetryTrial => {
                 self.decide(Decision::RetryTrial, by, prompted_at);
+                // the operator's retry is the consent a reset asks for
+                self.hold_after_reset = false;
                 self.retry_trial()
             }
             Answer::RetrySave => {
@@ -979,7 +1008,12 @@ impl Session {
                 // as a fault just before: the loss carries that cause
                 let cause = self
                     .last_fault_record()
-                    .filter(|f| f.at_s == self.now_s && f.kind.is_robot() && f.kind != FaultKind::RobotDisconnected)
+                    .filter(|f| {
+                        // the client reports why it drops a link just before the loss: within
+                        // the runner's polling, not necessarily at the same instant
+                        self.now_s - f.at_s <= LINK_CAUSE_WINDOW_S
+                            && matches!(f.kind, FaultKind::RobotFault | FaultKind::Watchdog)
+                    })
                     .map(|f| format!("connection to the robot bridge lost ({}: {})", f.kind, f.message))
                     .unwrap_or_else(|| "connection to the robot bridge lost".into());
                 self.connection(DeviceKind::Robot, false, cause.clone());
@@ -1002,6 +1036,10 @@ impl Session {
                     return self.ignore(event, Refused::StaleReply { id: *id, in_flight: self.robot_request() });
                 }
                 let kind = if kind.is_robot() { *kind } else { FaultKind::RobotFault };
+                // a refused reset ends the reset (the client asks the bridge's mode again)
+                if matches!(self.robot_req, Some(RobotRequest::Resetting { id: rid }) if Some(rid) == *id) {
+                    self.robot_req = None;
+                }
                 // whatever the bridge reports, the arm is not ready until it says READY again
                 if self.arm.is_connected() && kind != FaultKind::RobotDisconnected {
                     self.arm = ArmState::Faulted { kind, since_s: self.now_s, pose: self.arm.pose() };
@@ -1501,7 +1539,7 @@ impl Session {
         if self.current.is_none() {
             return Ok(());
         }
-        if !self.arm.may_move() || self.robot_req.is_some() {
+        if !self.arm.may_move() || self.robot_req.is_some() || self.hold_after_reset {
             self.wait_for_robot();
             return Ok(());
         }

@@ -554,6 +554,8 @@ impl Session {
     fn waiting_why(&self) -> String {
         if let Some(why) = self.arm.why_not() {
             why
+        } else if self.hold_after_reset() {
+            "reset done: resume (or retry) to move the arm — a reset never restarts motion".into()
         } else if self.robot_req.is_some() {
             "waiting for the arm to confirm the stop".into()
         } else {

@@ -278,8 +278,9 @@ fn main() -> std::process::ExitCode {
             .or_else(|| info.payload().downcast_ref::<String>().cloned())
             .unwrap_or_else(|| "a panic without a message".into());
         eprintln!(
-            "pourlab {} failed inside ({payload}{location}). This is a bug: please report it with the command \
-             you ran and this message. A running session's file was saved after its last trial.",
+            "pourlab {}: a thread failed ({payload}{location}). This is a bug: please report it with the \
+             command you ran and this message. (A device thread that fails is reported to the session as a \
+             fault and the session waits for you; a session's file holds every trial saved before.)",
             env!("CARGO_PKG_VERSION")
         );
     }));
@@ -432,8 +433,9 @@ Answers at the terminal (each prompt lists the ones it takes):
   s            skip the trial
   q            abort, at any time (also while the arm moves: q + Enter): motion stops, the attempt is
                recorded, the file is saved, `pourlab run --resume FILE` continues
-Anything else is not taken as an answer: the prompt is asked again. Lines typed ahead wait for
-their question. While the arm moves, one line shows how far the motion is.
+Anything else is not taken as an answer: the prompt is asked again. At a terminal, the questions
+that lead to motion (prepare, fault) take only lines typed after they are shown; piped input is
+taken in order. While the arm moves, one line shows how far the motion is.
 Ctrl-C (or SIGTERM) in a headless run (--auto-accept) is an abort too: exit 130.
 The GUI (`pourlab gui`) and the TUI (`pourlab tui`, `?` for its keys) run the same sessions.";
 

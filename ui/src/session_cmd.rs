@@ -4,7 +4,7 @@
 //! module only prints what the session's view says and turns typed answers into
 //! operator events that name their prompt.
 
-use std::io::{BufRead, Write as _};
+use std::io::{BufRead, IsTerminal as _, Write as _};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -251,7 +251,8 @@ pub fn run(opts: RunOptions) -> Result<()> {
             out.display()
         ),
     }
-    if interrupted.load(Ordering::SeqCst) {
+    // a Ctrl-C that came after the session finished interrupted nothing
+    if interrupted.load(Ordering::SeqCst) && s.state() != State::Finished {
         return Err(Interrupted.into());
     }
     if let Some(why) = stop {
@@ -386,6 +387,8 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
     let lines = if headless { None } else { Some(stdin_lines()) };
     let mut prompt: Option<Prompt> = None;
     let mut answered = None;
+    let interactive = std::io::stdin().is_terminal();
+    let mut actions: Vec<pourlab::session::protocol::Action> = Vec::new();
     let mut pending: std::collections::VecDeque<Option<String>> = std::collections::VecDeque::new();
     let mut aborting = false;
     let mut moving_shown = false;
@@ -414,6 +417,7 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
                 let _ = std::io::stdout().flush();
                 moving_shown = true;
             }
+            actions.clone_from(&snap.view.actions);
             // a prompt already answered stays in the view until the runner took the answer
             prompt = snap.view.prompt.clone().filter(|p| Some(p.id) != answered);
             if let Some(p) = &prompt
@@ -437,6 +441,18 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
                     // abort (saving if it can) and end, even if that save fails too
                     handle.control(Control::Shutdown);
                 } else {
+                    // at a terminal, a line typed before this question was shown must not
+                    // start motion (an extra Enter, a `y` meant for an earlier fault): the
+                    // questions that lead to motion take only lines typed after them.
+                    // Piped input (a script) is taken in order.
+                    if interactive && matches!(p.kind, PromptKind::PrepareTrial { .. } | PromptKind::Fault { .. }) {
+                        pending.extend(lines.iter().flat_map(|l| l.try_iter()));
+                        let eof = pending.iter().any(Option::is_none);
+                        pending.clear();
+                        if eof {
+                            pending.push_back(None);
+                        }
+                    }
                     print!("{}", question(p));
                     let _ = std::io::stdout().flush();
                 }
@@ -460,12 +476,26 @@ fn drive(handle: RunnerHandle, headless: bool, verbose: bool) -> Result<(Session
         while let Some(p) = prompt.clone() {
             let Some(line) = pending.pop_front() else { break };
             let ev = match line {
-                None if aborting => break,
+                None if aborting => {
+                    // the abort's save failed and nobody can answer: end the run (it saves
+                    // if it can)
+                    handle.control(Control::Shutdown);
+                    break;
+                }
                 None => {
                     println!("\nend of input: aborting (the file resumes)");
+                    pending.push_front(None);
                     OperatorEvent::Abort
                 }
                 Some(l) => match answer_of(&p, &l) {
+                    // an answer the session does not take now (a retry during an e-stop)
+                    Some(ev) if !actions.contains(&ev.action()) => {
+                        let now: Vec<&str> = actions.iter().map(|a| a.label()).collect();
+                        println!("`{}` is not possible now (possible: {})", l.trim(), now.join(", "));
+                        print!("{}", question(&p));
+                        let _ = std::io::stdout().flush();
+                        continue;
+                    }
                     Some(ev) => ev,
                     None => {
                         println!("`{}` is not an answer here (see `pourlab run --help`)", l.trim());

@@ -290,10 +290,7 @@ impl GuiApp {
             Some(p) => format!("pose y {:+.3} m, z {:+.3} m, φ {:.2} rad", p.y_m, p.z_m, p.phi_rad),
             None => "pose: moving / unknown".into(),
         });
-        if ui
-            .add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop"))
-            .clicked()
-        {
+        if ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked() {
             self.front.act(Action::ResetEStop);
         }
         ui.heading("scale");
