@@ -8,7 +8,8 @@
 //!   core's in-process simulated robot and scale, and the real drivers below.
 //! * [`link`] — byte links to devices: TCP and serial ports (`tcp://…`, `serial://…`).
 //! * [`mtsics`] / [`scale`] — the Mettler-Toledo MT-SICS subset: line framing and reply
-//!   parsing, and the scale driver (one command in flight, timeouts, late replies dropped).
+//!   parsing, and the scale driver (one command in flight, timeouts, resynchronised with
+//!   `I4` after a timeout or a stray line).
 //! * [`bridge`] / [`robot`] — the PA-10 bridge line protocol (`hardware/PROTOCOL.md`) and
 //!   its client, which re-checks every trajectory against the hardware config's limits
 //!   (the second line of defence) before a byte is sent.
@@ -45,3 +46,15 @@ pub mod storage;
 
 /// Name of the crate, so that the binary can report which hardware layer it links.
 pub const CRATE: &str = "pourlab-hardware";
+
+/// The message of a panic's payload (what the device threads report when one fails, and
+/// what the binary's panic hook prints).
+pub fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_string()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "a panic without a message".into()
+    }
+}

@@ -1215,7 +1215,7 @@ impl RobotClient {
                 if let Err(payload) = std::panic::catch_unwind(worker) {
                     // never a silent hang: the session is told, and every later command is
                     // refused because the worker's channel is gone
-                    let what = panic_text(payload.as_ref());
+                    let what = crate::panic_text(payload.as_ref());
                     let message = format!("the robot client's thread failed ({what}); the link is closed");
                     set_status(&panic_status, format!("PA-10 bridge: {message}"));
                     let _ = panic_events.send(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message });
@@ -1305,17 +1305,6 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     match m.lock() {
         Ok(g) => g,
         Err(p) => p.into_inner(),
-    }
-}
-
-/// The message of a panic payload.
-pub(crate) fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "a panic without a message".into()
     }
 }
 

@@ -1406,17 +1406,6 @@ fn command_id(cmd: &ScaleCommand) -> RequestId {
     }
 }
 
-/// The text of a panic's payload.
-fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "a panic without a message".into()
-    }
-}
-
 struct Worker {
     opener: Opener,
     settings: ScaleSettings,
@@ -1446,7 +1435,7 @@ impl Worker {
     fn run(mut self) {
         let result = catch_unwind(AssertUnwindSafe(|| self.body()));
         if let Err(payload) = result {
-            let what = panic_text(payload.as_ref());
+            let what = crate::panic_text(payload.as_ref());
             self.after_panic(&what);
         }
     }

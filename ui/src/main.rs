@@ -271,12 +271,7 @@ enum Method {
 fn main() -> std::process::ExitCode {
     std::panic::set_hook(Box::new(|info| {
         let location = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
-        let payload = info
-            .payload()
-            .downcast_ref::<&str>()
-            .map(|s| (*s).to_string())
-            .or_else(|| info.payload().downcast_ref::<String>().cloned())
-            .unwrap_or_else(|| "a panic without a message".into());
+        let payload = pourlab_hardware::panic_text(info.payload());
         eprintln!(
             "pourlab {}: a thread failed ({payload}{location}). This is a bug: please report it with the \
              command you ran and this message. (A device thread that fails is reported to the session as a \
