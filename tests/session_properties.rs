@@ -5,7 +5,7 @@
 //! after `STARTED` and `DONE` of the same motion — and `actions()` agrees with `handle()`.
 
 use pourlab::session::config::{Policy, SessionConfig};
-use pourlab::session::fault::FaultKind;
+use pourlab::session::fault::{FaultKind, LinkCause};
 use pourlab::session::machine::{Session, State};
 use pourlab::session::protocol::{
     Action, Command, Event, OperatorEvent, PromptId, ReadMode, RequestId, RobotCommand, RobotEvent, ScaleEvent,
@@ -73,7 +73,7 @@ fn build(t: &Template, s: &Session) -> Event {
                     RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: "FAULT - SERVO_ALARM".into() }
                 }
                 12 => RobotEvent::Done { id, pose: s.trajectory().map(|t| t.last_pose()).unwrap_or(pose) },
-                _ => RobotEvent::Disconnected,
+                _ => RobotEvent::Disconnected { cause: LinkCause::Silence { silent_s: 2.0 } },
             })
         }
         Template::Scale(k, g, right) => {
@@ -85,7 +85,7 @@ fn build(t: &Template, s: &Session) -> Event {
                 3 => ScaleEvent::Error { id, message: "ES".into() },
                 4 => ScaleEvent::Timeout { id },
                 5 => ScaleEvent::Connected { device: "sim".into() },
-                _ => ScaleEvent::Disconnected,
+                _ => ScaleEvent::Disconnected { cause: LinkCause::Io { error: "reset".into() } },
             })
         }
         Template::Saved(ok, right) => {
@@ -139,7 +139,7 @@ proptest! {
                     bridge_ready = false;
                     estop = true;
                 }
-                Event::Robot(RobotEvent::Disconnected) => {
+                Event::Robot(RobotEvent::Disconnected { .. }) => {
                     bridge_ready = false;
                     connected = false;
                     estop = false;
@@ -250,7 +250,7 @@ mod injected {
             1 => vec![RobotEvent::Ready],
             2 => vec![RobotEvent::EStop],
             3 => vec![RobotEvent::EStopReleased, RobotEvent::Connected { pose }, RobotEvent::Ready],
-            4 => vec![RobotEvent::Disconnected],
+            4 => vec![RobotEvent::Disconnected { cause: LinkCause::Closed }],
             _ => vec![RobotEvent::Connected { pose }, RobotEvent::Ready],
         }
     }
@@ -304,7 +304,7 @@ mod injected {
                         RobotEvent::Fault { id, .. } if id.is_none() || *id == in_flight => ready = false,
                         RobotEvent::EStop => { ready = false; estop = true; }
                         RobotEvent::EStopReleased => { ready = false; estop = false; }
-                        RobotEvent::Disconnected => { ready = false; connected = false; estop = false; }
+                        RobotEvent::Disconnected { .. } => { ready = false; connected = false; estop = false; }
                         _ => {}
                     },
                     Logged::Event(_, Event::Operator(OperatorEvent::EStop), _) => { ready = false; estop = true; }

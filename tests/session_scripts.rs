@@ -2,7 +2,7 @@
 //! commands the session emits and the state it ends in.
 
 use pourlab::session::config::{FlaggedPolicy, Policy, SessionConfig};
-use pourlab::session::fault::FaultKind;
+use pourlab::session::fault::{FaultKind, LinkCause};
 use pourlab::session::machine::{Session, State};
 use pourlab::session::protocol::{
     Action, Answer, Command, Event, Motion, Notice, OperatorEvent, Prompt, PromptKind, RobotCommand, RobotEvent,
@@ -334,7 +334,7 @@ fn robot_fault_mid_trial_stops_waits_for_the_operator_then_returns_and_retries()
 /// `auto_retry_faults` says; a servo fault is.
 #[test]
 fn e_stop_and_disconnect_are_never_retried_without_the_operator() {
-    for ev in [RobotEvent::EStop, RobotEvent::Disconnected] {
+    for ev in [RobotEvent::EStop, RobotEvent::Disconnected { cause: LinkCause::Closed }] {
         let mut cfg = short_config();
         cfg.policy.auto_retry_faults = 5;
         let mut h = headless(cfg);
@@ -349,6 +349,13 @@ fn e_stop_and_disconnect_are_never_retried_without_the_operator() {
         let p = last_prompt(&h).unwrap();
         let kind = if ev == RobotEvent::EStop { FaultKind::EStop } else { FaultKind::RobotDisconnected };
         assert!(matches!(p.kind, PromptKind::Fault { kind: k, .. } if k == kind), "{p:?}");
+        if kind == FaultKind::RobotDisconnected {
+            // the loss's cause is typed in the record and in words on the prompt
+            let f = h.session.current().unwrap().faults.last().unwrap();
+            assert_eq!(f.cause, Some(LinkCause::Closed));
+            let PromptKind::Fault { message, .. } = &p.kind else { unreachable!() };
+            assert!(message.contains("closed by the device"), "{message}");
+        }
         // skipping the trial makes it a gap; the session waits for the arm, then (after
         // `arm_ready_s`) asks a person again
         h.feed(Event::Operator(p.answer(Answer::SkipTrial))).unwrap();

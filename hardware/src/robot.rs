@@ -77,7 +77,7 @@ use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
-use pourlab::session::fault::FaultKind;
+use pourlab::session::fault::{FaultKind, LinkCause};
 use pourlab::session::protocol::{RequestId, RobotCommand, RobotEvent};
 use pourlab::session::safety::{LimitsError, Pose, SafeTrajectory, SafetyLimits};
 
@@ -519,11 +519,11 @@ impl ClientCore {
         self.internal_request(Internal::Hello, now_s);
     }
 
-    /// The connection closed or failed (`why`), as the shell saw it. Reports
+    /// The connection closed or failed (`cause`), as the shell saw it. Reports
     /// `Disconnected` if `Connected` was reported on it.
-    pub fn connection_lost(&mut self, why: &str) {
+    pub fn connection_lost(&mut self, cause: LinkCause) {
         if self.link != LinkState::Down {
-            self.go_down(format!("connection lost: {why}"), None);
+            self.go_down(format!("connection lost: {cause}"), None, cause);
         }
     }
 
@@ -532,7 +532,7 @@ impl ClientCore {
         self.close.take()
     }
 
-    fn go_down(&mut self, problem: String, fault: Option<FaultKind>) {
+    fn go_down(&mut self, problem: String, fault: Option<FaultKind>, cause: LinkCause) {
         if self.announced {
             // a new outage starts (its clock at the next `handle_timeout`)
             self.down_since_s = None;
@@ -540,7 +540,7 @@ impl ClientCore {
             if let Some(kind) = fault {
                 self.events.push_back(RobotEvent::Fault { id: self.in_flight, kind, message: problem.clone() });
             }
-            self.events.push_back(RobotEvent::Disconnected);
+            self.events.push_back(RobotEvent::Disconnected { cause });
         }
         self.link = LinkState::Down;
         self.announced = false;
@@ -551,13 +551,13 @@ impl ClientCore {
         self.last_problem = Some(problem);
     }
 
-    fn fail_link(&mut self, kind: FaultKind, problem: String) {
+    fn fail_link(&mut self, kind: FaultKind, cause: LinkCause, problem: String) {
         if self.link == LinkState::Down {
             return;
         }
         self.stats.link_failures += 1;
         self.close = Some(problem.clone());
-        self.go_down(problem, Some(kind));
+        self.go_down(problem, Some(kind), cause);
     }
 
     // ---------------------------------------------------------------- outgoing
@@ -786,6 +786,7 @@ impl ClientCore {
         };
         self.fail_link(
             FaultKind::RobotFault,
+            link_cause(e),
             format!("bridge sent a malformed line ({e}){shown}; the link is dropped and made again"),
         );
     }
@@ -816,9 +817,11 @@ impl ClientCore {
                     return self.stray();
                 }
                 if version != PROTOCOL_VERSION {
+                    let problem = format!("bridge speaks protocol version {version}, the client {PROTOCOL_VERSION}");
                     return self.fail_link(
                         FaultKind::RobotFault,
-                        format!("bridge speaks protocol version {version}, the client {PROTOCOL_VERSION}"),
+                        LinkCause::Refused { problem: problem.clone() },
+                        problem,
                     );
                 }
                 if let Some(expected) = self.expected_time_scale {
@@ -839,7 +842,11 @@ impl ClientCore {
                             };
                             self.events.push_back(ev);
                         }
-                        return self.fail_link(FaultKind::RobotFault, message);
+                        return self.fail_link(
+                            FaultKind::RobotFault,
+                            LinkCause::Refused { problem: message.clone() },
+                            message,
+                        );
                     }
                 }
                 self.bridge_text = Some(text);
@@ -974,9 +981,11 @@ impl ClientCore {
     /// The `STATE` reply of the handshake (or after `RELEASED`).
     fn synced(&mut self, mode: ArmMode, pose: Pose, now_s: f64) {
         if mode == ArmMode::Moving {
+            let problem = "bridge reports MOVING to a new connection (it must stop the arm when a link drops)";
             return self.fail_link(
                 FaultKind::RobotFault,
-                "bridge reports MOVING to a new connection (it must stop the arm when a link drops)".into(),
+                LinkCause::Refused { problem: problem.into() },
+                problem.into(),
             );
         }
         self.announced = true;
@@ -1006,7 +1015,9 @@ impl ClientCore {
             let (_, what, _) = self.internal.remove(k);
             let problem = format!("bridge refused {}: {reason}", what.keyword());
             return match what {
-                Internal::Hello | Internal::State => self.fail_link(FaultKind::RobotFault, problem),
+                Internal::Hello | Internal::State => {
+                    self.fail_link(FaultKind::RobotFault, LinkCause::Refused { problem: problem.clone() }, problem)
+                }
                 Internal::Limits | Internal::Refresh => self.last_problem = Some(problem),
                 Internal::Enable | Internal::EStop => {
                     self.last_problem = Some(problem.clone());
@@ -1097,13 +1108,18 @@ impl ClientCore {
         if now_s >= self.last_rx_s + self.settings.watchdog_s {
             return self.fail_link(
                 FaultKind::Watchdog,
+                LinkCause::Silence { silent_s },
                 format!("bridge silent for {silent_s:.2} s (watchdog {} s)", self.settings.watchdog_s),
             );
         }
         if let Some((_, what, _)) = self.internal.iter().find(|(_, _, d)| *d <= now_s) {
-            let problem =
-                format!("bridge did not answer {} within {} s", what.keyword(), self.settings.reply_timeout_s);
-            return self.fail_link(FaultKind::RobotFault, problem);
+            let (request, timeout_s) = (what.keyword(), self.settings.reply_timeout_s);
+            let problem = format!("bridge did not answer {request} within {timeout_s} s");
+            return self.fail_link(
+                FaultKind::RobotFault,
+                LinkCause::NoAnswer { request: request.into(), timeout_s },
+                problem,
+            );
         }
         if now_s >= self.next_hb_s {
             self.send(ClientMsg::Heartbeat { seq: self.hb_seq });
@@ -1141,7 +1157,7 @@ enum Input {
     Command(RobotCommand),
     Connect(u64, std::io::Result<TcpStream>),
     Bytes(u64, Vec<u8>),
-    Closed(u64, String),
+    Closed(u64, LinkCause),
     Shutdown,
 }
 
@@ -1219,7 +1235,8 @@ impl RobotClient {
                     let message = format!("the robot client's thread failed ({what}); the link is closed");
                     set_status(&panic_status, format!("PA-10 bridge: {message}"));
                     let _ = panic_events.send(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message });
-                    let _ = panic_events.send(RobotEvent::Disconnected);
+                    let _ = panic_events
+                        .send(RobotEvent::Disconnected { cause: LinkCause::DriverFailed { message: what } });
                 }
             })
         };
@@ -1506,7 +1523,7 @@ impl Worker {
                     let now = self.now();
                     self.core.receive(&bytes, now);
                 }
-                Ok(Input::Closed(n, why)) if n == self.attempt => self.core.connection_lost(&why),
+                Ok(Input::Closed(n, cause)) if n == self.attempt => self.core.connection_lost(cause),
                 Ok(input) => {
                     if let Next::Quit = self.other(input) {
                         return Next::Quit;
@@ -1535,8 +1552,20 @@ impl Worker {
             None => Err(std::io::Error::new(std::io::ErrorKind::NotConnected, "no connection")),
         };
         if let Err(e) = result {
-            self.core.connection_lost(&format!("cannot write: {e}"));
+            self.core.connection_lost(LinkCause::Io { error: format!("cannot write: {e}") });
         }
+    }
+}
+
+/// The typed cause of a line the client could not read.
+fn link_cause(e: &ProtocolError) -> LinkCause {
+    match e {
+        ProtocolError::Overlong { len, max } => LinkCause::OverlongLine { len_bytes: *len, max_bytes: *max },
+        ProtocolError::NotPrintable { byte, .. } => LinkCause::NotText { byte: *byte },
+        ProtocolError::BadField { message: "FAULT", field: "code", token, .. } => {
+            LinkCause::UnknownFaultCode { code: token.clone() }
+        }
+        other => LinkCause::Malformed { problem: other.to_string() },
     }
 }
 
@@ -1557,7 +1586,7 @@ fn read_loop(mut stream: TcpStream, tx: Sender<Input>, attempt: u64) {
     loop {
         match stream.read(&mut buf) {
             Ok(0) => {
-                let _ = tx.send(Input::Closed(attempt, "the bridge closed the connection".into()));
+                let _ = tx.send(Input::Closed(attempt, LinkCause::Closed));
                 return;
             }
             Ok(n) => {
@@ -1567,7 +1596,7 @@ fn read_loop(mut stream: TcpStream, tx: Sender<Input>, attempt: u64) {
             }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => {
-                let _ = tx.send(Input::Closed(attempt, format!("cannot read: {e}")));
+                let _ = tx.send(Input::Closed(attempt, LinkCause::Io { error: format!("cannot read: {e}") }));
                 return;
             }
         }

@@ -119,6 +119,7 @@ use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use pourlab::session::fault::LinkCause;
 use pourlab::session::protocol::{ReadMode, RequestId, ScaleCommand, ScaleEvent};
 use serde::{Deserialize, Serialize};
 
@@ -441,8 +442,9 @@ pub enum ScaleOutcome {
         /// How it ended.
         result: Result<ScaleAnswer, ScaleError>,
     },
-    /// The connection that reported `Connected` is gone; it ends every pending command.
-    Disconnected,
+    /// The connection that reported `Connected` is gone (why); it ends every pending
+    /// command.
+    Disconnected(LinkCause),
 }
 
 impl ScaleOutcome {
@@ -453,7 +455,7 @@ impl ScaleOutcome {
         Some(match self {
             Self::Connected { device } => ScaleEvent::Connected { device: device.clone() },
             Self::NotIdentified(_) => return None,
-            Self::Disconnected => ScaleEvent::Disconnected,
+            Self::Disconnected(cause) => ScaleEvent::Disconnected { cause: cause.clone() },
             Self::Done { id, op, result } => {
                 let id = *id;
                 match result {
@@ -620,7 +622,7 @@ impl ScaleCore {
     /// A connection to the scale is open at `now_s`: the identification starts (`@`).
     pub fn connected(&mut self, now_s: f64) {
         if self.link != ScaleLink::Down {
-            self.connection_lost("a new connection replaced it");
+            self.connection_lost(LinkCause::Replaced);
         }
         self.reset_link();
         self.stats.connections += 1;
@@ -637,7 +639,7 @@ impl ScaleCore {
     /// user calls `identify` when wanted.
     pub fn assume_connected(&mut self, _now_s: f64) {
         if self.link != ScaleLink::Down {
-            self.connection_lost("a new connection replaced it");
+            self.connection_lost(LinkCause::Replaced);
         }
         self.reset_link();
         self.stats.connections += 1;
@@ -648,14 +650,14 @@ impl ScaleCore {
         self.in_sync = true;
     }
 
-    /// The connection closed or failed (`why`), as the shell saw it. Reports
+    /// The connection closed or failed (`cause`), as the shell saw it. Reports
     /// `Disconnected` if `Connected` was reported on it; pending commands end with it.
-    pub fn connection_lost(&mut self, why: &str) {
-        if self.announced {
-            self.outcomes.push_back(ScaleOutcome::Disconnected);
-        }
+    pub fn connection_lost(&mut self, cause: LinkCause) {
         if self.link != ScaleLink::Down {
-            self.problem = Some(format!("connection lost: {why}"));
+            self.problem = Some(format!("connection lost: {cause}"));
+        }
+        if self.announced {
+            self.outcomes.push_back(ScaleOutcome::Disconnected(cause));
         }
         self.go_down();
     }
@@ -693,7 +695,12 @@ impl ScaleCore {
             self.outcomes.push_back(ScaleOutcome::Done { id: p.id, op: p.op, result: Err(error.clone()) });
         }
         if self.announced {
-            self.outcomes.push_back(ScaleOutcome::Disconnected);
+            let cause = match &error {
+                ScaleError::Disconnected => LinkCause::Closed,
+                ScaleError::Io(e) => LinkCause::Io { error: e.clone() },
+                other => LinkCause::Refused { problem: other.to_string() },
+            };
+            self.outcomes.push_back(ScaleOutcome::Disconnected(cause));
         }
         self.go_down();
         self.problem = Some(error.to_string());
@@ -1202,7 +1209,7 @@ impl<L: Read + Write> ScaleDriver<L> {
         self.core_mut()?.submit(id, op, now);
         self.pump(|o| match o {
             ScaleOutcome::Done { id: got, result, .. } if got == id => Some(result),
-            ScaleOutcome::Disconnected => Some(Err(ScaleError::Disconnected)),
+            ScaleOutcome::Disconnected(_) => Some(Err(ScaleError::Disconnected)),
             _ => None,
         })
     }
@@ -1234,7 +1241,7 @@ impl<L: Read + Write> ScaleDriver<L> {
                 cancel.as_ref().is_some_and(|f| f.load(Ordering::Relaxed)) || epoch.elapsed().as_secs_f64() >= deadline
             };
             if let Err(e) = write_patiently(link, &bytes, give_up) {
-                core.connection_lost(&e.to_string());
+                core.connection_lost(LinkCause::Io { error: e.to_string() });
                 return Err(ScaleError::Io(e.to_string()));
             }
         }
@@ -1249,7 +1256,7 @@ impl<L: Read + Write> ScaleDriver<L> {
         let core = self.core_mut()?;
         match result {
             Ok(0) => {
-                core.connection_lost("the scale closed the connection");
+                core.connection_lost(LinkCause::Closed);
                 return Err(ScaleError::Disconnected);
             }
             Ok(n) => core.handle_input(&buf[..n], now),
@@ -1260,7 +1267,7 @@ impl<L: Read + Write> ScaleDriver<L> {
             }
             Err(e) if is_retry(&e) => {}
             Err(e) => {
-                core.connection_lost(&e.to_string());
+                core.connection_lost(LinkCause::Io { error: e.to_string() });
                 return Err(ScaleError::Io(e.to_string()));
             }
         }
@@ -1454,7 +1461,7 @@ impl Worker {
             self.emit(ScaleEvent::Error { id, message: message.clone() });
         }
         if was_up {
-            self.emit(ScaleEvent::Disconnected);
+            self.emit(ScaleEvent::Disconnected { cause: LinkCause::DriverFailed { message: what.into() } });
         }
         self.shared.set_state(format!("worker stopped: it panicked ({what})"));
         self.refuse_until(None, &format!("scale worker stopped: it panicked ({what})"));
@@ -1542,7 +1549,7 @@ impl Worker {
             let now = self.now();
             let Ok(core) = self.core.as_mut() else { return Ended::Stop };
             match read {
-                Ok(0) => core.connection_lost("the scale closed the connection"),
+                Ok(0) => core.connection_lost(LinkCause::Closed),
                 Ok(n) => core.handle_input(&buf[..n], now),
                 Err(e) if matches!(e.kind(), io::ErrorKind::TimedOut | io::ErrorKind::WouldBlock) => {
                     // a link that returns at once: sleep until the next deadline, at most one poll
@@ -1552,7 +1559,7 @@ impl Worker {
                     }
                 }
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => core.connection_lost(&format!("scale link error: {e}")),
+                Err(e) => core.connection_lost(LinkCause::Io { error: e.to_string() }),
             }
             let now = self.now();
             if let Ok(core) = self.core.as_mut() {
@@ -1571,7 +1578,7 @@ impl Worker {
             let deadline = core.poll_timeout().unwrap_or(f64::INFINITY);
             let give_up = || shared.stopped() || epoch.elapsed().as_secs_f64() >= deadline;
             if let Err(e) = write_patiently(link, &bytes, give_up) {
-                core.connection_lost(&format!("cannot write: {e}"));
+                core.connection_lost(LinkCause::Io { error: format!("cannot write: {e}") });
                 return;
             }
         }

@@ -6,7 +6,7 @@
 use std::time::{Duration, Instant};
 
 use pourlab::pouring::{self, PourGeometry};
-use pourlab::session::fault::FaultKind;
+use pourlab::session::fault::{FaultKind, LinkCause};
 use pourlab::session::protocol::{Motion, RequestId, RobotCommand, RobotEvent};
 use pourlab::session::safety::{AxisLimits, Pose, SafeTrajectory, SafetyLimits, Trajectory, check, min_jerk_move};
 use pourlab::task::Range;
@@ -324,6 +324,7 @@ fn duplicated_and_wrong_id_replies_pass_through_with_their_ids() {
 fn malformed_overlong_and_non_finite_lines_break_the_link_with_a_typed_fault() {
     let overlong = format!("HB {}", "1".repeat(MAX_LINE_BYTES + 10));
     let cases: Vec<Vec<u8>> = vec![
+        b"FAULT - MELTDOWN core\n".to_vec(),
         b"PROGRESS 8 0.5 NaN 0.0 1.0\n".to_vec(),
         b"DONE 8 -0.3 inf 1.0\n".to_vec(),
         b"DONE 8 -0.3 1e999 1.0\n".to_vec(),
@@ -351,7 +352,15 @@ fn malformed_overlong_and_non_finite_lines_break_the_link_with_a_typed_fault() {
             }
             other => panic!("{shown}: {other:?}"),
         }
-        assert_eq!(ev[1], RobotEvent::Disconnected);
+        // the loss carries its typed cause
+        let RobotEvent::Disconnected { cause } = &ev[1] else { panic!("{shown}: {ev:?}") };
+        let expected = match bytes.as_slice() {
+            b if b.starts_with(b"FAULT") => "unknown fault code",
+            b if b.contains(&0xff) => "not text",
+            b if b.len() > MAX_LINE_BYTES => "overlong line",
+            _ => "malformed line",
+        };
+        assert_eq!(cause.word(), expected, "{shown}: {cause}");
         assert_eq!(c.link(), LinkState::Down);
         assert!(c.poll_close().is_some());
         assert_eq!(c.stats().malformed, 1);
@@ -378,8 +387,9 @@ fn a_silent_bridge_trips_the_watchdog_then_the_link_is_lost() {
     match &ev[..] {
         [
             RobotEvent::Fault { id: Some(RequestId(8)), kind: FaultKind::Watchdog, message },
-            RobotEvent::Disconnected,
+            RobotEvent::Disconnected { cause: LinkCause::Silence { silent_s } },
         ] => {
+            assert!((silent_s - 0.5).abs() < 1e-9, "{silent_s}");
             assert!(message.contains("bridge silent for 0.50 s"), "{message}")
         }
         other => panic!("{other:?}"),
@@ -983,7 +993,7 @@ fn sim_watchdog_fault_then_disconnected_then_reconnects() {
     c.send(&upload(1, pour_move(pose)));
     accepted(&c, 1);
     c.send(&start(2));
-    let ev = until(&c, "Disconnected", |e| *e == RobotEvent::Disconnected);
+    let ev = until(&c, "Disconnected", |e| matches!(e, RobotEvent::Disconnected { .. }));
     let n = ev.len();
     assert!(n >= 2, "{ev:?}");
     match &ev[n - 2] {
@@ -1005,7 +1015,7 @@ fn sim_disconnect_inside_an_upload_then_the_next_upload_works() {
     let c = client(&s);
     let pose = connect(&c);
     c.send(&upload(1, pour_move(pose)));
-    let ev = until(&c, "Disconnected", |e| *e == RobotEvent::Disconnected);
+    let ev = until(&c, "Disconnected", |e| matches!(e, RobotEvent::Disconnected { .. }));
     assert!(!ev.iter().any(|e| matches!(e, RobotEvent::Accepted { .. })), "{ev:?}");
     let again = connect(&c);
     assert_eq!(again, pose, "the arm did not move");
@@ -1069,7 +1079,7 @@ fn sim_nan_in_progress_breaks_the_link_and_the_client_reconnects() {
     c.send(&upload(1, pour_move(pose)));
     accepted(&c, 1);
     c.send(&start(2));
-    let ev = until(&c, "Disconnected", |e| *e == RobotEvent::Disconnected);
+    let ev = until(&c, "Disconnected", |e| matches!(e, RobotEvent::Disconnected { .. }));
     let n = ev.len();
     match &ev[n - 2] {
         RobotEvent::Fault { id: Some(RequestId(2)), kind: FaultKind::RobotFault, message } => {

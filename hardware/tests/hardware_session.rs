@@ -178,10 +178,10 @@ fn nothing_moves_while_faulted(log: &[Entry]) {
     for (i, e) in log.iter().enumerate() {
         match e {
             Entry::Ev(Event::Robot(RobotEvent::Fault { id: Some(id), .. })) if in_flight != Some(*id) => {}
-            Entry::Ev(Event::Robot(RobotEvent::EStop | RobotEvent::Disconnected | RobotEvent::Fault { .. }))
-            | Entry::Ev(Event::Scale(ScaleEvent::Disconnected)) => {
+            Entry::Ev(Event::Robot(RobotEvent::EStop | RobotEvent::Disconnected { .. } | RobotEvent::Fault { .. }))
+            | Entry::Ev(Event::Scale(ScaleEvent::Disconnected { .. })) => {
                 faulted = Some(i);
-                if matches!(e, Entry::Ev(Event::Robot(RobotEvent::Disconnected))) {
+                if matches!(e, Entry::Ev(Event::Robot(RobotEvent::Disconnected { .. }))) {
                     in_flight = None;
                 }
             }

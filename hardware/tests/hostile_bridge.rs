@@ -1036,6 +1036,17 @@ impl Outcome {
         assert!(hit(&file), "no {kind} fault naming `{text}` in the last saved file: {file:#?}\n{}", self.context());
     }
 
+    /// (c) The lost link's typed cause (its [`LinkCause::word`]) is in the record and the file.
+    fn lost_with(&self, word: &str) {
+        let (mem, file) = self.faults();
+        let hit = |v: &[FaultRecord]| {
+            v.iter()
+                .any(|f| f.kind == FaultKind::RobotDisconnected && f.cause.as_ref().is_some_and(|c| c.word() == word))
+        };
+        assert!(hit(&mem), "no lost link caused by {word} in the session's record: {mem:#?}\n{}", self.context());
+        assert!(hit(&file), "no lost link caused by {word} in the last saved file: {file:#?}\n{}", self.context());
+    }
+
     /// (c) The operator got a fault prompt of one of `kinds` whose message names `text`.
     fn prompted(&self, kinds: &[FaultKind], text: &str) {
         let ok = self.prompts.iter().filter_map(fault_prompt).any(|(k, m)| kinds.contains(&k) && m.contains(text));
@@ -1303,17 +1314,19 @@ fn link_breaker(at: Trigger, bytes: &[u8], holds: bool, auto_retry: bool) -> Out
 /// What every link-breaking run shows: (a), (b), the client's fault naming `cause` in the
 /// record, the lost link's prompt naming it too, a reconnect, and the trial done after
 /// the operator's retry.
-fn link_broken_and_recovered(o: &Outcome, cause: &str) {
+fn link_broken_and_recovered(o: &Outcome, (client_text, cause): (&str, &str)) {
     o.common();
     o.ended_with_trials(1);
-    o.recorded(FaultKind::RobotFault, cause);
+    o.recorded(FaultKind::RobotFault, client_text);
+    o.lost_with(cause);
     o.prompted(&[FaultKind::RobotDisconnected], cause);
     assert!(o.rec.connections >= 2, "the client reconnected\n{}", o.context());
 }
 
-const MEGABYTE_CAUSE: &str = "longer than the maximum";
+/// The client's words for a megabyte line, and the lost link's typed cause.
+const MEGABYTE_CAUSE: (&str, &str) = ("longer than the maximum", "overlong line");
 const NON_UTF8: &[u8] = b"PROGRESS 7 0.1 -0.2\xff\xfe 0.0 0.0\n";
-const NON_UTF8_CAUSE: &str = "not printable";
+const NON_UTF8_CAUSE: (&str, &str) = ("not printable", "not text");
 const MELTDOWN: &[u8] = b"FAULT - MELTDOWN core\n";
 
 fn megabyte() -> Vec<u8> {
@@ -1362,7 +1375,8 @@ fn silence_after_the_handshake_trips_the_watchdog_and_the_retry_recovers() {
     o.common();
     o.ended_with_trials(1);
     o.recorded(FaultKind::Watchdog, "silent");
-    o.prompted(&[FaultKind::Watchdog, FaultKind::RobotDisconnected], "silent");
+    o.lost_with("silence");
+    o.prompted(&[FaultKind::Watchdog, FaultKind::RobotDisconnected], "silence");
 }
 
 /// Case 8d: `FAULT - MELTDOWN core` (a code the protocol does not have) halfway through a
@@ -1371,12 +1385,12 @@ fn silence_after_the_handshake_trips_the_watchdog_and_the_retry_recovers() {
 #[test]
 fn an_unknown_fault_code_breaks_the_link_and_the_prompt_names_it() {
     let o = link_breaker(Trigger::MidFirstMotion, MELTDOWN, true, true);
-    link_broken_and_recovered(&o, "MELTDOWN");
+    link_broken_and_recovered(&o, ("MELTDOWN", "unknown fault code"));
 }
 
 /// Case 8d': The same with every fault left to the operator.
 #[test]
 fn an_unknown_fault_code_breaks_the_link_and_the_prompt_names_it_without_auto_retry() {
     let o = link_breaker(Trigger::MidFirstMotion, MELTDOWN, true, false);
-    link_broken_and_recovered(&o, "MELTDOWN");
+    link_broken_and_recovered(&o, ("MELTDOWN", "unknown fault code"));
 }

@@ -293,7 +293,7 @@ impl Lab {
         loop {
             if let Some(k) = self.log.iter().position(|(_, o)| match o {
                 ScaleOutcome::Done { id: got, .. } => *got == id,
-                ScaleOutcome::Disconnected => true,
+                ScaleOutcome::Disconnected(_) => true,
                 _ => false,
             }) {
                 let (t, o) = self.log.remove(k);

@@ -7,6 +7,7 @@ use std::collections::VecDeque;
 use std::io::{self, Read, Write};
 use std::time::{Duration, Instant};
 
+use pourlab::session::fault::LinkCause;
 use pourlab::session::protocol::{ReadMode, RequestId, ScaleCommand, ScaleEvent};
 use pourlab_hardware::bench::Bench;
 use pourlab_hardware::faults::FaultSpec;
@@ -253,7 +254,7 @@ fn identify_accepts_the_at_reply_and_keeps_the_serial_when_i2_fails() {
     w.at(0.5);
     assert!(matches!(w.outcomes()[..], [ScaleOutcome::NotIdentified(ScaleError::Timeout { .. })]));
     assert!(w.core.poll_close().unwrap().contains("`@`"));
-    w.core.connection_lost("closed");
+    w.core.connection_lost(LinkCause::Closed);
     assert!(w.events().is_empty(), "no Connected, so no Disconnected");
 }
 
@@ -581,7 +582,8 @@ fn a_marker_answered_by_another_scale_drops_the_link() {
         }
         other => panic!("{other:?}"),
     }
-    assert_eq!(events[1], ScaleEvent::Disconnected);
+    let ScaleEvent::Disconnected { cause: LinkCause::Refused { problem } } = &events[1] else { panic!("{events:?}") };
+    assert!(problem.contains("another scale"), "{problem}");
     assert!(w.core.poll_close().unwrap().contains("another scale"));
     assert_eq!(w.core.link_state(), ScaleLink::Down);
     assert_ne!(s, s2);
@@ -603,9 +605,10 @@ fn a_lost_connection_reports_disconnected_once_and_ends_the_pending_command() {
     let mut w = Wire::tared(fast());
     let s = w.read(ReadMode::Stable);
     assert_eq!(w.core.pending_ids(), [s]);
-    w.core.connection_lost("cable pulled");
-    w.core.connection_lost("again");
-    assert_eq!(w.events(), [ScaleEvent::Disconnected]);
+    let pulled = LinkCause::Io { error: "cable pulled".into() };
+    w.core.connection_lost(pulled.clone());
+    w.core.connection_lost(LinkCause::Closed);
+    assert_eq!(w.events(), [ScaleEvent::Disconnected { cause: pulled }]);
     assert!(w.core.pending_ids().is_empty());
     assert_eq!(w.core.poll_timeout(), None);
     assert!(w.core.last_problem().unwrap().contains("cable pulled"));
@@ -770,7 +773,7 @@ proptest! {
             }
             for (t, e) in w.timed_events() {
                 match e {
-                    ScaleEvent::Disconnected | ScaleEvent::Connected { .. } => {}
+                    ScaleEvent::Disconnected { .. } | ScaleEvent::Connected { .. } => {}
                     ScaleEvent::Tared { id, .. } | ScaleEvent::Reading { id, .. } | ScaleEvent::OutOfRange { id, .. }
                     | ScaleEvent::Error { id, .. } | ScaleEvent::Timeout { id } => {
                         let Some(&(_, at, bound)) = asked.iter().find(|(a, _, _)| *a == id) else {
@@ -1027,7 +1030,7 @@ fn a_disconnect_is_reported_then_the_client_reconnects_and_must_tare_again() {
     let c = client(&server, client_settings());
     connected(&c);
     tare(&c, 1);
-    assert_eq!(read(&c, 2, ReadMode::Stable), ScaleEvent::Disconnected);
+    assert!(matches!(read(&c, 2, ReadMode::Stable), ScaleEvent::Disconnected { cause: LinkCause::Closed }));
     connected(&c);
     // reconnecting sends `@`, which clears the scale's tare
     match read(&c, 3, ReadMode::Stable) {
@@ -1235,7 +1238,12 @@ fn a_panic_in_the_worker_becomes_an_error_and_disconnected_then_commands_are_ref
         }
         other => panic!("{other:?}"),
     }
-    assert_eq!(next(&c), ScaleEvent::Disconnected);
+    match next(&c) {
+        ScaleEvent::Disconnected { cause: LinkCause::DriverFailed { message } } => {
+            assert!(message.contains("scripted panic"), "{message}")
+        }
+        other => panic!("{other:?}"),
+    }
     match read(&c, 3, ReadMode::Stable) {
         ScaleEvent::Error { id, message } => {
             assert_eq!(id, RequestId(3));

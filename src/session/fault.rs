@@ -191,6 +191,121 @@ impl TryFrom<String> for FaultKind {
     }
 }
 
+/// Why a device's link was lost, as its driver saw it: typed so that the prompt, the hardware
+/// panel and `check-session` can name and count causes without reading text.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum LinkCause {
+    /// The device sent a line longer than the protocol allows.
+    OverlongLine {
+        /// Its length in bytes (at least this many when cut while streaming).
+        len_bytes: usize,
+        /// The protocol's maximum.
+        max_bytes: usize,
+    },
+    /// The device sent a byte that is not text (not UTF-8, not printable ASCII).
+    NotText {
+        /// The byte.
+        byte: u8,
+    },
+    /// A `FAULT` line with a code the protocol does not define.
+    UnknownFaultCode {
+        /// The code as sent (cut if long).
+        code: String,
+    },
+    /// Any other line the protocol does not define.
+    Malformed {
+        /// What is wrong with it.
+        problem: String,
+    },
+    /// Nothing arrived (not even a heartbeat) for longer than the watchdog allows.
+    Silence {
+        /// How long it was silent (s).
+        silent_s: f64,
+    },
+    /// A request of the driver's own (handshake, mode query) was not answered in time.
+    NoAnswer {
+        /// The request (`HELLO`, `STATE`, `I4` …).
+        request: String,
+        /// Its timeout (s).
+        timeout_s: f64,
+    },
+    /// The device closed the connection (end of file).
+    Closed,
+    /// The connection failed (reset, refused, a write that failed).
+    Io {
+        /// The system's words.
+        error: String,
+    },
+    /// The driver refused the device: another protocol version or time scale, limits
+    /// that disagree, a different scale, an arm moving on a new connection.
+    Refused {
+        /// Why, with both numbers where there are two.
+        problem: String,
+    },
+    /// The driver's own thread failed; the device is not used again in this run.
+    DriverFailed {
+        /// The panic's message.
+        message: String,
+    },
+    /// A new connection replaced this one.
+    Replaced,
+}
+
+impl LinkCause {
+    /// Every cause's word, in the order of [`Self::word`]'s match (for counts and tests).
+    pub const WORDS: [&'static str; 11] = [
+        "overlong line",
+        "not text",
+        "unknown fault code",
+        "malformed line",
+        "silence",
+        "no answer",
+        "closed by the device",
+        "I/O error",
+        "refused by the driver",
+        "driver failed",
+        "replaced",
+    ];
+
+    /// A short word for counting causes (`check-session`, the hardware panel).
+    pub fn word(&self) -> &'static str {
+        let i = match self {
+            Self::OverlongLine { .. } => 0,
+            Self::NotText { .. } => 1,
+            Self::UnknownFaultCode { .. } => 2,
+            Self::Malformed { .. } => 3,
+            Self::Silence { .. } => 4,
+            Self::NoAnswer { .. } => 5,
+            Self::Closed => 6,
+            Self::Io { .. } => 7,
+            Self::Refused { .. } => 8,
+            Self::DriverFailed { .. } => 9,
+            Self::Replaced => 10,
+        };
+        Self::WORDS[i]
+    }
+}
+
+impl fmt::Display for LinkCause {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::OverlongLine { len_bytes, max_bytes } => {
+                write!(f, "overlong line ({len_bytes} bytes, the maximum is {max_bytes})")
+            }
+            Self::NotText { byte } => write!(f, "not text (byte 0x{byte:02x})"),
+            Self::UnknownFaultCode { code } => write!(f, "unknown fault code `{code}`"),
+            Self::Malformed { problem } => write!(f, "malformed line: {problem}"),
+            Self::Silence { silent_s } => write!(f, "silence for {silent_s:.2} s (no heartbeat)"),
+            Self::NoAnswer { request, timeout_s } => write!(f, "no answer to {request} within {timeout_s} s"),
+            Self::Closed => f.write_str("closed by the device (end of file)"),
+            Self::Io { error } => write!(f, "I/O error: {error}"),
+            Self::Refused { problem } => write!(f, "refused by the driver: {problem}"),
+            Self::DriverFailed { message } => write!(f, "driver failed: {message}"),
+            Self::Replaced => f.write_str("replaced by a new connection"),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -238,5 +353,25 @@ mod tests {
         ] {
             assert_eq!(FaultKind::from_code(text), Some(kind));
         }
+    }
+
+    #[test]
+    fn every_link_cause_has_its_own_word() {
+        let causes = [
+            LinkCause::OverlongLine { len_bytes: 2000, max_bytes: 1024 },
+            LinkCause::NotText { byte: 0xff },
+            LinkCause::UnknownFaultCode { code: "MELTDOWN".into() },
+            LinkCause::Malformed { problem: "x".into() },
+            LinkCause::Silence { silent_s: 1.0 },
+            LinkCause::NoAnswer { request: "HELLO".into(), timeout_s: 2.0 },
+            LinkCause::Closed,
+            LinkCause::Io { error: "reset".into() },
+            LinkCause::Refused { problem: "x".into() },
+            LinkCause::DriverFailed { message: "x".into() },
+            LinkCause::Replaced,
+        ];
+        let words: Vec<&str> = causes.iter().map(LinkCause::word).collect();
+        assert_eq!(words, LinkCause::WORDS);
+        assert!(causes[0].to_string().contains("2000 bytes"));
     }
 }

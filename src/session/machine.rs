@@ -27,7 +27,7 @@ use std::sync::Arc;
 use thiserror::Error;
 
 use super::config::{FlaggedPolicy, SessionConfig};
-use super::fault::FaultKind;
+use super::fault::{FaultKind, LinkCause};
 use super::protocol::{
     Action, Answer, Command, Event, GivenUp, Motion, Notice, OperatorEvent, Prompt, PromptId, PromptKind, ReadMode,
     RequestId, RobotCommand, RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
@@ -161,7 +161,7 @@ impl SessionError {
 }
 
 /// What the session knows about the arm, for the UIs: a summary of [`ArmState`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ArmStatus {
     /// Connected to the bridge.
     pub connected: bool,
@@ -173,6 +173,19 @@ pub struct ArmStatus {
     pub held_fault: Option<FaultKind>,
     /// Last reported pose (`None` while moving or after a disconnect, until reported).
     pub pose: Option<Pose>,
+    /// Why the link to the bridge was last lost, while it is down.
+    pub lost: Option<LinkCause>,
+}
+
+impl ArmStatus {
+    /// The link in words, with the cause of its loss: what every front end shows.
+    pub fn link_text(&self) -> String {
+        match (&self.lost, self.connected) {
+            (_, true) => "connected".into(),
+            (Some(cause), false) => format!("NOT CONNECTED (lost: {cause})"),
+            (None, false) => "NOT CONNECTED".into(),
+        }
+    }
 }
 
 /// The arm as the session mirrors it from the bridge's reports: one state, so that "the
@@ -255,6 +268,7 @@ impl ArmState {
                 _ => None,
             },
             pose: self.pose(),
+            lost: None,
         }
     }
 
@@ -325,10 +339,24 @@ pub struct ScaleStatus {
     pub device: Option<String>,
     /// Lost its connection (until it reports again).
     pub disconnected: bool,
+    /// Why, as the driver saw it.
+    pub lost: Option<LinkCause>,
     /// Last tare (g).
     pub tare_g: Option<f64>,
     /// Last reading, with its flags.
     pub last: Option<RawReading>,
+}
+
+impl ScaleStatus {
+    /// The link in words (the scale's own report, or the cause of its loss).
+    pub fn link_text(&self) -> String {
+        match (&self.lost, self.disconnected, &self.device) {
+            (Some(cause), true, _) => format!("DISCONNECTED (lost: {cause})"),
+            (None, true, _) => "DISCONNECTED".into(),
+            (_, false, Some(device)) => device.clone(),
+            (_, false, None) => "no report yet".into(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -366,9 +394,6 @@ pub struct LogEntry {
     pub text: String,
 }
 
-/// How long before a lost link the client's fault may be that loss's cause (s).
-const LINK_CAUSE_WINDOW_S: f64 = 0.5;
-
 /// Lines kept in the session's log.
 pub const LOG_LEN: usize = 200;
 
@@ -393,6 +418,8 @@ pub struct Session {
     pub(super) prompt: Option<Prompt>,
     pub(super) fault: Option<FaultRecord>,
     pub(super) arm: ArmState,
+    /// Why the link to the bridge was last lost (until it connects again).
+    pub(super) arm_lost: Option<LinkCause>,
     pub(super) scale: ScaleStatus,
     pub(super) trials: Vec<SessionTrial>,
     pub(super) interrupted: Vec<SessionTrial>,
@@ -444,6 +471,7 @@ impl Session {
             prompt: None,
             fault: None,
             arm: ArmState::Disconnected,
+            arm_lost: None,
             scale: ScaleStatus::default(),
             trials: Vec::new(),
             interrupted: Vec::new(),
@@ -966,6 +994,7 @@ impl Session {
             RobotEvent::Connected { pose } => {
                 self.connection(DeviceKind::Robot, true, format!("arm at {}", fmt_pose(pose)));
                 self.arm = ArmState::NotReady { pose: Some(*pose) };
+                self.arm_lost = None;
                 self.note(false, format!("arm connected at {}", fmt_pose(pose)));
                 Ok(())
             }
@@ -1003,29 +1032,19 @@ impl Session {
                 }
                 Ok(())
             }
-            RobotEvent::Disconnected => {
-                // the client reports why it dropped a link (a malformed line, the watchdog)
-                // as a fault just before: the loss carries that cause
-                let cause = self
-                    .last_fault_record()
-                    .filter(|f| {
-                        // the client reports why it drops a link just before the loss: within
-                        // the runner's polling, not necessarily at the same instant
-                        self.now_s - f.at_s <= LINK_CAUSE_WINDOW_S
-                            && matches!(f.kind, FaultKind::RobotFault | FaultKind::Watchdog)
-                    })
-                    .map(|f| format!("connection to the robot bridge lost ({}: {})", f.kind, f.message))
-                    .unwrap_or_else(|| "connection to the robot bridge lost".into());
-                self.connection(DeviceKind::Robot, false, cause.clone());
+            RobotEvent::Disconnected { cause } => {
+                let message = format!("connection to the robot bridge lost: {cause}");
+                self.arm_lost = Some(cause.clone());
+                self.connection(DeviceKind::Robot, false, message.clone());
                 self.arm = ArmState::Disconnected;
                 self.robot_req = None;
                 self.timers.stop(Timer::Upload);
                 self.timers.stop(Timer::Motion);
                 self.timers.stop(Timer::Stop);
                 if self.state.is_terminal() {
-                    self.note(true, "arm disconnected".into());
+                    self.note(true, message);
                 } else {
-                    self.raise(FaultKind::RobotDisconnected, cause);
+                    self.raise_caused(FaultKind::RobotDisconnected, message, Some(cause.clone()));
                 }
                 Ok(())
             }
@@ -1232,19 +1251,22 @@ impl Session {
                 self.connection(DeviceKind::Scale, true, device.clone());
                 self.scale.device = Some(device.clone());
                 self.scale.disconnected = false;
+                self.scale.lost = None;
                 self.note(false, format!("scale connected: {device}"));
                 Ok(())
             }
-            ScaleEvent::Disconnected => {
-                self.connection(DeviceKind::Scale, false, "connection to the scale lost".into());
+            ScaleEvent::Disconnected { cause } => {
+                let message = format!("connection to the scale lost: {cause}");
+                self.connection(DeviceKind::Scale, false, message.clone());
                 self.scale.disconnected = true;
+                self.scale.lost = Some(cause.clone());
                 self.scale_req = None;
                 self.timers.stop(Timer::Tare);
                 self.timers.stop(Timer::Reading);
                 if self.state.is_terminal() {
-                    self.note(true, "scale disconnected".into());
+                    self.note(true, message);
                 } else {
-                    self.raise(FaultKind::ScaleDisconnected, "connection to the scale lost".into());
+                    self.raise_caused(FaultKind::ScaleDisconnected, message, Some(cause.clone()));
                 }
                 Ok(())
             }
@@ -1843,6 +1865,11 @@ impl Session {
     /// Records a fault, stops motion in progress, and either retries (the headless policy,
     /// only for kinds that are safe to retry) or asks the operator.
     fn raise(&mut self, kind: FaultKind, message: String) {
+        self.raise_caused(kind, message, None);
+    }
+
+    /// [`Self::raise`] for a lost link, with its cause.
+    fn raise_caused(&mut self, kind: FaultKind, message: String, cause: Option<LinkCause>) {
         if self.motion_in_progress() && kind != FaultKind::EStop {
             let id = self.new_id();
             self.robot_req = Some(RobotRequest::Stopping { id });
@@ -1860,7 +1887,7 @@ impl Session {
         if self.scale_req.is_some() {
             self.scale_req = None;
         }
-        let record = FaultRecord { at_s: self.now_s, kind, message: message.clone() };
+        let record = FaultRecord { at_s: self.now_s, kind, message: message.clone(), cause };
         let trial = self.current.as_ref().map(|c| c.index);
         self.note(true, format!("FAULT {kind}: {message}"));
         match &mut self.current {

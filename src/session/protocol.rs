@@ -12,7 +12,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use super::fault::FaultKind;
+use super::fault::{FaultKind, LinkCause};
 use super::record::Flag;
 use super::safety::{Pose, SafeTrajectory};
 
@@ -326,7 +326,10 @@ pub enum RobotEvent {
     /// The e-stop was released and reset.
     EStopReleased,
     /// Connection lost.
-    Disconnected,
+    Disconnected {
+        /// Why, as the client saw it.
+        cause: LinkCause,
+    },
 }
 
 /// How the scale was asked for a weight.
@@ -385,7 +388,10 @@ pub enum ScaleEvent {
         id: RequestId,
     },
     /// Connection lost.
-    Disconnected,
+    Disconnected {
+        /// Why, as the driver saw it.
+        cause: LinkCause,
+    },
 }
 
 /// Events from the shell.

@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::fault::FaultKind;
+use super::fault::{FaultKind, LinkCause};
 use super::protocol::Event;
 use super::safety::Refusal;
 use crate::learn::schedule::Stage;
@@ -142,6 +142,9 @@ pub struct FaultRecord {
     pub kind: FaultKind,
     /// Device text.
     pub message: String,
+    /// Why the link was lost, for a disconnect whose driver said why.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cause: Option<LinkCause>,
 }
 
 /// One tilt-check attempt.

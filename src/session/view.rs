@@ -481,7 +481,7 @@ impl Session {
             goals,
             learner: self.learner_view(opts),
             devices: DevicesView {
-                arm: self.arm.status(),
+                arm: ArmStatus { lost: self.arm_lost.clone(), ..self.arm.status() },
                 robot_request: self.robot_request(),
                 scale: self.scale.clone(),
                 scale_request: self.scale_request(),

@@ -692,6 +692,18 @@ pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<
         let list: Vec<String> = by_kind.iter().map(|(k, n)| format!("{k} {n}")).collect();
         println!("faults by kind: {}", list.join(", "));
     }
+    let all = f.trials.iter().chain(&f.interrupted).flat_map(|t| &t.faults).chain(&f.session_faults);
+    let mut lost: Vec<(&'static str, usize, String)> = Vec::new();
+    for (rec, cause) in all.filter_map(|r| r.cause.as_ref().map(|c| (r, c))) {
+        match lost.iter_mut().find(|(w, _, _)| *w == cause.word()) {
+            Some((_, n, _)) => *n += 1,
+            None => lost.push((cause.word(), 1, format!("{} at {:.1} s: {cause}", rec.kind, rec.at_s))),
+        }
+    }
+    if !lost.is_empty() {
+        let list: Vec<String> = lost.iter().map(|(w, n, first)| format!("{w} {n} (first: {first})")).collect();
+        println!("links lost by cause: {}", list.join("; "));
+    }
     let reading_errors: Vec<&str> =
         f.trials.iter().chain(&f.interrupted).flat_map(|t| &t.readings).filter_map(|r| r.error.as_deref()).collect();
     if !reading_errors.is_empty() {

@@ -513,7 +513,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
     lines.extend([
         Line::from(format!(
             "arm {} · {}{}{}",
-            if d.arm.connected { "connected" } else { "NOT CONNECTED" },
+            d.arm.link_text(),
             if d.arm.ready { "ready" } else { "not ready" },
             if d.arm.estop { " · E-STOP" } else { "" },
             d.arm.held_fault.map(|k| format!(" · HOLDS A FAULT ({k}): waits for READY or a reset")).unwrap_or_default()
@@ -522,14 +522,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
             Some(p) => format!("pose y {:+.3} z {:+.3} φ {:.2}", p.y_m, p.z_m, p.phi_rad),
             None => "pose: moving / unknown".into(),
         }),
-        Line::from(format!(
-            "scale {}",
-            if d.scale.disconnected {
-                "DISCONNECTED".into()
-            } else {
-                d.scale.device.clone().unwrap_or("no report".into())
-            }
-        )),
+        Line::from(format!("scale {}", d.scale.link_text())),
     ]);
     if let Some(r) = &d.scale.last {
         let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();

@@ -249,12 +249,23 @@ fn check_session_counts_the_faults_of_interrupted_attempts() {
     let with_fault = f.trials.iter().find(|t| !t.faults.is_empty()).unwrap().clone();
     let in_trials: usize = f.trials.iter().map(|t| t.faults.len()).sum();
     f.interrupted.push(with_fault.clone());
+    f.session_faults.push(pourlab::session::record::FaultRecord {
+        at_s: 812.5,
+        kind: pourlab::session::fault::FaultKind::RobotDisconnected,
+        message: "connection to the robot bridge lost".into(),
+        cause: Some(pourlab::session::fault::LinkCause::Silence { silent_s: 0.52 }),
+    });
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("s.ron");
     std::fs::write(&p, f.to_ron().unwrap()).unwrap();
     let text = ok(&pourlab(&["check-session", p.to_str().unwrap()]));
     let expected = in_trials + with_fault.faults.len() + f.session_faults.len();
     assert!(text.contains(&format!("faults {expected}")), "{text}");
+    // a lost link's typed cause is counted and shown
+    assert!(
+        text.contains("links lost by cause: silence 1 (first: robot disconnected at 812.5 s: silence for 0.52 s"),
+        "{text}"
+    );
 }
 
 /// `check-session` names every fault kind and every reading error the file holds (the

@@ -5,6 +5,7 @@
 use std::time::{Duration, Instant};
 
 use pourlab::session::config::{FlaggedPolicy, Policy, SessionConfig};
+use pourlab::session::fault::LinkCause;
 use pourlab::session::file::SessionFile;
 use pourlab::session::machine::{Session, State};
 use pourlab::session::protocol::{Action, Answer, Event, OperatorEvent, PromptKind, RobotEvent};
@@ -186,10 +187,12 @@ fn injected_device_events_reach_the_screen() {
     cfg.schedule.epochs = 2;
     let (mut app, _) = live(cfg, Pace::RealTime { speed: 20.0 });
     wait(&mut app, "motion", |a| a.front.view().unwrap().state == State::Moving);
-    app.front.control(Control::Inject(Event::Robot(RobotEvent::Disconnected)));
+    let cause = LinkCause::Silence { silent_s: 2.5 };
+    app.front.control(Control::Inject(Event::Robot(RobotEvent::Disconnected { cause })));
     wait(&mut app, "the fault", |a| a.front.view().unwrap().state == State::Faulted);
     let text = format!("{}", screen(&app, 120, 36).backend());
     assert!(text.contains("FAULT robot disconnected") && text.contains("NOT CONNECTED"), "{text}");
+    assert!(text.contains("lost: silence for 2.50 s"), "the cause is on the hardware panel: {text}");
     assert!(!app.front.view().unwrap().actions.contains(&Action::Stop));
     app.on_key(key(KeyCode::Char('e')));
     assert_eq!(app.front.sent.last(), Some(&OperatorEvent::EStop));

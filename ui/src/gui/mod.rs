@@ -276,7 +276,7 @@ impl GuiApp {
         ui.heading("arm");
         ui.label(format!(
             "{} · {} · {}",
-            if d.arm.connected { "connected" } else { "not connected" },
+            d.arm.link_text(),
             if d.arm.ready { "ready" } else { "not ready" },
             if d.arm.estop { "E-STOP ACTIVE" } else { "no e-stop" }
         ));
@@ -294,11 +294,7 @@ impl GuiApp {
             self.front.act(Action::ResetEStop);
         }
         ui.heading("scale");
-        ui.label(format!(
-            "{}{}",
-            d.scale.device.clone().unwrap_or("no report yet".into()),
-            if d.scale.disconnected { " — DISCONNECTED" } else { "" }
-        ));
+        ui.label(d.scale.link_text());
         match &d.scale.last {
             Some(r) => {
                 let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
