@@ -42,6 +42,109 @@ pub struct Disagreement {
     pub problems: Vec<String>,
 }
 
+/// A layer of safety limits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LimitLayer {
+    /// The session config's `safety` (what the session's gate plans against).
+    Session,
+    /// The hardware config's `limits` (the robot client's check).
+    HardwareConfig,
+    /// The bridge's own `LIMITS`.
+    Bridge,
+}
+
+impl std::fmt::Display for LimitLayer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Session => "session",
+            Self::HardwareConfig => "hardware config",
+            Self::Bridge => "bridge",
+        })
+    }
+}
+
+/// One number of the safety limits in every layer, and the layer whose number is in force
+/// (the tightest; the session's when they are equal).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LimitRow {
+    /// The field (`max_speed.y`).
+    pub name: &'static str,
+    /// Its unit.
+    pub unit: &'static str,
+    /// The session's number.
+    pub session: f64,
+    /// The hardware config's number.
+    pub hardware: f64,
+    /// The bridge's number, once it sent `LIMITS`.
+    pub bridge: Option<f64>,
+    /// The number in force.
+    pub effective: f64,
+    /// The layer that sets it.
+    pub set_by: LimitLayer,
+}
+
+impl LimitRow {
+    /// The session's number allows more than the one in force: the session would plan
+    /// trajectories a lower layer refuses.
+    pub fn session_too_loose(&self) -> bool {
+        self.set_by != LimitLayer::Session
+    }
+
+    /// Every layer's number: `max_speed.y: session 1 m/s, hardware config 1 m/s, bridge 0.5 m/s`.
+    pub fn describe(&self) -> String {
+        let u = if self.unit.is_empty() { String::new() } else { format!(" {}", self.unit) };
+        let bridge = self.bridge.map(|b| format!(", bridge {b}{u}")).unwrap_or_default();
+        format!("{}: session {}{u}, hardware config {}{u}{bridge}", self.name, self.session, self.hardware)
+    }
+}
+
+/// One line for a hardware panel: which layer's numbers are in force, and the fields a
+/// layer below the session sets (each with every layer's number).
+pub fn limits_summary(rows: &[LimitRow]) -> String {
+    if rows.is_empty() {
+        return String::new();
+    }
+    let bridge = if rows.iter().any(|r| r.bridge.is_some()) { "" } else { " (the bridge's LIMITS not received yet)" };
+    let below: Vec<String> = rows
+        .iter()
+        .filter(|r| r.session_too_loose())
+        .map(|r| format!("{} by the {}", r.describe(), r.set_by))
+        .collect();
+    if below.is_empty() {
+        format!("limits: the session's are in force on all {} fields{bridge}", rows.len())
+    } else {
+        format!("limits: tighter than the session's: {}{bridge}", below.join("; "))
+    }
+}
+
+/// The safety limits of every layer side by side, field by field ([`SafetyLimits::fields`]).
+pub fn limit_table(session: &SafetyLimits, hardware: &SafetyLimits, bridge: Option<&SafetyLimits>) -> Vec<LimitRow> {
+    let (s, h) = (session.fields(), hardware.fields());
+    let b = bridge.map(SafetyLimits::fields);
+    (0..s.len())
+        .map(|i| {
+            let mut in_force = (s[i], LimitLayer::Session);
+            let mut others = vec![(h[i], LimitLayer::HardwareConfig)];
+            others.extend(b.map(|b| (b[i], LimitLayer::Bridge)));
+            for (f, layer) in others {
+                // tighter than the number in force: `in_force` allows more than `f`
+                if f.is_looser(in_force.0.value) {
+                    in_force = (f, layer);
+                }
+            }
+            LimitRow {
+                name: s[i].name,
+                unit: s[i].unit,
+                session: s[i].value,
+                hardware: h[i].value,
+                bridge: b.map(|b| b[i].value),
+                effective: in_force.0.value,
+                set_by: in_force.1,
+            }
+        })
+        .collect()
+}
+
 /// A hardware config that cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum ConfigError {
@@ -124,36 +227,11 @@ impl HardwareConfig {
     /// own timeout + polling) plus [`DEADLINE_MARGIN_S`], so that the driver always answers
     /// before the session gives up. Every problem names both layers' numbers.
     pub fn agree_with(&self, session: &SessionConfig) -> Result<(), Disagreement> {
-        let mut problems = Vec::new();
-        let (s, h) = (&session.safety, &self.limits);
-        for (axis, unit, sr, hr) in
-            [("y", "m", s.y_m, h.y_m), ("z", "m", s.z_m, h.z_m), ("φ", "rad", s.phi_rad, h.phi_rad)]
-        {
-            if sr.min < hr.min || sr.max > hr.max {
-                problems.push(format!(
-                    "{axis}: the session's safety allows [{}, {}] {unit}, the hardware config only [{}, {}] {unit}",
-                    sr.min, sr.max, hr.min, hr.max
-                ));
-            }
-        }
-        let pairs = [
-            ("max_speed.y", "m/s", s.max_speed.y, h.max_speed.y),
-            ("max_speed.z", "m/s", s.max_speed.z, h.max_speed.z),
-            ("max_speed.phi", "rad/s", s.max_speed.phi, h.max_speed.phi),
-            ("max_accel.y", "m/s²", s.max_accel.y, h.max_accel.y),
-            ("max_accel.z", "m/s²", s.max_accel.z, h.max_accel.z),
-            ("max_accel.phi", "rad/s²", s.max_accel.phi, h.max_accel.phi),
-            ("start_tolerance_m", "m", s.start_tolerance_m, h.start_tolerance_m),
-            ("start_tolerance_rad", "rad", s.start_tolerance_rad, h.start_tolerance_rad),
-            ("max_duration_s", "s", s.max_duration_s, h.max_duration_s),
-            ("max_samples", "", s.max_samples as f64, h.max_samples as f64),
-        ];
-        for (field, unit, sv, hv) in pairs {
-            if sv > hv {
-                problems
-                    .push(format!("{field}: the session's safety allows {sv} {unit}, the hardware config {hv} {unit}"));
-            }
-        }
+        let mut problems: Vec<String> = limit_table(&session.safety, &self.limits, None)
+            .iter()
+            .filter(|r| r.session_too_loose())
+            .map(|r| format!("the session's safety allows more than the hardware config: {}", r.describe()))
+            .collect();
         let read_worst = self.scale.worst_case_reply_s(session.scale.mode);
         if session.timeouts.reading_s < read_worst + DEADLINE_MARGIN_S {
             problems.push(format!(
@@ -205,9 +283,49 @@ mod tests {
         s.safety.y_m.max = 0.1;
         let e = hw.agree_with(&s).unwrap_err();
         assert_eq!(e.problems.len(), 3, "{e}");
-        assert!(e.problems[0].contains("[-0.45, 0.1]") && e.problems[0].contains("[-0.45, 0]"), "{e}");
-        assert!(e.problems[1].contains("max_speed.y") && e.problems[1].contains("2 m/s"), "{e}");
+        assert!(e.problems[0].contains("y_m.max: session 0.1 m, hardware config 0 m"), "{e}");
+        assert!(e.problems[1].contains("max_speed.y: session 2 m/s, hardware config 1 m/s"), "{e}");
         assert!(e.problems[2].contains("10 s") && e.problems[2].contains("13.04 s"), "{e}");
+    }
+
+    #[test]
+    fn the_limit_table_names_the_layer_in_force_for_every_field() {
+        let session = SafetyLimits::default();
+        let mut hw = SafetyLimits::default();
+        hw.max_speed.z = 0.8;
+        let mut bridge = SafetyLimits::default();
+        bridge.max_speed.z = 0.9;
+        bridge.y_m.min = -0.4;
+        bridge.max_samples = 5000;
+        let rows = limit_table(&session, &hw, Some(&bridge));
+        assert_eq!(rows.len(), 16);
+        let row = |n: &str| rows.iter().find(|r| r.name == n).unwrap();
+        assert_eq!((row("max_speed.z").effective, row("max_speed.z").set_by), (0.8, LimitLayer::HardwareConfig));
+        assert_eq!((row("y_m.min").effective, row("y_m.min").set_by), (-0.4, LimitLayer::Bridge));
+        assert_eq!((row("max_samples").effective, row("max_samples").set_by), (5000.0, LimitLayer::Bridge));
+        assert_eq!(row("y_m.max").set_by, LimitLayer::Session, "equal numbers: the session's");
+        assert_eq!(rows.iter().filter(|r| r.session_too_loose()).count(), 3);
+        let line = limits_summary(&rows);
+        assert!(
+            line.contains("max_speed.z: session 1 m/s, hardware config 0.8 m/s, bridge 0.9 m/s by the hardware config"),
+            "{line}"
+        );
+        assert!(limits_summary(&limit_table(&session, &session, None)).contains("not received yet"));
+        assert_eq!(
+            row("max_speed.z").describe(),
+            "max_speed.z: session 1 m/s, hardware config 0.8 m/s, bridge 0.9 m/s"
+        );
+        // a session tighter than every layer is in force everywhere
+        let mut tight = SafetyLimits::default();
+        tight.y_m.min = -0.3;
+        tight.max_speed.z = 0.5;
+        tight.max_samples = 100;
+        let rows = limit_table(&tight, &hw, Some(&bridge));
+        assert!(
+            rows.iter()
+                .filter(|r| ["y_m.min", "max_speed.z", "max_samples"].contains(&r.name))
+                .all(|r| r.set_by == LimitLayer::Session)
+        );
     }
 
     #[test]

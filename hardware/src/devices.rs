@@ -2,11 +2,12 @@
 //! the real drivers ([`HardwareDevices`]).
 
 use pourlab::session::protocol::{Command, Event};
+use pourlab::session::safety::SafetyLimits;
 use pourlab::session::sim::SimDevices;
 
-use crate::config::HardwareConfig;
+use crate::config::{HardwareConfig, LimitRow, limit_table};
 use crate::link::Endpoint;
-use crate::robot::RobotClient;
+use crate::robot::{Expect, RobotClient};
 use crate::scale::ScaleClient;
 
 /// A robot and a scale as the runner sees them: commands in, events out, in session time.
@@ -28,6 +29,11 @@ pub trait Devices: Send {
     fn next_event_s(&self) -> Option<f64>;
     /// A short description for logs and the hardware panel.
     fn describe(&self) -> String;
+    /// The safety limits of every layer against `session` (the session's gate), field by
+    /// field: empty for devices without limits of their own (the in-process simulators).
+    fn limit_table(&self, _session: &SafetyLimits) -> Vec<LimitRow> {
+        Vec::new()
+    }
 }
 
 impl Devices for SimDevices {
@@ -65,7 +71,7 @@ pub struct HardwareDevices {
     scale_endpoint: Endpoint,
     robot_addr: String,
     config: HardwareConfig,
-    time_scale: Option<f64>,
+    expect: Expect,
     scale: Option<ScaleClient>,
     robot: Option<RobotClient>,
 }
@@ -109,15 +115,24 @@ impl HardwareDevices {
             }
             Err(e) => return Err(DeviceUrlError::Robot { url: robot_url.into(), problem: e.to_string() }),
         };
-        Ok(Self { scale_endpoint, robot_addr, config, time_scale: None, scale: None, robot: None })
+        Ok(Self { scale_endpoint, robot_addr, config, expect: Expect::default(), scale: None, robot: None })
     }
 
-    /// Checks at connect that the bridge runs at `time_scale` (session seconds per wall
-    /// second, the runner's pace): a bridge whose `WELCOME` declares another time scale (a
-    /// real one declares none: 1) is refused with both numbers, so that the session's
-    /// deadlines and the arm's motion run on one clock.
+    /// Checks at connect that the bridge and the scale run at `time_scale` (session seconds
+    /// per wall second, the runner's pace): a bridge whose `WELCOME` or a scale whose `I2`
+    /// declares another time scale (a real device declares none: 1) is refused with both
+    /// numbers, so that the session's deadlines and the devices run on one clock. The scale
+    /// driver's timeouts are then in session seconds.
     pub fn expecting_time_scale(mut self, time_scale: f64) -> Self {
-        self.time_scale = Some(time_scale);
+        self.expect.time_scale = Some(time_scale);
+        self
+    }
+
+    /// Checks at connect that the bridge's `LIMITS` are not tighter than `session` (the
+    /// session's gate) in any field; a bridge that is is refused, naming every such field
+    /// with each layer's number.
+    pub fn expecting_session_limits(mut self, session: SafetyLimits) -> Self {
+        self.expect.session_limits = Some(session);
         self
     }
 
@@ -130,14 +145,18 @@ impl HardwareDevices {
 impl Devices for HardwareDevices {
     fn connect(&mut self, _now_s: f64) {
         if self.scale.is_none() {
-            self.scale = Some(ScaleClient::spawn(self.scale_endpoint.clone(), self.config.scale));
+            let (endpoint, settings) = (self.scale_endpoint.clone(), self.config.scale);
+            self.scale = Some(match self.expect.time_scale {
+                Some(t) => ScaleClient::spawn_expecting(endpoint, settings, t),
+                None => ScaleClient::spawn(endpoint, settings),
+            });
         }
         if self.robot.is_none() {
             self.robot = Some(RobotClient::spawn_expecting(
                 self.robot_addr.clone(),
                 self.config.limits.clone(),
                 self.config.robot.clone(),
-                self.time_scale,
+                self.expect.clone(),
             ));
         }
     }
@@ -167,6 +186,11 @@ impl Devices for HardwareDevices {
 
     fn next_event_s(&self) -> Option<f64> {
         None
+    }
+
+    fn limit_table(&self, session: &SafetyLimits) -> Vec<LimitRow> {
+        let bridge = self.robot.as_ref().and_then(RobotClient::bridge_limits);
+        limit_table(session, &self.config.limits, bridge.as_ref())
     }
 
     fn describe(&self) -> String {

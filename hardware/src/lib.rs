@@ -58,3 +58,15 @@ pub fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
         "a panic without a message".into()
     }
 }
+
+/// The time scale a simulator declares as the last token of its self-description (the
+/// bridge's `WELCOME` text, the scale's `I2` reply): `time-scale=10`; 1 (real time) if it
+/// declares none or an unreadable one.
+pub fn declared_time_scale(text: &str) -> f64 {
+    text.split_whitespace()
+        .last()
+        .and_then(|t| t.strip_prefix("time-scale="))
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .unwrap_or(1.0)
+}

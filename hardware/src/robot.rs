@@ -345,6 +345,8 @@ pub struct ClientCore {
     last_refusal: Option<ClientRefusal>,
     /// The time scale the session runs at, if the bridge's must be checked against it.
     expected_time_scale: Option<f64>,
+    /// The session's gate, to be compared with the bridge's `LIMITS`.
+    session_limits: Option<SafetyLimits>,
     /// When the last connection was opened.
     last_connect_s: f64,
     /// Since when the link has not been up (session clock), and whether the session was
@@ -386,6 +388,7 @@ impl ClientCore {
             last_problem: None,
             last_refusal: None,
             expected_time_scale: None,
+            session_limits: None,
             last_connect_s: 0.0,
             down_since_s: None,
             outage_reported: false,
@@ -681,6 +684,14 @@ impl ClientCore {
         }
     }
 
+    /// Refuse a bridge whose `LIMITS` are tighter than `session` (the session's own gate) in
+    /// any field: the session would plan trajectories the client refuses, trial after
+    /// trial. The refusal names every such field with each layer's number
+    /// ([`crate::config::limit_table`]).
+    pub fn expect_session_limits(&mut self, session: SafetyLimits) {
+        self.session_limits = Some(session);
+    }
+
     /// Refuse a bridge that does not run at `time_scale` (session seconds per wall second).
     /// A bridge declares its time scale as the last token of its `WELCOME` text,
     /// `time-scale=<x>` (the simulators do); a bridge that declares none runs in real time
@@ -833,20 +844,7 @@ impl ClientCore {
                              --speed 1)",
                             crate::bridge::sanitize_text(&text, 80)
                         );
-                        if !self.outage_reported {
-                            self.outage_reported = true;
-                            let ev = RobotEvent::Fault {
-                                id: None,
-                                kind: FaultKind::RobotDisconnected,
-                                message: message.clone(),
-                            };
-                            self.events.push_back(ev);
-                        }
-                        return self.fail_link(
-                            FaultKind::RobotFault,
-                            LinkCause::Refused { problem: message.clone() },
-                            message,
-                        );
+                        return self.refuse_bridge(message);
                     }
                 }
                 self.bridge_text = Some(text);
@@ -858,6 +856,23 @@ impl ClientCore {
                     let (effective, tighter) = self.limits.intersect(&limits);
                     self.effective = effective;
                     self.bridge_tighter = tighter;
+                    if let Some(session) = &self.session_limits {
+                        let loose: Vec<String> = crate::config::limit_table(session, &self.limits, Some(&limits))
+                            .iter()
+                            .filter(|r| r.session_too_loose())
+                            .map(|r| r.describe())
+                            .collect();
+                        if !loose.is_empty() {
+                            self.bridge_limits = Some(limits);
+                            let message = format!(
+                                "the session's safety allows more than the layers below it ({}): lower the \
+                                 session config's `safety` to the numbers in force, or it plans trajectories \
+                                 that are refused",
+                                loose.join("; ")
+                            );
+                            return self.refuse_bridge(message);
+                        }
+                    }
                     self.bridge_limits = Some(limits);
                 } else {
                     self.stray();
@@ -965,6 +980,18 @@ impl ClientCore {
             }
             BridgeMsg::Err { id, code, text } => self.on_err(id, code, &text, now_s),
         }
+    }
+
+    /// Refuses this bridge for good reason (`message` names both numbers): the session is
+    /// told once per outage, the link is dropped (and made again, in case the bridge was
+    /// changed meanwhile).
+    fn refuse_bridge(&mut self, message: String) {
+        if !self.outage_reported {
+            self.outage_reported = true;
+            let ev = RobotEvent::Fault { id: None, kind: FaultKind::RobotDisconnected, message: message.clone() };
+            self.events.push_back(ev);
+        }
+        self.fail_link(FaultKind::RobotFault, LinkCause::Refused { problem: message.clone() }, message);
     }
 
     /// The reply to a mode refresh: the mirrored mode, and `Ready` for the session if the
@@ -1132,16 +1159,7 @@ impl ClientCore {
     }
 }
 
-/// The time scale a bridge declares as the last token of its `WELCOME` text
-/// (`time-scale=10`); 1 (real time) if it declares none or an unreadable one.
-pub fn declared_time_scale(text: &str) -> f64 {
-    text.split_whitespace()
-        .last()
-        .and_then(|t| t.strip_prefix("time-scale="))
-        .and_then(|v| v.parse::<f64>().ok())
-        .filter(|v| v.is_finite() && *v > 0.0)
-        .unwrap_or(1.0)
-}
+pub use crate::declared_time_scale;
 
 /// `bridge: CODE text`.
 fn bridge_reason(code: ErrorCode, text: &str) -> String {
@@ -1161,6 +1179,15 @@ enum Input {
     Shutdown,
 }
 
+/// What a client checks of the bridge at connect, beyond the protocol.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Expect {
+    /// The session's pace (session seconds per wall second): the bridge must declare it.
+    pub time_scale: Option<f64>,
+    /// The session's gate: the bridge's `LIMITS` may not be tighter.
+    pub session_limits: Option<SafetyLimits>,
+}
+
 /// The robot client over TCP: a worker thread connects to the bridge (retrying every
 /// `reconnect_interval_s`), runs the handshake, pumps lines through a [`ClientCore`], and
 /// reconnects when the link is lost (reporting `Disconnected` once per lost link).
@@ -1170,7 +1197,7 @@ pub struct RobotClient {
     tx: Option<Sender<Input>>,
     events: Receiver<RobotEvent>,
     local: Mutex<VecDeque<RobotEvent>>,
-    status: Arc<Mutex<String>>,
+    status: Arc<Mutex<Shared>>,
     worker: Option<JoinHandle<()>>,
     not_started: Option<String>,
 }
@@ -1178,7 +1205,7 @@ pub struct RobotClient {
 impl RobotClient {
     /// A client without a thread: it reports one `Fault` saying `why` and refuses every
     /// command.
-    fn not_started(addr: String, events: Receiver<RobotEvent>, status: Arc<Mutex<String>>, why: String) -> RobotClient {
+    fn not_started(addr: String, events: Receiver<RobotEvent>, status: Arc<Mutex<Shared>>, why: String) -> RobotClient {
         let first = RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message: why.clone() };
         RobotClient {
             addr,
@@ -1196,23 +1223,23 @@ impl RobotClient {
     /// reports one `Fault` saying why, refuses every command, and [`Self::describe`]
     /// says so.
     pub fn spawn(addr: String, limits: SafetyLimits, settings: RobotSettings) -> RobotClient {
-        Self::spawn_expecting(addr, limits, settings, None)
+        Self::spawn_expecting(addr, limits, settings, Expect::default())
     }
 
-    /// [`Self::spawn`], refusing a bridge whose declared time scale is not `time_scale`
-    /// ([`ClientCore::expect_time_scale`]).
-    pub fn spawn_expecting(
-        addr: String,
-        limits: SafetyLimits,
-        settings: RobotSettings,
-        time_scale: Option<f64>,
-    ) -> RobotClient {
+    /// [`Self::spawn`], refusing a bridge whose declared time scale is not `expect`'s
+    /// ([`ClientCore::expect_time_scale`]) or whose `LIMITS` are tighter than the session's
+    /// ([`ClientCore::expect_session_limits`]).
+    pub fn spawn_expecting(addr: String, limits: SafetyLimits, settings: RobotSettings, expect: Expect) -> RobotClient {
         let (events_tx, events) = mpsc::channel();
-        let status = Arc::new(Mutex::new(format!("PA-10 bridge at {addr}: starting")));
+        let status =
+            Arc::new(Mutex::new(Shared { text: format!("PA-10 bridge at {addr}: starting"), bridge_limits: None }));
         let core = match ClientCore::new(limits, settings) {
             Ok(mut core) => {
-                if let Some(t) = time_scale {
+                if let Some(t) = expect.time_scale {
                     core.expect_time_scale(t);
+                }
+                if let Some(l) = expect.session_limits {
+                    core.expect_session_limits(l);
                 }
                 core
             }
@@ -1259,6 +1286,11 @@ impl RobotClient {
         }
     }
 
+    /// The bridge's own limits, once it sent `LIMITS`.
+    pub fn bridge_limits(&self) -> Option<SafetyLimits> {
+        lock(&self.status).bridge_limits.clone()
+    }
+
     /// The bridge's address.
     pub fn addr(&self) -> &str {
         &self.addr
@@ -1303,7 +1335,7 @@ impl RobotClient {
 
     /// One line about the link for logs and the hardware panel.
     pub fn describe(&self) -> String {
-        lock(&self.status).clone()
+        lock(&self.status).text.clone()
     }
 }
 
@@ -1325,8 +1357,16 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
     }
 }
 
-fn set_status(status: &Mutex<String>, s: String) {
-    *lock(status) = s;
+/// What the worker publishes for the client's owner.
+struct Shared {
+    /// [`RobotClient::describe`].
+    text: String,
+    /// [`RobotClient::bridge_limits`].
+    bridge_limits: Option<SafetyLimits>,
+}
+
+fn set_status(status: &Mutex<Shared>, s: String) {
+    lock(status).text = s;
 }
 
 /// The worker thread's state.
@@ -1336,7 +1376,7 @@ struct Worker {
     rx: Receiver<Input>,
     tx: Sender<Input>,
     events: Sender<RobotEvent>,
-    status: Arc<Mutex<String>>,
+    status: Arc<Mutex<Shared>>,
     epoch: Instant,
     attempt: u64,
     stream: Option<TcpStream>,
@@ -1356,7 +1396,7 @@ impl Worker {
         rx: Receiver<Input>,
         tx: Sender<Input>,
         events: Sender<RobotEvent>,
-        status: Arc<Mutex<String>>,
+        status: Arc<Mutex<Shared>>,
     ) -> Self {
         Self { addr, core, rx, tx, events, status, epoch: Instant::now(), attempt: 0, stream: None, reader: None }
     }
@@ -1397,7 +1437,9 @@ impl Worker {
         while let Some(ev) = self.core.poll_event() {
             let _ = self.events.send(ev);
         }
-        set_status(&self.status, format!("{} at {}", self.core.describe(), self.addr));
+        let mut shared = lock(&self.status);
+        shared.text = format!("{} at {}", self.core.describe(), self.addr);
+        shared.bridge_limits = self.core.bridge_limits().cloned();
     }
 
     /// Handles an input that is not about the current connection.

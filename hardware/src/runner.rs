@@ -19,6 +19,7 @@ use pourlab::session::machine::{Session, State, describe};
 use pourlab::session::protocol::{Command, Event, Notice, OperatorEvent, RobotCommand, ShellEvent};
 use pourlab::session::view::{SessionView, ViewOptions};
 
+use crate::config::LimitRow;
 use crate::devices::Devices;
 use crate::storage::Storage;
 
@@ -72,6 +73,9 @@ pub struct RunnerStatus {
     pub storage: String,
     /// The devices and the state of their links, as of this snapshot.
     pub devices: String,
+    /// The safety limits of every layer (session, hardware config, bridge) and the one in
+    /// force for each field; empty for the in-process simulators.
+    pub limits: Vec<LimitRow>,
     /// Saves that succeeded.
     pub saves: usize,
     /// The last save error, until a save succeeds.
@@ -290,6 +294,7 @@ impl Worker {
             wall_elapsed_s: 0.0,
             storage: storage.describe(),
             devices: devices.describe(),
+            limits: devices.limit_table(&session.config().safety),
             saves: 0,
             save_error: None,
             refused: None,
@@ -397,6 +402,7 @@ impl Worker {
         self.status.pace = self.clock.pace;
         // the drivers' link state (endpoint, connected or not, timeouts, discarded lines)
         self.status.devices = self.devices.describe();
+        self.status.limits = self.devices.limit_table(&self.session.config().safety);
         let opts = ViewOptions { field_slice_phi_rad: self.field_slice, now_s: Some(self.now_s) };
         self.views.publish(Snapshot {
             revision: self.revision,

@@ -188,6 +188,21 @@ pub struct ScaleSettingsError {
 }
 
 impl ScaleSettings {
+    /// The same settings with every command timeout divided by `time_scale` (a simulator
+    /// running `time_scale` times faster than real time answers that much sooner); the
+    /// reconnect pause and the read polling stay on the wall clock.
+    pub fn at_time_scale(&self, time_scale: f64) -> ScaleSettings {
+        let t = time_scale;
+        ScaleSettings {
+            stable_timeout_s: self.stable_timeout_s / t,
+            immediate_timeout_s: self.immediate_timeout_s / t,
+            tare_timeout_s: self.tare_timeout_s / t,
+            identify_timeout_s: self.identify_timeout_s / t,
+            resync_timeout_s: self.resync_timeout_s / t,
+            ..*self
+        }
+    }
+
     /// Checks every field against its range (which also excludes NaN and infinities); the
     /// error names the field and the range.
     pub fn validate(&self) -> Result<(), ScaleSettingsError> {
@@ -350,6 +365,19 @@ pub enum ScaleError {
     /// The driver was told to stop while waiting.
     #[error("the scale command was cancelled (the driver is stopping)")]
     Cancelled,
+    /// The scale runs at another time scale than the session (a simulator's `I2` says
+    /// `time-scale=x`; a real scale runs in real time).
+    #[error(
+        "the scale runs at {declared}× real time (its I2: `{model}`), this session at {expected}×: run the session with --speed {declared} (a real scale runs in real time: --speed 1)"
+    )]
+    TimeScale {
+        /// What the scale declares.
+        declared: f64,
+        /// The session's pace.
+        expected: f64,
+        /// Its `I2` reply.
+        model: String,
+    },
     /// The driver's settings are invalid.
     #[error("{0}")]
     Settings(ScaleSettingsError),
@@ -523,6 +551,11 @@ struct InFlight {
 #[derive(Debug)]
 pub struct ScaleCore {
     settings: ScaleSettings,
+    /// The session's pace: a scale declaring another is refused.
+    expected_time_scale: Option<f64>,
+    /// Set once a scale was refused for good (another time scale): no identification
+    /// again, every command fails with it.
+    refused: Option<ScaleError>,
     link: ScaleLink,
     reader: LineReader,
     transmit: VecDeque<Vec<u8>>,
@@ -545,6 +578,8 @@ impl ScaleCore {
         settings.validate()?;
         Ok(Self {
             settings,
+            expected_time_scale: None,
+            refused: None,
             link: ScaleLink::Down,
             reader: LineReader::new(),
             transmit: VecDeque::new(),
@@ -619,8 +654,20 @@ impl ScaleCore {
 
     // ---------------------------------------------------------------- connection lifecycle
 
+    /// Refuse a scale whose `I2` declares another time scale than `time_scale` (session
+    /// seconds per wall second; a scale that declares none runs in real time). The refusal
+    /// is reported once, as `Connected` then `Disconnected` with the cause naming both
+    /// numbers; the core then identifies no scale again and fails every command with it.
+    pub fn expect_time_scale(&mut self, time_scale: f64) {
+        self.expected_time_scale = Some(time_scale);
+    }
+
     /// A connection to the scale is open at `now_s`: the identification starts (`@`).
     pub fn connected(&mut self, now_s: f64) {
+        if let Some(e) = &self.refused {
+            self.close = Some(e.to_string());
+            return;
+        }
         if self.link != ScaleLink::Down {
             self.connection_lost(LinkCause::Replaced);
         }
@@ -773,6 +820,10 @@ impl ScaleCore {
     /// read when the tare is not valid.
     pub fn submit(&mut self, id: RequestId, op: ScaleOp, now_s: f64) {
         self.handle_timeout(now_s);
+        if let Some(e) = &self.refused {
+            self.outcomes.push_back(ScaleOutcome::Done { id, op, result: Err(e.clone()) });
+            return;
+        }
         let refused = match self.link {
             ScaleLink::Down => ScaleError::NotConnected,
             ScaleLink::Identifying => ScaleError::Identifying,
@@ -908,7 +959,7 @@ impl ScaleCore {
     /// The identification is done: report `Connected`.
     fn identified(&mut self, model: Option<String>, now_s: f64) {
         let serial = self.serial.clone().unwrap_or_default();
-        let device = match model {
+        let device = match &model {
             Some(m) if !m.is_empty() => format!("MT-SICS scale SN {serial} ({m})"),
             _ => format!("MT-SICS scale SN {serial}"),
         };
@@ -917,6 +968,15 @@ impl ScaleCore {
         self.announced = true;
         self.device = Some(device.clone());
         self.outcomes.push_back(ScaleOutcome::Connected { device });
+        if let Some(expected) = self.expected_time_scale {
+            let model = model.unwrap_or_default();
+            let declared = crate::declared_time_scale(&model);
+            if (declared - expected).abs() > 1e-9 * expected.abs().max(1.0) {
+                let e = ScaleError::TimeScale { declared, expected, model };
+                self.refused = Some(e.clone());
+                return self.fail_link(e);
+            }
+        }
         self.dispatch(now_s);
     }
 
@@ -1309,6 +1369,16 @@ impl Shared {
     }
 }
 
+/// Opens `endpoint` with reads that give up after `poll_read_timeout_s`.
+fn opener_of(endpoint: Endpoint, poll_read_timeout_s: f64) -> Opener {
+    Box::new(move || {
+        let timeout = Duration::try_from_secs_f64(poll_read_timeout_s).map_err(|e| {
+            io::Error::new(io::ErrorKind::InvalidInput, format!("poll_read_timeout_s {poll_read_timeout_s}: {e}"))
+        })?;
+        link::open(&endpoint, timeout)
+    })
+}
+
 /// The threaded scale client: a worker thread owns the link and a [`ScaleCore`], carries
 /// [`ScaleCommand`]s to it and reports its [`ScaleEvent`]s.
 ///
@@ -1334,29 +1404,44 @@ impl ScaleClient {
     /// A client of the scale at `endpoint`.
     pub fn spawn(endpoint: Endpoint, settings: ScaleSettings) -> ScaleClient {
         let description = endpoint.to_string();
-        let opener: Opener = Box::new(move || {
-            let timeout = Duration::try_from_secs_f64(settings.poll_read_timeout_s).map_err(|e| {
-                io::Error::new(
-                    io::ErrorKind::InvalidInput,
-                    format!("poll_read_timeout_s {}: {e}", settings.poll_read_timeout_s),
-                )
-            })?;
-            link::open(&endpoint, timeout)
-        });
-        Self::spawn_with(opener, description, settings)
+        Self::spawn_inner(opener_of(endpoint, settings.poll_read_timeout_s), description, settings, None)
     }
 
     /// A client whose worker opens its links with `opener` (tests); `description` names
     /// the scale in [`ScaleClient::describe`]. The links' reads must give up after about
     /// `poll_read_timeout_s`.
     pub fn spawn_with(opener: Opener, description: String, settings: ScaleSettings) -> ScaleClient {
+        Self::spawn_inner(opener, description, settings, None)
+    }
+
+    /// [`Self::spawn`] for a session at `time_scale` (session seconds per wall second): a
+    /// scale that declares another time scale is refused ([`ScaleCore::expect_time_scale`]),
+    /// and the driver's command timeouts are in session seconds (divided by `time_scale` on
+    /// the wall clock), so that they compare with the session's deadlines at any pace.
+    pub fn spawn_expecting(endpoint: Endpoint, settings: ScaleSettings, time_scale: f64) -> ScaleClient {
+        let description = endpoint.to_string();
+        let opener = opener_of(endpoint, settings.poll_read_timeout_s);
+        Self::spawn_inner(opener, description, settings.at_time_scale(time_scale), Some(time_scale))
+    }
+
+    fn spawn_inner(
+        opener: Opener,
+        description: String,
+        settings: ScaleSettings,
+        time_scale: Option<f64>,
+    ) -> ScaleClient {
         let (commands, commands_rx) = mpsc::channel();
         let (events_tx, events) = mpsc::channel();
         let shared = Arc::new(Shared { stop: AtomicBool::new(false), state: Mutex::new("starting".into()) });
         let worker = Worker {
             opener,
             settings,
-            core: ScaleCore::new(settings),
+            core: ScaleCore::new(settings).map(|mut core| {
+                if let Some(t) = time_scale {
+                    core.expect_time_scale(t);
+                }
+                core
+            }),
             commands: commands_rx,
             events: events_tx.clone(),
             shared: Arc::clone(&shared),

@@ -144,7 +144,13 @@ impl ScaleSim {
             plan: FaultPlan::new(faults, seed),
             time_scale,
             serial: "0123456789".into(),
-            model: "pourlab-sim 5100 g".into(),
+            // a simulator that runs faster than real time says so, as the bridge simulator
+            // does in its WELCOME, so that the driver can refuse a session at another pace
+            model: if time_scale == 1.0 {
+                "pourlab-sim 5100 g".into()
+            } else {
+                format!("pourlab-sim 5100 g time-scale={time_scale}")
+            },
             zero_g: 0.0,
             tare_g: 0.0,
             errors: 0,
@@ -517,7 +523,7 @@ mod tests {
         let mut s = sim("noise-g:0");
         let bench = s.bench.clone();
         assert_eq!(text(&s.respond("@")), "I4 A \"0123456789\"\r\n");
-        assert_eq!(text(&s.respond("I2")), "I2 A \"pourlab-sim 5100 g\"\r\n");
+        assert_eq!(text(&s.respond("I2")), "I2 A \"pourlab-sim 5100 g time-scale=1000\"\r\n", "it declares its pace");
         assert_eq!(text(&s.respond("T")), "T S     150.00 g\r\n");
         bench.pour(42.5);
         assert_eq!(text(&s.respond("S")), "S S      42.50 g\r\n");

@@ -1244,6 +1244,52 @@ fn a_bridge_at_another_time_scale_is_refused_naming_both() {
     }
 }
 
+/// A bridge whose `LIMITS` are tighter than the session's gate is refused at connect, naming
+/// each field with every layer's number; one whose limits are at least the session's is
+/// taken, and the hardware panel's table says which layer sets each number.
+#[test]
+fn a_bridge_tighter_than_the_session_is_refused_at_connect_naming_each_layer() {
+    use pourlab_hardware::config::{LimitLayer, limit_table};
+    let session = SafetyLimits::default();
+    let mut tight = SafetyLimits::default();
+    tight.max_speed.y = 0.5;
+    tight.max_samples = 5000;
+    for (bridge_limits, refused) in [(tight.clone(), true), (loose(), false), (SafetyLimits::default(), false)] {
+        let mut c = ClientCore::new(SafetyLimits::default(), RobotSettings::default()).unwrap();
+        c.expect_session_limits(session.clone());
+        c.connected(0.0);
+        let hello = lines_out(&mut c);
+        bridge(&mut c, BridgeMsg::Welcome { id: id_of(&hello[0]), version: 1, text: "lab".into() }, 0.01);
+        let next = lines_out(&mut c);
+        bridge(&mut c, BridgeMsg::Limits { id: id_of(&next[0]), limits: bridge_limits.clone() }, 0.02);
+        if refused {
+            assert!(c.poll_close().is_some(), "the link is dropped");
+            assert_eq!(c.link(), LinkState::Down);
+            match &events(&mut c)[..] {
+                [RobotEvent::Fault { id: None, kind: FaultKind::RobotDisconnected, message }] => {
+                    assert!(
+                        message.contains("max_speed.y: session 1 m/s, hardware config 1 m/s, bridge 0.5 m/s"),
+                        "{message}"
+                    );
+                    assert!(
+                        message.contains("max_samples: session 10000, hardware config 10000, bridge 5000"),
+                        "{message}"
+                    );
+                }
+                other => panic!("{other:?}"),
+            }
+            // nothing reaches the bridge after the refusal, least of all motion
+            bridge(&mut c, BridgeMsg::State { id: id_of(&next[1]), mode: ArmMode::Ready, pose: START }, 0.03);
+            assert!(lines_out(&mut c).is_empty() && events(&mut c).is_empty());
+        } else {
+            bridge(&mut c, BridgeMsg::State { id: id_of(&next[1]), mode: ArmMode::Ready, pose: START }, 0.03);
+            assert_eq!(events(&mut c), [RobotEvent::Connected { pose: START }, RobotEvent::Ready]);
+            let rows = limit_table(&session, c.limits(), c.bridge_limits());
+            assert!(rows.iter().all(|r| r.set_by == LimitLayer::Session && r.bridge.is_some()));
+        }
+    }
+}
+
 /// The mirrored mode moves only with the motion in flight: a duplicated `DONE` after a
 /// `FAULT`, or a late `STARTED` after `DONE`, changes nothing; a `REJECTED` or an `ERR -`
 /// makes the client ask the bridge's mode; a `STOPPED` in `FAULT` keeps `FAULT` until the

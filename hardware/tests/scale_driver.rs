@@ -978,7 +978,7 @@ fn client_connects_tares_and_reads_the_simulated_scale() {
     let server = sim("", &bench);
     let c = client(&server, client_settings());
     let device = connected(&c);
-    assert_eq!(device, "MT-SICS scale SN 0123456789 (pourlab-sim 5100 g)");
+    assert_eq!(device, "MT-SICS scale SN 0123456789 (pourlab-sim 5100 g time-scale=10)");
     assert!(c.describe().contains("connected") && c.describe().contains("tcp://127.0.0.1:"), "{}", c.describe());
     bench.pour(30.0); // the tare empties the glass first
     assert_eq!(tare(&c, 1), 152.0);
@@ -1252,4 +1252,47 @@ fn a_panic_in_the_worker_becomes_an_error_and_disconnected_then_commands_are_ref
         other => panic!("{other:?}"),
     }
     assert!(c.describe().contains("panicked"), "{}", c.describe());
+}
+
+/// A scale whose `I2` declares another time scale than the session's pace is refused once,
+/// naming both numbers (`Connected`, then `Disconnected` with the typed cause); it is not
+/// identified again and every later command fails with the same words. One at the
+/// session's pace is taken, and a scale that declares nothing runs in real time.
+#[test]
+fn a_scale_at_another_time_scale_is_refused_once_naming_both() {
+    for (model, expected, refused) in [
+        (&b"I2 A \"pourlab-sim 5100 g time-scale=10\"\r\n"[..], 1.0, true),
+        (b"I2 A \"XS205 220 g\"\r\n", 10.0, true),
+        (b"I2 A \"pourlab-sim 5100 g time-scale=10\"\r\n", 10.0, false),
+        (b"I2 A \"XS205 220 g\"\r\n", 1.0, false),
+    ] {
+        let mut w = Wire::new(client_settings());
+        w.core.expect_time_scale(expected);
+        w.core.connected(0.0);
+        w.drain();
+        w.input(b"I4 A \"1234\"\r\n");
+        w.input(model);
+        let events = w.events();
+        let shown = String::from_utf8_lossy(model).trim().to_string();
+        assert!(matches!(events.first(), Some(ScaleEvent::Connected { .. })), "{shown}: {events:?}");
+        if !refused {
+            assert_eq!(events.len(), 1, "{shown} at {expected}×: {events:?}");
+            continue;
+        }
+        let Some(ScaleEvent::Disconnected { cause: LinkCause::Refused { problem } }) = events.get(1) else {
+            panic!("{shown} at {expected}×: {events:?}")
+        };
+        assert!(problem.contains(&format!("this session at {expected}×")) && problem.contains("--speed"), "{problem}");
+        assert!(w.core.poll_close().is_some(), "the link is closed");
+        w.take_sent();
+        // a new connection is not identified, and a command fails with the refusal
+        w.core.connected(1.0);
+        assert_eq!(w.take_sent(), "", "nothing is sent to a refused scale");
+        assert!(w.core.poll_close().is_some());
+        let id = w.tare();
+        match w.event(id) {
+            ScaleEvent::Error { message, .. } => assert!(message.contains("real time"), "{message}"),
+            other => panic!("{other:?}"),
+        }
+    }
 }

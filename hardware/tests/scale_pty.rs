@@ -28,7 +28,9 @@ fn client_identifies_tares_and_reads_over_a_pty() {
     let next = || c.recv_event_timeout(WAIT).unwrap_or_else(|| panic!("no event within {WAIT:?}: {}", c.describe()));
 
     match next() {
-        ScaleEvent::Connected { device } => assert_eq!(device, "MT-SICS scale SN 0123456789 (pourlab-sim 5100 g)"),
+        ScaleEvent::Connected { device } => {
+            assert_eq!(device, "MT-SICS scale SN 0123456789 (pourlab-sim 5100 g time-scale=10)")
+        }
         other => panic!("{other:?}"),
     }
     assert!(c.describe().contains(&format!("serial://{path}")), "{}", c.describe());

@@ -253,6 +253,26 @@ impl Default for SafetyLimits {
     }
 }
 
+/// One number of [`SafetyLimits`] ([`SafetyLimits::fields`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LimitField {
+    /// Its path in the config (`max_speed.y`).
+    pub name: &'static str,
+    /// Its unit (`m/s`; empty for a count).
+    pub unit: &'static str,
+    /// The number.
+    pub value: f64,
+    /// A lower bound (`y_m.min`): a smaller number allows more.
+    pub lower_bound: bool,
+}
+
+impl LimitField {
+    /// True when `value` allows more than this field does.
+    pub fn is_looser(&self, value: f64) -> bool {
+        if self.lower_bound { value < self.value } else { value > self.value }
+    }
+}
+
 impl SafetyLimits {
     /// The limits both `self` and `other` allow (the tighter number of each field), and
     /// the fields where `other` is the tighter one. Two layers of limits (a hardware
@@ -301,6 +321,30 @@ impl SafetyLimits {
             },
         };
         (out, tighter)
+    }
+
+    /// Every number of the limits with its name and unit, and whether it is a lower bound
+    /// (a smaller number allows more) — for comparing layers of limits field by field.
+    pub fn fields(&self) -> [LimitField; 16] {
+        let f = |name, unit, value, lower_bound| LimitField { name, unit, value, lower_bound };
+        [
+            f("y_m.min", "m", self.y_m.min, true),
+            f("y_m.max", "m", self.y_m.max, false),
+            f("z_m.min", "m", self.z_m.min, true),
+            f("z_m.max", "m", self.z_m.max, false),
+            f("phi_rad.min", "rad", self.phi_rad.min, true),
+            f("phi_rad.max", "rad", self.phi_rad.max, false),
+            f("max_speed.y", "m/s", self.max_speed.y, false),
+            f("max_speed.z", "m/s", self.max_speed.z, false),
+            f("max_speed.phi", "rad/s", self.max_speed.phi, false),
+            f("max_accel.y", "m/s²", self.max_accel.y, false),
+            f("max_accel.z", "m/s²", self.max_accel.z, false),
+            f("max_accel.phi", "rad/s²", self.max_accel.phi, false),
+            f("start_tolerance_m", "m", self.start_tolerance_m, false),
+            f("start_tolerance_rad", "rad", self.start_tolerance_rad, false),
+            f("max_duration_s", "s", self.max_duration_s, false),
+            f("max_samples", "", self.max_samples as f64, false),
+        ]
     }
 
     /// The allowed range on `axis` (m or rad).

@@ -322,7 +322,9 @@ pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig, speed: f64) -> Resul
     // refused before anything connects: limits the client would refuse, or deadlines that
     // race the scale driver's
     hw.agree_with(cfg)?;
-    let devices = HardwareDevices::new(&scale, &robot, hw)?.expecting_time_scale(speed);
+    let devices = HardwareDevices::new(&scale, &robot, hw)?
+        .expecting_time_scale(speed)
+        .expecting_session_limits(cfg.safety.clone());
     Ok((Box::new(devices), format!("--scale {scale} --robot {robot}{hw_flag}")))
 }
 

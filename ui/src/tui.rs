@@ -509,6 +509,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
     {
         // real devices: the links themselves (endpoints, connected or not, timeouts)
         lines.push(Line::from(format!("devices: {}", snap.runner.devices)));
+        lines.push(Line::from(pourlab_hardware::config::limits_summary(&snap.runner.limits)));
     }
     lines.extend([
         Line::from(format!(

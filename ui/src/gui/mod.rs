@@ -270,6 +270,25 @@ impl GuiApp {
         ui.small("software protective stop — the arm's hard-wired e-stop stays mandatory");
         if let Some(snap) = self.front.snapshot() {
             ui.small(format!("devices: {}", snap.runner.devices));
+            if !snap.runner.limits.is_empty() {
+                ui.small(pourlab_hardware::config::limits_summary(&snap.runner.limits));
+                egui::CollapsingHeader::new("safety limits, every layer").show(ui, |ui| {
+                    egui::Grid::new("limits").striped(true).show(ui, |ui| {
+                        for h in ["field", "session", "hardware", "bridge", "in force"] {
+                            ui.strong(h);
+                        }
+                        ui.end_row();
+                        for r in &snap.runner.limits {
+                            ui.label(format!("{} ({})", r.name, r.unit));
+                            ui.label(format!("{}", r.session));
+                            ui.label(format!("{}", r.hardware));
+                            ui.label(r.bridge.map_or("—".into(), |b| format!("{b}")));
+                            ui.label(format!("{} ({})", r.effective, r.set_by));
+                            ui.end_row();
+                        }
+                    });
+                });
+            }
         }
         let Some(view) = self.view().cloned() else { return };
         let d = &view.devices;
