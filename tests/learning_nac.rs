@@ -5,7 +5,7 @@
 //! optimum of a problem whose optimum is known.
 
 use pourlab::dmp::{Basis, DmpParams, DmpState, Rollout};
-use pourlab::learn::nac::{Nac, NacConfig};
+use pourlab::learn::nac::{Nac, NacConfig, NacFisher};
 use pourlab::learn::schedule::{Mode, Schedule, ScheduleConfig, ShapeConfig, Stage, TrialPlan};
 use pourlab::learn::{Perturbation, ShapeLearner};
 use pourlab::pouring::CostTrace;
@@ -79,21 +79,25 @@ fn nac_exploration_noise_reaches_the_rollout() {
     }
 }
 
-/// A linear problem with a known optimum: φ's rollout is linear in the weights, the cost
-/// per step is `(φ_t − φ*_t)²` with `φ*` the rollout of known weights `ω*`. The natural
-/// gradient NAC estimates from K = 7 exploration trials rolled out through the
-/// [`Evaluator`] (the path every experiment and session uses) must point towards `ω*` —
-/// with the noise dropped (the bug) all trials are equal and the gradient is zero.
-#[test]
-fn nac_natural_gradient_points_towards_the_known_optimum() {
-    // the simulated task's DMP (T = 120, σ_D = 0.005) with 4 kernels
-    let dmp = DmpParams { kernels: 4, ..DmpParams::simulation() };
+/// How well NAC's natural gradient points towards a known optimum, with the Fisher matrix
+/// of `reading` and `kernels` kernels: a linear problem (φ's rollout is linear in the
+/// weights, the cost per step is `(φ_t − φ*_t)²` with `φ*` the rollout of known weights
+/// `ω*`), K = 7 exploration trials rolled out through the [`Evaluator`] (the path every
+/// experiment and session uses), 20 seeds. Returns the mean cosine of the gradient with
+/// `ω* − ω` and how many of the 20 point towards `ω*`.
+fn direction_towards_the_optimum(kernels: usize, reading: NacFisher) -> (f64, usize) {
+    // the simulated task's DMP (T = 120, σ_D = 0.005)
+    let dmp = DmpParams { kernels, ..DmpParams::simulation() };
     let task = PourTask { dmp: dmp.clone(), ..PourTask::simulation() };
     let basis = Basis::new(&dmp).unwrap();
     let mut ev = Evaluator::new(&task).unwrap();
     let goal = [task.start[0], task.start[1], 2.0];
     let zero = vec![0.0; dmp.kernels];
-    let optimum = vec![40.0, -60.0, 80.0, -20.0];
+    let optimum: Vec<f64> = if kernels == 4 {
+        vec![40.0, -60.0, 80.0, -20.0]
+    } else {
+        (0..kernels).map(|l| 60.0 * (1.3 * l as f64 + 0.5).sin()).collect()
+    };
     let w0 = vec![0.0; dmp.kernels];
     ev.roll(&TrialShape::plain(goal, [&zero, &zero, &optimum])).unwrap();
     let target = ev.tracks()[2].position.clone();
@@ -110,10 +114,11 @@ fn nac_natural_gradient_points_towards_the_known_optimum() {
     let seeds = 20;
     let mut total = 0.0;
     let mut positive = 0;
+    let cfg = NacConfig { fisher: reading, ..NacConfig::default() };
     for seed in 0..seeds {
-        let mut nac = Nac::new(NacConfig::default(), &dmp, w0.clone()).unwrap();
+        let mut nac = Nac::new(cfg.clone(), &dmp, w0.clone()).unwrap();
         let mut rng = rng::stream(7, seed, 0);
-        for _ in 0..NacConfig::default().trials {
+        for _ in 0..cfg.trials {
             let p = nac.explore(&mut rng, dmp.steps);
             let plan = TrialPlan {
                 index: 0,
@@ -133,11 +138,41 @@ fn nac_natural_gradient_points_towards_the_known_optimum() {
         total += c;
         positive += usize::from(c > 0.0);
     }
-    let mean = total / seeds as f64;
-    // measured: mean 0.59, 20 of 20 positive; with the noise dropped the gradient is numerically zero
-    // (mean −0.0007, a coin toss per seed)
-    assert!(mean > 0.4, "mean cosine with ω* − ω over {seeds} seeds: {mean} ({positive} positive)");
-    assert!(positive >= 18, "{positive}/{seeds} gradients point towards ω* (mean cosine {mean})");
+    (total / seeds as f64, positive)
+}
+
+/// With the noise reaching the rollout, the natural gradient points towards the known
+/// optimum at 4 kernels for every reading of the Fisher matrix (with the noise dropped,
+/// the bug this guards against, all trials are equal and the gradient is zero: mean cosine
+/// −0.0007, a coin toss per seed). At the experiments' 15 kernels with K = 7 trials the
+/// direction is measured and printed for each reading; the bounds pin the figures the
+/// README quotes (mean cosine, positives out of 20).
+#[test]
+fn nac_natural_gradient_points_towards_the_known_optimum() {
+    let mut table = Vec::new();
+    for kernels in [4, 15] {
+        for reading in NacFisher::ALL {
+            let (mean, positive) = direction_towards_the_optimum(kernels, reading);
+            eprintln!("L = {kernels:2}  {:45}  mean cosine {mean:+.2}  positive {positive}/20", reading.name());
+            table.push((kernels, reading, mean, positive));
+        }
+    }
+    // measured (seeded, so exact): mean cosine, positives out of 20
+    //   L = 4:  Σ ηηᵀ +0.59 20/20   Σ ηδᵀ +0.12 11/20   episodic +0.73 20/20
+    //   L = 15: Σ ηηᵀ +0.09 13/20   Σ ηδᵀ +0.05 10/20   episodic +0.29 20/20
+    // The printed Σ ηδᵀ in steps 9–11 fails even at 4 kernels; only the episodic
+    // regression keeps a sound direction at the experiments' 15 kernels.
+    for (kernels, reading, mean, positive) in table {
+        let ok = match (kernels, reading) {
+            (4, NacFisher::BaselineRegression) => mean > 0.5 && positive == 20,
+            (4, NacFisher::EpisodicRegression) => mean > 0.6 && positive == 20,
+            (15, NacFisher::EpisodicRegression) => mean > 0.2 && positive >= 18,
+            // no better than a coin toss in sign
+            (_, NacFisher::Printed) | (15, NacFisher::BaselineRegression) => mean < 0.2 && positive <= 14,
+            _ => unreachable!(),
+        };
+        assert!(ok, "L = {kernels}, {reading:?}: mean cosine {mean}, {positive}/20 positive");
+    }
 }
 
 /// End to end in a session: every NAC exploration trial uploaded to the (simulated) robot

@@ -19,10 +19,11 @@
 //! g_NG = F⁻¹ (g − H b)
 //! ```
 //!
-//! This closed form is the least-squares solution of the baseline regression
-//! `r_{k,t} ≈ η_{k,t}ᵀ w + b_t` (tested against a direct solve). The RAS Appendix prints
-//! averages for F, g, ϑ and `η δᵀ` in step 2; with those the closed form of steps 9–11 is
-//! no longer that regression's solution, so we follow Peters & Schaal's sums and `η ηᵀ`.
+//! With `F = Σ η ηᵀ` this closed form is the least-squares solution of the baseline
+//! regression `r_{k,t} ≈ η_{k,t}ᵀ w + b_t` (tested against a direct solve). The RAS
+//! Appendix prints `F = Σ_t η_{k,t} δ_{k,t}ᵀ` in step 2 instead, and Peters & Schaal's
+//! episodic NAC regresses returns on `[Σ_t δ_t, 1]`: the three are open readings
+//! ([`NacFisher`]), `Σ η ηᵀ` the default.
 //! Inverses are SVD pseudo-inverses: a singular F gives a minimum-norm gradient, never a
 //! panic.
 //!
@@ -52,6 +53,48 @@ pub enum NacReward {
     PouredPerStep,
 }
 
+/// Which Fisher matrix NAC's natural gradient uses. With `η_{k,t} = Σ_{j≤t} δ_{k,j}`:
+///
+/// * [`NacFisher::BaselineRegression`] — `F = Σ_k Σ_t η_{k,t} η_{k,t}ᵀ` in the closed form
+///   of steps 9–11, which is then exactly the least-squares solution of the per-step
+///   regression `r_{k,t} ≈ η_{k,t}ᵀ w + b_t` (a time-variant baseline). It weighs an early
+///   kernel's noise once per remaining step, so its `F` is several times the Fisher
+///   information and its step correspondingly short. The reading of this code before the
+///   readings became options, and still the default, so that every figure made with it
+///   stays as it was.
+/// * [`NacFisher::Printed`] — RAS Appendix, "Parameter update rule for the NAC", step 2 as
+///   printed: `F = Σ_k Σ_t η_{k,t} δ_{k,t}ᵀ`, whose expectation is the trajectory's
+///   Fisher information `Σ_t E[δ_t δ_tᵀ]` (the noise is independent across steps); `g`,
+///   `H`, `ϑ` and steps 9–11 as above.
+/// * [`NacFisher::EpisodicRegression`] — the episodic NAC of Peters & Schaal (2008,
+///   "Natural Actor-Critic", Neurocomputing 71, Table 2): regress each trial's return
+///   `R_k = Σ_t r_{k,t}` on `[Σ_t δ_{k,t}, 1]` (least squares by pseudo-inverse, minimum
+///   norm when `K ≤ L`); the coefficients of `Σ δ` are the natural gradient.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum NacFisher {
+    /// `Σ η ηᵀ`: the per-step baseline regression's exact solution.
+    #[default]
+    BaselineRegression,
+    /// `Σ η δᵀ`: RAS Appendix step 2 as printed.
+    Printed,
+    /// Returns regressed on `[Σ_t δ_t, 1]` (Peters & Schaal 2008).
+    EpisodicRegression,
+}
+
+impl NacFisher {
+    /// Every reading.
+    pub const ALL: [NacFisher; 3] = [Self::BaselineRegression, Self::Printed, Self::EpisodicRegression];
+
+    /// A short name for tables.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::BaselineRegression => "Σ ηηᵀ (baseline regression)",
+            Self::Printed => "Σ ηδᵀ (RAS step 2 as printed)",
+            Self::EpisodicRegression => "episodic regression (Peters & Schaal 2008)",
+        }
+    }
+}
+
 /// NAC parameters (RAS Table 1: K = 7, D = 10, σ_N = 10, decay 0.85, γ_N ∈ [0.1, 1]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -73,6 +116,9 @@ pub struct NacConfig {
     /// The immediate reward (default: the amount poured per step, RAS §2.4.2).
     #[serde(skip_serializing_if = "super::is_default")]
     pub reward: NacReward,
+    /// The Fisher matrix of the natural gradient ([`NacFisher`]).
+    #[serde(skip_serializing_if = "super::is_default")]
+    pub fisher: NacFisher,
 }
 
 impl Default for NacConfig {
@@ -86,6 +132,7 @@ impl Default for NacConfig {
             gamma_max: 1.0,
             pinv_eps: 1e-10,
             reward: NacReward::PouredPerStep,
+            fisher: NacFisher::BaselineRegression,
         }
     }
 }
@@ -177,45 +224,85 @@ impl Nac {
         r
     }
 
+    /// The Fisher matrix `F` of `reading` (`L × L`) from eligibilities `eta[k]` (`T × L`
+    /// each); `None` for [`NacFisher::EpisodicRegression`], which has none of its own.
+    pub fn fisher_matrix(eta: &[Vec<f64>], l_count: usize, reading: NacFisher) -> Option<DMatrix<f64>> {
+        let mut f = DMatrix::<f64>::zeros(l_count, l_count);
+        for e in eta {
+            let t_count = e.len() / l_count.max(1);
+            let mut prev = DVector::<f64>::zeros(l_count);
+            for t in 0..t_count {
+                let row = DVector::from_column_slice(&e[t * l_count..(t + 1) * l_count]);
+                match reading {
+                    NacFisher::BaselineRegression => f.ger(1.0, &row, &row, 1.0),
+                    NacFisher::Printed => f.ger(1.0, &row, &(&row - &prev), 1.0),
+                    NacFisher::EpisodicRegression => return None,
+                }
+                prev = row;
+            }
+        }
+        Some(f)
+    }
+
     /// Steps 1–11: the natural gradient from eligibilities `eta[k]` (`T × L` each) and
-    /// rewards `rewards[k]` (length `T` each).
+    /// rewards `rewards[k]` (length `T` each), with the Fisher matrix of `reading`.
     pub fn natural_gradient(
         eta: &[Vec<f64>],
         rewards: &[Vec<f64>],
         l_count: usize,
         pinv_eps: f64,
+        reading: NacFisher,
     ) -> Result<Vec<f64>, LearnError> {
         let k_count = eta.len();
         if k_count == 0 || rewards.len() != k_count {
             return Err(LearnError::Protocol("natural gradient needs one reward series per trial"));
         }
         let t_count = rewards[0].len();
-        let mut f = DMatrix::<f64>::zeros(l_count, l_count);
-        let mut g = DVector::<f64>::zeros(l_count);
-        let mut h = DMatrix::<f64>::zeros(l_count, t_count);
-        let mut theta = DVector::<f64>::zeros(t_count);
-        for (e, r) in eta.iter().zip(rewards) {
-            for t in 0..t_count {
-                let row = DVector::from_column_slice(&e[t * l_count..(t + 1) * l_count]);
-                f.ger(1.0, &row, &row, 1.0);
-                g.axpy(r[t], &row, 1.0);
-                let mut col = h.column_mut(t);
-                col += &row;
-                theta[t] += r[t];
-            }
+        if eta.iter().any(|e| e.len() != t_count * l_count) || rewards.iter().any(|r| r.len() != t_count) {
+            return Err(LearnError::Protocol("natural gradient needs T × L eligibilities and T rewards per trial"));
         }
         let pinv = |m: DMatrix<f64>, what: &'static str| -> Result<DMatrix<f64>, LearnError> {
             let scale = m.amax().max(f64::MIN_POSITIVE);
             m.pseudo_inverse(pinv_eps * scale).map_err(|_| LearnError::Singular(what))
         };
-        let f_inv = pinv(f.clone(), "Fisher matrix F")?;
-        let kf_hh = &f * k_count as f64 - &h * h.transpose();
-        let inner = pinv(kf_hh, "K F − H Hᵀ")?;
-        let q = (DMatrix::<f64>::identity(t_count, t_count) + h.transpose() * inner * &h) / k_count as f64;
-        let f_inv_g = &f_inv * &g;
-        let b = &q * (&theta - h.transpose() * &f_inv_g);
-        let g_ng = &f_inv * (&g - &h * &b);
-        let out: Vec<f64> = g_ng.iter().copied().collect();
+        let out: Vec<f64> = match Self::fisher_matrix(eta, l_count, reading) {
+            None => {
+                // returns on [Σ_t δ_t, 1] = [η_{k,T}, 1]
+                let mut psi = DMatrix::<f64>::zeros(k_count, l_count + 1);
+                let mut returns = DVector::<f64>::zeros(k_count);
+                for (k, (e, r)) in eta.iter().zip(rewards).enumerate() {
+                    for l in 0..l_count {
+                        psi[(k, l)] = e[(t_count - 1) * l_count + l];
+                    }
+                    psi[(k, l_count)] = 1.0;
+                    returns[k] = r.iter().sum();
+                }
+                let coef = pinv(psi, "returns regression [Σ δ, 1]")? * returns;
+                coef.iter().take(l_count).copied().collect()
+            }
+            Some(f) => {
+                let mut g = DVector::<f64>::zeros(l_count);
+                let mut h = DMatrix::<f64>::zeros(l_count, t_count);
+                let mut theta = DVector::<f64>::zeros(t_count);
+                for (e, r) in eta.iter().zip(rewards) {
+                    for t in 0..t_count {
+                        let row = DVector::from_column_slice(&e[t * l_count..(t + 1) * l_count]);
+                        g.axpy(r[t], &row, 1.0);
+                        let mut col = h.column_mut(t);
+                        col += &row;
+                        theta[t] += r[t];
+                    }
+                }
+                let f_inv = pinv(f.clone(), "Fisher matrix F")?;
+                let kf_hh = &f * k_count as f64 - &h * h.transpose();
+                let inner = pinv(kf_hh, "K F − H Hᵀ")?;
+                let q = (DMatrix::<f64>::identity(t_count, t_count) + h.transpose() * inner * &h) / k_count as f64;
+                let f_inv_g = &f_inv * &g;
+                let b = &q * (&theta - h.transpose() * &f_inv_g);
+                let g_ng = &f_inv * (&g - &h * &b);
+                g_ng.iter().copied().collect()
+            }
+        };
         if !all_finite(&out) {
             return Err(LearnError::NonFiniteUpdate);
         }
@@ -268,7 +355,7 @@ impl ShapeLearner for Nac {
         let result = if explored.len() < 2 {
             Ok(None)
         } else {
-            Self::natural_gradient(&eta, &rewards, basis.kernels(), self.cfg.pinv_eps).map(Some)
+            Self::natural_gradient(&eta, &rewards, basis.kernels(), self.cfg.pinv_eps, self.cfg.fisher).map(Some)
         };
         // σ_N is annealed after the gradient whatever happened (RAS Appendix step c)
         self.sigma *= self.cfg.sigma_decay;
@@ -340,7 +427,7 @@ mod tests {
         let (t_count, l_count) = (4, 3);
         let eta: Vec<Vec<f64>> = noises.iter().map(|n| Nac::eligibility(&b, n, 1.0, 1.0)).collect();
         let rewards: Vec<Vec<f64>> = costs.iter().map(|c| c.iter().map(|q| -q).collect()).collect();
-        let g_ng = Nac::natural_gradient(&eta, &rewards, l_count, 1e-12).unwrap();
+        let g_ng = Nac::natural_gradient(&eta, &rewards, l_count, 1e-12, NacFisher::BaselineRegression).unwrap();
         // direct: rows [η_{k,t}ᵀ, e_tᵀ], targets r_{k,t}
         let mut a = DMatrix::<f64>::zeros(3 * t_count, l_count + t_count);
         let mut y = DVector::<f64>::zeros(3 * t_count);
@@ -360,6 +447,29 @@ mod tests {
         }
     }
 
+    /// The three readings on a hand case: 2 trials, 2 kernels, 3 steps, every matrix
+    /// written out. η₁ = [1,0], [1,2], [3,2] (δ₁ = [1,0], [0,2], [2,0]);
+    /// η₂ = [0,1], [−1,1], [−1,0] (δ₂ = [0,1], [−1,0], [0,−1]).
+    #[test]
+    fn the_three_fisher_readings_on_a_hand_case() {
+        let eta = vec![vec![1.0, 0.0, 1.0, 2.0, 3.0, 2.0], vec![0.0, 1.0, -1.0, 1.0, -1.0, 0.0]];
+        let m = |a: [f64; 4]| DMatrix::from_row_slice(2, 2, &a);
+        // Σ ηηᵀ = [11 8; 8 8] + [2 −1; −1 2]
+        assert_eq!(Nac::fisher_matrix(&eta, 2, NacFisher::BaselineRegression), Some(m([13.0, 7.0, 7.0, 10.0])));
+        // Σ ηδᵀ = ([1 0; 0 0] + [0 2; 0 4] + [6 0; 4 0]) + ([0 0; 0 1] + [1 0; −1 0] + [0 1; 0 0])
+        assert_eq!(Nac::fisher_matrix(&eta, 2, NacFisher::Printed), Some(m([8.0, 3.0, 3.0, 5.0])));
+        assert_eq!(Nac::fisher_matrix(&eta, 2, NacFisher::EpisodicRegression), None);
+        // episodic: returns R = [3, 0] on Ψ = [3 2 1; −1 0 1]; the minimum-norm solution
+        // Ψᵀ(ΨΨᵀ)⁻¹R = Ψᵀ [0.25, 0.25] = [0.5, 0.5, 0.5]
+        let rewards = vec![vec![1.0, 0.0, 2.0], vec![0.0, 1.0, -1.0]];
+        let g = Nac::natural_gradient(&eta, &rewards, 2, 1e-12, NacFisher::EpisodicRegression).unwrap();
+        assert!((g[0] - 0.5).abs() < 1e-12 && (g[1] - 0.5).abs() < 1e-12, "{g:?}");
+        // the printed F enters the same closed form: it changes the gradient
+        let printed = Nac::natural_gradient(&eta, &rewards, 2, 1e-12, NacFisher::Printed).unwrap();
+        let baseline = Nac::natural_gradient(&eta, &rewards, 2, 1e-12, NacFisher::BaselineRegression).unwrap();
+        assert!(printed.iter().zip(&baseline).any(|(a, b)| (a - b).abs() > 1e-6), "{printed:?} {baseline:?}");
+    }
+
     #[test]
     fn eligibility_is_cumulative_log_derivative() {
         let b = tiny_basis();
@@ -377,9 +487,11 @@ mod tests {
         // zero noise: η = 0, F = 0
         let eta = vec![Nac::eligibility(&b, &[0.0; 4], 1.0, 1.0); 3];
         let rewards = vec![vec![-0.1; 4]; 3];
-        let g = Nac::natural_gradient(&eta, &rewards, 3, 1e-10).unwrap();
-        assert!(g.iter().all(|v| v.is_finite()));
-        assert!(g.iter().all(|v| v.abs() < 1e-12));
+        for reading in NacFisher::ALL {
+            let g = Nac::natural_gradient(&eta, &rewards, 3, 1e-10, reading).unwrap();
+            assert!(g.iter().all(|v| v.is_finite()), "{reading:?}");
+            assert!(g.iter().all(|v| v.abs() < 1e-12), "{reading:?}");
+        }
     }
 
     #[test]
