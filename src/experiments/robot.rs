@@ -6,7 +6,7 @@ use crate::dmp::{DmpParams, Order};
 use crate::learn::pi2::Pi2Config;
 use crate::learn::schedule::{Mode, ShapeConfig};
 use crate::lfd::{self, FitMethod};
-use crate::session::config::{Policy, SessionConfig};
+use crate::session::config::{FlaggedPolicy, Policy, SessionConfig};
 use crate::session::machine::{Session, SessionError, State};
 use crate::session::protocol::{Event, OperatorEvent};
 use crate::session::record::{SessionTrial, TrialStatus};
@@ -68,8 +68,13 @@ pub fn run_panel(panel: &RobotPanel, seed: u64) -> Result<PanelRun, SessionError
     Ok(PanelRun { trials, stage_lengths })
 }
 
+/// A panel's session: headless, and a flagged reading is rejected at once, without the
+/// operator's default re-read, as the paper ran them (RAS §3.3: "The missing values stand
+/// for the trials where the scale was giving incorrect readings"), so a false reading
+/// makes a gap in the figure.
 fn robot_cfg(mode: Mode, sigma: f64, gamma: f64, gamma_decay: f64, sigma_decay: f64, epochs: usize) -> SessionConfig {
-    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    let policy = Policy { on_flagged: FlaggedPolicy::Reject, ..Policy::headless() };
+    let mut cfg = SessionConfig { policy, ..SessionConfig::default() };
     cfg.schedule.mode = mode;
     cfg.schedule.epochs = epochs;
     cfg.schedule.shape = ShapeConfig::Pi2(Pi2Config { sigma, gamma, gamma_decay, sigma_decay, ..Pi2Config::default() });
@@ -158,4 +163,24 @@ pub fn fig8(demo_positions: Option<[Vec<f64>; DOFS]>) -> Result<Vec<RobotPanel>,
 /// Whether a trial's cost is missing (rejected reading or skipped).
 pub fn is_gap(t: &SessionTrial) -> bool {
     t.status != TrialStatus::Accepted
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// As the paper ran them, a flagged reading is rejected without a re-read, so the
+    /// scale's false readings leave gaps in the figures (fig6 with seed 1: 3 of 54 trials).
+    #[test]
+    fn a_flagged_reading_is_a_gap_without_a_re_read() {
+        let run = run_panel(&fig6()[0], 1).unwrap();
+        let gaps: Vec<&SessionTrial> = run.trials.iter().filter(|t| is_gap(t)).collect();
+        assert_eq!(gaps.len(), 3, "gaps in fig6 A, seed 1");
+        for t in gaps {
+            assert_eq!(t.status, TrialStatus::Rejected, "trial {}", t.index);
+            assert_eq!(t.readings.len(), 1, "trial {}: one reading, not re-read", t.index);
+            assert!(!t.readings[0].flags.is_empty(), "trial {}: rejected for a flag", t.index);
+            assert_eq!(t.cost_g, None);
+        }
+    }
 }

@@ -761,7 +761,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
     let mut w = csv_writer(&out.join(format!("{name}.csv")))?;
     w.write_record(["panel", "run", "trial", "epoch", "kind", "cost_g", "rejected"])?;
     let mut text = String::new();
-    let mut curves: Vec<(String, Points, Points)> = Vec::new();
+    let mut curves: Vec<(String, Points, Points, usize)> = Vec::new();
     for (i, res) in results.iter().enumerate() {
         let (p, r) = jobs[i];
         let panel = &panels[p];
@@ -803,19 +803,19 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                 panel.label,
                 test_text.join(" ")
             )?;
-            curves.push((format!("{}: {}", panel.panel, panel.label), all, tests));
+            curves.push((format!("{}: {}", panel.panel, panel.label), all, tests, gaps));
         }
     }
     w.flush()?;
     let panels_fig: Vec<Panel<'_>> = curves
         .iter()
-        .map(|(title, all, tests)| Panel {
+        .map(|(title, all, tests, gaps)| Panel {
             title: title.clone(),
             x_label: "trial".into(),
             y_label: "spilled [g] (eq. 14)".into(),
             series: vec![
                 Series {
-                    label: "all trials (gaps: rejected readings)".into(),
+                    label: format!("all trials ({gaps} gaps: rejected readings)"),
                     points: all,
                     color: COLORS[0],
                     mark: Mark::Line,
