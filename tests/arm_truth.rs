@@ -7,8 +7,8 @@ use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::fault::FaultKind;
 use pourlab::session::machine::{ArmState, Session, State};
 use pourlab::session::protocol::{
-    Command, Event, Motion, Notice, OperatorEvent, PromptKind, RequestId, RobotCommand, RobotEvent, ScaleCommand,
-    ScaleEvent, ShellEvent,
+    Command, Event, Motion, Notice, OperatorEvent, PromptKind, RefusedBy, RequestId, RobotCommand, RobotEvent,
+    ScaleCommand, ScaleEvent, ShellEvent,
 };
 use pourlab::session::safety::Pose;
 
@@ -367,4 +367,34 @@ fn a_refused_reset_ends_the_reset_request() {
     assert!(out.iter().all(|c| !c.is_motion() && tare_id(std::slice::from_ref(c)).is_none()), "{out:?}");
     let out = t.feed(0.1, Event::Operator(OperatorEvent::Resume));
     assert!(tare_id(&out).is_some(), "{out:?}");
+}
+
+/// The bridge's refusal of an upload is retried by the headless policy (the arm may have
+/// been busy); the client's own refusal is not (the same trajectory would be refused
+/// again): it is a `client refused` fault that waits for a person.
+#[test]
+fn a_client_refusal_waits_for_a_person_a_bridge_refusal_is_retried() {
+    for (by, kind, retried) in
+        [(RefusedBy::Bridge, FaultKind::UploadRefused, true), (RefusedBy::Client, FaultKind::ClientRefused, false)]
+    {
+        let mut t = Script::new();
+        let up = t.run_to_upload();
+        let out = t.robot(0.05, RobotEvent::Rejected { id: up, reason: "too fast".into(), by });
+        let recorded = t.s.current().and_then(|c| c.faults.last()).map(|f| f.kind);
+        assert_eq!(recorded, Some(kind), "{by:?}");
+        let mut later = out;
+        later.extend(t.deadlines_until(t.now_s + 5.0));
+        later.extend(t.robot(0.1, RobotEvent::Ready));
+        later.extend(t.deadlines_until(t.now_s + 5.0));
+        let again =
+            later.iter().any(|c| matches!(c, Command::Scale(ScaleCommand::Tare { .. }))) || upload_id(&later).is_some();
+        assert_eq!(again, retried, "{by:?}: {later:?}");
+        if !retried {
+            assert_eq!(t.s.state(), State::Faulted);
+            assert!(matches!(
+                t.s.prompt().map(|p| &p.kind),
+                Some(PromptKind::Fault { kind: FaultKind::ClientRefused, .. })
+            ));
+        }
+    }
 }

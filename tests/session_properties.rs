@@ -8,8 +8,8 @@ use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::fault::{FaultKind, LinkCause};
 use pourlab::session::machine::{Session, State};
 use pourlab::session::protocol::{
-    Action, Command, Event, OperatorEvent, PromptId, ReadMode, RequestId, RobotCommand, RobotEvent, ScaleEvent,
-    ShellEvent,
+    Action, Command, Event, OperatorEvent, PromptId, ReadMode, RefusedBy, RequestId, RobotCommand, RobotEvent,
+    ScaleEvent, ShellEvent,
 };
 use pourlab::session::safety::Pose;
 use proptest::prelude::*;
@@ -61,7 +61,11 @@ fn build(t: &Template, s: &Session) -> Event {
                 0 => RobotEvent::Connected { pose },
                 1 => RobotEvent::Ready,
                 2 => RobotEvent::Accepted { id },
-                3 => RobotEvent::Rejected { id, reason: "limits".into() },
+                3 => RobotEvent::Rejected {
+                    id,
+                    reason: "limits".into(),
+                    by: if id.0 % 2 == 0 { RefusedBy::Bridge } else { RefusedBy::Client },
+                },
                 4 => RobotEvent::Started { id },
                 5 => RobotEvent::Done { id, pose },
                 6 => RobotEvent::Stopped { id, pose },

@@ -10,6 +10,71 @@ use crate::link::Endpoint;
 use crate::robot::{Expect, RobotClient};
 use crate::scale::ScaleClient;
 
+/// Where a device's link is, as its driver last published it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LinkPhase {
+    /// The driver was not started (before the session connects, or invalid settings).
+    NotStarted,
+    /// Opening the link or in its handshake (identifying the scale).
+    Connecting,
+    /// Up: the device is reported connected to the session.
+    Up,
+    /// Down: waiting to reconnect.
+    Down,
+    /// The driver stopped (its thread failed, or it refuses the device for good).
+    Stopped,
+}
+
+impl std::fmt::Display for LinkPhase {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::NotStarted => "not started",
+            Self::Connecting => "connecting",
+            Self::Up => "connected",
+            Self::Down => "not connected",
+            Self::Stopped => "stopped",
+        })
+    }
+}
+
+/// One device's report: its link phase (typed, for anyone who branches) and its driver's
+/// words (endpoint, counters, last problem) for people.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeviceReport {
+    /// `robot` or `scale`.
+    pub device: &'static str,
+    /// The link.
+    pub phase: LinkPhase,
+    /// The driver's description.
+    pub text: String,
+}
+
+/// What the devices report about themselves, as of a snapshot.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DevicesStatus {
+    /// One report per device driver; empty for the in-process simulators.
+    pub reports: Vec<DeviceReport>,
+    /// A description when there are no drivers (the in-process simulators).
+    pub note: String,
+}
+
+impl DevicesStatus {
+    /// The phase of `device`'s link, if it has a driver.
+    pub fn phase(&self, device: &str) -> Option<LinkPhase> {
+        self.reports.iter().find(|r| r.device == device).map(|r| r.phase)
+    }
+}
+
+impl std::fmt::Display for DevicesStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.reports.is_empty() {
+            return f.write_str(&self.note);
+        }
+        let texts: Vec<&str> = self.reports.iter().map(|r| r.text.as_str()).collect();
+        f.write_str(&texts.join("; "))
+    }
+}
+
 /// A robot and a scale as the runner sees them: commands in, events out, in session time.
 ///
 /// Drivers of real devices do their I/O on their own threads and hand finished replies to
@@ -29,6 +94,10 @@ pub trait Devices: Send {
     fn next_event_s(&self) -> Option<f64>;
     /// A short description for logs and the hardware panel.
     fn describe(&self) -> String;
+    /// The drivers' typed reports (the in-process simulators: none, only a note).
+    fn status(&self) -> DevicesStatus {
+        DevicesStatus { reports: Vec::new(), note: self.describe() }
+    }
     /// The safety limits of every layer against `session` (the session's gate), field by
     /// field: empty for devices without limits of their own (the in-process simulators).
     fn limit_table(&self, _session: &SafetyLimits) -> Vec<LimitRow> {
@@ -191,6 +260,26 @@ impl Devices for HardwareDevices {
     fn limit_table(&self, session: &SafetyLimits) -> Vec<LimitRow> {
         let bridge = self.robot.as_ref().and_then(RobotClient::bridge_limits);
         limit_table(session, &self.config.limits, bridge.as_ref())
+    }
+
+    fn status(&self) -> DevicesStatus {
+        let robot = match &self.robot {
+            Some(r) => DeviceReport { device: "robot", phase: r.phase(), text: r.describe() },
+            None => DeviceReport {
+                device: "robot",
+                phase: LinkPhase::NotStarted,
+                text: format!("bridge tcp://{} (not started)", self.robot_addr),
+            },
+        };
+        let scale = match &self.scale {
+            Some(s) => DeviceReport { device: "scale", phase: s.phase(), text: s.describe() },
+            None => DeviceReport {
+                device: "scale",
+                phase: LinkPhase::NotStarted,
+                text: format!("scale {} (not started)", self.scale_endpoint),
+            },
+        };
+        DevicesStatus { reports: vec![robot, scale], note: String::new() }
     }
 
     fn describe(&self) -> String {

@@ -78,7 +78,9 @@ use std::time::{Duration, Instant};
 use serde::{Deserialize, Serialize};
 
 use pourlab::session::fault::{FaultKind, LinkCause};
-use pourlab::session::protocol::{RequestId, RobotCommand, RobotEvent};
+
+use crate::devices::LinkPhase;
+use pourlab::session::protocol::{RefusedBy, RequestId, RobotCommand, RobotEvent};
 use pourlab::session::safety::{LimitsError, Pose, SafeTrajectory, SafetyLimits};
 
 use crate::bridge::{
@@ -630,9 +632,11 @@ impl ClientCore {
                         }
                         ClientRefusal::Check(_) => {
                             self.stats.client_refusals += 1;
-                            RobotEvent::Rejected { id: *id, reason: r.to_string() }
+                            RobotEvent::Rejected { id: *id, reason: r.to_string(), by: RefusedBy::Client }
                         }
-                        ClientRefusal::NotConnected { .. } => RobotEvent::Rejected { id: *id, reason: r.to_string() },
+                        ClientRefusal::NotConnected { .. } => {
+                            RobotEvent::Rejected { id: *id, reason: r.to_string(), by: RefusedBy::Client }
+                        }
                     };
                     self.events.push_back(ev);
                     self.last_refusal = Some(r);
@@ -903,7 +907,7 @@ impl ClientCore {
             }
             BridgeMsg::Rejected { id, code, text } => {
                 self.answered(id);
-                self.deliver(RobotEvent::Rejected { id, reason: bridge_reason(code, &text) });
+                self.deliver(RobotEvent::Rejected { id, reason: bridge_reason(code, &text), by: RefusedBy::Bridge });
                 // a refusal may mean the bridge is not where the client thinks (STATE, BUSY)
                 self.refresh_mode(now_s);
             }
@@ -1056,7 +1060,7 @@ impl ClientCore {
         self.answered(id);
         match self.requests.get(&id).copied() {
             Some(SessionReq::Upload) => {
-                self.deliver(RobotEvent::Rejected { id, reason });
+                self.deliver(RobotEvent::Rejected { id, reason, by: RefusedBy::Bridge });
                 self.refresh_mode(now_s);
             }
             Some(what) => {
@@ -1231,8 +1235,11 @@ impl RobotClient {
     /// ([`ClientCore::expect_session_limits`]).
     pub fn spawn_expecting(addr: String, limits: SafetyLimits, settings: RobotSettings, expect: Expect) -> RobotClient {
         let (events_tx, events) = mpsc::channel();
-        let status =
-            Arc::new(Mutex::new(Shared { text: format!("PA-10 bridge at {addr}: starting"), bridge_limits: None }));
+        let status = Arc::new(Mutex::new(Shared {
+            phase: LinkPhase::Connecting,
+            text: format!("PA-10 bridge at {addr}: starting"),
+            bridge_limits: None,
+        }));
         let core = match ClientCore::new(limits, settings) {
             Ok(mut core) => {
                 if let Some(t) = expect.time_scale {
@@ -1246,6 +1253,7 @@ impl RobotClient {
             Err(e) => {
                 let why = format!("robot client not started: {e}");
                 set_status(&status, format!("PA-10 bridge at {addr}: {why}"));
+                lock(&status).phase = LinkPhase::NotStarted;
                 return Self::not_started(addr, events, status, why);
             }
         };
@@ -1261,6 +1269,7 @@ impl RobotClient {
                     let what = crate::panic_text(payload.as_ref());
                     let message = format!("the robot client's thread failed ({what}); the link is closed");
                     set_status(&panic_status, format!("PA-10 bridge: {message}"));
+                    lock(&panic_status).phase = LinkPhase::Stopped;
                     let _ = panic_events.send(RobotEvent::Fault { id: None, kind: FaultKind::RobotFault, message });
                     let _ = panic_events
                         .send(RobotEvent::Disconnected { cause: LinkCause::DriverFailed { message: what } });
@@ -1286,6 +1295,11 @@ impl RobotClient {
         }
     }
 
+    /// Where the link is, as the worker last published it.
+    pub fn phase(&self) -> LinkPhase {
+        lock(&self.status).phase
+    }
+
     /// The bridge's own limits, once it sent `LIMITS`.
     pub fn bridge_limits(&self) -> Option<SafetyLimits> {
         lock(&self.status).bridge_limits.clone()
@@ -1305,7 +1319,9 @@ impl RobotClient {
         };
         if let Some(why) = refused {
             let ev = match cmd {
-                RobotCommand::Upload { id, .. } => RobotEvent::Rejected { id: *id, reason: format!("client: {why}") },
+                RobotCommand::Upload { id, .. } => {
+                    RobotEvent::Rejected { id: *id, reason: format!("client: {why}"), by: RefusedBy::Client }
+                }
                 RobotCommand::Start { id, .. }
                 | RobotCommand::Stop { id }
                 | RobotCommand::EStop { id }
@@ -1359,6 +1375,8 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 /// What the worker publishes for the client's owner.
 struct Shared {
+    /// [`RobotClient::phase`].
+    phase: LinkPhase,
     /// [`RobotClient::describe`].
     text: String,
     /// [`RobotClient::bridge_limits`].
@@ -1434,12 +1452,20 @@ impl Worker {
 
     /// Forwards events and refreshes the status line.
     fn publish(&mut self) {
+        // the state first: whoever gets an event sees the state that goes with it
+        {
+            let mut shared = lock(&self.status);
+            shared.phase = match self.core.link() {
+                LinkState::Down => LinkPhase::Down,
+                LinkState::Handshake => LinkPhase::Connecting,
+                LinkState::Up => LinkPhase::Up,
+            };
+            shared.text = format!("{} at {}", self.core.describe(), self.addr);
+            shared.bridge_limits = self.core.bridge_limits().cloned();
+        }
         while let Some(ev) = self.core.poll_event() {
             let _ = self.events.send(ev);
         }
-        let mut shared = lock(&self.status);
-        shared.text = format!("{} at {}", self.core.describe(), self.addr);
-        shared.bridge_limits = self.core.bridge_limits().cloned();
     }
 
     /// Handles an input that is not about the current connection.

@@ -20,7 +20,7 @@ use pourlab::session::protocol::{Command, Event, Notice, OperatorEvent, RobotCom
 use pourlab::session::view::{SessionView, ViewOptions};
 
 use crate::config::LimitRow;
-use crate::devices::Devices;
+use crate::devices::{Devices, DevicesStatus};
 use crate::storage::Storage;
 
 /// How often real devices are polled and a live view is refreshed while the session waits
@@ -72,7 +72,7 @@ pub struct RunnerStatus {
     /// Where files are saved.
     pub storage: String,
     /// The devices and the state of their links, as of this snapshot.
-    pub devices: String,
+    pub devices: DevicesStatus,
     /// The safety limits of every layer (session, hardware config, bridge) and the one in
     /// force for each field; empty for the in-process simulators.
     pub limits: Vec<LimitRow>,
@@ -293,7 +293,7 @@ impl Worker {
             pace: opts.pace,
             wall_elapsed_s: 0.0,
             storage: storage.describe(),
-            devices: devices.describe(),
+            devices: devices.status(),
             limits: devices.limit_table(&session.config().safety),
             saves: 0,
             save_error: None,
@@ -401,7 +401,7 @@ impl Worker {
         self.status.wall_elapsed_s = self.started.elapsed().as_secs_f64();
         self.status.pace = self.clock.pace;
         // the drivers' link state (endpoint, connected or not, timeouts, discarded lines)
-        self.status.devices = self.devices.describe();
+        self.status.devices = self.devices.status();
         self.status.limits = self.devices.limit_table(&self.session.config().safety);
         let opts = ViewOptions { field_slice_phi_rad: self.field_slice, now_s: Some(self.now_s) };
         self.views.publish(Snapshot {

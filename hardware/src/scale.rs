@@ -120,6 +120,8 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use pourlab::session::fault::LinkCause;
+
+use crate::devices::LinkPhase;
 use pourlab::session::protocol::{ReadMode, RequestId, ScaleCommand, ScaleEvent};
 use serde::{Deserialize, Serialize};
 
@@ -660,6 +662,11 @@ impl ScaleCore {
     /// numbers; the core then identifies no scale again and fails every command with it.
     pub fn expect_time_scale(&mut self, time_scale: f64) {
         self.expected_time_scale = Some(time_scale);
+    }
+
+    /// Why the core refuses every scale for good (another time scale), if it does.
+    pub fn refused(&self) -> Option<&ScaleError> {
+        self.refused.as_ref()
     }
 
     /// A connection to the scale is open at `now_s`: the identification starts (`@`).
@@ -1346,21 +1353,28 @@ pub type Opener = Box<dyn FnMut() -> io::Result<Box<dyn Link>> + Send>;
 
 struct Shared {
     stop: AtomicBool,
-    state: Mutex<String>,
+    state: Mutex<(LinkPhase, String)>,
 }
 
 impl Shared {
-    fn set_state(&self, s: String) {
+    fn set(&self, phase: LinkPhase, s: String) {
         match self.state.lock() {
-            Ok(mut g) => *g = s,
-            Err(p) => *p.into_inner() = s,
+            Ok(mut g) => *g = (phase, s),
+            Err(p) => *p.into_inner() = (phase, s),
         }
     }
 
     fn state(&self) -> String {
         match self.state.lock() {
-            Ok(g) => g.clone(),
-            Err(p) => p.into_inner().clone(),
+            Ok(g) => g.1.clone(),
+            Err(p) => p.into_inner().1.clone(),
+        }
+    }
+
+    fn phase(&self) -> LinkPhase {
+        match self.state.lock() {
+            Ok(g) => g.0,
+            Err(p) => p.into_inner().0,
         }
     }
 
@@ -1432,7 +1446,10 @@ impl ScaleClient {
     ) -> ScaleClient {
         let (commands, commands_rx) = mpsc::channel();
         let (events_tx, events) = mpsc::channel();
-        let shared = Arc::new(Shared { stop: AtomicBool::new(false), state: Mutex::new("starting".into()) });
+        let shared = Arc::new(Shared {
+            stop: AtomicBool::new(false),
+            state: Mutex::new((LinkPhase::Connecting, "starting".into())),
+        });
         let worker = Worker {
             opener,
             settings,
@@ -1451,7 +1468,7 @@ impl ScaleClient {
         let worker = match spawned {
             Ok(handle) => Some(handle),
             Err(e) => {
-                shared.set_state(format!("worker thread could not start: {e}"));
+                shared.set(LinkPhase::NotStarted, format!("worker thread could not start: {e}"));
                 None
             }
         };
@@ -1480,6 +1497,11 @@ impl ScaleClient {
     /// `MT-SICS scale at tcp://127.0.0.1:4001: connected — MT-SICS scale SN 0123456789`.
     pub fn describe(&self) -> String {
         format!("MT-SICS scale at {}: {}", self.description, self.shared.state())
+    }
+
+    /// Where the link is, as the worker last published it.
+    pub fn phase(&self) -> LinkPhase {
+        self.shared.phase()
     }
 }
 
@@ -1548,14 +1570,14 @@ impl Worker {
         if was_up {
             self.emit(ScaleEvent::Disconnected { cause: LinkCause::DriverFailed { message: what.into() } });
         }
-        self.shared.set_state(format!("worker stopped: it panicked ({what})"));
+        self.shared.set(LinkPhase::Stopped, format!("worker stopped: it panicked ({what})"));
         self.refuse_until(None, &format!("scale worker stopped: it panicked ({what})"));
     }
 
     fn body(&mut self) {
         if let Err(e) = &self.core {
             let e = e.clone();
-            self.shared.set_state(format!("not started: {e}"));
+            self.shared.set(LinkPhase::NotStarted, format!("not started: {e}"));
             self.refuse_until(None, &format!("scale settings are invalid: {e}"));
             return;
         }
@@ -1567,16 +1589,17 @@ impl Worker {
                 return;
             }
             first = false;
-            self.shared.set_state("connecting".into());
+            self.shared.set(LinkPhase::Connecting, "connecting".into());
             match (self.opener)() {
                 Ok(link) => {
                     if let Ended::Stop = self.serve(link) {
                         return;
                     }
                 }
-                Err(e) => self
-                    .shared
-                    .set_state(format!("not connected: {e} (retrying every {} s)", self.settings.reconnect_interval_s)),
+                Err(e) => self.shared.set(
+                    LinkPhase::Down,
+                    format!("not connected: {e} (retrying every {} s)", self.settings.reconnect_interval_s),
+                ),
             }
         }
     }
@@ -1678,9 +1701,15 @@ impl Worker {
         }
         let close = core.poll_close();
         let state = status(core, close.as_deref());
+        let phase = match core.link_state() {
+            ScaleLink::Down if core.refused().is_some() => LinkPhase::Stopped,
+            ScaleLink::Down => LinkPhase::Down,
+            ScaleLink::Identifying => LinkPhase::Connecting,
+            ScaleLink::Up => LinkPhase::Up,
+        };
         let down = core.link_state() == ScaleLink::Down;
         // the state first: whoever gets an event sees the state that goes with it
-        self.shared.set_state(state);
+        self.shared.set(phase, state);
         for ev in events {
             self.emit(ev);
         }

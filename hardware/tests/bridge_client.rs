@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use pourlab::pouring::{self, PourGeometry};
 use pourlab::session::fault::{FaultKind, LinkCause};
-use pourlab::session::protocol::{Motion, RequestId, RobotCommand, RobotEvent};
+use pourlab::session::protocol::{Motion, RefusedBy, RequestId, RobotCommand, RobotEvent};
 use pourlab::session::safety::{AxisLimits, Pose, SafeTrajectory, SafetyLimits, Trajectory, check, min_jerk_move};
 use pourlab::task::Range;
 use pourlab_hardware::bench::Bench;
@@ -192,7 +192,10 @@ fn replies_map_to_events_with_the_ids_of_the_commands() {
     let p = Pose::new(-0.3, 0.02, 1.0);
     let script = [
         ("ACCEPTED 7", RobotEvent::Accepted { id: id(7) }),
-        ("REJECTED 7 LIMIT y too fast", RobotEvent::Rejected { id: id(7), reason: "bridge: LIMIT y too fast".into() }),
+        (
+            "REJECTED 7 LIMIT y too fast",
+            RobotEvent::Rejected { id: id(7), reason: "bridge: LIMIT y too fast".into(), by: RefusedBy::Bridge },
+        ),
         ("STARTED 8", RobotEvent::Started { id: id(8) }),
         ("PROGRESS 8 0.5 -0.3 0.02 1.0", RobotEvent::Progress { id: id(8), t_s: 0.5, pose: p }),
         ("DONE 8 -0.3 0.02 1.0", RobotEvent::Done { id: id(8), pose: p }),
@@ -244,7 +247,10 @@ fn replies_map_to_events_with_the_ids_of_the_commands() {
             message: "bridge refused START: bridge: ESTOP e-stop active".into()
         }
     );
-    assert_eq!(ev[1], RobotEvent::Rejected { id: id(21), reason: "bridge: BUSY a motion is running".into() });
+    assert_eq!(
+        ev[1],
+        RobotEvent::Rejected { id: id(21), reason: "bridge: BUSY a motion is running".into(), by: RefusedBy::Bridge }
+    );
     assert!(
         matches!(&ev[2], RobotEvent::Fault { id: Some(RequestId(999)), message, .. } if message.contains("did not send"))
     );
@@ -429,7 +435,9 @@ fn commands_while_down_are_refused_and_an_estop_is_latched_for_the_next_link() {
     c.command(&RobotCommand::Start { id: id(2), motion: Motion::Trial(0) }, 0.0);
     c.command(&RobotCommand::EStop { id: id(3) }, 0.0);
     let ev = events(&mut c);
-    assert!(matches!(&ev[0], RobotEvent::Rejected { id: RequestId(1), reason } if reason.contains("not connected")));
+    assert!(
+        matches!(&ev[0], RobotEvent::Rejected { id: RequestId(1), reason, by: RefusedBy::Client } if reason.contains("not connected"))
+    );
     assert!(matches!(&ev[1], RobotEvent::Fault { id: Some(RequestId(2)), kind: FaultKind::RobotDisconnected, .. }));
     assert!(matches!(&ev[2], RobotEvent::Fault { id: Some(RequestId(3)), kind: FaultKind::RobotDisconnected, .. }));
     assert!(lines_out(&mut c).is_empty());
@@ -452,7 +460,7 @@ fn an_upload_that_breaks_the_hardware_limits_is_refused_and_nothing_is_sent() {
     c.command(&upload(5, safe), 0.1);
     assert!(lines_out(&mut c).is_empty(), "no byte of the upload");
     match &events(&mut c)[..] {
-        [RobotEvent::Rejected { id: RequestId(5), reason }] => {
+        [RobotEvent::Rejected { id: RequestId(5), reason, by: RefusedBy::Client }] => {
             assert!(reason.starts_with("client check (hardware limits): "), "{reason}");
             assert!(reason.contains("y too fast (limit 0.5 m/s)"), "{reason}");
             assert!(reason.contains("y out of workspace [-0.4, -0.1]"), "{reason}");
@@ -474,7 +482,7 @@ fn an_upload_not_starting_at_the_last_reported_pose_is_refused() {
     c.command(&upload(6, safe), 0.2);
     assert!(lines_out(&mut c).is_empty());
     match &events(&mut c)[..] {
-        [RobotEvent::Rejected { id: RequestId(6), reason }] => {
+        [RobotEvent::Rejected { id: RequestId(6), reason, by: RefusedBy::Client }] => {
             assert!(reason.starts_with(CLIENT_CHECK), "{reason}");
             assert!(reason.contains("y of the first sample is -0.04 m from the current pose"), "{reason}");
         }
@@ -607,7 +615,7 @@ proptest! {
             None => {
                 prop_assert!(wire.is_empty(), "{:?}", wire);
                 prop_assert!(!keeps(&samples, &strict(), pose), "refused a trajectory that keeps the limits");
-                let refused = matches!(&ev[..], [RobotEvent::Rejected { id: RequestId(3), reason }]
+                let refused = matches!(&ev[..], [RobotEvent::Rejected { id: RequestId(3), reason, by: RefusedBy::Client }]
                     if reason.starts_with(CLIENT_CHECK));
                 prop_assert!(refused, "{:?}", ev);
             }
@@ -1201,7 +1209,7 @@ fn the_bridges_tighter_limits_are_enforced_by_the_client_and_named() {
     c.command(&upload(40, safe), 0.1);
     assert!(lines_out(&mut c).is_empty(), "nothing on the wire");
     match &events(&mut c)[..] {
-        [RobotEvent::Rejected { id, reason }] => {
+        [RobotEvent::Rejected { id, reason, by: RefusedBy::Client }] => {
             assert_eq!(*id, RequestId(40));
             assert!(reason.contains("the bridge's LIMITS set max_speed.y"), "{reason}");
         }

@@ -59,11 +59,15 @@ pub enum FaultKind {
     /// while a trial waited for it: a fault that does not clear, a bridge that cannot be
     /// reached, an e-stop nobody resets.
     ArmNotReady,
+    /// The robot client refused an upload before it reached the wire (its check against
+    /// the hardware config's and the bridge's limits, or no usable link): the same
+    /// trajectory would be refused again, so it is not retried without a person.
+    ClientRefused,
 }
 
 impl FaultKind {
     /// Every kind, for exhaustive tests and UIs.
-    pub const ALL: [FaultKind; 19] = [
+    pub const ALL: [FaultKind; 20] = [
         Self::RobotFault,
         Self::EStop,
         Self::RobotDisconnected,
@@ -83,6 +87,7 @@ impl FaultKind {
         Self::Internal,
         Self::BadReport,
         Self::ArmNotReady,
+        Self::ClientRefused,
     ];
 
     /// The stable code written to session files. Codes of format version 2 (free text
@@ -108,6 +113,7 @@ impl FaultKind {
             Self::Internal => "internal",
             Self::BadReport => "implausible bridge report",
             Self::ArmNotReady => "arm not ready",
+            Self::ClientRefused => "client refused",
         }
     }
 
@@ -139,7 +145,8 @@ impl FaultKind {
             | Self::OperatorStop
             | Self::Internal
             | Self::BadReport
-            | Self::ArmNotReady => false,
+            | Self::ArmNotReady
+            | Self::ClientRefused => false,
         }
     }
 
@@ -165,6 +172,7 @@ impl FaultKind {
                 | Self::OperatorStop
                 | Self::BadReport
                 | Self::ArmNotReady
+                | Self::ClientRefused
         )
     }
 }

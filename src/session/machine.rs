@@ -30,7 +30,7 @@ use super::config::{FlaggedPolicy, SessionConfig};
 use super::fault::{FaultKind, LinkCause};
 use super::protocol::{
     Action, Answer, Command, Event, GivenUp, Motion, Notice, OperatorEvent, Prompt, PromptId, PromptKind, ReadMode,
-    RequestId, RobotCommand, RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
+    RefusedBy, RequestId, RobotCommand, RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
 };
 use super::record::{
     ConnectionRecord, DecidedBy, Decision, DecisionRecord, DeviceKind, EpochSnapshot, FaultRecord, Flag, IgnoredEvent,
@@ -1077,7 +1077,7 @@ impl Session {
                 self.timers.stop(Timer::Upload);
                 self.start_motion(plan)
             }
-            RobotEvent::Rejected { id, reason } => {
+            RobotEvent::Rejected { id, reason, by } => {
                 if self
                     .expect_robot(*id, event, |r| matches!(r, RobotRequest::Uploading { .. }).then_some(()))?
                     .is_none()
@@ -1086,7 +1086,11 @@ impl Session {
                 }
                 self.robot_req = None;
                 self.timers.stop(Timer::Upload);
-                self.raise(FaultKind::UploadRefused, reason.clone());
+                let kind = match by {
+                    RefusedBy::Bridge => FaultKind::UploadRefused,
+                    RefusedBy::Client => FaultKind::ClientRefused,
+                };
+                self.raise(kind, reason.clone());
                 Ok(())
             }
             RobotEvent::Started { id } => {

@@ -277,12 +277,16 @@ pub enum RobotEvent {
         /// The upload's id.
         id: RequestId,
     },
-    /// The bridge refused the trajectory (reply to `Upload`).
+    /// The trajectory was refused (reply to `Upload`), by the bridge or by the client's own
+    /// check before it reached the wire.
     Rejected {
         /// The upload's id.
         id: RequestId,
         /// Its reason.
         reason: String,
+        /// Who refused it.
+        #[serde(default)]
+        by: RefusedBy,
     },
     /// Motion began (reply to `Start`).
     Started {
@@ -330,6 +334,19 @@ pub enum RobotEvent {
         /// Why, as the client saw it.
         cause: LinkCause,
     },
+}
+
+/// Who refused an upload.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum RefusedBy {
+    /// The bridge (`REJECTED`, or an `ERR` to the upload): its own checks, which a retry
+    /// may pass (the arm was busy).
+    #[default]
+    Bridge,
+    /// The robot client, before a byte reached the wire: its check against the hardware
+    /// config's and the bridge's limits, or no usable link. The same trajectory would be
+    /// refused again, so a person decides ([`FaultKind::ClientRefused`]).
+    Client,
 }
 
 /// How the scale was asked for a weight.

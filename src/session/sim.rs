@@ -19,8 +19,8 @@ use super::fault::FaultKind;
 use super::file::SessionFile;
 use super::machine::{Session, SessionError, State};
 use super::protocol::{
-    Answer, Command, Event, Motion, Notice, OperatorEvent, Prompt, PromptKind, RequestId, RobotCommand, RobotEvent,
-    ScaleCommand, ScaleEvent, ShellEvent,
+    Answer, Command, Event, Motion, Notice, OperatorEvent, Prompt, PromptKind, RefusedBy, RequestId, RobotCommand,
+    RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
 };
 use super::safety::{Pose, Trajectory};
 use crate::pouring::{self, PourTrace};
@@ -156,7 +156,14 @@ impl SimDevices {
         match cmd {
             RobotCommand::Upload { id, motion, trajectory } => {
                 if self.estop || self.running.is_some() {
-                    self.push(now_s + 0.05, Event::Robot(RobotEvent::Rejected { id: *id, reason: "arm busy".into() }));
+                    self.push(
+                        now_s + 0.05,
+                        Event::Robot(RobotEvent::Rejected {
+                            id: *id,
+                            reason: "arm busy".into(),
+                            by: RefusedBy::Bridge,
+                        }),
+                    );
                     return;
                 }
                 self.uploaded = Some((*motion, trajectory.trajectory().clone()));

@@ -229,7 +229,11 @@ fn the_operator_front_end_runs_on_the_real_drivers_with_the_pace_locked() {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     let links = front.snapshot().unwrap().runner.devices.clone();
-    assert!(links.contains(&lab.robot_addr().unwrap().to_string()), "the hardware panel names the links: {links}");
+    let text = links.to_string();
+    assert!(text.contains(&lab.robot_addr().unwrap().to_string()), "the hardware panel names the links: {text}");
+    // typed: both links are up, as the drivers published them
+    use pourlab_hardware::devices::LinkPhase;
+    assert_eq!((links.phase("robot"), links.phase("scale")), (Some(LinkPhase::Up), Some(LinkPhase::Up)), "{text}");
     let before = front.speed;
     front.set_speed(before + 2);
     assert_eq!(front.speed, before, "the pace did not change");
