@@ -1620,7 +1620,7 @@ impl Worker {
             None => Err(std::io::Error::new(std::io::ErrorKind::NotConnected, "no connection")),
         };
         if let Err(e) = result {
-            self.core.connection_lost(LinkCause::Io { error: format!("cannot write: {e}") });
+            self.core.connection_lost(LinkCause::io(e.kind(), format!("cannot write: {e}")));
         }
     }
 }
@@ -1664,7 +1664,7 @@ fn read_loop(mut stream: TcpStream, tx: Sender<Input>, attempt: u64) {
             }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
             Err(e) => {
-                let _ = tx.send(Input::Closed(attempt, LinkCause::Io { error: format!("cannot read: {e}") }));
+                let _ = tx.send(Input::Closed(attempt, LinkCause::io(e.kind(), format!("cannot read: {e}"))));
                 return;
             }
         }

@@ -1308,7 +1308,7 @@ impl<L: Read + Write> ScaleDriver<L> {
                 cancel.as_ref().is_some_and(|f| f.load(Ordering::Relaxed)) || epoch.elapsed().as_secs_f64() >= deadline
             };
             if let Err(e) = write_patiently(link, &bytes, give_up) {
-                core.connection_lost(LinkCause::Io { error: e.to_string() });
+                core.connection_lost(LinkCause::io(e.kind(), e.to_string()));
                 return Err(ScaleError::Io(e.to_string()));
             }
         }
@@ -1334,7 +1334,7 @@ impl<L: Read + Write> ScaleDriver<L> {
             }
             Err(e) if is_retry(&e) => {}
             Err(e) => {
-                core.connection_lost(LinkCause::Io { error: e.to_string() });
+                core.connection_lost(LinkCause::io(e.kind(), e.to_string()));
                 return Err(ScaleError::Io(e.to_string()));
             }
         }
@@ -1667,7 +1667,7 @@ impl Worker {
                     }
                 }
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-                Err(e) => core.connection_lost(LinkCause::Io { error: e.to_string() }),
+                Err(e) => core.connection_lost(LinkCause::io(e.kind(), e.to_string())),
             }
             let now = self.now();
             if let Ok(core) = self.core.as_mut() {
@@ -1686,7 +1686,7 @@ impl Worker {
             let deadline = core.poll_timeout().unwrap_or(f64::INFINITY);
             let give_up = || shared.stopped() || epoch.elapsed().as_secs_f64() >= deadline;
             if let Err(e) = write_patiently(link, &bytes, give_up) {
-                core.connection_lost(LinkCause::Io { error: format!("cannot write: {e}") });
+                core.connection_lost(LinkCause::io(e.kind(), format!("cannot write: {e}")));
                 return;
             }
         }

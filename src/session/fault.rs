@@ -239,6 +239,11 @@ pub enum LinkCause {
     },
     /// The device closed the connection (end of file).
     Closed,
+    /// The connection was reset or aborted by the other end or the network.
+    Reset {
+        /// The system's words.
+        error: String,
+    },
     /// The connection failed (reset, refused, a write that failed).
     Io {
         /// The system's words.
@@ -260,8 +265,18 @@ pub enum LinkCause {
 }
 
 impl LinkCause {
+    /// The cause of a failed read or write: `Reset` for a reset, aborted or broken
+    /// connection, `Io` otherwise (`error` is the system's words).
+    pub fn io(kind: std::io::ErrorKind, error: String) -> Self {
+        use std::io::ErrorKind as K;
+        match kind {
+            K::ConnectionReset | K::ConnectionAborted | K::BrokenPipe => Self::Reset { error },
+            _ => Self::Io { error },
+        }
+    }
+
     /// Every cause's word, in the order of [`Self::word`]'s match (for counts and tests).
-    pub const WORDS: [&'static str; 11] = [
+    pub const WORDS: [&'static str; 12] = [
         "overlong line",
         "not text",
         "unknown fault code",
@@ -269,6 +284,7 @@ impl LinkCause {
         "silence",
         "no answer",
         "closed by the device",
+        "reset",
         "I/O error",
         "refused by the driver",
         "driver failed",
@@ -285,10 +301,11 @@ impl LinkCause {
             Self::Silence { .. } => 4,
             Self::NoAnswer { .. } => 5,
             Self::Closed => 6,
-            Self::Io { .. } => 7,
-            Self::Refused { .. } => 8,
-            Self::DriverFailed { .. } => 9,
-            Self::Replaced => 10,
+            Self::Reset { .. } => 7,
+            Self::Io { .. } => 8,
+            Self::Refused { .. } => 9,
+            Self::DriverFailed { .. } => 10,
+            Self::Replaced => 11,
         };
         Self::WORDS[i]
     }
@@ -306,6 +323,7 @@ impl fmt::Display for LinkCause {
             Self::Silence { silent_s } => write!(f, "silence for {silent_s:.2} s (no heartbeat)"),
             Self::NoAnswer { request, timeout_s } => write!(f, "no answer to {request} within {timeout_s} s"),
             Self::Closed => f.write_str("closed by the device (end of file)"),
+            Self::Reset { error } => write!(f, "connection reset: {error}"),
             Self::Io { error } => write!(f, "I/O error: {error}"),
             Self::Refused { problem } => write!(f, "refused by the driver: {problem}"),
             Self::DriverFailed { message } => write!(f, "driver failed: {message}"),
@@ -373,7 +391,8 @@ mod tests {
             LinkCause::Silence { silent_s: 1.0 },
             LinkCause::NoAnswer { request: "HELLO".into(), timeout_s: 2.0 },
             LinkCause::Closed,
-            LinkCause::Io { error: "reset".into() },
+            LinkCause::Reset { error: "by peer".into() },
+            LinkCause::Io { error: "refused".into() },
             LinkCause::Refused { problem: "x".into() },
             LinkCause::DriverFailed { message: "x".into() },
             LinkCause::Replaced,
@@ -381,5 +400,8 @@ mod tests {
         let words: Vec<&str> = causes.iter().map(LinkCause::word).collect();
         assert_eq!(words, LinkCause::WORDS);
         assert!(causes[0].to_string().contains("2000 bytes"));
+        assert_eq!(LinkCause::io(std::io::ErrorKind::ConnectionReset, "x".into()).word(), "reset");
+        assert_eq!(LinkCause::io(std::io::ErrorKind::BrokenPipe, "x".into()).word(), "reset");
+        assert_eq!(LinkCause::io(std::io::ErrorKind::PermissionDenied, "x".into()).word(), "I/O error");
     }
 }
