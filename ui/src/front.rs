@@ -137,6 +137,10 @@ pub struct Front {
     pub sent: Vec<OperatorEvent>,
     /// Real devices: the session runs in real time and the pace cannot be changed.
     pub pace_locked: bool,
+    /// The device flags that continue this session (`--sim`, or the real devices' URLs).
+    pub resume_flags: String,
+    /// A closed live session's final state and number of trials.
+    pub ended: Option<(pourlab::session::machine::State, usize)>,
 }
 
 impl Front {
@@ -150,6 +154,8 @@ impl Front {
             message: None,
             sent: Vec::new(),
             pace_locked: false,
+            resume_flags: "--sim".into(),
+            ended: None,
         }
     }
 
@@ -162,7 +168,37 @@ impl Front {
             message: None,
             sent: Vec::new(),
             pace_locked: false,
+            resume_flags: String::new(),
+            ended: None,
         }
+    }
+
+    /// The command that continues this live session, if it is saved to a file.
+    pub fn resume_command(&self) -> Option<String> {
+        match &self.source {
+            Source::Live { out: Some(out), .. } => {
+                Some(format!("pourlab run --resume {} {}", out.display(), self.resume_flags).trim_end().to_string())
+            }
+            _ => None,
+        }
+    }
+
+    /// What to print once the front end has closed: where the session is saved, how far
+    /// it got, and, unless it finished, the command that continues it.
+    pub fn farewell(&self) -> Option<String> {
+        let Source::Live { out: Some(out), latest, .. } = &self.source else { return None };
+        let (state, trials) = match (self.ended, latest) {
+            (Some(ended), _) => ended,
+            (None, Some(s)) => (s.view.state, s.view.costs.len()),
+            (None, None) => return Some(format!("session file: {}", out.display())),
+        };
+        let mut text = format!("session {state:?} after {trials} trial(s), saved to {}", out.display());
+        if state != pourlab::session::machine::State::Finished
+            && let Some(cmd) = self.resume_command()
+        {
+            text.push_str(&format!("\ncontinue it: {cmd}"));
+        }
+        Some(text)
     }
 
     /// The view drawn now.
@@ -333,8 +369,9 @@ impl Front {
     pub fn close(&mut self) {
         if let Source::Live { handle, .. } = &mut self.source
             && let Some(h) = handle.take()
+            && let Ok(session) = h.shutdown()
         {
-            let _ = h.shutdown();
+            self.ended = Some((session.state(), session.trials().len()));
         }
     }
 }

@@ -84,9 +84,10 @@ fn front_on(session: Session, args: &DeviceArgs, out: &Path) -> Result<Front> {
     if !args.real(session.config()) {
         return live_front(session, out, 1.0);
     }
-    let (devices, _) = open_devices(args, session.config(), 1.0)?;
+    let (devices, flags) = open_devices(args, session.config(), 1.0)?;
     let mut front = live_front_on(session, devices, out, 1.0)?;
     front.pace_locked = true;
+    front.resume_flags = flags;
     Ok(front)
 }
 

@@ -170,12 +170,14 @@ impl TuiApp {
             popup(f, area, 40, 4, text, " manual reading ");
         }
         if self.confirm_quit {
+            let resume = self.front.resume_command().unwrap_or_else(|| "pourlab run --resume FILE".into());
             let text = vec![
                 Line::from("The session is running."),
-                Line::from("Quit? It is aborted (motion stopped) and saved;"),
-                Line::from("`pourlab run --resume` continues it.   y = quit, any key = stay"),
+                Line::from("Quit? It is aborted (motion stopped) and saved; this continues it:"),
+                Line::from(resume),
+                Line::from("y = quit, any key = stay"),
             ];
-            popup(f, area, 66, 5, text, " quit ");
+            popup(f, area, 76, 6, text, " quit ");
         }
     }
 
@@ -635,5 +637,10 @@ pub fn run(mut app: TuiApp) -> anyhow::Result<()> {
         Ok(())
     })();
     ratatui::restore();
+    // the screen is gone: say where the session is and how to continue it
+    app.front.close();
+    if let Some(text) = app.front.farewell() {
+        println!("{text}");
+    }
     r
 }

@@ -252,3 +252,31 @@ fn end_to_end_in_tmux() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(String::from_utf8_lossy(&o.stdout).contains("Aborted"));
 }
+
+/// The quit dialog names the command that continues the session, with its file; after
+/// the screen closes the front end says where the session is saved and how far it got.
+#[test]
+fn quitting_names_the_file_and_the_command_that_continues_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("quit.ron");
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 2;
+    let front = pourlab_ui::gui_cmd::live_front(Session::new(cfg).unwrap(), &out, 20.0).unwrap();
+    let mut app = TuiApp::new(front);
+    wait(&mut app, "a trial", |a| a.front.view().unwrap().progress.trials_done >= 1);
+    app.on_key(key(KeyCode::Char('q')));
+    let text = format!("{}", screen(&app, 120, 36).backend());
+    let resume = format!("pourlab run --resume {} --sim", out.display());
+    assert!(text.contains(&resume), "the dialog names the file: {text}");
+    app.on_key(key(KeyCode::Char('y')));
+    assert!(app.quit);
+    app.front.close();
+    let bye = app.front.farewell().unwrap();
+    assert!(bye.starts_with("session Aborted after "), "{bye}");
+    assert!(
+        bye.contains(&format!("saved to {}", out.display())) && bye.contains(&format!("continue it: {resume}")),
+        "{bye}"
+    );
+    let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(f.status, pourlab::session::file::SessionStatus::Aborted);
+}

@@ -475,6 +475,10 @@ impl eframe::App for GuiApp {
 
     fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
         self.close();
+        // the window is gone: say where the session is and how to continue it
+        if let Some(text) = self.front.farewell() {
+            println!("{text}");
+        }
     }
 }
 
