@@ -572,10 +572,62 @@ impl Session {
         }
         s.interrupted = interrupted;
         s.session_faults = session_faults;
+        s.log_the_record();
         if s.schedule.is_done() {
             s.state = State::Finished;
         }
         Ok(s)
+    }
+
+    /// The log a restored session (a replay, a resume) starts with: what its record holds
+    /// — every reading with its flags, fault, decision and trial outcome, in time order —
+    /// the last [`LOG_LEN`] of them.
+    fn log_the_record(&mut self) {
+        let mut entries: Vec<LogEntry> = Vec::new();
+        let fault = |f: &FaultRecord| LogEntry {
+            at_s: f.at_s,
+            warn: true,
+            text: match &f.cause {
+                Some(cause) => format!("FAULT {}: {} ({})", f.kind, f.message, cause.word()),
+                None => format!("FAULT {}: {}", f.kind, f.message),
+            },
+        };
+        let interrupted = self.interrupted.iter().map(|t| (t, true));
+        for (t, cut_short) in self.trials.iter().map(|t| (t, false)).chain(interrupted) {
+            let n = t.index + 1;
+            for r in &t.readings {
+                let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
+                let what = match (r.grams, &r.error) {
+                    (Some(g), _) => format!("reading {g:.1} g"),
+                    (None, Some(e)) => format!("no reading: {e}"),
+                    (None, None) => "no reading".into(),
+                };
+                let flagged = if flags.is_empty() { String::new() } else { format!(" [{}]", flags.join(", ")) };
+                let warn = !flags.is_empty() || r.grams.is_none();
+                entries.push(LogEntry { at_s: r.at_s, warn, text: format!("trial {n}: {what}{flagged}") });
+            }
+            entries.extend(t.faults.iter().map(fault));
+            for d in &t.decisions {
+                entries.push(LogEntry {
+                    at_s: d.at_s,
+                    warn: false,
+                    text: format!("trial {n}: {:?} ({:?})", d.decision, d.by),
+                });
+            }
+            let end = if cut_short {
+                "interrupted".to_string()
+            } else {
+                match t.cost_g {
+                    Some(c) => format!("{:?}, spilled {c:.1} g", t.status),
+                    None => format!("{:?} (a gap)", t.status),
+                }
+            };
+            entries.push(LogEntry { at_s: t.finished_s, warn: cut_short, text: format!("trial {n}: {end}") });
+        }
+        entries.extend(self.session_faults.iter().map(fault));
+        entries.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        let skip = entries.len().saturating_sub(LOG_LEN);
+        self.log = entries.into_iter().skip(skip).collect();
     }
 
     fn shown_of(&mut self, plan: &TrialPlan) -> Option<ShownTrajectory> {

@@ -167,6 +167,8 @@ pub struct CostPoint {
     pub test: bool,
     /// How it ended.
     pub status: TrialStatus,
+    /// Faults recorded in it (each retried or decided before the trial ended).
+    pub faults: usize,
 }
 
 /// The test cost of an epoch.
@@ -222,6 +224,28 @@ pub struct TrialView {
     pub decisions: Vec<DecisionRecord>,
     /// Every fault.
     pub faults: Vec<FaultRecord>,
+}
+
+impl SessionView {
+    /// Where to mark trials with faults on the cost curve: (trial number from 1, its cost
+    /// or 0 for a gap), one per trial that met a fault.
+    pub fn fault_marks(&self) -> Vec<(f64, f64)> {
+        self.costs.iter().filter(|c| c.faults > 0).map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(0.0))).collect()
+    }
+}
+
+impl TrialView {
+    /// Every fault of the trial in words, one line each, as every front end shows them:
+    /// `FAULT robot fault at 812.4 s: SERVO_ALARM joint 4 (silence)`.
+    pub fn fault_lines(&self) -> Vec<String> {
+        self.faults
+            .iter()
+            .map(|f| {
+                let cause = f.cause.as_ref().map(|c| format!(" ({})", c.word())).unwrap_or_default();
+                format!("FAULT {} at {:.1} s: {}{cause}", f.kind, f.at_s, f.message)
+            })
+            .collect()
+    }
 }
 
 /// A trajectory to compare the current one with.
@@ -452,6 +476,7 @@ impl Session {
                 cost_g: if t.status == TrialStatus::Accepted { t.cost_g } else { None },
                 test: t.stage == Some(Stage::Test),
                 status: t.status,
+                faults: t.faults.len(),
             })
             .collect();
         let epoch_tests = self

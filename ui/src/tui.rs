@@ -287,10 +287,25 @@ fn cost_chart(f: &mut Frame, view: &SessionView, area: Rect) {
                 .data(&gaps),
         );
     }
-    let title = match gaps.len() {
-        0 => " spilled per trial [g] · red: test ".to_string(),
-        n => format!(" spilled per trial [g] · red: test · grey: {n} gap{} ", if n == 1 { "" } else { "s" }),
+    let faults = view.fault_marks();
+    if !faults.is_empty() {
+        ds.push(
+            // unnamed: the title says what yellow is, and the legend keeps its room
+            Dataset::default()
+                .marker(Marker::Block)
+                .graph_type(GraphType::Scatter)
+                .style(Style::new().fg(Color::Yellow))
+                .data(&faults),
+        );
+    }
+    let mut title = match gaps.len() {
+        0 => " spilled per trial [g] · red: test".to_string(),
+        n => format!(" spilled per trial [g] · red: test · grey: {n} gap{}", if n == 1 { "" } else { "s" }),
     };
+    if !faults.is_empty() {
+        title.push_str(&format!(" · yellow: {} with faults", faults.len()));
+    }
+    title.push(' ');
     let chart = Chart::new(ds)
         .block(Block::default().borders(Borders::ALL).title(title))
         .x_axis(Axis::default().bounds(xb).labels(labels(xb, 0)))
@@ -500,6 +515,8 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
             if let Some(c) = t.cost_g {
                 lines.push(Line::from(format!("spilled {c:.1} g")));
             }
+            let red = Style::new().fg(Color::Red);
+            lines.extend(t.fault_lines().into_iter().map(|l| Line::styled(l, red)));
         }
         return Paragraph::new(lines)
             .wrap(Wrap { trim: true })

@@ -280,3 +280,20 @@ fn quitting_names_the_file_and_the_command_that_continues_it() {
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(f.status, pourlab::session::file::SessionStatus::Aborted);
 }
+
+/// A replay shows what happened: the example session's trial 6 names its servo alarm on
+/// the hardware panel, the log holds the record up to the trial shown, and the trial is
+/// marked on the cost curve.
+#[test]
+fn a_replay_names_the_faults_logs_the_record_and_marks_the_curve() {
+    let file = SessionFile::from_ron(EXAMPLE).unwrap();
+    let sixth = file.trials.iter().position(|t| !t.faults.is_empty()).unwrap();
+    let app = replay_of(file, sixth + 1);
+    let view = app.front.view().unwrap();
+    assert_eq!(view.fault_marks().len(), 1, "one trial with a fault so far");
+    assert!(view.log.iter().any(|l| l.warn && l.text.starts_with("FAULT robot fault")), "{:?}", view.log);
+    assert!(view.log.iter().all(|l| l.at_s <= view.costs.last().map_or(0.0, |_| f64::MAX)));
+    let text = format!("{}", screen(&app, 160, 44).backend());
+    assert!(text.contains("FAULT robot fault at"), "the fault is named on the panel: {text}");
+    assert!(text.contains("with faults"), "the curve's title counts the trials with faults: {text}");
+}

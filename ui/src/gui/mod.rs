@@ -419,6 +419,9 @@ impl GuiApp {
                 t.decisions.len(),
                 t.faults.len()
             ));
+            for line in t.fault_lines() {
+                ui.label(RichText::new(line).color(Color32::RED));
+            }
         }
         if let Phase::Faulted { kind, message } = &view.phase {
             ui.label(RichText::new(format!("fault in force: {kind} — {message}")).color(Color32::RED));

@@ -81,6 +81,15 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
                     Points::new("gap (rejected / skipped)", gaps).color(GREY).shape(MarkerShape::Cross).radius(5.0),
                 );
             }
+            let faults: Vec<[f64; 2]> = view.fault_marks().into_iter().map(|(x, y)| [x, y]).collect();
+            if !faults.is_empty() {
+                p.points(
+                    Points::new("trial with faults", faults)
+                        .color(Color32::from_rgb(230, 160, 0))
+                        .shape(MarkerShape::Diamond)
+                        .radius(6.0),
+                );
+            }
             for e in &view.epoch_tests {
                 p.vline(VLine::new("epoch end", e.trial as f64 + 1.5).color(Color32::from_gray(190)).width(1.0));
             }
