@@ -47,17 +47,21 @@ impl FileKind {
         match self {
             Self::Session => {
                 format!(
-                    "`pourlab check-session {path}`, `pourlab replay {path}` or `pourlab run --resume {path} --sim`"
+                    "`{p} check-session {path}`, `{p} replay {path}` or `{p} run --resume {path} --sim`",
+                    p = crate::invocation()
                 )
             }
-            Self::SessionConfig => format!("`pourlab run --config {path} --out SESSION.ron --sim`"),
+            Self::SessionConfig => format!("`{} run --config {path} --out SESSION.ron --sim`", crate::invocation()),
             Self::HardwareConfig => {
                 format!(
-                    "`pourlab run --config SESSION-CONFIG.ron --hardware {path} --scale URL --robot URL --out S.ron`"
+                    "`{} run --config SESSION-CONFIG.ron --hardware {path} --scale URL --robot URL --out S.ron`",
+                    crate::invocation()
                 )
             }
-            Self::DmpSet => format!("`pourlab rollout {path} --out TRAJ.csv`"),
-            Self::Demonstration => format!("`pourlab fit-demo {path} --order 3 --kernels 15 --out DMP.ron`"),
+            Self::DmpSet => format!("`{} rollout {path} --out TRAJ.csv`", crate::invocation()),
+            Self::Demonstration => {
+                format!("`{} fit-demo {path} --order 3 --kernels 15 --out DMP.ron`", crate::invocation())
+            }
             Self::TrialsCsv => "nothing: it is an export, for plotting elsewhere".into(),
         }
     }

@@ -176,9 +176,9 @@ impl Front {
     /// The command that continues this live session, if it is saved to a file.
     pub fn resume_command(&self) -> Option<String> {
         match &self.source {
-            Source::Live { out: Some(out), .. } => {
-                Some(format!("pourlab run --resume {} {}", out.display(), self.resume_flags).trim_end().to_string())
-            }
+            Source::Live { out: Some(out), .. } => Some(
+                crate::command(&format!("run --resume {} {}", out.display(), self.resume_flags)).trim_end().to_string(),
+            ),
             _ => None,
         }
     }

@@ -618,10 +618,10 @@ pub fn findings(out: &Path, runs: usize, seed: u64) -> Result<String> {
         per_reading.push((*r, fd::evaluate(&tests)));
     }
     let mut w = csv_writer(&out.join("findings.csv"))?;
-    w.write_record(["finding", "claim", "readings", "criterion", "numbers", "holds"])?;
+    w.write_record(["finding", "claim", "quote", "readings", "criterion", "numbers", "verdict"])?;
     for (r, fs) in &per_reading {
         for f in fs {
-            w.write_record([f.id, f.claim, &r.label(), f.criterion, &f.numbers, if f.holds { "yes" } else { "no" }])?;
+            w.write_record([f.id, f.claim, f.quote, &r.label(), f.criterion, &f.numbers, f.verdict.word()])?;
         }
     }
     w.flush()?;

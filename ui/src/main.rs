@@ -70,9 +70,12 @@ enum Command {
         /// Kernel width σ_D (> 0; default: 0.6 × centre spacing, Table 1's ratio).
         #[arg(long, allow_negative_numbers = true, value_parser = positive)]
         sigma_d: Option<f64>,
-        /// Output RON file of the DMP set.
+        /// Output RON file of the DMP set (an existing file is kept unless --force).
         #[arg(long)]
         out: PathBuf,
+        /// Overwrite --out if it exists.
+        #[arg(long)]
+        force: bool,
     },
     /// Run a real-robot session (simulated devices with --sim), saving after every trial.
     #[command(after_help = RUN_KEYS)]
@@ -257,7 +260,7 @@ enum ExperimentName {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum Method {
-    /// Global least squares (SVD).
+    /// Global least squares (normal equations by Cholesky; SVD when they are ill-conditioned).
     Ls,
     /// Recursive least squares.
     Rls,
@@ -353,7 +356,7 @@ fn real_main() -> Result<()> {
             }
             run_experiment(name, runs, seed, out)
         }
-        Some(Command::FitDemo { demo, order, kernels, method, tau, sigma_d, out }) => {
+        Some(Command::FitDemo { demo, order, kernels, method, tau, sigma_d, out, force }) => {
             let order = if order == "3" { Order::Third } else { Order::Second };
             let method = match method {
                 Method::Ls => FitMethod::LeastSquares,
@@ -376,6 +379,9 @@ fn real_main() -> Result<()> {
                     "least squares: SVD of the basis (AᵀA is ill-conditioned, condition ≈ {cond:.1e}: some kernels have little support; fewer kernels or a larger --sigma-d fit better)"
                 ),
                 None => {}
+            }
+            if out.exists() && !force {
+                bail!("{} exists; choose another --out, or pass --force to overwrite it", out.display());
             }
             demo::write_set(&out, &report.set)?;
             println!(

@@ -44,6 +44,11 @@ pub fn read_config(path: &Path) -> Result<SessionConfig> {
     Ok(cfg)
 }
 
+/// `1 trial`, `2 trials`.
+pub fn plural(n: usize, word: &str) -> String {
+    if n == 1 { format!("1 {word}") } else { format!("{n} {word}s") }
+}
+
 /// One line describing a finished trial.
 pub fn trial_line(t: &SessionTrial) -> String {
     let stage = t.stage.map(|s| s.kind()).unwrap_or("?");
@@ -61,10 +66,11 @@ pub fn trial_line(t: &SessionTrial) -> String {
     }
     let refused = t.tilt_attempts.iter().filter(|a| a.refused.is_some()).count();
     if t.tilt_attempts.len() > 1 {
-        notes.push(format!("{} attempts ({refused} refused by the gate)", t.tilt_attempts.len()));
+        notes.push(format!("{} ({refused} refused by the gate)", plural(t.tilt_attempts.len(), "attempt")));
     }
     if !t.faults.is_empty() {
-        notes.push(format!("{} fault(s)", t.faults.len()));
+        let kinds: Vec<String> = t.faults.iter().map(|f| f.kind.to_string()).collect();
+        notes.push(format!("{}: {}", plural(t.faults.len(), "fault"), kinds.join(", ")));
     }
     notes.extend(t.learner_notes.iter().cloned());
     let notes = if notes.is_empty() { String::new() } else { format!("  [{}]", notes.join(", ")) };
@@ -212,7 +218,8 @@ pub fn run(opts: RunOptions) -> Result<()> {
         .context("starting the session's worker thread")?;
     let speed_flag = opts.speed.map(|s| format!(" --speed {s}")).unwrap_or_default();
     let resume_hint = format!(
-        "pourlab run --resume {} {device_flags}{speed_flag}{}",
+        "{} run --resume {} {device_flags}{speed_flag}{}",
+        crate::invocation(),
         out.display(),
         if headless { " --auto-accept" } else { "" }
     );
@@ -232,9 +239,9 @@ pub fn run(opts: RunOptions) -> Result<()> {
     let s = &session;
     match s.state() {
         State::Finished => println!(
-            "finished: {} trials, {} epochs, digest {:016x}, saved to {}",
-            s.trials().len(),
-            s.snapshots().len(),
+            "finished: {}, {}, digest {:016x}, saved to {}",
+            plural(s.trials().len(), "trial"),
+            plural(s.snapshots().len(), "epoch"),
             s.digest(),
             out.display()
         ),
@@ -344,9 +351,10 @@ fn refuse_existing(out: &Path) -> Result<()> {
     let p = out.display();
     match read_session(out) {
         Ok(f) if f.status.is_resumable() => bail!(
-            "{p} exists and holds an unfinished session ({} trials): continue it with `pourlab run --resume {p} --sim` \
+            "{p} exists and holds an unfinished session ({} trials): continue it with `{} run --resume {p} --sim` \
              (or your --scale/--robot), or pass --force to overwrite it",
-            f.trials.len()
+            f.trials.len(),
+            crate::invocation()
         ),
         Ok(f) => bail!(
             "{p} exists and holds a finished session ({} trials); choose another --out, or pass --force to overwrite it",
@@ -793,9 +801,16 @@ pub fn demo() -> Result<()> {
     if session.state() != State::Finished {
         bail!("the demo stopped in state {:?}", session.state());
     }
-    println!("\nsaved {} — replay with `pourlab check-session {}`", out.display(), out.display());
     println!(
-        "next: `pourlab experiment fig5 --out out`, `pourlab run --config sessions/sim-robot.ron --out s.ron --sim --auto-accept`, `pourlab --help`"
+        "\nsaved {} — look at it with `{p} replay {} --tui` (or `{p} check-session {}` for a summary)",
+        out.display(),
+        out.display(),
+        out.display(),
+        p = crate::invocation()
+    );
+    println!(
+        "next: `{p} experiment fig5 --out out`, `{p} run --config sessions/sim-robot.ron --out s.ron --sim --auto-accept`, `{p} --help`",
+        p = crate::invocation()
     );
     Ok(())
 }
@@ -889,7 +904,8 @@ pub fn sim_hardware(o: SimHardwareOptions) -> Result<()> {
     if let (Some(s), Some(r)) = (scale_url, robot_addr) {
         let speed = if o.time_scale != 1.0 { format!(" --speed {}", o.time_scale) } else { String::new() };
         println!(
-            "connect: pourlab run --config sessions/sim-robot.ron --out s.ron --scale {s} --robot tcp://{r}{speed} --auto-accept"
+            "connect: {} run --config sessions/sim-robot.ron --out hw-sim.ron --scale {s} --robot tcp://{r}{speed} --auto-accept",
+            crate::invocation()
         );
     }
     let t0 = std::time::Instant::now();

@@ -61,6 +61,7 @@ fn fit_demo_then_rollout_reproduces_the_shipped_demonstration() {
                 "2",
                 "--out",
                 ron.to_str().unwrap(),
+                "--force",
             ]);
             assert!(o.status.success(), "{}", stderr(&o));
             let text = stdout(&o);
@@ -103,6 +104,21 @@ fn bad_demonstrations_are_reported_with_line_and_column() {
         assert!(err.contains(expected), "{name}: expected `{expected}` in:\n{err}");
         assert!(!err.contains("panicked"), "{name}: {err}");
     }
+}
+
+/// `fit-demo` keeps an existing `--out` unless `--force`, as `run` does.
+#[test]
+fn fit_demo_keeps_an_existing_out_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = concat!(env!("CARGO_MANIFEST_DIR"), "/../sessions/demo-human.csv");
+    let out = dir.path().join("dmp.ron");
+    std::fs::write(&out, "mine").unwrap();
+    let o = pourlab(&["fit-demo", demo, "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("exists; choose another --out, or pass --force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "mine", "the file is kept");
+    let o = pourlab(&["fit-demo", demo, "--out", out.to_str().unwrap(), "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
 }
 
 #[test]

@@ -156,7 +156,9 @@ fn terminal_operator_drives_a_session_and_end_of_input_aborts_resumably() {
     let text = ok(&o);
     assert!(text.contains("refill the bottle"), "{text}");
     assert!(text.contains("`zz` is not an answer here"), "a non-answer is asked again, not taken: {text}");
-    assert!(text.contains("aborted after 3 trials") && text.contains("resume with `pourlab run --resume"), "{text}");
+    // the hint names the binary that ran (`pourlab` is not on PATH here)
+    let hint = format!("resume with `{} run --resume {out_s}", env!("CARGO_BIN_EXE_pourlab"));
+    assert!(text.contains("aborted after 3 trials") && text.contains(&hint), "{text}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(f.trials.len(), 3);
     assert_eq!(f.trials[2].status, pourlab::session::record::TrialStatus::Rejected);
