@@ -761,7 +761,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
     let mut w = csv_writer(&out.join(format!("{name}.csv")))?;
     w.write_record(["panel", "run", "trial", "epoch", "kind", "cost_g", "rejected"])?;
     let mut text = String::new();
-    let mut curves: Vec<(String, Points, Points, usize)> = Vec::new();
+    let mut curves: Vec<(String, Points, Points, usize, Points)> = Vec::new();
     for (i, res) in results.iter().enumerate() {
         let (p, r) = jobs[i];
         let panel = &panels[p];
@@ -803,17 +803,28 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                 panel.label,
                 test_text.join(" ")
             )?;
-            curves.push((format!("{}: {}", panel.panel, panel.label), all, tests, gaps));
+            // a chained panel's later stages start after a change (fig8 A: the new bottle):
+            // a dashed vertical line between the last trial before and the first after
+            let (lo, hi) = all
+                .iter()
+                .map(|p| p.1)
+                .filter(|c| c.is_finite())
+                .fold((0.0f64, 0.0f64), |(a, b), c| (a.min(c), b.max(c)));
+            let mut changes = Vec::new();
+            let mut at = 0;
+            for len in res.stage_lengths.iter().take(res.stage_lengths.len().saturating_sub(1)) {
+                at += len;
+                let x = at as f64 + 0.5;
+                changes.extend([(x, lo), (x, hi), (x, f64::NAN)]);
+            }
+            curves.push((format!("{}: {}", panel.panel, panel.label), all, tests, gaps, changes));
         }
     }
     w.flush()?;
     let panels_fig: Vec<Panel<'_>> = curves
         .iter()
-        .map(|(title, all, tests, gaps)| Panel {
-            title: title.clone(),
-            x_label: "trial".into(),
-            y_label: "spilled [g] (eq. 14)".into(),
-            series: vec![
+        .map(|(title, all, tests, gaps, changes)| {
+            let mut series = vec![
                 Series {
                     label: format!("all trials ({gaps} gaps: rejected readings)"),
                     points: all,
@@ -821,7 +832,17 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                     mark: Mark::Line,
                 },
                 Series { label: "noise-free test".into(), points: tests, color: COLORS[1], mark: Mark::Dots },
-            ],
+            ];
+            if !changes.is_empty() {
+                let first = changes[0].0 + 0.5;
+                series.push(Series {
+                    label: format!("set-up changed (from trial {first:.0})"),
+                    points: changes,
+                    color: COLORS[2],
+                    mark: Mark::Dashed,
+                });
+            }
+            Panel { title: title.clone(), x_label: "trial".into(), y_label: "spilled [g] (eq. 14)".into(), series }
         })
         .collect();
     let cols = if panels_fig.len() > 1 { 2 } else { 1 };
