@@ -210,7 +210,7 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
             let costs: Vec<f64> = rs.iter().filter_map(|r| r.epoch_tests.get(snap - 1).copied().flatten()).collect();
             let q = summary::quartiles(&costs);
             cells.push(format!("{snap}: {:.3} [{:.3}, {:.3}]", q.1, q.0, q.2));
-            hist_panels.push((format!("row {} after {snap}: median {:.2}", row.row, q.1), costs));
+            hist_panels.push((format!("{} {}, after {snap}: median {:.2}", row.row, row.label, q.1), costs));
         }
         let last = row.snapshots[2];
         let ok = rs.iter().filter(|r| r.epoch_tests.get(last - 1).copied().flatten().is_some_and(|c| c <= 0.5)).count();
@@ -256,13 +256,18 @@ fn histograms_png(
     let areas = body.split_evenly((rows.len(), 3));
     // bins of 0.1 up to 2, then one bin for everything ≥ 2
     let edges: Vec<f64> = (0..=20).map(|i| i as f64 * 0.1).collect();
-    for ((title, costs), area) in panels.iter().zip(areas.iter()) {
+    let counts_of = |costs: &[f64]| {
         let mut counts = vec![0u32; edges.len()];
         for c in costs {
             let b = ((c / 0.1).floor() as usize).min(edges.len() - 1);
             counts[b] += 1;
         }
-        let top = counts.iter().copied().max().unwrap_or(1).max(1);
+        counts
+    };
+    let all_counts: Vec<Vec<u32>> = panels.iter().map(|(_, c)| counts_of(c)).collect();
+    // one y scale for every panel, so that rows compare by eye
+    let top = all_counts.iter().flatten().copied().max().unwrap_or(1).max(1);
+    for (((title, _), counts), area) in panels.iter().zip(&all_counts).zip(areas.iter()) {
         let mut chart = ChartBuilder::on(area)
             .caption(title, ("sans-serif", 13))
             .margin(4)
