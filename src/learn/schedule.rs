@@ -833,7 +833,7 @@ mod tests {
             )
             .unwrap()
         };
-        // default: the trial cost itself
+        // NegativeCost: the trial cost itself (PouredPerStep is the default)
         assert_eq!(*outcome.learner_cost(&nac(NacReward::NegativeCost)), outcome.cost);
         // RAS: q_t = −poured(t), so r_t = −q_t is the amount poured in step t
         let poured = outcome.learner_cost(&nac(NacReward::PouredPerStep)).into_owned();
