@@ -337,9 +337,7 @@ impl RobotRequest {
 pub struct ScaleStatus {
     /// What the scale reported about itself, once connected.
     pub device: Option<String>,
-    /// Lost its connection (until it reports again).
-    pub disconnected: bool,
-    /// Why, as the driver saw it.
+    /// Lost its connection (until it reports again), and why, as the driver saw it.
     pub lost: Option<LinkCause>,
     /// Last tare (g).
     pub tare_g: Option<f64>,
@@ -350,11 +348,10 @@ pub struct ScaleStatus {
 impl ScaleStatus {
     /// The link in words (the scale's own report, or the cause of its loss).
     pub fn link_text(&self) -> String {
-        match (&self.lost, self.disconnected, &self.device) {
-            (Some(cause), true, _) => format!("DISCONNECTED (lost: {cause})"),
-            (None, true, _) => "DISCONNECTED".into(),
-            (_, false, Some(device)) => device.clone(),
-            (_, false, None) => "no report yet".into(),
+        match (&self.lost, &self.device) {
+            (Some(cause), _) => format!("DISCONNECTED (lost: {cause})"),
+            (None, Some(device)) => device.clone(),
+            (None, None) => "no report yet".into(),
         }
     }
 }
@@ -1306,7 +1303,6 @@ impl Session {
             ScaleEvent::Connected { device } => {
                 self.connection(DeviceKind::Scale, true, device.clone());
                 self.scale.device = Some(device.clone());
-                self.scale.disconnected = false;
                 self.scale.lost = None;
                 self.note(false, format!("scale connected: {device}"));
                 Ok(())
@@ -1314,7 +1310,6 @@ impl Session {
             ScaleEvent::Disconnected { cause } => {
                 let message = format!("connection to the scale lost: {cause}");
                 self.connection(DeviceKind::Scale, false, message.clone());
-                self.scale.disconnected = true;
                 self.scale.lost = Some(cause.clone());
                 self.scale_req = None;
                 self.timers.stop(Timer::Tare);
