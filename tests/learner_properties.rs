@@ -4,7 +4,9 @@
 use pourlab::dmp::{Basis, DmpParams};
 use pourlab::learn::nac::{Nac, NacConfig};
 use pourlab::learn::pi2::{Pi2, Pi2Config};
+use pourlab::learn::pi2_cma::{Pi2Cma, Pi2CmaConfig};
 use pourlab::learn::pibb::{PiBB, PiBBConfig};
+use pourlab::learn::pibb_cma::{CovarianceUpdate, PiBBCma, PiBBCmaConfig};
 use pourlab::learn::power::{Power, PowerConfig};
 use pourlab::learn::schedule::{Mode, Schedule, ScheduleConfig, ShapeConfig, TrialOutcome};
 use pourlab::learn::vfa::{GoalDim, Vfa, VfaConfig};
@@ -35,7 +37,9 @@ fn learners() -> Vec<Box<dyn ShapeLearner>> {
         Box::new(Pi2::new(Pi2Config::default(), w.clone()).unwrap()),
         Box::new(Nac::new(NacConfig { probes: 3, ..NacConfig::default() }, &p, w.clone()).unwrap()),
         Box::new(Power::new(PowerConfig::default(), w.clone()).unwrap()),
-        Box::new(PiBB::new(PiBBConfig::default(), w).unwrap()),
+        Box::new(PiBB::new(PiBBConfig::default(), w.clone()).unwrap()),
+        Box::new(PiBBCma::new(PiBBCmaConfig::default(), w.clone()).unwrap()),
+        Box::new(Pi2Cma::new(Pi2CmaConfig::default(), w).unwrap()),
     ]
 }
 
@@ -93,14 +97,16 @@ proptest! {
     #[test]
     fn schedule_survives_any_outcome_sequence(
         outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..60),
-        method in 0usize..4,
+        method in 0usize..6,
         mode in 0usize..5,
     ) {
         let shape = match method {
             0 => ShapeConfig::Pi2(Pi2Config::default()),
             1 => ShapeConfig::Nac(NacConfig::default()),
             2 => ShapeConfig::Power(PowerConfig::default()),
-            _ => ShapeConfig::PiBB(PiBBConfig::default()),
+            3 => ShapeConfig::PiBB(PiBBConfig::default()),
+            4 => ShapeConfig::PiBBCma(PiBBCmaConfig::default()),
+            _ => ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
         };
         let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
         let mut s = Schedule::new(ScheduleConfig { shape, mode, epochs: 3, ..ScheduleConfig::default() }, 1, 0).unwrap();
@@ -112,6 +118,44 @@ proptest! {
             let outcome = o.map(|c| TrialOutcome::new(CostTrace { per_step: vec![c / steps as f64; steps], terminal: c }, 1.0 - c / 10.0));
             s.report(outcome.as_ref()).unwrap();
             prop_assert!(s.weights().iter().flatten().all(|w| w.is_finite()));
+        }
+    }
+
+    /// Whatever the costs and however many epochs, PI^BB-CMA's covariance stays symmetric
+    /// positive definite with every eigenvalue between σ_min² and σ_max², and PI²-CMA's σ
+    /// stays in [σ_min, σ_max].
+    #[test]
+    fn adapted_noise_stays_positive_definite_and_bounded(
+        epochs in proptest::collection::vec(proptest::collection::vec((cost_value(), any::<bool>()), 0..9), 1..6),
+        seed in any::<u64>(),
+        covariance in 0usize..3,
+        reuse in 0usize..4,
+    ) {
+        let b = basis();
+        let covariance = [CovarianceUpdate::Off, CovarianceUpdate::Diagonal, CovarianceUpdate::Full][covariance];
+        let bb_cfg = PiBBCmaConfig { covariance, reuse, sigma: 5.0, sigma_min: 0.5, sigma_max: 8.0, ..PiBBCmaConfig::default() };
+        let pi2_cfg = Pi2CmaConfig { reuse, sigma: 5.0, sigma_min: 0.5, sigma_max: 8.0, ..Pi2CmaConfig::default() };
+        let mut bb = PiBBCma::new(bb_cfg, vec![0.5, -0.5, 1.0, 0.0]).unwrap();
+        let mut p2 = Pi2Cma::new(pi2_cfg, vec![0.5, -0.5, 1.0, 0.0]).unwrap();
+        let mut rng = rng::seeded(seed);
+        for trials in &epochs {
+            for (j, rejected) in trials {
+                let c = CostTrace { per_step: vec![j / T as f64; T], terminal: *j };
+                let c = if *rejected { None } else { Some(&c) };
+                let p = bb.explore(&mut rng, T);
+                bb.observe_explore(&p, c);
+                let p = p2.explore(&mut rng, T);
+                p2.observe_explore(&p, c);
+            }
+            let _ = bb.end_exploration(&b);
+            let _ = p2.end_exploration(&b);
+            let cov = bb.covariance();
+            prop_assert!((&cov - cov.transpose()).amax() <= 1e-9 * cov.amax());
+            let eig = cov.clone().symmetric_eigen().eigenvalues;
+            prop_assert!(eig.iter().all(|v| *v >= 0.25 * (1.0 - 1e-9) && *v <= 64.0 * (1.0 + 1e-9)), "{eig:?}");
+            prop_assert!(cov.cholesky().is_some());
+            prop_assert!(p2.sigmas().iter().all(|s| (0.5..=8.0).contains(s)), "{:?}", p2.sigmas());
+            prop_assert!(bb.weights().iter().chain(p2.weights()).all(|w| w.is_finite()));
         }
     }
 }

@@ -7,9 +7,13 @@ use serde::{Deserialize, Serialize};
 use crate::dmp::Track;
 use crate::learn::nac::NacConfig;
 use crate::learn::pi2::Pi2Config;
+use crate::learn::pi2_cma::Pi2CmaConfig;
 use crate::learn::pibb::PiBBConfig;
+use crate::learn::pibb_cma::PiBBCmaConfig;
 use crate::learn::power::PowerConfig;
-use crate::learn::schedule::{Mode, Schedule, ScheduleConfig, ScheduleError, ShapeConfig, TrialOutcome, TrialRecord};
+use crate::learn::schedule::{
+    GoalLearning, Mode, Schedule, ScheduleConfig, ScheduleError, ShapeConfig, TrialOutcome, TrialRecord,
+};
 use crate::task::{DOFS, Evaluator, TrialShape};
 
 /// Everything one run produced.
@@ -139,4 +143,48 @@ pub fn compare_methods() -> Vec<(&'static str, ScheduleConfig)> {
         ("power", ScheduleConfig { shape: ShapeConfig::Power(PowerConfig::default()), ..base.clone() }),
         ("pibb", ScheduleConfig { shape: ShapeConfig::PiBB(PiBBConfig::default()), ..base }),
     ]
+}
+
+/// The name of the sample-efficient learner in `compare`, the robot figure and the
+/// README.
+pub const EFFICIENT: &str = "pi2-cma";
+
+/// The sample-efficient learner on the combined task: PI²-CMA (see
+/// [`crate::learn::pi2_cma`]) with its default parameters, chosen on seed 1 and checked on
+/// seeds 2–5 (`examples/learner_seeds.rs`); goals by VFA as in the papers.
+pub fn efficient_combined() -> ScheduleConfig {
+    ScheduleConfig { shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()), ..ScheduleConfig::default() }
+}
+
+/// `compare`'s learners: the four of [`compare_methods`], then PI²-CMA and its ablations
+/// (noise adaptation off, reuse off, both off), PI^BB-CMA (the black-box learner with a
+/// full covariance) and PI²-CMA with the goal learned by CMA instead of VFA; same seeds.
+pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
+    let pi2_cma = |f: fn(&mut Pi2CmaConfig)| {
+        let mut c = Pi2CmaConfig::default();
+        f(&mut c);
+        ScheduleConfig { shape: ShapeConfig::Pi2Cma(c), ..efficient_combined() }
+    };
+    let goal_cma =
+        PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, reuse: 0, ..PiBBCmaConfig::default() };
+    let mut methods = compare_methods();
+    methods.push((EFFICIENT, efficient_combined()));
+    methods.push(("pi2-cma, no adaptation", pi2_cma(|c| c.adapt = false)));
+    methods.push(("pi2-cma, no reuse", pi2_cma(|c| c.reuse = 0)));
+    methods.push((
+        "pi2-cma, neither",
+        pi2_cma(|c| {
+            c.adapt = false;
+            c.reuse = 0;
+        }),
+    ));
+    methods.push((
+        "pibb-cma",
+        ScheduleConfig { shape: ShapeConfig::PiBBCma(PiBBCmaConfig::default()), ..ScheduleConfig::default() },
+    ));
+    methods.push((
+        "pi2-cma, goal by cma",
+        ScheduleConfig { goal_learning: GoalLearning::Cma(goal_cma), ..efficient_combined() },
+    ));
+    methods
 }

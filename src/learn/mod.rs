@@ -6,7 +6,10 @@
 //!   [`CostTrace`] of a trial: [`pi2`] (RAS Appendix), [`nac`] (episodic NAC with a
 //!   time-variant baseline and learning-rate probing), [`power`] (PoWER, Kober & Peters
 //!   2009) and [`pibb`] (PI^BB, a black-box baseline: reward-weighted averaging of
-//!   perturbations of the whole weight vector).
+//!   perturbations of the whole weight vector), and [`pibb_cma`] (PI^BB with
+//!   covariance-matrix adaptation and reuse of the best earlier rollouts: not a learner
+//!   of the papers, chosen for sample efficiency), and [`pi2_cma`] (PI² with a noise
+//!   level adapted per kernel and the best earlier rollouts reused, importance-weighted).
 //! * [`schedule`] — the combined goal + shape procedure (RAS §2.4.3, Fig. 3) as a
 //!   trial-by-trial state machine: ask it for the next trial, run the trial anywhere
 //!   (pouring model, simulated or real robot), report the outcome.
@@ -18,7 +21,9 @@
 
 pub mod nac;
 pub mod pi2;
+pub mod pi2_cma;
 pub mod pibb;
+pub mod pibb_cma;
 pub mod power;
 pub mod schedule;
 pub mod vfa;
@@ -75,16 +80,22 @@ pub enum Method {
     Power,
     /// Black-box PI (reward-weighted averaging of whole-vector perturbations).
     PiBB,
+    /// PI^BB with covariance-matrix adaptation and reuse of earlier rollouts.
+    PiBBCma,
+    /// PI² with per-kernel noise adaptation and reuse of earlier rollouts.
+    Pi2Cma,
 }
 
 impl Method {
-    /// Short name used in files (`pi2`, `nac`, `power`, `pibb`).
+    /// Short name used in files (`pi2`, `nac`, `power`, `pibb`, `pibb-cma`, `pi2-cma`).
     pub fn name(self) -> &'static str {
         match self {
             Method::Pi2 => "pi2",
             Method::Nac => "nac",
             Method::Power => "power",
             Method::PiBB => "pibb",
+            Method::PiBBCma => "pibb-cma",
+            Method::Pi2Cma => "pi2-cma",
         }
     }
 }

@@ -18,7 +18,9 @@ use thiserror::Error;
 
 use super::nac::{Nac, NacConfig, NacReward};
 use super::pi2::{Pi2, Pi2Config};
+use super::pi2_cma::{Pi2Cma, Pi2CmaConfig};
 use super::pibb::{PiBB, PiBBConfig};
+use super::pibb_cma::{Exploration, PiBBCma, PiBBCmaConfig};
 use super::power::{Power, PowerConfig};
 use super::vfa::{GoalDim, Vfa, VfaConfig};
 use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner};
@@ -55,6 +57,10 @@ pub enum ShapeConfig {
     Power(PowerConfig),
     /// PI^BB.
     PiBB(PiBBConfig),
+    /// PI^BB with covariance adaptation and reuse (not a learner of the papers).
+    PiBBCma(PiBBCmaConfig),
+    /// PI² with per-kernel noise adaptation and reuse (not a learner of the papers).
+    Pi2Cma(Pi2CmaConfig),
 }
 
 impl Default for ShapeConfig {
@@ -71,6 +77,8 @@ impl ShapeConfig {
             ShapeConfig::Nac(_) => Method::Nac,
             ShapeConfig::Power(_) => Method::Power,
             ShapeConfig::PiBB(_) => Method::PiBB,
+            ShapeConfig::PiBBCma(_) => Method::PiBBCma,
+            ShapeConfig::Pi2Cma(_) => Method::Pi2Cma,
         }
     }
 
@@ -80,6 +88,18 @@ impl ShapeConfig {
             ShapeConfig::Nac(c) => ShapeConfig::Nac(NacConfig { sigma, ..c.clone() }),
             ShapeConfig::Power(c) => ShapeConfig::Power(PowerConfig { sigma, ..c.clone() }),
             ShapeConfig::PiBB(c) => ShapeConfig::PiBB(PiBBConfig { sigma, ..c.clone() }),
+            ShapeConfig::PiBBCma(c) => ShapeConfig::PiBBCma(PiBBCmaConfig {
+                sigma,
+                sigma_min: c.sigma_min * sigma / c.sigma,
+                sigma_max: c.sigma_max * sigma / c.sigma,
+                ..c.clone()
+            }),
+            ShapeConfig::Pi2Cma(c) => ShapeConfig::Pi2Cma(Pi2CmaConfig {
+                sigma,
+                sigma_min: c.sigma_min * sigma / c.sigma,
+                sigma_max: c.sigma_max * sigma / c.sigma,
+                ..c.clone()
+            }),
         }
     }
 
@@ -89,8 +109,25 @@ impl ShapeConfig {
             ShapeConfig::Nac(c) => c.sigma,
             ShapeConfig::Power(c) => c.sigma,
             ShapeConfig::PiBB(c) => c.sigma,
+            ShapeConfig::PiBBCma(c) => c.sigma,
+            ShapeConfig::Pi2Cma(c) => c.sigma,
         }
     }
+}
+
+/// How the goals of y and z are learned.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub enum GoalLearning {
+    /// Value-function approximation (RAS §2.4.1), the papers' goal learner.
+    #[default]
+    Vfa,
+    /// The goal as two more parameters of a black-box search, updated from the total
+    /// costs of the same exploration trials as the shape (goal learning by PI² as in
+    /// Stulp, Theodorou & Schaal 2012, "Reinforcement learning with sequences of motion
+    /// primitives for robust manipulation", IEEE T-RO 28(6), §III-B: the goal's update
+    /// uses the cost-to-go from the start, i.e. the total cost), with covariance
+    /// adaptation and reuse ([`PiBBCma`], σ in metres). Modes with a 2-D goal only.
+    Cma(PiBBCmaConfig),
 }
 
 /// Everything that defines one learning run.
@@ -119,6 +156,9 @@ pub struct ScheduleConfig {
     pub redundant_sigma: [f64; DOFS],
     /// Initial weights per DOF (zero, or from a demonstration).
     pub initial_weights: [Vec<f64>; DOFS],
+    /// How the goals of y and z are learned (default: VFA, as the papers).
+    #[serde(skip_serializing_if = "super::is_default")]
+    pub goal_learning: GoalLearning,
 }
 
 impl Default for ScheduleConfig {
@@ -137,6 +177,7 @@ impl Default for ScheduleConfig {
             phi_goal_scale: 0.1,
             redundant_sigma: [3.0, 3.0, 30.0],
             initial_weights: [vec![0.0; l], vec![0.0; l], vec![0.0; l]],
+            goal_learning: GoalLearning::Vfa,
         }
     }
 }
@@ -300,6 +341,10 @@ pub enum AnyShapeLearner {
     Power(Power),
     /// PI^BB.
     PiBB(PiBB),
+    /// PI^BB-CMA.
+    PiBBCma(PiBBCma),
+    /// PI²-CMA.
+    Pi2Cma(Pi2Cma),
 }
 
 impl AnyShapeLearner {
@@ -309,6 +354,8 @@ impl AnyShapeLearner {
             AnyShapeLearner::Nac(l) => l,
             AnyShapeLearner::Power(l) => l,
             AnyShapeLearner::PiBB(l) => l,
+            AnyShapeLearner::PiBBCma(l) => l,
+            AnyShapeLearner::Pi2Cma(l) => l,
         }
     }
 
@@ -318,6 +365,8 @@ impl AnyShapeLearner {
             AnyShapeLearner::Nac(l) => l,
             AnyShapeLearner::Power(l) => l,
             AnyShapeLearner::PiBB(l) => l,
+            AnyShapeLearner::PiBBCma(l) => l,
+            AnyShapeLearner::Pi2Cma(l) => l,
         }
     }
 
@@ -327,6 +376,8 @@ impl AnyShapeLearner {
             ShapeConfig::Nac(c) => AnyShapeLearner::Nac(Nac::new(c.clone(), &task.dmp, weights)?),
             ShapeConfig::Power(c) => AnyShapeLearner::Power(Power::new(c.clone(), weights)?),
             ShapeConfig::PiBB(c) => AnyShapeLearner::PiBB(PiBB::new(c.clone(), weights)?),
+            ShapeConfig::PiBBCma(c) => AnyShapeLearner::PiBBCma(PiBBCma::new(c.clone(), weights)?),
+            ShapeConfig::Pi2Cma(c) => AnyShapeLearner::Pi2Cma(Pi2Cma::new(c.clone(), weights)?),
         })
     }
 }
@@ -388,6 +439,9 @@ pub struct Schedule {
     seed: u64,
     run: u64,
     vfa: Option<Vfa>,
+    /// The black-box goal learner of y, z ([`GoalLearning::Cma`]), in place of the VFA.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    goal_search: Option<PiBBCma>,
     /// `(dof, learner)` pairs.
     shape: Vec<(usize, AnyShapeLearner)>,
     /// Weights of DOFs without a shape learner.
@@ -427,7 +481,27 @@ impl Schedule {
         }
         let ws = cfg.task.workspace;
         let goal0 = ws.clamp(cfg.task.initial_goal);
+        let two_d = matches!(cfg.mode, Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly);
+        let goal_search = match &cfg.goal_learning {
+            GoalLearning::Vfa => None,
+            GoalLearning::Cma(c) if c.exploration != Exploration::Weights => {
+                return Err(ScheduleError::Param(ParamError {
+                    name: "goal_learning",
+                    value: f64::NAN,
+                    expected: "Cma with exploration: Weights (a goal has no kernels)",
+                }));
+            }
+            GoalLearning::Cma(c) if two_d => Some(PiBBCma::new(c.clone(), goal0[..2].to_vec())?),
+            GoalLearning::Cma(_) => {
+                return Err(ScheduleError::Param(ParamError {
+                    name: "goal_learning",
+                    value: f64::NAN,
+                    expected: "Vfa in modes ShapeOnly and Redundant (Cma learns the 2-D goal of Combined, GoalThenShape, GoalOnly)",
+                }));
+            }
+        };
         let vfa = match cfg.mode {
+            _ if goal_search.is_some() => None,
             Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly => Some(Vfa::new(
                 cfg.vfa.clone(),
                 vec![GoalDim { range: ws.y_m, scale: 1.0 }, GoalDim { range: ws.z_m, scale: 1.0 }],
@@ -465,6 +539,7 @@ impl Schedule {
             seed,
             run,
             vfa,
+            goal_search,
             shape,
             epoch: 0,
             explored: 0,
@@ -509,6 +584,11 @@ impl Schedule {
         self.vfa.as_ref()
     }
 
+    /// The black-box goal learner, when goals are learned by [`GoalLearning::Cma`].
+    pub fn goal_search(&self) -> Option<&PiBBCma> {
+        self.goal_search.as_ref()
+    }
+
     /// The shape learners with the DOF each one shapes.
     pub fn shape_learners(&self) -> &[(usize, AnyShapeLearner)] {
         &self.shape
@@ -526,6 +606,10 @@ impl Schedule {
     /// The best current goal (what a test trial uses).
     pub fn best_goal(&self) -> [f64; DOFS] {
         let mut g = self.fixed_goal;
+        if let Some(search) = &self.goal_search {
+            g[..2].copy_from_slice(search.weights());
+            return self.cfg.task.workspace.clamp(g);
+        }
         if self.goal_active()
             && let Some(v) = &self.vfa
         {
@@ -537,7 +621,7 @@ impl Schedule {
     }
 
     fn goal_active(&self) -> bool {
-        self.vfa.is_some() && self.epoch < self.cfg.goal_epochs
+        (self.vfa.is_some() || self.goal_search.is_some()) && self.epoch < self.cfg.goal_epochs
     }
 
     fn shape_active(&self) -> bool {
@@ -609,6 +693,16 @@ impl Schedule {
         let goal = match stage {
             Stage::Explore(_) if self.goal_active() => {
                 let mut g = self.fixed_goal;
+                if let Some(search) = &mut self.goal_search {
+                    // its own stream: the shape's noise is the same with either goal learner
+                    let mut goal_rng = rng::stream(seed ^ 0x474F_414C, self.run, index as u64);
+                    if let Perturbation::Weights(eps) = search.explore(&mut goal_rng, steps) {
+                        for ((gi, m), e) in g.iter_mut().zip(search.weights()).zip(&eps) {
+                            *gi = m + e;
+                        }
+                    }
+                    g = self.cfg.task.workspace.clamp(g);
+                }
                 if let Some(v) = &self.vfa {
                     for (gi, c) in g.iter_mut().zip(v.current()) {
                         *gi = *c;
@@ -668,6 +762,13 @@ impl Schedule {
                     let mut rng = rng::stream(self.seed ^ 0x5646_4100, self.run, plan.index as u64);
                     v.observe(&plan.goal[..dims], o.reward, &mut rng);
                 }
+                if self.goal_active()
+                    && let Some(search) = &mut self.goal_search
+                {
+                    // the sample is the goal the trial ran at (clamped into the workspace)
+                    let eps: Vec<f64> = plan.goal.iter().zip(search.weights()).map(|(g, m)| g - m).collect();
+                    search.observe_explore(&Perturbation::Weights(eps), outcome.map(|o| &o.cost));
+                }
                 if self.shape_active() {
                     for (dof, l) in &mut self.shape {
                         let cost = outcome.map(|o| o.learner_cost(l));
@@ -675,6 +776,15 @@ impl Schedule {
                     }
                 }
                 self.explored += 1;
+                if self.explored == layout.explore
+                    && self.goal_active()
+                    && let Some(search) = &mut self.goal_search
+                {
+                    let basis = Basis::new(&self.cfg.task.dmp)?;
+                    if let Err(e) = search.end_exploration(&basis) {
+                        rep.skipped.push(e);
+                    }
+                }
                 if self.explored == layout.explore && self.shape_active() {
                     let basis = Basis::new(&self.cfg.task.dmp)?;
                     for (_, l) in &mut self.shape {
@@ -876,6 +986,39 @@ mod tests {
             for (a, b) in ras[dof].iter().zip(&low[dof]) {
                 assert!((a - 10.0 * b).abs() <= 1e-12 * a.abs().max(1.0));
             }
+        }
+    }
+
+    #[test]
+    fn goal_by_cma_explores_around_its_mean_and_tests_the_mean() {
+        let goal = PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, ..PiBBCmaConfig::default() };
+        let cfg =
+            ScheduleConfig { epochs: 2, goal_learning: GoalLearning::Cma(goal.clone()), ..ScheduleConfig::default() };
+        let s = run(cfg.clone(), 3);
+        assert!(s.vfa().is_none());
+        let first: Vec<[f64; DOFS]> = s.history()[..7].iter().map(|r| r.goal).collect();
+        // exploration goals scatter around the start goal, inside the workspace
+        let start = ScheduleConfig::default().task.initial_goal;
+        assert!(first.windows(2).all(|w| w[0] != w[1]));
+        for g in &first {
+            assert!(cfg.task.workspace.clamp(*g) == *g && (g[0] - start[0]).abs() < 0.2, "{g:?}");
+            assert_eq!(g[2], start[2], "the tilt goal is not searched");
+        }
+        // the test trial runs at the updated mean, which moved towards the cheaper goals
+        let test = s.history()[7].goal;
+        assert_eq!(s.history()[7].stage, Stage::Test);
+        assert!(test != start && first.iter().all(|g| *g != test));
+        assert_eq!(run(cfg, 3), s, "deterministic");
+        // the tilt goal and the 3-D set-up keep the VFA; a goal has no kernels
+        for (mode, exploration) in
+            [(Mode::Redundant, Exploration::Weights), (Mode::Combined, Exploration::LeadingKernel)]
+        {
+            let c = ScheduleConfig {
+                mode,
+                goal_learning: GoalLearning::Cma(PiBBCmaConfig { exploration, ..goal.clone() }),
+                ..ScheduleConfig::default()
+            };
+            assert!(matches!(Schedule::new(c, 1, 0), Err(ScheduleError::Param(p)) if p.name == "goal_learning"));
         }
     }
 
