@@ -50,6 +50,37 @@ fn pi2_update(c: &mut Criterion) {
     c.bench_function("pi2_update_K7_T300_L15", |b| {
         b.iter(|| black_box(Pi2::delta(&basis, &w, &trials, &cfg).unwrap()))
     });
+
+    // PI²-CMA: the same 7 rollouts plus one reused from other weights and noise levels
+    use pourlab::learn::pi2_cma::{Pi2Cma, Pi2CmaConfig, Rollout};
+    let rollout = |t: &Pi2Trial, base: f64, sigma: f64| Rollout {
+        base: vec![base; 15],
+        noise: t.noise.clone(),
+        sigma: vec![sigma; 15],
+        cost: t.cost.clone(),
+    };
+    let fresh: Vec<Rollout> = trials.iter().map(|t| rollout(t, 0.0, 40.0)).collect();
+    let reused = vec![rollout(&trials[3], 5.0, 30.0)];
+    let cma = Pi2CmaConfig::default();
+    let sigma = vec![40.0; 15];
+    c.bench_function("pi2_cma_update_K7_reuse1_T300_L15", |b| {
+        b.iter(|| black_box(Pi2Cma::update(&cma, &basis, &w, &sigma, &fresh, &reused).unwrap()))
+    });
+
+    // PI^BB-CMA: 7 new and 7 reused samples of 15 weights, full covariance (eigen-clamped)
+    use pourlab::learn::pibb_cma::{PiBBCma, PiBBCmaConfig, Sample};
+    let cov = nalgebra::DMatrix::<f64>::from_diagonal_element(15, 15, 1600.0);
+    let sample = |k: usize, shift: f64| {
+        let x: Vec<f64> = trials[k].noise.iter().map(|e| e + shift).collect();
+        let log_density = PiBBCma::log_density(&x, &[shift; 15], &cov).unwrap();
+        Sample { x, log_density, cost: trials[k].cost.total() + shift }
+    };
+    let new: Vec<Sample> = (0..7).map(|k| sample(k, 0.0)).collect();
+    let old: Vec<Sample> = (0..7).map(|k| sample(k, 3.0)).collect();
+    let bb = PiBBCmaConfig::default();
+    c.bench_function("pibb_cma_update_K7_reuse7_L15", |b| {
+        b.iter(|| black_box(PiBBCma::update(&bb, &w, &cov, &new, &old).unwrap()))
+    });
 }
 
 fn learning_runs(c: &mut Criterion) {

@@ -5,8 +5,7 @@
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::file::SessionFile;
 use pourlab::session::machine::{Session, State};
-use pourlab::session::protocol::{Event, OperatorEvent};
-use pourlab::session::sim::{Harness, headless_operator};
+use pourlab::session::sim::Harness;
 
 fn config() -> SessionConfig {
     let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
@@ -19,11 +18,7 @@ fn config() -> SessionConfig {
 }
 
 fn run_to_end(session: Session) -> Harness<'static> {
-    let mut h = Harness::new(session, headless_operator());
-    if h.session.state() != State::Finished {
-        h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
-    }
-    h.run(1_000_000);
+    let h = Harness::headless_to_end(session).unwrap();
     assert_eq!(h.session.state(), State::Finished);
     h
 }

@@ -4,6 +4,7 @@
 
 use crate::dmp::{DmpParams, Order};
 use crate::learn::pi2::Pi2Config;
+use crate::learn::pi2_cma::Pi2CmaConfig;
 use crate::learn::schedule::{Mode, ShapeConfig};
 use crate::lfd::{self, FitMethod};
 use crate::session::config::{FlaggedPolicy, Policy, SessionConfig};
@@ -120,6 +121,24 @@ pub fn fig7() -> Vec<RobotPanel> {
             stages: vec![robot_cfg(Mode::Combined, 40.0, 3.0, 0.85, 0.85, 9)],
             chain: false,
         },
+    ]
+}
+
+/// Fig. 7's set-up with the sample-efficient learner: A the paper's learner as fig7 A
+/// (PI², σ_P = 30, γ_P = 5), B PI²-CMA with its defaults (chosen in the pouring model,
+/// not on the robot) on the same session seeds — the same scale, noise, false readings
+/// and gaps.
+pub fn fig7_efficient() -> Vec<RobotPanel> {
+    let mut b = robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9);
+    b.schedule.shape = ShapeConfig::Pi2Cma(Pi2CmaConfig::default());
+    vec![
+        RobotPanel {
+            panel: "A",
+            label: "the paper's PI² (σ 30, γ 5)".into(),
+            stages: vec![robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9)],
+            chain: false,
+        },
+        RobotPanel { panel: "B", label: "PI²-CMA (defaults)".into(), stages: vec![b], chain: false },
     ]
 }
 

@@ -456,6 +456,20 @@ impl<'a> Harness<'a> {
     }
 }
 
+impl Harness<'static> {
+    /// A headless run of `session` ([`headless_operator`]): started unless it has
+    /// finished, then run until it finishes, aborts or waits for a person — the caller
+    /// checks `session.state()`. An error is the start's refusal.
+    pub fn headless_to_end(session: Session) -> Result<Self, SessionError> {
+        let mut h = Harness::new(session, headless_operator());
+        if h.session.state() != State::Finished {
+            h.feed(Event::Operator(OperatorEvent::Start))?;
+        }
+        h.run(usize::MAX);
+        Ok(h)
+    }
+}
+
 /// The operator of a headless run: confirms preparation; accepts clean readings and
 /// rejects flagged ones when asked. It does not answer faults: those that are safe to
 /// retry the session's policy retries, the others wait for a person.

@@ -639,12 +639,13 @@ pub fn findings(out: &Path, runs: usize, seed: u64) -> Result<String> {
 /// The test cost `compare` measures sample efficiency against.
 const REACH_COST: f64 = 0.1;
 
-/// `compare`: every shape learner on the combined task with the same seeds; per method
-/// the final test cost and the trials to a test cost ≤ 0.1 (median over runs, runs that
-/// never get there counted as never; and how many runs reach it), also in
-/// `compare_summary.csv`.
+/// `compare`: every shape learner on the combined task with the same seeds — the papers'
+/// and the sample-efficient ones with their ablations ([`learning::efficient_methods`]);
+/// per method the final test cost and the trials to a test cost ≤ 0.1 (median over runs,
+/// runs that never get there counted as never; and how many runs reach it), also in
+/// `compare_summary.csv`; `compare.png` draws the median test cost against the trials used.
 pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
-    let methods = learning::compare_methods();
+    let methods = learning::efficient_methods();
     let jobs: Vec<(ScheduleConfig, u64)> =
         methods.iter().flat_map(|(_, cfg)| (0..runs as u64).map(move |r| (cfg.clone(), r))).collect();
     let results = run_jobs(&jobs, seed, "compare")?;
@@ -708,32 +709,71 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     }
     w.flush()?;
     sw.flush()?;
-    let series: Vec<Series<'_>> = curves
+    // left: the four learners beside the efficient one; right: what makes the difference
+    let style = |name: &str| -> (RGBColor, Mark) {
+        match name {
+            "pi2" => (COLORS[1], Mark::Line),
+            "nac" => (COLORS[2], Mark::Line),
+            "power" => (COLORS[3], Mark::Line),
+            "pibb" => (COLORS[4], Mark::Line),
+            learning::EFFICIENT => (COLORS[5], Mark::Line),
+            "pi2-cma, no adaptation" => (COLORS[2], Mark::Dashed),
+            "pi2-cma, no reuse" => (COLORS[3], Mark::Dashed),
+            "pi2-cma, neither" => (COLORS[4], Mark::Dashed),
+            "pibb-cma" => (COLORS[0], Mark::Line),
+            _ => (COLORS[0], Mark::Dashed),
+        }
+    };
+    let series_of = |names: &[&str]| -> Vec<Series<'_>> {
+        curves
+            .iter()
+            .filter(|(n, _)| names.contains(&n.as_str()))
+            .map(|(n, c)| {
+                let (color, mark) = style(n);
+                Series { label: n.clone(), points: c, color, mark }
+            })
+            .collect()
+    };
+    let left = ["pi2", "nac", "power", "pibb", learning::EFFICIENT];
+    let right: Vec<&str> = curves
         .iter()
-        .enumerate()
-        .map(|(i, (n, c))| Series { label: n.clone(), points: c, color: COLORS[i + 1], mark: Mark::Line })
+        .map(|(n, _)| n.as_str())
+        .filter(|n| *n == "pi2" || *n == learning::EFFICIENT || !left.contains(n))
         .collect();
     panels_png(
         &out.join("compare.png"),
-        &[Panel {
-            title: format!("Median test cost over {runs} runs (combined goal + shape)"),
-            x_label: "trial".into(),
-            y_label: "cost (eq. 13)".into(),
-            series,
-        }],
-        1,
-        (1000, 550),
+        &[
+            Panel {
+                title: format!("Median test cost over {runs} runs (combined goal + shape)"),
+                x_label: "trials used".into(),
+                y_label: "cost (eq. 13)".into(),
+                series: series_of(&left),
+            },
+            Panel {
+                title: format!("{}: what makes the difference", learning::EFFICIENT),
+                x_label: "trials used".into(),
+                y_label: "cost (eq. 13)".into(),
+                series: series_of(&right),
+            },
+        ],
+        2,
+        (1600, 550),
         &experiment_caption("compare", runs, Some(seed)),
     )?;
     Ok(text)
 }
 
-/// `fig6` / `fig7` / `fig8`: the robot experiments through the session state machine.
+/// `fig6` / `fig7` / `fig8` / `fig7-efficient`: the robot experiments through the session
+/// state machine. The text gives run 0's test costs per panel and, with more than one run,
+/// the median over runs of each epoch's test and the mean of its absolute value (how far
+/// the runs are from a pour that neither spills nor leaves liquid; rejected readings left
+/// out).
 pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<String> {
     use pourlab::experiments::robot::{self, RobotPanel};
     let panels: Vec<RobotPanel> = match name {
         "fig6" => robot::fig6(),
         "fig7" => robot::fig7(),
+        "fig7-efficient" => robot::fig7_efficient(),
         _ => {
             let demo_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sessions/demo-human.csv");
             let demo = crate::demo::read_demo(&demo_path)
@@ -767,6 +807,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
     w.write_record(["panel", "run", "trial", "epoch", "kind", "cost_g", "rejected"])?;
     let mut text = String::new();
     let mut curves: Vec<(String, Points, Points, usize, Points)> = Vec::new();
+    let mut panel_tests: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
     for (i, res) in results.iter().enumerate() {
         let (p, r) = jobs[i];
         let panel = &panels[p];
@@ -797,6 +838,14 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
             epoch_offset += stage_trials.iter().map(|t| t.epoch + 1).max().unwrap_or(0);
             stage_start += len;
         }
+        for (e, (_, c)) in tests.iter().enumerate() {
+            if panel_tests[p].len() <= e {
+                panel_tests[p].push(Vec::new());
+            }
+            if c.is_finite() {
+                panel_tests[p][e].push(*c);
+            }
+        }
         if r == 0 {
             let test_text: Vec<String> =
                 tests.iter().map(|(_, c)| if c.is_finite() { format!("{c:.0}") } else { "-".into() }).collect();
@@ -826,18 +875,57 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
         }
     }
     w.flush()?;
+    if runs > 1 {
+        for (panel, tests) in panels.iter().zip(&panel_tests) {
+            let medians: Vec<String> = tests
+                .iter()
+                .map(|c| {
+                    let mean_abs = c.iter().map(|v| v.abs()).sum::<f64>() / c.len().max(1) as f64;
+                    format!("{:.0} ({mean_abs:.0})", summary::quartiles(c).1)
+                })
+                .collect();
+            writeln!(
+                text,
+                "{name} {}: over {runs} runs, the test cost per epoch (g), median (mean of |cost|): {}",
+                panel.panel,
+                medians.join(" ")
+            )?;
+        }
+    }
+    // with more than one run, each panel also draws the median test over runs, at the
+    // test trials (every run's epochs have the same length)
+    let median_tests: Vec<Points> = curves
+        .iter()
+        .zip(&panel_tests)
+        .map(|((_, _, tests, _, _), per_epoch)| {
+            if runs < 2 {
+                return Vec::new();
+            }
+            tests.iter().zip(per_epoch).map(|((x, _), c)| (*x, summary::quartiles(c).1)).collect()
+        })
+        .collect();
+    let of_run = if runs > 1 { " of run 0" } else { "" };
     let panels_fig: Vec<Panel<'_>> = curves
         .iter()
-        .map(|(title, all, tests, gaps, changes)| {
+        .zip(&median_tests)
+        .map(|((title, all, tests, gaps, changes), medians)| {
             let mut series = vec![
                 Series {
-                    label: format!("all trials ({gaps} gaps: rejected readings)"),
+                    label: format!("all trials{of_run} ({gaps} gaps: rejected readings)"),
                     points: all,
                     color: COLORS[0],
                     mark: Mark::Line,
                 },
-                Series { label: "noise-free test".into(), points: tests, color: COLORS[1], mark: Mark::Dots },
+                Series { label: format!("noise-free test{of_run}"), points: tests, color: COLORS[1], mark: Mark::Dots },
             ];
+            if !medians.is_empty() {
+                series.push(Series {
+                    label: format!("median test over {runs} runs"),
+                    points: medians,
+                    color: COLORS[2],
+                    mark: Mark::Line,
+                });
+            }
             if !changes.is_empty() {
                 let first = changes[0].0 + 0.5;
                 series.push(Series {

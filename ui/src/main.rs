@@ -250,6 +250,9 @@ enum ExperimentName {
     Fig7,
     /// RAS Fig. 8: simulated robot, relearning after a bottle change; start from a demonstration.
     Fig8,
+    /// Fig. 7's set-up with the sample-efficient learner (PI²-CMA) beside the paper's PI².
+    #[value(name = "fig7-efficient")]
+    Fig7Efficient,
     /// Humanoids goal-only learning on the HOAP-3 plane (eq. 13).
     Hoap3,
     /// Every shape learner on the combined task, same seeds.
@@ -497,10 +500,11 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
             print!("{}", learning::fig5(&out, runs.unwrap_or(20), seed)?);
             println!("wrote {0}/fig5.csv and {0}/fig5.png", out.display());
         }
-        ExperimentName::Fig6 | ExperimentName::Fig7 | ExperimentName::Fig8 => {
+        ExperimentName::Fig6 | ExperimentName::Fig7 | ExperimentName::Fig8 | ExperimentName::Fig7Efficient => {
             let n = match name {
                 ExperimentName::Fig6 => "fig6",
                 ExperimentName::Fig7 => "fig7",
+                ExperimentName::Fig7Efficient => "fig7-efficient",
                 _ => "fig8",
             };
             print!("{}", learning::robot_figure(&out, n, runs.unwrap_or(1), seed)?);

@@ -1,0 +1,83 @@
+//! A robot session with the sample-efficient learner (PI²-CMA) is a session like any
+//! other: selected in the configuration file (strictly), it learns with PI²-CMA, and a
+//! recorded file resumes from any autosave and replays to the same learner, bit for bit.
+
+use pourlab::learn::pi2_cma::Pi2CmaConfig;
+use pourlab::learn::schedule::{AnyShapeLearner, ShapeConfig};
+use pourlab::session::config::{Policy, SessionConfig};
+use pourlab::session::file::SessionFile;
+use pourlab::session::machine::{Session, State};
+use pourlab::session::replay::Timeline;
+use pourlab::session::sim::Harness;
+
+const SHIPPED: &str = include_str!("../sessions/sim-robot-pi2-cma.ron");
+const PAPER: &str = include_str!("../sessions/sim-robot.ron");
+
+fn config() -> SessionConfig {
+    let mut cfg: SessionConfig = ron::from_str(SHIPPED).unwrap();
+    cfg.policy = Policy::headless();
+    cfg.schedule.epochs = 2;
+    cfg.seed = 11;
+    cfg.sim.false_zero_one_in = 5; // flagged readings and re-reads
+    cfg.sim.robot_fault_trials = vec![5];
+    cfg.sim.scale_timeout_trials = vec![9];
+    cfg
+}
+
+fn run_to_end(session: Session) -> Harness<'static> {
+    let h = Harness::headless_to_end(session).unwrap();
+    assert_eq!(h.session.state(), State::Finished);
+    h
+}
+
+#[test]
+fn the_shipped_configuration_is_the_robot_one_with_pi2_cma() {
+    let efficient: SessionConfig = ron::from_str(SHIPPED).unwrap();
+    let mut paper: SessionConfig = ron::from_str(PAPER).unwrap();
+    assert_eq!(efficient.schedule.shape, ShapeConfig::Pi2Cma(Pi2CmaConfig::default()));
+    paper.schedule.shape = efficient.schedule.shape.clone();
+    paper.name = efficient.name.clone();
+    assert_eq!(paper, efficient, "only the learner (and the name) differ from sessions/sim-robot.ron");
+    efficient.validate().unwrap();
+    // strict: a misspelt or out-of-range learner setting is an error, not a default
+    let typo = SHIPPED.replace("adapt_rate: 0.5", "adapt_rat: 0.5");
+    assert!(ron::from_str::<SessionConfig>(&typo).unwrap_err().to_string().contains("adapt_rat"));
+    let mut bad = efficient.clone();
+    bad.schedule.shape = ShapeConfig::Pi2Cma(Pi2CmaConfig { sigma_min: 0.0, ..Pi2CmaConfig::default() });
+    let Err(e) = Session::new(bad) else { panic!("σ_min = 0 is refused") };
+    let e = e.to_string();
+    assert!(e.contains("sigma_min"), "{e}");
+}
+
+#[test]
+fn a_pi2_cma_session_learns_with_pi2_cma_and_resumes_bit_exactly() {
+    let full = run_to_end(Session::new(config()).unwrap());
+    let learners = full.session.schedule().shape_learners();
+    assert!(matches!(learners[0].1, AnyShapeLearner::Pi2Cma(_)));
+    let AnyShapeLearner::Pi2Cma(l) = &learners[0].1 else { unreachable!("checked above") };
+    assert!(l.sigmas().iter().any(|s| *s != 40.0), "σ adapted: {:?}", l.sigmas());
+    assert_eq!(l.memory().len(), 1, "the best rollout is kept for reuse");
+    assert!(full.session.trials().iter().any(|t| t.readings.len() > 1), "re-reads happened");
+    assert!(full.session.trials().iter().any(|t| !t.faults.is_empty()), "a fault happened");
+    // another learner, the same seed: another session
+    let mut paper = config();
+    paper.schedule.shape = ron::from_str::<SessionConfig>(PAPER).unwrap().schedule.shape;
+    assert_ne!(run_to_end(Session::new(paper).unwrap()).session.digest(), full.session.digest());
+    // resume from every third autosave, through the text on disk
+    let digest = full.session.digest();
+    assert!(full.saves.len() > 10, "{} saves", full.saves.len());
+    for (_, file) in full.saves.iter().step_by(3) {
+        let text = file.to_ron().unwrap();
+        let resumed = run_to_end(SessionFile::from_ron(&text).unwrap().restore().unwrap());
+        assert_eq!(resumed.session.digest(), digest, "resumed after {} trials diverged", file.trials.len());
+        // the same trials and readings (the clock of a resumed session runs on from its save)
+        let grams = |h: &Harness<'_>| h.session.trials().iter().map(|t| (t.index, t.accepted_g)).collect::<Vec<_>>();
+        assert_eq!(grams(&resumed), grams(&full));
+    }
+    // replay: the finished file's timeline ends at the live learner
+    let file = SessionFile::from_ron(&full.session.to_file(0.0).to_ron().unwrap()).unwrap();
+    let tl = Timeline::new(file).unwrap();
+    let last = tl.view(usize::MAX).unwrap();
+    assert_eq!(last.costs.len(), full.session.trials().iter().filter(|t| t.stage.is_some()).count());
+    assert_eq!(last.learner.weights, full.session.schedule().weights());
+}
