@@ -65,5 +65,8 @@ fn second_order_pours_report_their_acceleration_jump() {
     let pour = pour_movement(&demo(), Order::Second).unwrap();
     let cfg = PlaneConfig { order: Order::Second, ..PlaneConfig::pa10() };
     let run = run_plane(&cfg, &pour, 1, 0).unwrap();
-    assert!(run.acceleration_jump > 0.0 && run.acceleration_jump.is_finite());
+    let j = run.acceleration_jump;
+    // the wrist and the tilt are reported apart, each in its own unit
+    assert!(j.wrist_m_s2.is_finite() && j.tilt_rad_s2.is_finite(), "{j:?}");
+    assert!(j.wrist_m_s2 > 0.0 || j.tilt_rad_s2 > 0.0, "{j:?}");
 }

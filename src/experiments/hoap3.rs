@@ -248,9 +248,28 @@ pub struct PlaneRun {
     pub rewards: Vec<Vec<f64>>,
     /// The goal learner at the end (value function, goals tried).
     pub vfa: Vfa,
-    /// Largest |acceleration jump| at the join over the DOFs (same for every attempt:
-    /// it does not depend on the goal), in m/s² (rad/s² for φ).
-    pub acceleration_jump: f64,
+    /// Largest |acceleration jump| at the join over the wrist's x, y, z (m/s²) and of the
+    /// tilt φ (rad/s²), over the run's attempts.
+    pub acceleration_jump: JoinJump,
+}
+
+/// The largest |acceleration jump| at the join, per kind of DOF.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JoinJump {
+    /// Over x, y and z (m/s²).
+    pub wrist_m_s2: f64,
+    /// Of φ (rad/s²).
+    pub tilt_rad_s2: f64,
+}
+
+impl JoinJump {
+    /// The larger of each.
+    pub fn max(self, other: JoinJump) -> JoinJump {
+        JoinJump {
+            wrist_m_s2: self.wrist_m_s2.max(other.wrist_m_s2),
+            tilt_rad_s2: self.tilt_rad_s2.max(other.tilt_rad_s2),
+        }
+    }
 }
 
 /// Runs one learning run: `trials` paths × `attempts`, random numbers from
@@ -263,13 +282,19 @@ pub fn run_plane(cfg: &PlaneConfig, pour: &PourMovement, seed: u64, run: u64) ->
         &cfg.first_goal,
     )?;
     let mut rewards = Vec::with_capacity(cfg.trials);
-    let mut acceleration_jump: f64 = 0.0;
+    let mut acceleration_jump = JoinJump::default();
     for trial in 0..cfg.trials {
         let mut row = Vec::with_capacity(cfg.attempts);
         for attempt in 0..cfg.attempts {
             let g = [vfa.current()[0], vfa.current().get(1).copied().unwrap_or(0.0)];
             let reward = task.reward(g)?;
-            acceleration_jump = acceleration_jump.max(task.last_trial().largest_acceleration_jump());
+            // DOFs [x, y, z, φ]
+            let jumps: Vec<f64> = task.last_trial().acceleration_jumps().iter().map(|j| j.abs()).collect();
+            let (wrist, tilt) = jumps.split_at(jumps.len().saturating_sub(1));
+            acceleration_jump = acceleration_jump.max(JoinJump {
+                wrist_m_s2: wrist.iter().copied().fold(0.0, f64::max),
+                tilt_rad_s2: tilt.first().copied().unwrap_or(0.0),
+            });
             let k = (trial * cfg.attempts + attempt) as u64;
             let mut rng = crate::rng::stream(seed, run, cfg.stream_tag() + k);
             vfa.observe(&g, reward, &mut rng);

@@ -481,10 +481,15 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
     }
     for (o, order) in ["3rd", "2nd"].iter().enumerate() {
         let (h3, pa) = (mean_of(&fractions[o * 2], 3, 10), mean_of(&fractions[o * 2 + 1], 8, 10));
-        let jump = runs_of(o, 0).iter().chain(runs_of(o, 1)).map(|r| r.acceleration_jump).fold(0.0, f64::max);
+        let jump = runs_of(o, 0)
+            .iter()
+            .chain(runs_of(o, 1))
+            .map(|r| r.acceleration_jump)
+            .fold(pourlab::experiments::hoap3::JoinJump::default(), |a, b| a.max(b));
         writeln!(
             text,
-            "{order} order: mean reward of paths 3–10 (HOAP-3) = {h3:.3} of the best sampled; of paths 8–10 (PA-10) = {pa:.3}; largest acceleration jump at the join {jump:.3e} m/s²"
+            "{order} order: mean reward of paths 3–10 (HOAP-3) = {h3:.3} of the best sampled; of paths 8–10 (PA-10) = {pa:.3}; largest acceleration jump at the join {:.3e} m/s² (wrist), {:.3e} rad/s² (tilt)",
+            jump.wrist_m_s2, jump.tilt_rad_s2
         )?;
     }
     writeln!(text, "wrote {0}/hoap3_contour.csv, {0}/hoap3_pa10_contour.csv and {0}/hoap3_order.csv", out.display())?;
