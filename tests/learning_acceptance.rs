@@ -1,9 +1,9 @@
-//! Acceptance of the learning experiments against the papers' findings (issue "Learners
-//! and the paper's experiments"). These run the real fig5 rows in the pouring model with
-//! the CLI's default seed, so the README's table and these assertions agree.
+//! Acceptance of the learning experiments against the papers' findings. These run the
+//! real fig5 rows in the pouring model with the CLI's default seed, so the README's table
+//! and these assertions agree.
 
 use pourlab::experiments::learning::{self, Fig5Row, fig5_rows};
-use pourlab::learn::nac::NacConfig;
+use pourlab::learn::nac::{NacConfig, NacFisher};
 use pourlab::learn::schedule::ShapeConfig;
 
 const SEED: u64 = 1;
@@ -62,6 +62,28 @@ fn nac_learns_only_with_learning_rates_far_above_the_papers() {
     assert!(paper > 1.5, "NAC with γ_N ∈ [0.1, 1] reached {paper}");
     assert!(large < paper - 0.5, "NAC with γ_N ∈ [10⁴, 10⁵] reached only {large} (paper's γ_N: {paper})");
     assert!(large > pi2, "NAC {large} vs PI² {pi2}");
+}
+
+/// README, the Fisher-matrix readings re-measured: with RAS's γ_N ∈ [0.1, 1] no reading
+/// learns (1.718, 1.708, 1.710 after 6 epochs), so row 7 and the findings that use it are
+/// the same under all three; the printed and the episodic matrices learn at rates far below
+/// the default's (γ_N ∈ [100, 1000]: 0.93 and 0.71, the default 1.66).
+#[test]
+fn every_fisher_reading_needs_rates_far_above_the_papers() {
+    let with = |fisher, gamma_min, gamma_max| {
+        let mut r = row(7);
+        r.config.shape = ShapeConfig::Nac(NacConfig { fisher, gamma_min, gamma_max, ..NacConfig::default() });
+        median(final_costs(&r))
+    };
+    for fisher in NacFisher::ALL {
+        let paper = with(fisher, 0.1, 1.0);
+        assert!(paper > 1.5, "{}: NAC with γ_N ∈ [0.1, 1] reached {paper}", fisher.name());
+    }
+    let default = with(NacFisher::BaselineRegression, 100.0, 1000.0);
+    for fisher in [NacFisher::Printed, NacFisher::EpisodicRegression] {
+        let m = with(fisher, 100.0, 1000.0);
+        assert!(m < default - 0.5, "{}: {m} at γ_N ∈ [100, 1000] (default reading {default})", fisher.name());
+    }
 }
 
 /// RAS §3.1: goal and weight learning together beat goal first, then weights.
