@@ -512,9 +512,11 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
     let (main, side) = body.split_horizontally(1330);
     let (bar, legend) = side.split_vertically(560);
     let areas = main.split_evenly((1, panels.len().max(1)));
+    // from a light grey (reward 0, distinct from the white background) to blue (1)
     let colour = |u: f64| {
         let u = u.clamp(0.0, 1.0);
-        RGBColor((255.0 - 235.0 * u) as u8, (255.0 - 100.0 * u) as u8, (255.0 - 30.0 * u) as u8)
+        let lerp = |a: f64, b: f64| (a + (b - a) * u).round() as u8;
+        RGBColor(lerp(228.0, 20.0), lerp(232.0, 155.0), lerp(238.0, 225.0))
     };
     for (area, p) in areas.iter().zip(panels) {
         let c = p.contour;
@@ -547,12 +549,27 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
             .map_err(|e| anyhow!("{e}"))?;
         let Some(vfa) = p.vfa else { continue };
         let field = pourlab::session::view::FieldView::of(vfa, 20, None);
+        // where V is 0 the learner has not been (σ_V is 2 cm): a faint cross, no arrow
+        let v_max = field.arrows.iter().map(|(o, _)| vfa.value(&o[..]).abs()).fold(0.0, f64::max);
+        // (below 10⁻³ of the largest |V|: more than 3.7 σ_V from every goal tried); an
+        // arrow shorter than 30 % of the longest is drawn at that length, so every
+        // direction can be read (the length is |∇V| only above it)
+        let mut unexplored = Vec::new();
+        let longest = field
+            .arrows
+            .iter()
+            .map(|(o, t)| ((t[0] - o[0]).powi(2) + (t[1] - o[1]).powi(2)).sqrt())
+            .fold(0.0, f64::max);
         for (o, t) in &field.arrows {
             let (ux, uy) = (t[0] - o[0], t[1] - o[1]);
             let len = (ux * ux + uy * uy).sqrt();
-            if len < 1e-9 {
+            if vfa.value(&o[..]).abs() <= 1e-3 * v_max || len < 1e-12 {
+                unexplored.push((o[0], o[1]));
                 continue;
             }
+            let stretch = (0.3 * longest / len).max(1.0);
+            let (ux, uy) = (ux * stretch, uy * stretch);
+            let t = [o[0] + ux, o[1] + uy];
             // head: two strokes of 35 % of the shaft, ±25° from it
             let (hx, hy) = (-ux * 0.35, -uy * 0.35);
             let rot = |a: f64| (t[0] + hx * a.cos() - hy * a.sin(), t[1] + hx * a.sin() + hy * a.cos());
@@ -564,17 +581,24 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
                 ])
                 .map_err(|e| anyhow!("{e}"))?;
         }
-        let goals: Vec<(f64, f64)> = vfa.path().iter().map(|g| (g[0], g.get(1).copied().unwrap_or(0.0))).collect();
+        let grey = RGBColor(150, 150, 150);
         chart
-            .draw_series(goals.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], COLORS[1].stroke_width(2))))
+            .draw_series(unexplored.iter().map(|p| Cross::new(*p, 3, grey.stroke_width(1))))
             .map_err(|e| anyhow!("{e}"))?;
-        chart.draw_series(goals.iter().map(|g| Circle::new(*g, 3, COLORS[1].filled()))).map_err(|e| anyhow!("{e}"))?;
+        // one run's path, thin and translucent, so the reward cells under it stay readable
+        let goals: Vec<(f64, f64)> = vfa.path().iter().map(|g| (g[0], g.get(1).copied().unwrap_or(0.0))).collect();
+        let path = COLORS[1].mix(0.45);
+        chart
+            .draw_series(goals.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], path.stroke_width(1))))
+            .map_err(|e| anyhow!("{e}"))?;
+        chart.draw_series(goals.iter().map(|g| Circle::new(*g, 2, path.filled()))).map_err(|e| anyhow!("{e}"))?;
     }
     draw_legend(
         &legend,
         &[
             LegendEntry { label: "goals tried (run 0)", color: COLORS[1], mark: Mark::Line },
             LegendEntry { label: "grad V (final)", color: BLACK, mark: Mark::Line },
+            LegendEntry { label: "V ≈ 0: not explored", color: RGBColor(150, 150, 150), mark: Mark::Dots },
         ],
         0,
     )?;
