@@ -608,15 +608,15 @@ impl Session {
                 entries.push(LogEntry {
                     at_s: d.at_s,
                     warn: false,
-                    text: format!("trial {n}: {:?} ({:?})", d.decision, d.by),
+                    text: format!("trial {n}: {} ({})", d.decision.words(), d.by.word()),
                 });
             }
             let end = if cut_short {
                 "interrupted".to_string()
             } else {
                 match t.cost_g {
-                    Some(c) => format!("{:?}, spilled {c:.1} g", t.status),
-                    None => format!("{:?} (a gap)", t.status),
+                    Some(c) => format!("{}, spilled {c:.1} g", t.status.word()),
+                    None => format!("{} (a gap)", t.status.word()),
                 }
             };
             entries.push(LogEntry { at_s: t.finished_s, warn: cut_short, text: format!("trial {n}: {end}") });
@@ -2049,7 +2049,7 @@ impl Session {
         {
             self.best = Some((c, shown.clone()));
         }
-        self.note(false, format!("trial {} {:?}", rec.index + 1, status).to_lowercase());
+        self.note(false, format!("trial {} {}", rec.index + 1, status.word()));
         self.trials.push(rec);
         self.trajectory = None;
         self.save_then(AfterSave::BeginTrial);
@@ -2138,12 +2138,50 @@ fn fmt_pose(p: &Pose) -> String {
 
 /// A short description of an event for errors and logs.
 pub fn describe(event: &Event) -> String {
+    let pose = |p: &Pose| format!("y {:.3} m, z {:.3} m, φ {:.3} rad", p.y_m, p.z_m, p.phi_rad);
     match event {
-        Event::Operator(OperatorEvent::Answer { prompt, answer }) => format!("answer {answer:?} to {prompt}"),
-        Event::Operator(op) => format!("operator {op:?}"),
-        Event::Robot(r) => format!("robot {r:?}"),
-        Event::Scale(s) => format!("scale {s:?}"),
-        Event::Shell(s) => format!("shell {s:?}"),
-        Event::Deadline => "deadline".into(),
+        Event::Operator(OperatorEvent::Answer { prompt, answer }) => match answer {
+            Answer::EnterReading { grams } => format!("the answer “enter reading {grams:.1} g” to prompt {prompt}"),
+            a => format!("the answer “{}” to prompt {prompt}", a.action().label()),
+        },
+        Event::Operator(op) => format!("the operator's “{}”", op.action().label()),
+        Event::Robot(r) => match r {
+            RobotEvent::Connected { pose: p } => format!("the robot's connect (at {})", pose(p)),
+            RobotEvent::Ready => "the robot's ready".into(),
+            RobotEvent::Accepted { id } => format!("the robot's acceptance of upload {id}"),
+            RobotEvent::Rejected { id, reason, by } => {
+                let who = match by {
+                    RefusedBy::Bridge => "the bridge",
+                    RefusedBy::Client => "the robot client",
+                };
+                format!("the refusal of upload {id} by {who} ({reason})")
+            }
+            RobotEvent::Started { id } => format!("the robot's start of motion {id}"),
+            RobotEvent::Progress { id, t_s, pose: p } => {
+                format!("the robot's progress of {id} at {t_s:.2} s ({})", pose(p))
+            }
+            RobotEvent::Done { id, pose: p } => format!("the robot's end of motion {id} (at {})", pose(p)),
+            RobotEvent::Stopped { id, pose: p } => format!("the robot's stop {id} (at {})", pose(p)),
+            RobotEvent::Fault { kind, message, .. } => format!("the robot's fault “{kind}: {message}”"),
+            RobotEvent::EStop => "the robot's e-stop".into(),
+            RobotEvent::EStopReleased => "the robot's e-stop release".into(),
+            RobotEvent::Disconnected { cause } => format!("the robot's disconnect ({cause})"),
+        },
+        Event::Scale(s) => match s {
+            ScaleEvent::Connected { device } => format!("the scale's connect ({device})"),
+            ScaleEvent::Tared { id, tare_g } => format!("the scale's tare {id} ({tare_g:.1} g)"),
+            ScaleEvent::Reading { id, grams, stable, .. } => {
+                format!("the scale's reading {id} ({grams:.1} g, {})", if *stable { "stable" } else { "not stable" })
+            }
+            ScaleEvent::OutOfRange { id, overload } => {
+                format!("the scale's {} for {id}", if *overload { "overload" } else { "underload" })
+            }
+            ScaleEvent::Error { id, message } => format!("the scale's error for {id} ({message})"),
+            ScaleEvent::Timeout { id } => format!("the scale's timeout of {id}"),
+            ScaleEvent::Disconnected { cause } => format!("the scale's disconnect ({cause})"),
+        },
+        Event::Shell(ShellEvent::Saved { id }) => format!("the save {id} done"),
+        Event::Shell(ShellEvent::SaveFailed { id, message }) => format!("the failed save {id} ({message})"),
+        Event::Deadline => "a deadline".into(),
     }
 }

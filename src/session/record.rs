@@ -55,6 +55,17 @@ pub enum ReadingSource {
     Manual,
 }
 
+impl ReadingSource {
+    /// Where a reading came from, in words.
+    pub fn word(self) -> &'static str {
+        match self {
+            ReadingSource::Stable => "stable weighing",
+            ReadingSource::Immediate => "immediate weighing",
+            ReadingSource::Manual => "typed by the operator",
+        }
+    }
+}
+
 /// One raw reading (or failure to read) as it arrived.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -115,6 +126,33 @@ pub enum Decision {
     RetrySave,
     /// The operator chose to go on although the last save failed.
     ContinueUnsaved,
+}
+
+impl DecidedBy {
+    /// `operator` or `policy`.
+    pub fn word(self) -> &'static str {
+        match self {
+            DecidedBy::Operator => "operator",
+            DecidedBy::Policy => "policy",
+        }
+    }
+}
+
+impl Decision {
+    /// The decision in words, for logs (`accepted`, `entered 182.0 g`, …).
+    pub fn words(&self) -> String {
+        match self {
+            Decision::Accept => "accepted".into(),
+            Decision::Reject => "rejected (a gap)".into(),
+            Decision::Retry => "read again".into(),
+            Decision::Manual { grams } => format!("entered {grams:.1} g"),
+            Decision::Skip => "skipped".into(),
+            Decision::RetryTrial => "trial retried".into(),
+            Decision::Entered { grams } => format!("typed {grams:.1} g (flagged, to confirm)"),
+            Decision::RetrySave => "save retried".into(),
+            Decision::ContinueUnsaved => "continued unsaved".into(),
+        }
+    }
 }
 
 /// A decision with its time and author.
@@ -182,6 +220,18 @@ pub enum TrialStatus {
     Rejected,
     /// Skipped by the operator or given up (tilt check).
     Skipped,
+}
+
+impl TrialStatus {
+    /// A word for logs and tables.
+    pub fn word(self) -> &'static str {
+        match self {
+            TrialStatus::InFlight => "in flight",
+            TrialStatus::Accepted => "accepted",
+            TrialStatus::Rejected => "rejected",
+            TrialStatus::Skipped => "skipped",
+        }
+    }
 }
 
 /// The complete record of one trial.

@@ -460,7 +460,7 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let names = [("HOAP-3 plane (eq. 13)", "x [m]", "y [m]"), ("PA-10 at fixed x", "y [m]", "z [m]")];
     let fields: Vec<FieldPanel<'_>> = (0..2)
         .map(|p| FieldPanel {
-            title: format!("{}: reward contours by sampling, paths of run 0, final grad V", names[p].0),
+            title: format!("{}: reward sampled on a grid, goals tried in run 0, final grad V", names[p].0),
             x_label: names[p].1,
             y_label: names[p].2,
             contour: &contours[p],
@@ -505,8 +505,9 @@ struct FieldPanel<'a> {
     vfa: Option<&'a pourlab::learn::vfa::Vfa>,
 }
 
-/// Reward contours (filled cells, colour bar) under the exploratory paths and the final
-/// value-function gradient (arrows with heads), as Humanoids Fig. 5A / 6A / 7.
+/// The reward sampled on a grid (filled cells, colour bar) under the exploratory paths,
+/// the start goal and the best sampled point, and the final value-function gradient
+/// (arrows with heads), as Humanoids Fig. 5A / 6A / 7.
 fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> Result<()> {
     let (root, body) = figure(path, (1500, 720), caption)?;
     let (main, side) = body.split_horizontally(1330);
@@ -592,6 +593,12 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
             .draw_series(goals.windows(2).map(|w| PathElement::new(vec![w[0], w[1]], path.stroke_width(1))))
             .map_err(|e| anyhow!("{e}"))?;
         chart.draw_series(goals.iter().map(|g| Circle::new(*g, 2, path.filled()))).map_err(|e| anyhow!("{e}"))?;
+        // where learning started, and the best reward the grid found
+        if let Some(start) = goals.first() {
+            chart.draw_series([Circle::new(*start, 6, BLACK.stroke_width(2))]).map_err(|e| anyhow!("{e}"))?;
+        }
+        let (_, best) = c.best();
+        chart.draw_series([TriangleMarker::new((best[0], best[1]), 7, BLACK.filled())]).map_err(|e| anyhow!("{e}"))?;
     }
     draw_legend(
         &legend,
@@ -599,6 +606,8 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
             LegendEntry { label: "goals tried (run 0)", color: COLORS[1], mark: Mark::Line },
             LegendEntry { label: "grad V (final)", color: BLACK, mark: Mark::Line },
             LegendEntry { label: "V ≈ 0: not explored", color: RGBColor(150, 150, 150), mark: Mark::Dots },
+            LegendEntry { label: "start goal (ring)", color: BLACK, mark: Mark::Dots },
+            LegendEntry { label: "best sampled (triangle)", color: BLACK, mark: Mark::Dots },
         ],
         0,
     )?;

@@ -567,9 +567,7 @@ fn print_progress(snap: &Snapshot, printed: &mut Option<usize>, verbose: bool) {
                 "trial {:3} (epoch {}): {}",
                 c.trial + 1,
                 c.epoch + 1,
-                c.cost_g
-                    .map(|g| format!("cost {g:6.1} g"))
-                    .unwrap_or_else(|| format!("{:?} (gap)", c.status).to_lowercase())
+                c.cost_g.map(|g| format!("cost {g:6.1} g")).unwrap_or_else(|| format!("{} (gap)", c.status.word()))
             ),
         }
     }
@@ -619,7 +617,7 @@ pub fn export_csv(f: &SessionFile, out: &Path) -> Result<()> {
             (t.index + 1).to_string(),
             (t.epoch + 1).to_string(),
             t.stage.map(|s| s.kind()).unwrap_or("").to_string(),
-            format!("{:?}", t.status).to_lowercase(),
+            t.status.word().to_string(),
             format!("{:.5}", t.goal[0]),
             format!("{:.5}", t.goal[1]),
             format!("{:.5}", t.goal[2]),

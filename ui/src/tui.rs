@@ -493,7 +493,7 @@ fn side_view(f: &mut Frame, view: &SessionView, step: Option<usize>, area: Rect)
             ctx.print(
                 -0.49,
                 0.17,
-                format!("trial {} in {:.0} g spilt {:.0} g", t.index + 1, in_glass * fill_g, spilled * fill_g),
+                format!("model: trial {} in {:.0} g spilt {:.0} g", t.index + 1, in_glass * fill_g, spilled * fill_g),
             );
         });
     f.render_widget(canvas, area);
@@ -506,14 +506,14 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
         let mut lines = vec![Line::from(format!("replay: after {trials_done} of {of} trials (no devices)"))];
         if let Some(t) = &view.trial {
             lines.push(Line::from(format!(
-                "trial {}: {:?}, {} reading(s), {} fault(s)",
+                "trial {}: {}, {} reading(s), {} fault(s)",
                 t.index + 1,
-                t.status,
+                t.status.word(),
                 t.readings.len(),
                 t.faults.len()
             )));
             if let Some(c) = t.cost_g {
-                lines.push(Line::from(format!("spilled {c:.1} g")));
+                lines.push(Line::from(format!("measured: spilled {c:.1} g")));
             }
             let red = Style::new().fg(Color::Red);
             lines.extend(t.fault_lines().into_iter().map(|l| Line::styled(l, red)));

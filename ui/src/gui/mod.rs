@@ -165,6 +165,9 @@ impl GuiApp {
             let colour =
                 if matches!(view.phase, Phase::Faulted { .. }) { Color32::RED } else { ui.visuals().text_color() };
             ui.label(RichText::new(phase).color(colour).strong());
+            if ui.small_button("? keys").on_hover_text("keyboard shortcuts (press ?)").clicked() {
+                self.ui.help = !self.ui.help;
+            }
         });
         let p = &view.progress;
         ui.horizontal_wrapped(|ui| {
@@ -318,9 +321,9 @@ impl GuiApp {
             Some(r) => {
                 let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
                 let text = format!(
-                    "last reading {} ({:?}){}",
+                    "measured: last reading {} ({}){}",
                     r.grams.map(|g| format!("{g:.1} g")).unwrap_or_else(|| r.error.clone().unwrap_or("missing".into())),
-                    r.source,
+                    r.source.word(),
                     if flags.is_empty() { String::new() } else { format!(" — flagged: {}", flags.join(", ")) }
                 );
                 ui.label(RichText::new(text).color(if flags.is_empty() {

@@ -58,7 +58,9 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
                     "trial {n} (epoch {}{})\n{}",
                     c.epoch + 1,
                     if c.test { ", test" } else { "" },
-                    c.cost_g.map(|g| format!("spilled {g:.1} g")).unwrap_or_else(|| format!("{:?}: gap", c.status))
+                    c.cost_g
+                        .map(|g| format!("measured: spilled {g:.1} g"))
+                        .unwrap_or_else(|| format!("{}: gap", c.status.word()))
                 )),
                 None => Some(format!("trial {x:.0}, {y:.1} g")),
             }
@@ -313,7 +315,7 @@ pub fn side_view(ui: &mut Ui, view: &SessionView, k: Option<usize>, size: Vec2) 
         rect.left_top() + Vec2::new(6.0, 4.0),
         egui::Align2::LEFT_TOP,
         format!(
-            "trial {} · step {k} · in glass {:.0} g · spilled {:.0} g · bottle {:.0} g (model)",
+            "model (pouring simulation): trial {} · step {k} · in glass {:.0} g · spilled {:.0} g · bottle {:.0} g",
             t.index + 1,
             in_glass * fill_g,
             spilled * fill_g,
