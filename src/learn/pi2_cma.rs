@@ -3,22 +3,22 @@
 //! not one of the papers'.
 //!
 //! It keeps PI²'s structure (RAS Appendix; Theodorou, Buchli & Schaal 2010, "A generalized
-//! path integral control approach to reinforcement learning", JMLR 11, Table 2): noise on
-//! the leading kernel only, probabilities per time step from the costs-to-go, and the
-//! per-kernel, activation-weighted temporal average of the updates (their Table 2, step 5;
+//! path integral control approach to reinforcement learning", JMLR 11): noise on the
+//! leading kernel only, probabilities per time step from the costs-to-go, and the
+//! per-kernel, activation-weighted temporal average of the updates (their parameter update;
 //! [`Pi2Average::KernelActivation`](super::pi2::Pi2Average) in [`pi2`](super::pi2)). What it
 //! adds:
 //!
 //! * **Covariance adaptation** (Stulp & Sigaud 2012, "Path integral policy improvement
-//!   with covariance matrix adaptation", ICML, §3.2, eq. for `Σ_new`): the new variance is
+//!   with covariance matrix adaptation", ICML; its update of Σ): the new variance is
 //!   the probability-weighted second moment of the exploration, averaged over time as the
 //!   mean is. With noise on the leading kernel the per-step covariance is non-zero only
 //!   on the leading kernel's diagonal entry, so what is adapted is one σ per kernel:
 //!   `σ_l² ← (1 − λ) σ_l² + λ Σ_{t: l(t)=l} (T−t) Σ_k P_{k,t} d_{k,l}² / Σ_{t: l(t)=l} (T−t)`,
 //!   clamped into `[σ_min, σ_max]` (the floor against premature convergence is dmpbbo's
 //!   `UpdaterCovarAdaptation` base level).
-//! * **Reuse** (Theodorou et al. 2010, §5: "the best [few] rollouts of the previous
-//!   update are kept for the next one"; PoWER, Kober & Peters 2009, does the same): the
+//! * **Reuse** (Theodorou et al. 2010 keep the best rollouts of earlier updates for the
+//!   next ones in their evaluations; PoWER, Kober & Peters 2009, does the same): the
 //!   `reuse` best earlier rollouts (by total cost) join the `K` new ones. A reused rollout
 //!   ran from other weights `θ_k` with other noise levels `σ_k`, so its exploration
 //!   relative to the current weights is `d_k = θ_k + ε_k − θ`, and its probability at

@@ -3,13 +3,14 @@
 //! papers' (RAS runs PI² and NAC only).
 //!
 //! Sources:
-//! * the reward-weighted averaging of whole-vector samples is PI^BB (Stulp & Sigaud,
-//!   "Path Integral Policy Improvement with Covariance Matrix Adaptation", ICML 2012, §3:
-//!   PI² with the cost of a whole rollout and parameter noise constant over it);
+//! * the reward-weighted averaging of whole-vector samples is PI^BB (Stulp & Sigaud 2012,
+//!   "Policy improvement methods: between black-box optimization and episodic
+//!   reinforcement learning": PI² with the cost of a whole rollout and parameter noise
+//!   constant over it; the covariance adaptation is that of their PI²-CMA, ICML 2012);
 //! * the covariance update, its low-pass filter and both floors are those of dmpbbo's
 //!   `UpdaterCovarAdaptation` (Stulp, DmpBbo, `bbo/updaters/UpdaterCovarAdaptation.cpp`):
 //!   `Σ_new = Σ_k P_k (x_k − θ)(x_k − θ)ᵀ` around the *current* mean (as CMA-ES's rank-μ
-//!   update, Hansen 2016, "The CMA Evolution Strategy: A Tutorial", eq. 30, without the
+//!   update, Hansen 2016, "The CMA Evolution Strategy: A Tutorial", without the
 //!   evolution paths), optionally its diagonal only, then `Σ ← (1 − λ) Σ + λ Σ_new`, then
 //!   eigenvalues raised to `max(σ_min², ρ · λ_max)`;
 //! * reuse of earlier rollouts follows PoWER (Kober & Peters 2009, "Policy search for motor

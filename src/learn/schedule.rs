@@ -124,8 +124,8 @@ pub enum GoalLearning {
     /// The goal as two more parameters of a black-box search, updated from the total
     /// costs of the same exploration trials as the shape (goal learning by PI² as in
     /// Stulp, Theodorou & Schaal 2012, "Reinforcement learning with sequences of motion
-    /// primitives for robust manipulation", IEEE T-RO 28(6), §III-B: the goal's update
-    /// uses the cost-to-go from the start, i.e. the total cost), with covariance
+    /// primitives for robust manipulation", IEEE T-RO 28(6): the goal's update uses the
+    /// cost-to-go from the start, i.e. the total cost), with covariance
     /// adaptation and reuse ([`PiBBCma`], σ in metres). Modes with a 2-D goal only.
     Cma(PiBBCmaConfig),
 }
