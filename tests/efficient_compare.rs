@@ -10,8 +10,12 @@ const RUNS: u64 = 20;
 const SEED: u64 = 1;
 
 fn method(name: &str) -> Vec<RunResult> {
+    method_with_seed(name, SEED)
+}
+
+fn method_with_seed(name: &str, seed: u64) -> Vec<RunResult> {
     let (_, cfg) = learning::efficient_methods().into_iter().find(|(n, _)| *n == name).expect("a compare row");
-    (0..RUNS).map(|r| learning::run(&cfg, SEED, r).unwrap()).collect()
+    (0..RUNS).map(|r| learning::run(&cfg, seed, r).unwrap()).collect()
 }
 
 fn figures(runs: &[RunResult]) -> (f64, Option<f64>, usize) {
@@ -25,10 +29,8 @@ fn pi2_cma_halves_the_final_cost_and_reaches_it_in_two_thirds_of_the_trials() {
     let (paper_final, paper_reach, paper_runs) = figures(&method("pi2"));
     let (final_cost, reach, runs) = figures(&method(learning::EFFICIENT));
     assert_eq!((format!("{paper_final:.3}"), paper_reach, paper_runs), ("0.086".into(), Some(36.0), 15));
-    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.026".into(), Some(24.0), 18));
-    // the goal: the median is met, the runs are not (README says so)
-    assert!(reach.is_some_and(|m| m <= 24.0));
-    assert!(runs < RUNS as usize, "20 of 20 would meet the goal; the README says it is missed");
+    // the goal (median ≤ 24, 20 of 20): the median is met, the runs are not
+    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.034".into(), Some(24.0), 18));
 }
 
 #[test]
@@ -44,4 +46,65 @@ fn the_ablations_are_what_the_readme_says() {
         let (f, m, n) = figures(&method(name));
         assert_eq!((format!("{f:.3}").as_str(), m, n), (final_cost, reach, runs), "{name}");
     }
+}
+
+/// The README's held-out table (`cargo run --release --example learner_seeds`): the
+/// trials to 0.1 on seeds 2–5 and the final cost, which is lower than PI²'s on every seed.
+#[test]
+fn held_out_seeds_are_what_the_readme_says() {
+    let reach = |name: &str, seed: u64| {
+        let (_, m, n) = figures(&method_with_seed(name, seed));
+        (m, n)
+    };
+    let cma: Vec<_> = (2..=5).map(|s| reach(learning::EFFICIENT, s)).collect();
+    let paper: Vec<_> = (2..=5).map(|s| reach("pi2", s)).collect();
+    assert_eq!(cma, [(Some(32.0), 19), (Some(32.0), 17), (Some(32.0), 17), (Some(48.0), 14)]);
+    assert_eq!(paper, [(Some(36.0), 15), (Some(32.0), 16), (Some(36.0), 15), (Some(48.0), 15)]);
+    for seed in 2..=5 {
+        let q3 = |name: &str| {
+            let runs = method_with_seed(name, seed);
+            let last: Vec<f64> = runs.iter().filter_map(|r| r.epoch_tests.last().copied().flatten()).collect();
+            summary::quartiles(&last)
+        };
+        let (c, p) = (q3(learning::EFFICIENT), q3("pi2"));
+        assert!(c.1 < p.1 && c.2 < p.2, "seed {seed}: PI²-CMA {c:?} vs PI² {p:?}");
+    }
+}
+
+/// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): after
+/// 24 trials PI²-CMA's median test is within the scale's ±10 g of the paper's final one,
+/// but its runs are spread five times as far (mean |cost| 25 g against 5 g) — the goal of
+/// a third of the trials is not met.
+#[test]
+fn the_robot_goal_is_missed_as_the_readme_says() {
+    use pourlab::experiments::robot::{self, is_gap};
+    let per_epoch = |panel: &robot::RobotPanel| -> Vec<(f64, f64)> {
+        let mut tests: Vec<Vec<f64>> = Vec::new();
+        for r in 0..RUNS {
+            let run = robot::run_panel(panel, SEED.wrapping_mul(7919).wrapping_add(r)).unwrap();
+            let t: Vec<Option<f64>> = run
+                .trials
+                .iter()
+                .filter(|t| t.stage.map(|s| s.kind()) == Some("test"))
+                .map(|t| if is_gap(t) { None } else { t.cost_g })
+                .collect();
+            for (e, c) in t.iter().enumerate() {
+                if tests.len() <= e {
+                    tests.push(Vec::new());
+                }
+                tests[e].extend(c);
+            }
+        }
+        tests
+            .iter()
+            .map(|c| (summary::quartiles(c).1, c.iter().map(|v| v.abs()).sum::<f64>() / c.len() as f64))
+            .collect()
+    };
+    let panels = robot::fig7_efficient();
+    let (paper, cma) = (per_epoch(&panels[0]), per_epoch(&panels[1]));
+    let r = |v: f64| v.round();
+    assert_eq!((r(paper[8].0), r(paper[8].1)), (-2.0, 5.0), "the paper's learner at the end");
+    assert_eq!((r(cma[2].0), r(cma[2].1)), (4.0, 25.0), "PI²-CMA after 24 trials");
+    assert!((cma[2].0 - paper[8].0).abs() <= 10.0, "medians within the scale's noise");
+    assert!(cma[2].1 > 2.0 * paper[8].1, "but the runs are spread far wider");
 }

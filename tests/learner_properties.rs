@@ -8,7 +8,7 @@ use pourlab::learn::pi2_cma::{Pi2Cma, Pi2CmaConfig};
 use pourlab::learn::pibb::{PiBB, PiBBConfig};
 use pourlab::learn::pibb_cma::{CovarianceUpdate, PiBBCma, PiBBCmaConfig};
 use pourlab::learn::power::{Power, PowerConfig};
-use pourlab::learn::schedule::{Mode, Schedule, ScheduleConfig, ShapeConfig, TrialOutcome};
+use pourlab::learn::schedule::{GoalLearning, Mode, Schedule, ScheduleConfig, ShapeConfig, TrialOutcome};
 use pourlab::learn::vfa::{GoalDim, Vfa, VfaConfig};
 use pourlab::learn::{Perturbation, ShapeLearner};
 use pourlab::pouring::CostTrace;
@@ -99,6 +99,7 @@ proptest! {
         outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..60),
         method in 0usize..6,
         mode in 0usize..5,
+        goal_by_cma in any::<bool>(),
     ) {
         let shape = match method {
             0 => ShapeConfig::Pi2(Pi2Config::default()),
@@ -109,7 +110,15 @@ proptest! {
             _ => ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
         };
         let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
-        let mut s = Schedule::new(ScheduleConfig { shape, mode, epochs: 3, ..ScheduleConfig::default() }, 1, 0).unwrap();
+        // the 2-D goal by CMA instead of the VFA where the mode has one
+        let two_d = matches!(mode, Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly);
+        let goal_learning = if goal_by_cma && two_d {
+            let trials = if mode == Mode::GoalOnly { 7 } else { match &shape { ShapeConfig::Nac(n) => n.trials, _ => 7 } };
+            GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials, ..PiBBCmaConfig::default() })
+        } else {
+            GoalLearning::Vfa
+        };
+        let mut s = Schedule::new(ScheduleConfig { shape, mode, epochs: 3, goal_learning, ..ScheduleConfig::default() }, 1, 0).unwrap();
         let steps = s.config().task.dmp.steps;
         for o in &outcomes {
             if s.plan().is_none() {
@@ -118,6 +127,8 @@ proptest! {
             let outcome = o.map(|c| TrialOutcome::new(CostTrace { per_step: vec![c / steps as f64; steps], terminal: c }, 1.0 - c / 10.0));
             s.report(outcome.as_ref()).unwrap();
             prop_assert!(s.weights().iter().flatten().all(|w| w.is_finite()));
+            let g = s.best_goal();
+            prop_assert!(g.iter().all(|v| v.is_finite()) && s.config().task.workspace.clamp(g) == g, "{g:?}");
         }
     }
 

@@ -15,8 +15,9 @@
 //!   mean is. With noise on the leading kernel the per-step covariance is non-zero only
 //!   on the leading kernel's diagonal entry, so what is adapted is one σ per kernel:
 //!   `σ_l² ← (1 − λ) σ_l² + λ Σ_{t: l(t)=l} (T−t) Σ_k P_{k,t} d_{k,l}² / Σ_{t: l(t)=l} (T−t)`,
-//!   clamped into `[σ_min, σ_max]` (the floor against premature convergence is dmpbbo's
-//!   `UpdaterCovarAdaptation` base level).
+//!   over the informative steps only, clamped into `[σ_min, σ_max]` (a floor against
+//!   premature convergence as dmpbbo's `UpdaterCovarAdaptation` base level; the cap is
+//!   ours: an operator bounds what a trial may try).
 //! * **Reuse** (Theodorou et al. 2010 keep the best rollouts of earlier updates for the
 //!   next ones in their evaluations; PoWER, Kober & Peters 2009, does the same): the
 //!   `reuse` best earlier rollouts (by total cost) join the `K` new ones. A reused rollout
@@ -38,7 +39,8 @@
 //! `S_{k,t}` is the task cost-to-go: the control term of RAS's step 2 is left out (with
 //! `R = 10⁻⁹ I` it is below the rounding of the task costs, and PI² with the paper's
 //! parameters never sees it either). A step whose costs-to-go are all equal contributes
-//! nothing (as in [`pi2`](super::pi2)); a pool of fewer than two rollouts makes no update;
+//! nothing (as in [`pi2`](super::pi2)); a pool of fewer than two rollouts, or without a new
+//! one (every reading of the epoch rejected), makes no update;
 //! a non-finite cost is a typed error and changes nothing.
 
 use serde::{Deserialize, Serialize};
@@ -145,6 +147,12 @@ pub struct Pi2Cma {
     memory: Vec<Rollout>,
 }
 
+/// `min(1, e^{log_ratio})`, the truncated importance weight; 0 only for NaN (a ratio that
+/// overflows is above 1 and so exactly 1).
+pub(crate) fn truncated_ratio(log_ratio: f64) -> f64 {
+    if log_ratio.is_nan() { 0.0 } else { log_ratio.min(0.0).exp() }
+}
+
 /// `ln N(x; m, s²)` of one value.
 fn log_normal(x: f64, m: f64, s: f64) -> f64 {
     let z = (x - m) / s;
@@ -191,7 +199,8 @@ impl Pi2Cma {
                 return Err(LearnError::Protocol("rollout of wrong length or non-finite"));
             }
         }
-        if pool.len() < 2 {
+        // the memory alone (every new reading rejected) is old news: no update
+        if pool.len() < 2 || fresh.is_empty() {
             return Ok(None);
         }
         let k_count = pool.len();
@@ -203,8 +212,8 @@ impl Pi2Cma {
                 let x = r.base[l] + r.noise[l];
                 d[k * l_count + l] = x - weights[l];
                 if k >= fresh.len() {
-                    let ratio = (log_normal(x, weights[l], sigma[l]) - log_normal(x, r.base[l], r.sigma[l])).exp();
-                    importance[k * l_count + l] = if ratio.is_finite() { ratio.min(1.0) } else { 0.0 };
+                    importance[k * l_count + l] =
+                        truncated_ratio(log_normal(x, weights[l], sigma[l]) - log_normal(x, r.base[l], r.sigma[l]));
                 }
             }
         }
@@ -223,7 +232,6 @@ impl Pi2Cma {
             for (m, a) in psi.iter().enumerate() {
                 den[m] += time_weight * a;
             }
-            var_den[lead] += time_weight;
             for (k, sk) in s.iter_mut().enumerate() {
                 *sk = to_go[k * t_count + t];
             }
@@ -238,6 +246,9 @@ impl Pi2Cma {
                 continue;
             }
             informative = true;
+            // only informative steps weigh in the variance: a step that says nothing must
+            // not pull σ down
+            var_den[lead] += time_weight;
             for k in 0..k_count {
                 let pk = p[k] / total;
                 let dl = d[k * l_count + lead];
@@ -303,13 +314,14 @@ impl ShapeLearner for Pi2Cma {
     fn end_exploration(&mut self, basis: &Basis) -> Result<(), LearnError> {
         let fresh = std::mem::take(&mut self.fresh);
         let update = Self::update(&self.cfg, basis, &self.weights, &self.sigma, &fresh, &self.memory)?;
-        self.memory.extend(fresh);
-        self.memory.sort_by(|a, b| a.cost.total().total_cmp(&b.cost.total()));
-        self.memory.truncate(self.cfg.reuse);
         if let Some(u) = update {
             super::apply_step(&mut self.weights, &u.delta, self.cfg.gamma)?;
             self.sigma = u.sigma;
         }
+        // the new rollouts join the memory once the update has stood
+        self.memory.extend(fresh);
+        self.memory.sort_by(|a, b| a.cost.total().total_cmp(&b.cost.total()));
+        self.memory.truncate(self.cfg.reuse);
         Ok(())
     }
 
@@ -383,6 +395,52 @@ mod tests {
         let u = Pi2Cma::update(&floor, &b, &[0.0; 3], &[1.5; 3], &fresh, &[]).unwrap().unwrap();
         assert_eq!(u.sigma[0], 1.5);
         assert!((u.sigma[2] - want_sigma[2]).abs() < 1e-9);
+    }
+
+    /// Costs whose ranks change from step to step, so that the per-step probabilities, the
+    /// kernel each step belongs to and the (T − t) weights all show. A = (3, 0, 0, 1) with
+    /// terminal 0, B = (0, 0, 2, 0) with terminal 0.5: costs-to-go A 4, 1, 1, 1 and B 2.5,
+    /// 2.5, 2.5, 0.5, so B is cheaper at t = 0 and 3, A at t = 1 and 2. With
+    /// `p = 1/(1+e^{−10})`, `q = 1 − p`: kernel 0 (t = 0) takes `q ε_A + p ε_B`, kernel 1
+    /// (t = 1) `p ε_A + q ε_B`, kernel 2 leads at t = 2 (T−t = 2, A cheaper) and t = 3
+    /// (T−t = 1, B cheaper): its mean step weighs the two by `(T−t) a_{t,2}`, its variance
+    /// by `T−t`: `(2 (p ε_A² + q ε_B²) + (q ε_A² + p ε_B²)) / 3`.
+    #[test]
+    fn per_step_probabilities_and_time_weights_by_hand() {
+        let b = tiny_basis();
+        let (ea, eb) = ([1.0, 2.0, 3.0], [-2.0, 0.5, -1.0]);
+        let fresh = [
+            rollout([0.0; 3], ea, 1.0, [3.0, 0.0, 0.0, 1.0], 0.0),
+            rollout([0.0; 3], eb, 1.0, [0.0, 0.0, 2.0, 0.0], 0.5),
+        ];
+        let u = Pi2Cma::update(&cfg(), &b, &[0.0; 3], &[1.0; 3], &fresh, &[]).unwrap().unwrap();
+        let p = 1.0 / (1.0 + (-10.0f64).exp());
+        let q = 1.0 - p;
+        // the mean's average also weighs each step by the kernel's activation (0.64 and
+        // 0.512 here: the rows carry the phase), the variance's by T − t only
+        let (a2, a3) = (b.activation(2)[2], b.activation(3)[2]);
+        let want_delta = [
+            q * ea[0] + p * eb[0],
+            p * ea[1] + q * eb[1],
+            (2.0 * a2 * (p * ea[2] + q * eb[2]) + a3 * (q * ea[2] + p * eb[2])) / (2.0 * a2 + a3),
+        ];
+        let sq = |a: f64, b: f64, wa: f64, wb: f64| wa * a * a + wb * b * b;
+        let want_var = [
+            sq(ea[0], eb[0], q, p),
+            sq(ea[1], eb[1], p, q),
+            (2.0 * sq(ea[2], eb[2], p, q) + sq(ea[2], eb[2], q, p)) / 3.0,
+        ];
+        for l in 0..3 {
+            assert!((u.delta[l] - want_delta[l]).abs() < 1e-9, "δ {:?} vs {want_delta:?}", u.delta);
+            assert!((u.sigma[l] - want_var[l].sqrt()).abs() < 1e-9, "σ {:?} vs {want_var:?}", u.sigma);
+        }
+        // a step where every cost-to-go is equal says nothing and does not weigh in σ: with
+        // B's last step made equal to A's (S = 1 at t = 3), kernel 2's variance is t = 2's
+        let even = [fresh[0].clone(), rollout([0.0; 3], eb, 1.0, [0.0, 0.0, 1.5, 0.0], 1.0)];
+        let u = Pi2Cma::update(&cfg(), &b, &[0.0; 3], &[1.0; 3], &even, &[]).unwrap().unwrap();
+        assert!((u.sigma[2] - sq(ea[2], eb[2], p, q).sqrt()).abs() < 1e-9, "{:?}", u.sigma);
+        // the memory alone is no update
+        assert_eq!(Pi2Cma::update(&cfg(), &b, &[0.0; 3], &[1.0; 3], &[], &fresh).unwrap(), None);
     }
 
     /// A reused rollout ran from θ_k = (1, 1, 1) with σ_k = 2 and noise (1, −1, 0), so

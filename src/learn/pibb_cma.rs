@@ -7,12 +7,14 @@
 //!   "Policy improvement methods: between black-box optimization and episodic
 //!   reinforcement learning": PI² with the cost of a whole rollout and parameter noise
 //!   constant over it; the covariance adaptation is that of their PI²-CMA, ICML 2012);
-//! * the covariance update, its low-pass filter and both floors are those of dmpbbo's
+//! * the covariance update and its low-pass filter are those of dmpbbo's
 //!   `UpdaterCovarAdaptation` (Stulp, DmpBbo, `bbo/updaters/UpdaterCovarAdaptation.cpp`):
 //!   `Σ_new = Σ_k P_k (x_k − θ)(x_k − θ)ᵀ` around the *current* mean (as CMA-ES's rank-μ
 //!   update, Hansen 2016, "The CMA Evolution Strategy: A Tutorial", without the
-//!   evolution paths), optionally its diagonal only, then `Σ ← (1 − λ) Σ + λ Σ_new`, then
-//!   eigenvalues raised to `max(σ_min², ρ · λ_max)`;
+//!   evolution paths), optionally its diagonal only, then `Σ ← (1 − λ) Σ + λ Σ_new`; its
+//!   relative eigenvalue floor `ρ · λ_max` is that file's `relative_lower_bound` (its
+//!   absolute floor is a base level on the diagonal; ours raises every eigenvalue to
+//!   `σ_min²`, and the cap `σ_max²` is ours too);
 //! * reuse of earlier rollouts follows PoWER (Kober & Peters 2009, "Policy search for motor
 //!   primitives in robotics", §3: the best rollouts so far enter every update), here with
 //!   an explicit, truncated importance weight `w_k = min(1, N(x_k; θ, Σ) / q_k(x_k))`,
@@ -36,7 +38,8 @@
 //! The clamp keeps every eigenvalue in `[max(σ_min², ρ λ_max), σ_max²]`, so Σ stays
 //! symmetric positive definite whatever the costs (σ_min > 0 is required), and the
 //! exploration never grows past σ_max per direction — an operator bounds what a trial may
-//! try. A pool with fewer than two rollouts, or whose costs are all equal, makes no update;
+//! try. A pool with fewer than two rollouts, without a new one, or whose costs are all
+//! equal makes no update;
 //! a non-finite cost is a typed error and leaves θ, Σ and the memory unchanged.
 //!
 //! Not done here: CMA-ES's evolution paths and step-size control (the cumulative path
@@ -243,14 +246,14 @@ impl PiBBCma {
                 return Err(LearnError::Protocol("sample of wrong length or non-finite"));
             }
         }
-        if pool.len() < 2 {
+        // the memory alone (every new reading rejected) is old news: no update
+        if pool.len() < 2 || fresh.is_empty() {
             return Ok(None);
         }
         let mut importance = vec![1.0; fresh.len()];
         for s in reused {
             let now = Self::log_density(&s.x, mean, covariance).ok_or(LearnError::Singular("PI^BB-CMA covariance"))?;
-            let ratio = (now - s.log_density).exp();
-            importance.push(if ratio.is_finite() { ratio.min(1.0) } else { 0.0 });
+            importance.push(super::pi2_cma::truncated_ratio(now - s.log_density));
         }
         let costs: Vec<f64> = pool.iter().map(|s| s.cost).collect();
         let mut p = Vec::with_capacity(pool.len());
@@ -450,9 +453,9 @@ mod tests {
         assert_eq!(u.covariance, vec![1.0, 0.0, 0.0, 1.0]);
     }
 
-    /// The floors: the hand-case's covariance has the eigenvalues of
-    /// `[[P₁+P₃, P₃],[P₃, 4P₂+P₃]]`, both tiny but P₁+P₃ ≈ 1; σ_min = 0.5 raises the small
-    /// one to 0.25, and σ_max = 0.8 caps the large one at 0.64.
+    /// The floors: the hand case's covariance `[[P₁+P₃, P₃],[P₃, 4P₂+P₃]]` has eigenvalues
+    /// ≈ 0.993 and ≈ 0.027; σ_min = 0.5 raises the small one to 0.25, and σ_max = 0.8 caps
+    /// the large one at 0.64.
     #[test]
     fn eigenvalues_are_clamped_between_the_floors() {
         let fresh = [sample([1.0, 0.0], 0.0), sample([0.0, 2.0], 0.5), sample([-1.0, -1.0], 1.0)];
@@ -463,7 +466,7 @@ mod tests {
         let mut v: Vec<f64> = eig.eigenvalues.iter().copied().collect();
         v.sort_by(f64::total_cmp);
         assert!((v[0] - 0.25).abs() < 1e-12 && (v[1] - 0.64).abs() < 1e-12, "{v:?}");
-        // relative floor ρ = 0.5 of the largest eigenvalue (≈ 1 + 2e-5)
+        // relative floor ρ = 0.5 of the largest eigenvalue (≈ 0.993)
         let c = PiBBCmaConfig { relative_floor: 0.5, ..cfg() };
         let u = PiBBCma::update(&c, &[0.0, 0.0], &id, &fresh, &[]).unwrap().unwrap();
         let eig = SymmetricEigen::new(DMatrix::from_row_slice(2, 2, &u.covariance));

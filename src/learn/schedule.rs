@@ -126,7 +126,10 @@ pub enum GoalLearning {
     /// Stulp, Theodorou & Schaal 2012, "Reinforcement learning with sequences of motion
     /// primitives for robust manipulation", IEEE T-RO 28(6): the goal's update uses the
     /// cost-to-go from the start, i.e. the total cost), with covariance
-    /// adaptation and reuse ([`PiBBCma`], σ in metres). Modes with a 2-D goal only.
+    /// adaptation and reuse ([`PiBBCma`], σ in metres, σ_max at most the workspace's
+    /// extent; `trials` must equal the epoch's exploration trials). Modes with a 2-D goal
+    /// only. A sample clamped into the workspace is kept as the clamped goal, with the
+    /// Gaussian's density there (an approximation once samples are clamped and reused).
     Cma(PiBBCmaConfig),
 }
 
@@ -491,7 +494,31 @@ impl Schedule {
                     expected: "Cma with exploration: Weights (a goal has no kernels)",
                 }));
             }
-            GoalLearning::Cma(c) if two_d => Some(PiBBCma::new(c.clone(), goal0[..2].to_vec())?),
+            GoalLearning::Cma(c) if two_d => {
+                // the search lives in metres: a σ_max beyond the workspace would clamp every
+                // sample to its edges
+                let extent = (ws.y_m.max - ws.y_m.min).max(ws.z_m.max - ws.z_m.min);
+                if c.sigma_max > extent {
+                    return Err(ScheduleError::Param(ParamError {
+                        name: "goal_learning.sigma_max",
+                        value: c.sigma_max,
+                        expected: "at most the workspace's extent in y or z (m): the goal's σ is in metres",
+                    }));
+                }
+                let shape_trials = if cfg.mode == Mode::GoalOnly {
+                    cfg.explore_trials
+                } else {
+                    AnyShapeLearner::new(&cfg.shape, &cfg.task, vec![0.0; l])?.layout().explore
+                };
+                if c.trials != shape_trials || (cfg.mode == Mode::GoalThenShape && c.trials != cfg.explore_trials) {
+                    return Err(ScheduleError::Param(ParamError {
+                        name: "goal_learning.trials",
+                        value: c.trials as f64,
+                        expected: "the epoch's exploration trials (the shape learner's, and explore_trials in goal-only epochs): the goal is updated from the same trials",
+                    }));
+                }
+                Some(PiBBCma::new(c.clone(), goal0[..2].to_vec())?)
+            }
             GoalLearning::Cma(_) => {
                 return Err(ScheduleError::Param(ParamError {
                     name: "goal_learning",
@@ -695,7 +722,8 @@ impl Schedule {
                 let mut g = self.fixed_goal;
                 if let Some(search) = &mut self.goal_search {
                     // its own stream: the shape's noise is the same with either goal learner
-                    let mut goal_rng = rng::stream(seed ^ 0x474F_414C, self.run, index as u64);
+                    // and the seed, not the attempt's: a regenerated trajectory keeps its goal
+                    let mut goal_rng = rng::stream(self.seed ^ 0x474F_414C, self.run, index as u64);
                     if let Perturbation::Weights(eps) = search.explore(&mut goal_rng, steps) {
                         for ((gi, m), e) in g.iter_mut().zip(search.weights()).zip(&eps) {
                             *gi = m + e;
@@ -1004,10 +1032,20 @@ mod tests {
             assert!(cfg.task.workspace.clamp(*g) == *g && (g[0] - start[0]).abs() < 0.2, "{g:?}");
             assert_eq!(g[2], start[2], "the tilt goal is not searched");
         }
-        // the test trial runs at the updated mean, which moved towards the cheaper goals
+        // the test trial runs at the updated mean: a probability-weighted average of the
+        // goals tried, so inside their bounding box, and none of them
         let test = s.history()[7].goal;
         assert_eq!(s.history()[7].stage, Stage::Test);
         assert!(test != start && first.iter().all(|g| *g != test));
+        for d in 0..2 {
+            let (lo, hi) =
+                first.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), g| (a.min(g[d]), b.max(g[d])));
+            assert!((lo..=hi).contains(&test[d]), "dof {d}: {test:?} outside {lo}..{hi}");
+        }
+        // a regenerated attempt keeps its goal (only the shape's noise is drawn again)
+        let mut a = Schedule::new(cfg.clone(), 3, 0).unwrap();
+        let g0 = a.plan_attempt(0).unwrap().goal;
+        assert_eq!(a.plan_attempt(2).unwrap().goal, g0);
         assert_eq!(run(cfg, 3), s, "deterministic");
         // the tilt goal and the 3-D set-up keep the VFA; a goal has no kernels
         for (mode, exploration) in
@@ -1019,6 +1057,14 @@ mod tests {
                 ..ScheduleConfig::default()
             };
             assert!(matches!(Schedule::new(c, 1, 0), Err(ScheduleError::Param(p)) if p.name == "goal_learning"));
+        }
+        // a σ in weight units (the shape's default) or another epoch length is refused
+        for (bad, name) in [
+            (PiBBCmaConfig::default(), "goal_learning.sigma_max"),
+            (PiBBCmaConfig { trials: 5, ..goal.clone() }, "goal_learning.trials"),
+        ] {
+            let c = ScheduleConfig { goal_learning: GoalLearning::Cma(bad), ..ScheduleConfig::default() };
+            assert!(matches!(Schedule::new(c, 1, 0), Err(ScheduleError::Param(p)) if p.name == name), "{name}");
         }
     }
 

@@ -22,9 +22,31 @@ pub const SPEEDS: [Option<f64>; 9] =
 
 /// Progress in words, the same in both UIs: "epoch 2/9 · trial 4/8 · done 11/72 · 5.7
 /// trials/min · elapsed 0:01:59 · left 0:10:41".
-pub fn progress_text(p: &pourlab::session::view::Progress) -> String {
+pub fn progress_text(p: &pourlab::session::view::Progress, clock: Clock) -> String {
+    let times = match clock {
+        Clock::Real => format!("elapsed {} · left {}", hms(p.elapsed_s), p.eta_s.map(hms).unwrap_or("–".into())),
+        Clock::Scaled(s) => format!(
+            "session time {} (≈ {} wall at {s}×) · left {} (≈ {} wall)",
+            hms(p.elapsed_s),
+            hms(p.elapsed_s / s),
+            p.eta_s.map(hms).unwrap_or("–".into()),
+            p.eta_s.map(|e| hms(e / s)).unwrap_or("–".into())
+        ),
+        Clock::AsFastAsPossible => {
+            format!("session time {} (simulated as fast as possible)", hms(p.elapsed_s))
+        }
+        Clock::Recorded => format!("session time {} (recorded)", hms(p.elapsed_s)),
+    };
+    if p.trials_total > 0 && p.trials_done >= p.trials_total {
+        return format!(
+            "finished: {} of {} in {} · {times}",
+            p.trials_done,
+            crate::session_cmd::plural(p.trials_total, "trial"),
+            crate::session_cmd::plural(p.epochs, "epoch")
+        );
+    }
     format!(
-        "epoch {}/{} · trial {}/{} · done {}/{} · {} trials/min · elapsed {} · left {}",
+        "epoch {}/{} · trial {}/{} · done {}/{} · {} trials/min · {times}",
         (p.epoch + 1).min(p.epochs),
         p.epochs,
         (p.trial_in_epoch + 1).min(p.trials_per_epoch),
@@ -32,9 +54,21 @@ pub fn progress_text(p: &pourlab::session::view::Progress) -> String {
         p.trials_done,
         p.trials_total,
         p.trials_per_minute.map(|t| format!("{t:.1}")).unwrap_or("–".into()),
-        hms(p.elapsed_s),
-        p.eta_s.map(hms).unwrap_or("–".into())
     )
+}
+
+/// Which clock a session's times are in, for [`progress_text`]: the session's own time is
+/// the wall clock only at 1×.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Clock {
+    /// Real time (1×, or real devices).
+    Real,
+    /// Simulated devices at this many times real time.
+    Scaled(f64),
+    /// Simulated devices as fast as the computer goes.
+    AsFastAsPossible,
+    /// A saved session's recorded times.
+    Recorded,
 }
 
 /// Seconds as h:mm:ss.
@@ -298,6 +332,23 @@ impl Front {
                 return;
             }
         }
+    }
+
+    /// The clock the view's times are in.
+    pub fn clock(&self) -> Clock {
+        match &self.source {
+            Source::Replay(_) => Clock::Recorded,
+            Source::Live { .. } => match SPEEDS.get(self.speed).copied().flatten() {
+                Some(1.0) => Clock::Real,
+                Some(s) => Clock::Scaled(s),
+                None => Clock::AsFastAsPossible,
+            },
+        }
+    }
+
+    /// The progress line with its times in the right clock.
+    pub fn progress_text(&self, p: &pourlab::session::view::Progress) -> String {
+        progress_text(p, self.clock())
     }
 
     /// Chooses entry `i` of [`SPEEDS`].

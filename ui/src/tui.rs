@@ -17,7 +17,7 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::canvas::{Canvas, Line as CLine, Points};
 use ratatui::widgets::{Axis, Block, Borders, Chart, Clear, Dataset, GraphType, Paragraph, Wrap};
 
-use crate::front::{Front, SPEEDS, Source, progress_text, speed_label};
+use crate::front::{Front, SPEEDS, Source, speed_label};
 use crate::gui::{phase_text, views::cost_runs};
 use pourlab::session::protocol::{Action, PromptKind};
 use pourlab::session::view::{Phase, SessionView};
@@ -224,7 +224,7 @@ fn header<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
     ]);
     let l2 = Line::from(format!(
         "{}{}",
-        progress_text(&view.progress),
+        app.front.progress_text(&view.progress),
         app.front.message.as_ref().map(|m| format!(" · {m}")).unwrap_or_default()
     ));
     Paragraph::new(vec![l1, l2])

@@ -119,9 +119,10 @@ fn an_e_stop_click_sends_the_stop_at_once() {
     h.state_mut().close();
 }
 
-/// Every action button is enabled exactly when the view model allows its action.
+/// Every control is enabled exactly when the view model allows its action; an answer is
+/// shown only while the prompt in force allows it.
 #[test]
-fn only_allowed_actions_are_enabled() {
+fn only_allowed_actions_are_offered() {
     let mut cfg = interactive();
     cfg.sim.false_zero_one_in = 0;
     let (mut h, _) = live(cfg, Pace::AsFastAsPossible);
@@ -146,8 +147,13 @@ fn only_allowed_actions_are_enabled() {
         Action::BottleRefilled,
         Action::ResetEStop,
     ] {
-        let b = h.get_by_label(a.label());
-        assert_eq!(!b.accesskit_node().is_disabled(), v.actions.contains(&a), "{a:?} (allowed: {:?})", v.actions);
+        if a.is_answer() {
+            let shown = h.query_by_label(a.label()).is_some();
+            assert_eq!(shown, v.actions.contains(&a), "{a:?} shown (allowed: {:?})", v.actions);
+        } else {
+            let b = h.get_by_label(a.label());
+            assert_eq!(!b.accesskit_node().is_disabled(), v.actions.contains(&a), "{a:?} (allowed: {:?})", v.actions);
+        }
         checked += 1;
     }
     assert!(checked == 15 && v.actions.contains(&Action::AcceptReading) && !v.actions.contains(&Action::RetryTrial));

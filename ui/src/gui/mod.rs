@@ -171,7 +171,7 @@ impl GuiApp {
         });
         let p = &view.progress;
         ui.horizontal_wrapped(|ui| {
-            ui.label(crate::front::progress_text(p));
+            ui.label(self.front.progress_text(p));
             ui.add(egui::ProgressBar::new(p.trials_done as f32 / p.trials_total.max(1) as f32).desired_width(140.0));
         });
         ui.horizontal_wrapped(|ui| match &mut self.front.source {
@@ -263,14 +263,20 @@ impl GuiApp {
     }
 
     fn hardware_panel(&mut self, ui: &mut Ui) {
-        // the e-stop is always one click away, never behind a dialog
-        let estop = egui::Button::new(RichText::new("E-STOP").size(22.0).strong().color(Color32::WHITE))
-            .fill(Color32::from_rgb(200, 20, 20))
-            .min_size(egui::vec2(ui.available_width(), 44.0));
-        if ui.add_enabled(self.front.allowed(Action::EStop), estop).clicked() {
-            self.front.act(Action::EStop);
+        // a replay has no devices: no e-stop, no answers, only what was recorded
+        let replay = matches!(self.front.source, Source::Replay(_));
+        if replay {
+            ui.label(RichText::new("replay: no devices, nothing moves").strong());
+        } else {
+            // the e-stop is always one click away, never behind a dialog
+            let estop = egui::Button::new(RichText::new("E-STOP").size(22.0).strong().color(Color32::WHITE))
+                .fill(Color32::from_rgb(200, 20, 20))
+                .min_size(egui::vec2(ui.available_width(), 44.0));
+            if ui.add_enabled(self.front.allowed(Action::EStop), estop).clicked() {
+                self.front.act(Action::EStop);
+            }
+            ui.small("software protective stop — the arm's hard-wired e-stop stays mandatory");
         }
-        ui.small("software protective stop — the arm's hard-wired e-stop stays mandatory");
         if let Some(snap) = self.front.snapshot() {
             ui.small(format!("devices: {}", snap.runner.devices));
             if !snap.runner.limits.is_empty() {
@@ -312,7 +318,9 @@ impl GuiApp {
             Some(p) => format!("pose y {:+.3} m, z {:+.3} m, φ {:.2} rad", p.y_m, p.z_m, p.phi_rad),
             None => "pose: moving / unknown".into(),
         });
-        if ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked() {
+        if !replay
+            && ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked()
+        {
             self.front.act(Action::ResetEStop);
         }
         ui.heading("scale");
@@ -338,6 +346,10 @@ impl GuiApp {
         }
         if let Some(t) = d.scale.tare_g {
             ui.label(format!("tare {t:.1} g"));
+        }
+        if replay {
+            self.trial_panel(ui, &view);
+            return;
         }
         ui.heading("operator");
         match &view.prompt {
@@ -370,6 +382,7 @@ impl GuiApp {
             }
         }
         ui.horizontal_wrapped(|ui| {
+            // only the answers the prompt in force allows, always in this order
             for a in [
                 Action::BottleRefilled,
                 Action::AcceptReading,
@@ -381,22 +394,26 @@ impl GuiApp {
                 Action::RetrySave,
                 Action::ContinueUnsaved,
             ] {
-                // every answer has a fixed place; it is enabled only when allowed now
-                if ui.add_enabled(view.actions.contains(&a), egui::Button::new(a.label())).clicked() {
+                if view.actions.contains(&a) && ui.button(a.label()).clicked() {
                     self.front.act(a);
                 }
             }
         });
-        ui.horizontal(|ui| {
-            ui.add(egui::TextEdit::singleline(&mut self.front.manual).desired_width(80.0).hint_text("grams"));
-            let valid = self.front.manual.trim().parse::<f64>().is_ok_and(|g| g.is_finite() && g >= 0.0);
-            if ui
-                .add_enabled(valid && view.actions.contains(&Action::EnterReading), egui::Button::new("enter reading"))
-                .clicked()
-            {
-                self.front.act(Action::EnterReading);
-            }
-        });
+        if view.actions.contains(&Action::EnterReading) {
+            ui.horizontal(|ui| {
+                ui.add(egui::TextEdit::singleline(&mut self.front.manual).desired_width(80.0).hint_text("grams"));
+                let valid = self.front.manual.trim().parse::<f64>().is_ok_and(|g| g.is_finite() && g >= 0.0);
+                if ui.add_enabled(valid, egui::Button::new("enter reading")).clicked() {
+                    self.front.act(Action::EnterReading);
+                }
+            });
+        }
+        self.trial_panel(ui, &view);
+    }
+
+    /// The trial's attempts, readings and faults (live and replay).
+    fn trial_panel(&mut self, ui: &mut Ui, view: &SessionView) {
+        let d = &view.devices;
         if let Some(t) = &view.trial {
             ui.heading(format!("trial {}", t.index + 1));
             let tilt_fail = t.attempts.iter().filter(|a| !a.passed).count();
@@ -462,7 +479,8 @@ impl GuiApp {
                     slice = Some(s);
                 }
             }
-            views::value_field_plot(&mut cols[0], &view, h - 44.0);
+            views::value_field_plot(&mut cols[0], &view, h - 64.0);
+            views::field_colour_bar(&mut cols[0], &view);
             cols[1].strong("trajectory of the current trial against the initial and the best");
             views::trajectory_plots(&mut cols[1], &view, h - 24.0);
             cols[1].strong("side view of the pour (the pouring model along the trajectory)");

@@ -201,12 +201,45 @@ pub fn value_field_plot(ui: &mut Ui, view: &SessionView, height: f32) {
         });
 }
 
+/// The value function's colours, low to high: the lowest is a grey-blue, not the plot's
+/// background, so an unexplored (V = 0) region is visibly part of the map.
+const FIELD_PALETTE: [Color32; 3] =
+    [Color32::from_rgb(70, 78, 92), Color32::from_rgb(120, 170, 230), Color32::from_rgb(20, 60, 160)];
+
+/// The colour of `u` ∈ [0, 1] on [`FIELD_PALETTE`] (piecewise linear, as the heat map).
+fn field_colour(u: f64) -> Color32 {
+    let u = u.clamp(0.0, 1.0) * (FIELD_PALETTE.len() - 1) as f64;
+    let i = (u.floor() as usize).min(FIELD_PALETTE.len() - 2);
+    let f = (u - i as f64) as f32;
+    let (a, b) = (FIELD_PALETTE[i], FIELD_PALETTE[i + 1]);
+    let mix = |x: u8, y: u8| (x as f32 + (y as f32 - x as f32) * f).round() as u8;
+    Color32::from_rgb(mix(a.r(), b.r()), mix(a.g(), b.g()), mix(a.b(), b.b()))
+}
+
+/// A colour bar under the value-function plot: its range in the heat map's colours.
+pub fn field_colour_bar(ui: &mut Ui, view: &SessionView) {
+    let Some(field) = view.learner.field.as_ref() else { return };
+    ui.horizontal(|ui| {
+        ui.small(format!("V {:.3}", field.v_min));
+        let (rect, _) = ui.allocate_exact_size(Vec2::new(160.0, 10.0), egui::Sense::hover());
+        let painter = ui.painter_at(rect);
+        let n = 32;
+        for k in 0..n {
+            let x0 = rect.left() + rect.width() * k as f32 / n as f32;
+            let x1 = rect.left() + rect.width() * (k + 1) as f32 / n as f32;
+            let r = egui::Rect::from_min_max(Pos2::new(x0, rect.top()), Pos2::new(x1, rect.bottom()));
+            painter.rect_filled(r, 0.0, field_colour((k as f64 + 0.5) / n as f64));
+        }
+        ui.small(format!("{:.3} (value of a goal: expected reward, the fraction poured into the glass)", field.v_max));
+    });
+}
+
 fn heatmap(field: &FieldView) -> Heatmap {
     let [dx, dy] = field.cell;
     let mut h = Heatmap::new(field.values.clone(), field.xs.len())
         .at(PlotPoint::new(field.xs[0] - dx / 2.0, field.ys[0] - dy / 2.0))
         .tile_size(dx as f32, dy as f32)
-        .palette(&[Color32::WHITE, Color32::from_rgb(120, 170, 230), Color32::from_rgb(20, 60, 160)])
+        .palette(&FIELD_PALETTE)
         .show_labels(false)
         .name("V (reward)");
     if field.v_max > field.v_min {
