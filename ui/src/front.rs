@@ -23,21 +23,26 @@ pub const SPEEDS: [Option<f64>; 9] =
 /// Progress in words, the same in both UIs: "epoch 2/9 · trial 4/8 · done 11/72 · 5.7
 /// trials/min · elapsed 0:01:59 · left 0:10:41".
 pub fn progress_text(p: &pourlab::session::view::Progress, clock: Clock) -> String {
+    let finished = p.trials_total > 0 && p.trials_done >= p.trials_total;
+    let left = |wall: Option<f64>| match (finished, p.eta_s) {
+        (true, _) => String::new(),
+        (false, Some(e)) => match wall {
+            Some(s) => format!(" · left {} (≈ {} wall)", hms(e), hms(e / s)),
+            None => format!(" · left {}", hms(e)),
+        },
+        (false, None) => " · left –".into(),
+    };
     let times = match clock {
-        Clock::Real => format!("elapsed {} · left {}", hms(p.elapsed_s), p.eta_s.map(hms).unwrap_or("–".into())),
-        Clock::Scaled(s) => format!(
-            "session time {} (≈ {} wall at {s}×) · left {} (≈ {} wall)",
-            hms(p.elapsed_s),
-            hms(p.elapsed_s / s),
-            p.eta_s.map(hms).unwrap_or("–".into()),
-            p.eta_s.map(|e| hms(e / s)).unwrap_or("–".into())
-        ),
+        Clock::Real => format!("elapsed {}{}", hms(p.elapsed_s), left(None)),
+        Clock::Scaled(s) => {
+            format!("session time {} (≈ {} wall at {s}×){}", hms(p.elapsed_s), hms(p.elapsed_s / s), left(Some(s)))
+        }
         Clock::AsFastAsPossible => {
-            format!("session time {} (simulated as fast as possible)", hms(p.elapsed_s))
+            format!("session time {} (simulated as fast as possible){}", hms(p.elapsed_s), left(None))
         }
         Clock::Recorded => format!("session time {} (recorded)", hms(p.elapsed_s)),
     };
-    if p.trials_total > 0 && p.trials_done >= p.trials_total {
+    if finished {
         return format!(
             "finished: {} of {} in {} · {times}",
             p.trials_done,

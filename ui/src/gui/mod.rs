@@ -300,6 +300,11 @@ impl GuiApp {
             }
         }
         let Some(view) = self.view().cloned() else { return };
+        if replay {
+            // the devices' live state is not recorded: the trial, its faults and its log are
+            self.trial_panel(ui, &view);
+            return;
+        }
         let d = &view.devices;
         ui.heading("arm");
         ui.label(format!(
@@ -318,9 +323,7 @@ impl GuiApp {
             Some(p) => format!("pose y {:+.3} m, z {:+.3} m, φ {:.2} rad", p.y_m, p.z_m, p.phi_rad),
             None => "pose: moving / unknown".into(),
         });
-        if !replay
-            && ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked()
-        {
+        if ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked() {
             self.front.act(Action::ResetEStop);
         }
         ui.heading("scale");
@@ -346,10 +349,6 @@ impl GuiApp {
         }
         if let Some(t) = d.scale.tare_g {
             ui.label(format!("tare {t:.1} g"));
-        }
-        if replay {
-            self.trial_panel(ui, &view);
-            return;
         }
         ui.heading("operator");
         match &view.prompt {

@@ -230,7 +230,7 @@ pub fn field_colour_bar(ui: &mut Ui, view: &SessionView) {
             let r = egui::Rect::from_min_max(Pos2::new(x0, rect.top()), Pos2::new(x1, rect.bottom()));
             painter.rect_filled(r, 0.0, field_colour((k as f64 + 0.5) / n as f64));
         }
-        ui.small(format!("{:.3} (value of a goal: expected reward, the fraction poured into the glass)", field.v_max));
+        ui.small(format!("{:.3} (V: the goal learner's value of a goal, in the reward's units)", field.v_max));
     });
 }
 
