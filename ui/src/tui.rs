@@ -386,10 +386,12 @@ fn trajectory_charts(f: &mut Frame, view: &SessionView, yz: Rect, phi: Rect) {
     f.render_widget(c2, phi);
 }
 
-/// A colour ramp from white (0) to dark blue (1).
+/// A colour ramp from a dark grey-blue (0: unexplored, not the terminal's background) to
+/// a bright blue (1), the GUI's heat map in terminal colours.
 fn ramp(u: f64) -> Color {
     let u = u.clamp(0.0, 1.0);
-    Color::Rgb((255.0 - 235.0 * u) as u8, (255.0 - 195.0 * u) as u8, (255.0 - 95.0 * u) as u8)
+    let lerp = |a: f64, b: f64| (a + (b - a) * u).round() as u8;
+    Color::Rgb(lerp(55.0, 60.0), lerp(62.0, 150.0), lerp(75.0, 240.0))
 }
 
 fn value_field(f: &mut Frame, view: &SessionView, area: Rect) {
@@ -404,22 +406,32 @@ fn value_field(f: &mut Frame, view: &SessionView, area: Rect) {
     let span = (field.v_max - field.v_min).max(1e-12);
     let goals: Vec<(f64, f64)> = view.goals.iter().map(|g| (g.goal[0], g.goal[1])).collect();
     let current = view.learner.current_goal.clone();
+    // every half-block of the canvas is painted with its nearest cell, so the map is solid
+    let (px, py) = (area.width.saturating_sub(2).max(1) as usize, 2 * area.height.saturating_sub(2).max(1) as usize);
+    let ny = field.ys.len();
     let canvas = Canvas::default().block(block).marker(Marker::HalfBlock).x_bounds(xb).y_bounds(yb).paint(move |ctx| {
-        // shaded cells
-        for (j, y) in field.ys.iter().enumerate() {
-            for (i, x) in field.xs.iter().enumerate() {
+        for r in 0..py {
+            let y = yb[0] + (yb[1] - yb[0]) * (r as f64 + 0.5) / py as f64;
+            let j = (((y - yb[0]) / (yb[1] - yb[0])) * ny as f64).floor().clamp(0.0, (ny - 1) as f64) as usize;
+            for c in 0..px {
+                let x = xb[0] + (xb[1] - xb[0]) * (c as f64 + 0.5) / px as f64;
+                let i = (((x - xb[0]) / (xb[1] - xb[0])) * nx as f64).floor().clamp(0.0, (nx - 1) as f64) as usize;
                 let u = (field.value(i, j) - field.v_min) / span;
-                ctx.draw(&Points { coords: &[(*x, *y)], color: ramp(u) });
+                ctx.draw(&Points { coords: &[(x, y)], color: ramp(u) });
             }
         }
         ctx.layer();
-        // arrows: a shaft and two head strokes
-        for (o, t) in &field.arrows {
+        // sparse arrows (every other one each way), a shaft and two head strokes
+        let per_row = (field.arrows.len() as f64).sqrt().round().max(1.0) as usize;
+        for (k, (o, t)) in field.arrows.iter().enumerate() {
+            if (k % per_row) % 2 == 1 || (k / per_row) % 2 == 1 {
+                continue;
+            }
             let (dx, dy) = (t[0] - o[0], t[1] - o[1]);
             if dx.hypot(dy) < 1e-12 {
                 continue;
             }
-            let c = Color::Black;
+            let c = Color::White;
             ctx.draw(&CLine { x1: o[0], y1: o[1], x2: t[0], y2: t[1], color: c });
             for s in [0.5f64, -0.5] {
                 let (cs, sn) = (s.cos(), s.sin());
