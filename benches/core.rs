@@ -155,7 +155,8 @@ fn demo_3dof(n: usize) -> Vec<Vec<f64>> {
         .collect()
 }
 
-/// Issue 11 item 8: the two workloads named there.
+/// Fitting a 1001-sample 3-DOF demonstration with 20 kernels, and one 3-DOF rollout (T = 300,
+/// L = 15): the README's fit and rollout rows.
 fn fit_and_rollout(c: &mut Criterion) {
     use pourlab::dmp::{Basis, DmpParams, DmpState, DofRun, Rollout};
     use pourlab::lfd::{self, FitMethod};

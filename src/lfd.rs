@@ -623,7 +623,7 @@ mod tests {
         rms(&tr.position, pos)
     }
 
-    /// Issue 11 item 8: the normal equations by Cholesky give the SVD's weights (to the
+    /// The normal equations by Cholesky give the SVD's weights (to the
     /// precision their conditioning allows) and a reproduction at least as good, on the
     /// benchmark's workload (1001 samples, 20 kernels) and on narrower bases.
     #[test]

@@ -53,8 +53,16 @@ proptest! {
             dofs: vec![DofSpec { name: "y".into(), start: DmpState::at_rest(0.0), goal, weights: vec![w; p.kernels] }],
         };
         match set.rollout() {
-            Ok(tracks) => prop_assert_eq!(tracks[0].len(), p.steps),
-            Err(e) => prop_assert!(!e.to_string().is_empty()),
+            // a rollout that runs is finite, sample for sample
+            Ok(tracks) => {
+                prop_assert_eq!(tracks[0].len(), p.steps);
+                prop_assert!(tracks[0].position.iter().all(|v| v.is_finite()), "a rollout returned non-finite positions");
+            }
+            // a refusal names what it refused
+            Err(e) => {
+                let m = e.to_string();
+                prop_assert!(m.contains('`') || m.contains("not finite") || m.contains("goal") || m.contains("weight"), "{m}");
+            }
         }
         if let Err(e) = Basis::new(&p) {
             prop_assert!(!e.name.is_empty());
@@ -74,7 +82,21 @@ proptest! {
     #[test]
     fn random_geometry_never_panics(r in any_f64(), neck in any_f64(), fill in any_f64(), dir in any_f64(), phi in any_f64()) {
         let g = PourGeometry { glass_radius_m: r, neck_radius_m: neck, fill_volume_m3: fill, pour_direction: dir, ..PourGeometry::simulation() };
-        let _ = simulate(&g, &[-0.25; 10], &[0.0; 10], &[phi; 10], 0.01);
+        match simulate(&g, &[-0.25; 10], &[0.0; 10], &[phi; 10], 0.01) {
+            // a valid geometry and finite tilt pour a trace that conserves the liquid
+            Ok(tr) => {
+                prop_assert!(g.validate().is_ok() && phi.is_finite());
+                let total = tr.total_target() + tr.total_spill() + tr.remaining;
+                prop_assert!((total - 1.0).abs() < 1e-9, "{total}");
+                prop_assert!(tr.target.iter().chain(&tr.spill).all(|v| v.is_finite() && *v >= 0.0));
+            }
+            // anything else is refused, naming the parameter or the sample
+            Err(e) => {
+                prop_assert!(g.validate().is_err() || !phi.is_finite(), "refused a valid input: {e}");
+                let m = e.to_string();
+                prop_assert!(m.contains("parameter `") || m.contains("not finite"), "{m}");
+            }
+        }
     }
 
     #[test]

@@ -73,6 +73,20 @@ fn live_view_equals_replay_view() {
     let live = h.session.view();
     let tl = Timeline::new(h.session.to_file(h.now_s)).unwrap();
     let replay = tl.view(usize::MAX).unwrap();
+    // the whole view, but for what only a live session has: its phase and state, the
+    // operator's prompt and actions, the devices' live state, the in-memory log
+    let mut same = replay.clone();
+    same.phase = live.phase.clone();
+    same.state = live.state;
+    same.prompt = live.prompt.clone();
+    same.actions = live.actions.clone();
+    same.devices = live.devices.clone();
+    same.log = live.log.clone();
+    same.paused = live.paused;
+    same.now_s = live.now_s;
+    // compared as printed: the pour's landing positions hold NaN where no liquid flows,
+    // and NaN ≠ NaN; the printed floats are exact (shortest round-trip form)
+    assert!(format!("{same:?}") == format!("{live:?}"), "the replay's view differs from the live one");
     assert_eq!(live.costs, replay.costs);
     assert_eq!(live.goals, replay.goals);
     assert_eq!(live.epoch_tests, replay.epoch_tests);

@@ -1,4 +1,4 @@
-//! Strict input (issue 12, first part): a misspelt field in a file a person writes is an
+//! Strict input: a misspelt field in a file a person writes is an
 //! error that names it, its line and the closest known field — never a silent default.
 
 use pourlab::session::SessionConfig;

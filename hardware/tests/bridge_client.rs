@@ -1157,7 +1157,9 @@ fn the_client_retries_until_the_bridge_is_there() {
     let spec = FaultSpec::parse("watchdog-s:1,heartbeat-s:0.05", BRIDGE_FAULTS).expect("spec");
     let sim = BridgeSim::new(bench, PourGeometry::default(), 250.0, START, SafetyLimits::default(), spec, 7, 10.0);
     let Ok(s) = serve_bridge_tcp(sim, &format!("127.0.0.1:{port}")) else {
-        // Someone else took the port meanwhile: nothing to test here.
+        // another process took the freed port meanwhile: this run cannot test the
+        // reconnect, and says so on stderr (`--nocapture` shows it)
+        eprintln!("port {port} was taken by another process: the reconnect was not tested");
         return;
     };
     assert_eq!(connect(&c), START);

@@ -259,7 +259,7 @@ pub fn panels_png(
 mod tests {
     use super::*;
 
-    /// Item 7 of issue 11: data in the upper-right corner (where a legend inside the plot
+    /// Data in the upper-right corner (where a legend inside the plot
     /// sits) stay visible, the legend is drawn in its own column, and the caption line
     /// is under the figure.
     #[test]

@@ -128,8 +128,9 @@ fn corrupt_dmp_file_names_line_and_column() {
     let o = pourlab(&["rollout", &path, "--out", dir.path().join("t.csv").to_str().unwrap()]);
     assert!(!o.status.success());
     let err = stderr(&o);
-    assert!(err.contains("bad.ron:") && err.contains(':'), "{err}");
-    assert!(err.chars().any(|c| c.is_ascii_digit()), "{err}");
+    // `params: (` is never closed, so `dofs` on line 3, column 3 is read as a field of the
+    // DMP parameters: the message says so, where, and which field was meant
+    assert!(err.contains("bad.ron:3:3:") && err.contains("unknown field `dofs`"), "{err}");
 }
 
 /// fig6–fig8 run through the session state machine; their CSV marks rejected readings.

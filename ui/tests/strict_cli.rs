@@ -1,4 +1,4 @@
-//! Strict input at the command line (issue 12): every input that used to be quietly misread
+//! Strict input at the command line: every input that used to be quietly misread
 //! is refused with a non-zero exit and a message that names what is wrong — one row per
 //! finding, input → message.
 

@@ -202,10 +202,15 @@ fn injected_device_events_reach_the_screen() {
 
 /// `pourlab tui --demo` in a detached 120×40 tmux session shows the braille cost chart and
 /// an advancing trial counter; `q` then `y` exits with status 0 and leaves a valid file.
-/// Needs tmux (`.ci/run` installs it); without it the test says so and checks nothing.
+/// Needs tmux (`.ci/run` installs it and sets `POURLAB_REQUIRE_TMUX`, under which a
+/// missing tmux fails the test); elsewhere, without tmux, it says so and checks nothing.
 #[test]
 fn end_to_end_in_tmux() {
     if std::process::Command::new("tmux").arg("-V").output().is_err() {
+        assert!(
+            std::env::var_os("POURLAB_REQUIRE_TMUX").is_none(),
+            "tmux is required here (POURLAB_REQUIRE_TMUX is set) but not installed"
+        );
         eprintln!("tmux is not installed: skipping the end-to-end run (apt-get install tmux)");
         return;
     }
