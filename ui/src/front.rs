@@ -5,8 +5,9 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use pourlab::session::fault::FaultKind;
 use pourlab::session::file::SessionFile;
-use pourlab::session::protocol::{Action, OperatorEvent};
+use pourlab::session::protocol::{Action, OperatorEvent, PromptKind};
 use pourlab::session::replay::Timeline;
 use pourlab::session::view::{Phase, SessionView};
 use pourlab_hardware::runner::{Control, Pace, RunnerHandle, Snapshot};
@@ -74,6 +75,38 @@ pub enum Clock {
     AsFastAsPossible,
     /// A saved session's recorded times.
     Recorded,
+}
+
+/// The operator's keys: one map for the GUI, the TUI and the prompts of `pourlab run` —
+/// the key, the action it takes, and what it does. (The GUI has no line editor behind `m`:
+/// its grams field is in the panel; at the terminal of `run` grams are typed directly.)
+pub const ACTION_KEYS: [(char, Action, &str); 10] = [
+    ('a', Action::AcceptReading, "accept the reading"),
+    ('r', Action::RejectReading, "reject the reading (a gap)"),
+    ('t', Action::RetryReading, "read the scale again"),
+    ('m', Action::EnterReading, "enter a reading by hand"),
+    ('c', Action::ConfirmReading, "confirm a flagged typed value (after a failed save: continue unsaved)"),
+    ('b', Action::BottleRefilled, "bottle refilled, glass emptied"),
+    ('y', Action::RetryTrial, "retry the trial after a fault (after a failed save: retry the save)"),
+    ('k', Action::SkipTrial, "skip the trial"),
+    ('x', Action::Stop, "stop the trial"),
+    ('e', Action::EStop, "e-stop (never asks)"),
+];
+
+/// The action key `c` takes while `prompt` is in force (after a failed save `y` retries
+/// the save and `c` continues unsaved), or `None` when `c` is no action key.
+pub fn action_of_key(c: char, prompt: Option<&PromptKind>) -> Option<Action> {
+    let save_failed = matches!(prompt, Some(PromptKind::Fault { kind: FaultKind::SaveFailed, .. }));
+    match c.to_ascii_lowercase() {
+        'y' if save_failed => Some(Action::RetrySave),
+        'c' if save_failed => Some(Action::ContinueUnsaved),
+        k => ACTION_KEYS.iter().find(|(key, _, _)| *key == k).map(|(_, a, _)| *a),
+    }
+}
+
+/// The key of an action in [`ACTION_KEYS`].
+pub fn key_of(action: Action) -> Option<char> {
+    ACTION_KEYS.iter().find(|(_, a, _)| *a == action).map(|(k, _, _)| *k)
 }
 
 /// Seconds as h:mm:ss.

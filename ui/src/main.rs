@@ -434,7 +434,7 @@ Answers at the terminal (each prompt lists the ones it takes):
   <grams>      enter the reading by hand (checked like a scale reading; flagged values ask to confirm)
   c            confirm a flagged typed value; after a failed save: continue unsaved
   y            after a fault: retry the trial (the arm first returns to the start pose); after a failed save: retry it
-  s            skip the trial
+  k            skip the trial (the same key as in the TUI; x stops a trial, e is the e-stop)
   q            abort, at any time (also while the arm moves: q + Enter): motion stops, the attempt is
                recorded, the file is saved, `pourlab run --resume FILE` continues
 Anything else is not taken as an answer: the prompt is asked again. At a terminal, the questions

@@ -16,7 +16,7 @@ use pourlab::session::config::{FlaggedPolicy, Policy, SessionConfig};
 use pourlab::session::fault::FaultKind;
 use pourlab::session::file::SessionFile;
 use pourlab::session::machine::{Session, State};
-use pourlab::session::protocol::{Answer, OperatorEvent, Prompt, PromptKind};
+use pourlab::session::protocol::{Action, Answer, OperatorEvent, Prompt, PromptKind};
 use pourlab::session::record::{SessionTrial, TrialStatus};
 use pourlab::session::sim::SimDevices;
 use pourlab_hardware::config::HardwareConfig;
@@ -88,10 +88,10 @@ fn question(p: &Prompt) -> String {
     };
     match &p.kind {
         PromptKind::PrepareTrial { trial } => {
-            format!("trial {}: refill the bottle, empty the glass, press Enter (s = skip, q = abort) ", trial + 1)
+            format!("trial {}: refill the bottle, empty the glass, press Enter (k = skip, q = abort) ", trial + 1)
         }
         PromptKind::DecideReading { trial, grams, flags: f } => format!(
-            "trial {}: reading {}{} — a = accept, r = reject, t = read again, s = skip, or type grams: ",
+            "trial {}: reading {}{} — a = accept, r = reject, t = read again, k = skip, or type grams: ",
             trial + 1,
             grams.map(|g| format!("{g:.1} g")).unwrap_or("missing".into()),
             flags(f)
@@ -105,7 +105,7 @@ fn question(p: &Prompt) -> String {
             format!("SAVE FAILED: {message} — y = retry the save, c = continue unsaved, q = abort: ")
         }
         PromptKind::Fault { kind, message, .. } => {
-            format!("FAULT {kind}: {message} — y = retry the trial, s = skip it, q = abort: ")
+            format!("FAULT {kind}: {message} — y = retry the trial, k = skip it, q = abort: ")
         }
     }
 }
@@ -114,25 +114,27 @@ fn question(p: &Prompt) -> String {
 /// answer to it (it is asked again: nothing runs on a value the operator did not mean).
 fn answer_of(p: &Prompt, line: &str) -> Option<OperatorEvent> {
     let a = line.trim();
-    let fault = matches!(p.kind, PromptKind::Fault { .. });
-    let save = matches!(p.kind, PromptKind::Fault { kind: FaultKind::SaveFailed, .. });
-    let answer = match (&p.kind, a) {
-        (_, "q") => return Some(OperatorEvent::Abort),
-        (PromptKind::PrepareTrial { .. }, "") => Answer::BottleRefilled,
-        (_, "s") if !save => Answer::SkipTrial,
-        (_, "y") if save => Answer::RetrySave,
-        (_, "c") if save => Answer::ContinueUnsaved,
-        (_, "y") if fault => Answer::RetryTrial,
-        (PromptKind::ConfirmReading { .. }, "c") => Answer::ConfirmReading,
-        (PromptKind::DecideReading { .. }, "a") => Answer::AcceptReading,
-        (PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. }, "r") => Answer::RejectReading,
-        (PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. }, "t") => Answer::RetryReading,
-        (PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. }, g) => {
-            Answer::EnterReading { grams: g.parse::<f64>().ok().filter(|x| x.is_finite())? }
+    if a == "q" {
+        return Some(OperatorEvent::Abort);
+    }
+    if a.is_empty() && matches!(p.kind, PromptKind::PrepareTrial { .. }) {
+        return Some(p.answer(Answer::BottleRefilled));
+    }
+    // one key: the keymap every front end shares (whether the session takes the action
+    // now, the caller checks against the view's actions)
+    let mut chars = a.chars();
+    if let (Some(c), None) = (chars.next(), chars.next())
+        && let Some(action) = crate::front::action_of_key(c, Some(&p.kind))
+    {
+        // grams are typed directly here, not behind `m`
+        return (action != Action::EnterReading).then(|| action.event(Some(p.id), f64::NAN));
+    }
+    match &p.kind {
+        PromptKind::DecideReading { .. } | PromptKind::ConfirmReading { .. } => {
+            Some(p.answer(Answer::EnterReading { grams: a.parse::<f64>().ok().filter(|x| x.is_finite())? }))
         }
-        _ => return None,
-    };
-    Some(p.answer(answer))
+        _ => None,
+    }
 }
 
 /// Options of `pourlab run`.

@@ -23,7 +23,9 @@ use pourlab::session::protocol::{Action, PromptKind};
 use pourlab::session::view::{Phase, SessionView};
 use pourlab_hardware::runner::Control;
 
-/// Key bindings: key, what it does, and the action it needs (shown only when allowed).
+/// Key bindings as the help overlay and the footer show them: key, what it does, and the
+/// action it needs (shown only when allowed). The action keys are
+/// [`crate::front::ACTION_KEYS`]' (a test holds the two together).
 pub const KEYS: [(&str, &str, Option<Action>); 17] = [
     ("?", "help", None),
     ("q", "quit (asks when a session is running; saves)", None),
@@ -130,8 +132,9 @@ impl TuiApp {
             KeyCode::Home => self.front.seek(|_, _| 0),
             KeyCode::End => self.front.seek(|_, len| len),
             KeyCode::Char(c) => {
-                if let Some((_, _, Some(a))) = KEYS.iter().find(|(k, _, _)| k.len() == 1 && k.starts_with(c)) {
-                    self.front.act(*a);
+                let prompt = self.front.view().and_then(|v| v.prompt.as_ref().map(|p| p.kind.clone()));
+                if let Some(a) = crate::front::action_of_key(c, prompt.as_ref()) {
+                    self.front.act(a);
                 }
             }
             _ => {}

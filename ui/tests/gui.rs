@@ -15,7 +15,7 @@ use pourlab::session::record::TrialStatus;
 use pourlab::session::sim::SimDevices;
 use pourlab_hardware::runner::{self, Pace, RunnerOptions};
 use pourlab_hardware::storage::MemoryStorage;
-use pourlab_ui::gui::{GuiApp, Replay, SHORTCUTS, views};
+use pourlab_ui::gui::{GuiApp, Replay, shortcuts, views};
 
 const EXAMPLE: &str = include_str!("../../sessions/example-session.ron");
 
@@ -219,7 +219,7 @@ fn keyboard_shortcuts_do_what_the_overlay_says() {
     h.step();
     h.step();
     h.get_by_label("Keyboard shortcuts");
-    for (_, what) in SHORTCUTS {
+    for (_, what) in shortcuts() {
         h.get_by_label(what);
     }
     h.key_press(egui::Key::Escape);

@@ -18,20 +18,28 @@ use pourlab_hardware::runner::{Control, RunnerHandle};
 
 pub use crate::front::{DEMO_SPEED, Front, Replay, SPEEDS, Source, speed_label};
 
-/// Keyboard shortcuts, as the help overlay shows them.
-pub const SHORTCUTS: [(&str, &str); 11] = [
-    ("Space", "pause / resume (replay: play / pause)"),
-    ("N", "step one trial (when paused)"),
-    ("← / →", "replay: previous / next trial"),
-    ("Home / End", "replay: first / last trial"),
-    ("A", "accept the reading"),
-    ("R", "reject the reading (a gap)"),
-    ("T", "read the scale again"),
-    ("E", "e-stop (never asks)"),
-    ("X", "stop this trial"),
-    ("?", "this help"),
-    ("Esc", "close this help"),
-];
+/// Keyboard shortcuts, as the help overlay shows them: the GUI's own, then the action keys
+/// every front end shares ([`crate::front::ACTION_KEYS`], but `m`: the grams field is in
+/// the panel).
+pub fn shortcuts() -> Vec<(String, &'static str)> {
+    let mut v: Vec<(String, &'static str)> = [
+        ("Space", "pause / resume (replay: play / pause)"),
+        ("N", "step one trial (when paused)"),
+        ("← / →", "replay: previous / next trial"),
+        ("Home / End", "replay: first / last trial"),
+    ]
+    .iter()
+    .map(|(k, w)| (k.to_string(), *w))
+    .collect();
+    v.extend(
+        crate::front::ACTION_KEYS
+            .iter()
+            .filter(|(c, _, _)| *c != 'm')
+            .map(|(c, _, what)| (c.to_ascii_uppercase().to_string(), *what)),
+    );
+    v.extend([("?".to_string(), "this help"), ("Esc".to_string(), "close this help")]);
+    v
+}
 
 /// The GUI's own small state (what the shared [`Front`] does not hold).
 #[derive(Default)]
@@ -86,19 +94,16 @@ impl GuiApp {
         if typing {
             return;
         }
-        if pressed(ui, Key::E) {
-            self.front.act(Action::EStop);
-        }
         if pressed(ui, Key::Space) {
             self.front.toggle_pause();
         }
-        for (k, a) in [
-            (Key::A, Action::AcceptReading),
-            (Key::R, Action::RejectReading),
-            (Key::T, Action::RetryReading),
-            (Key::X, Action::Stop),
-        ] {
-            if pressed(ui, k) {
+        // the one keymap (the grams are typed into the panel's field, so no `m` here)
+        let prompt = self.view().and_then(|v| v.prompt.as_ref().map(|p| p.kind.clone()));
+        for (c, _, _) in crate::front::ACTION_KEYS.iter().filter(|(c, _, _)| *c != 'm') {
+            if let Some(k) = Key::from_name(&c.to_ascii_uppercase().to_string())
+                && pressed(ui, k)
+                && let Some(a) = crate::front::action_of_key(*c, prompt.as_ref())
+            {
                 self.front.act(a);
             }
         }
@@ -139,7 +144,7 @@ impl GuiApp {
             let mut open = true;
             egui::Window::new("Keyboard shortcuts").open(&mut open).collapsible(false).show(ui.ctx(), |ui| {
                 egui::Grid::new("keys").striped(true).show(ui, |ui| {
-                    for (k, what) in SHORTCUTS {
+                    for (k, what) in shortcuts() {
                         ui.monospace(k);
                         ui.label(what);
                         ui.end_row();
