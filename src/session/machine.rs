@@ -1568,10 +1568,11 @@ impl Session {
         match chosen {
             None => {
                 let c = self.current.as_ref().map(|c| c.tilt_attempts.as_slice()).unwrap_or_default();
+                let (tilt_failures, gate_refusals) = super::record::attempt_counts(c);
                 let given = GivenUp {
                     trial: plan.index,
-                    tilt_failures: c.iter().filter(|a| !a.passed).count() as u32,
-                    gate_refusals: c.iter().filter(|a| a.refused.is_some()).count() as u32,
+                    tilt_failures: tilt_failures as u32,
+                    gate_refusals: gate_refusals as u32,
                 };
                 self.note(
                     true,

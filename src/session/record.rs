@@ -201,6 +201,12 @@ pub struct TiltAttempt {
     pub refused: Option<Refusal>,
 }
 
+/// How a trial's attempts went: how many failed the tilt check and how many the safety
+/// gate refused (the one count every view and report uses).
+pub fn attempt_counts(attempts: &[TiltAttempt]) -> (usize, usize) {
+    (attempts.iter().filter(|a| !a.passed).count(), attempts.iter().filter(|a| a.refused.is_some()).count())
+}
+
 impl TiltAttempt {
     /// True when this attempt may run: tilt check passed and the gate did not refuse.
     pub fn runs(&self) -> bool {

@@ -9,7 +9,7 @@ use pourlab::session::fault::FaultKind;
 use pourlab::session::file::SessionFile;
 use pourlab::session::protocol::{Action, OperatorEvent, PromptKind};
 use pourlab::session::replay::Timeline;
-use pourlab::session::view::{Phase, SessionView};
+use pourlab::session::view::{CostPoint, Phase, SessionView};
 use pourlab_hardware::runner::{Control, Pace, RunnerHandle, Snapshot};
 
 /// Session seconds per wall second of the demo: a simulated trial takes about 10 s of
@@ -107,6 +107,35 @@ pub fn action_of_key(c: char, prompt: Option<&PromptKind>) -> Option<Action> {
 /// The key of an action in [`ACTION_KEYS`].
 pub fn key_of(action: Action) -> Option<char> {
     ACTION_KEYS.iter().find(|(_, a, _)| *a == action).map(|(k, _, _)| *k)
+}
+
+/// The phase in words, for the top bar of the GUI and the TUI.
+pub fn phase_text(p: &Phase) -> String {
+    match p {
+        Phase::WaitingForRobot { why } => format!("waiting for the arm: {why}"),
+        Phase::Faulted { kind, message } => format!("FAULT {kind}: {message}"),
+        Phase::Reading { attempt } => format!("reading the scale (request {attempt})"),
+        Phase::Replay { trials_done, of } => format!("replay: after {trials_done} of {of} trials"),
+        other => other.title().to_string(),
+    }
+}
+
+/// Runs of consecutive trials with a cost, as `[trial, g]` points: one line each in the
+/// GUI and the TUI, so gaps stay gaps.
+pub fn cost_runs(costs: &[CostPoint]) -> Vec<Vec<[f64; 2]>> {
+    let mut runs = Vec::new();
+    let mut run: Vec<[f64; 2]> = Vec::new();
+    for c in costs {
+        match c.cost_g {
+            Some(g) => run.push([(c.trial + 1) as f64, g]),
+            None if !run.is_empty() => runs.push(std::mem::take(&mut run)),
+            None => {}
+        }
+    }
+    if !run.is_empty() {
+        runs.push(run);
+    }
+    runs
 }
 
 /// Seconds as h:mm:ss.
@@ -444,12 +473,17 @@ impl Front {
         }
     }
 
-    /// The saved file the exports read, and the base name for their outputs.
-    pub fn file(&self) -> Option<(SessionFile, PathBuf)> {
+    /// The saved file the exports read, and the base name for their outputs: `Ok(None)`
+    /// when nothing is saved, an error (with its cause) when the saved file cannot be read.
+    pub fn file(&self) -> Result<Option<(SessionFile, PathBuf)>, String> {
         match &self.source {
-            Source::Replay(r) => Some((r.timeline.file().clone(), PathBuf::from(&r.name))),
-            Source::Live { out: Some(out), .. } => crate::session_cmd::read_session(out).ok().map(|f| (f, out.clone())),
-            Source::Live { .. } => None,
+            Source::Replay(r) => Ok(Some((r.timeline.file().clone(), PathBuf::from(&r.name)))),
+            Source::Live { out: Some(out), .. } => match crate::session_cmd::read_session(out) {
+                Ok(f) => Ok(Some((f, out.clone()))),
+                Err(_) if !out.exists() => Ok(None),
+                Err(e) => Err(format!("{e:#}")),
+            },
+            Source::Live { .. } => Ok(None),
         }
     }
 

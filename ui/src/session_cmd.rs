@@ -64,7 +64,7 @@ pub fn trial_line(t: &SessionTrial) -> String {
     if t.readings.len() > 1 {
         notes.push(format!("{} readings", t.readings.len()));
     }
-    let refused = t.tilt_attempts.iter().filter(|a| a.refused.is_some()).count();
+    let (_, refused) = pourlab::session::record::attempt_counts(&t.tilt_attempts);
     if t.tilt_attempts.len() > 1 {
         notes.push(format!("{} ({refused} refused by the gate)", plural(t.tilt_attempts.len(), "attempt")));
     }

@@ -18,7 +18,7 @@ use ratatui::widgets::canvas::{Canvas, Line as CLine, Points};
 use ratatui::widgets::{Axis, Block, Borders, Chart, Clear, Dataset, GraphType, Paragraph, Wrap};
 
 use crate::front::{Front, SPEEDS, Source, speed_label};
-use crate::gui::{phase_text, views::cost_runs};
+use crate::front::{cost_runs, phase_text};
 use pourlab::session::protocol::{Action, PromptKind};
 use pourlab::session::view::{Phase, SessionView};
 use pourlab_hardware::runner::Control;
@@ -569,8 +569,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
         lines.push(Line::styled(text, if flags.is_empty() { Style::new() } else { red }));
     }
     if let Some(t) = &view.trial {
-        let gate = t.attempts.iter().filter(|a| a.refused.is_some()).count();
-        let tilt = t.attempts.iter().filter(|a| !a.passed).count();
+        let (tilt, gate) = pourlab::session::record::attempt_counts(&t.attempts);
         lines.push(Line::from(format!(
             "trial {}: {} attempts ({tilt} tilt, {gate} gate)",
             t.index + 1,

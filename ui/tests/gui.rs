@@ -15,7 +15,7 @@ use pourlab::session::record::TrialStatus;
 use pourlab::session::sim::SimDevices;
 use pourlab_hardware::runner::{self, Pace, RunnerOptions};
 use pourlab_hardware::storage::MemoryStorage;
-use pourlab_ui::gui::{GuiApp, Replay, shortcuts, views};
+use pourlab_ui::gui::{GuiApp, Replay, shortcuts};
 
 const EXAMPLE: &str = include_str!("../../sessions/example-session.ron");
 
@@ -93,7 +93,7 @@ fn a_bad_reading_rejected_with_the_button_is_a_gap() {
     let v = h.state().view().unwrap().clone();
     assert_eq!(v.costs[0].status, TrialStatus::Rejected);
     assert_eq!(v.costs[0].cost_g, None);
-    assert!(views::cost_runs(&v.costs).is_empty(), "no line through a gap");
+    assert!(pourlab_ui::front::cost_runs(&v.costs).is_empty(), "no line through a gap");
     let files = storage.files.lock().unwrap();
     let saved: &SessionFile = files.iter().rev().find(|f| !f.trials.is_empty()).unwrap();
     assert_eq!(saved.trials[0].status, TrialStatus::Rejected);

@@ -166,7 +166,7 @@ impl GuiApp {
         ui.horizontal_wrapped(|ui| {
             ui.heading("pourlab");
             ui.label(RichText::new(&view.setup.name).strong());
-            let phase = phase_text(&view.phase);
+            let phase = crate::front::phase_text(&view.phase);
             let colour =
                 if matches!(view.phase, Phase::Faulted { .. }) { Color32::RED } else { ui.visuals().text_color() };
             ui.label(RichText::new(phase).color(colour).strong());
@@ -248,9 +248,16 @@ impl GuiApp {
             return;
         }
         // the saved file is read only when asked for (it can be megabytes)
-        let Some((file, base)) = self.front.file() else {
-            self.front.message = Some("nothing saved to export yet".into());
-            return;
+        let (file, base) = match self.front.file() {
+            Ok(Some(f)) => f,
+            Ok(None) => {
+                self.front.message = Some("nothing saved to export yet".into());
+                return;
+            }
+            Err(e) => {
+                self.front.message = Some(format!("export failed: the saved file cannot be read: {e}"));
+                return;
+            }
         };
         let (p, r) = if csv {
             let p = base.with_extension("trials.csv");
@@ -420,8 +427,7 @@ impl GuiApp {
         let d = &view.devices;
         if let Some(t) = &view.trial {
             ui.heading(format!("trial {}", t.index + 1));
-            let tilt_fail = t.attempts.iter().filter(|a| !a.passed).count();
-            let gate = t.attempts.iter().filter(|a| a.refused.is_some()).count();
+            let (tilt_fail, gate) = pourlab::session::record::attempt_counts(&t.attempts);
             ui.label(format!(
                 "{} attempt(s): {tilt_fail} failed the tilt check, {gate} refused by the safety gate",
                 t.attempts.len()
@@ -507,17 +513,6 @@ impl eframe::App for GuiApp {
         if let Some(text) = self.front.farewell() {
             println!("{text}");
         }
-    }
-}
-
-/// The phase in words, for the top bar.
-pub fn phase_text(p: &Phase) -> String {
-    match p {
-        Phase::WaitingForRobot { why } => format!("waiting for the arm: {why}"),
-        Phase::Faulted { kind, message } => format!("FAULT {kind}: {message}"),
-        Phase::Reading { attempt } => format!("reading the scale (request {attempt})"),
-        Phase::Replay { trials_done, of } => format!("replay: after {trials_done} of {of} trials"),
-        other => other.title().to_string(),
     }
 }
 

@@ -16,23 +16,6 @@ pub const ORANGE: Color32 = Color32::from_rgb(230, 140, 30);
 /// The best trial.
 pub const GREEN: Color32 = Color32::from_rgb(40, 160, 80);
 
-/// Runs of consecutive trials with a cost: one line each, so gaps stay gaps.
-pub fn cost_runs(costs: &[CostPoint]) -> Vec<Vec<[f64; 2]>> {
-    let mut runs = Vec::new();
-    let mut run: Vec<[f64; 2]> = Vec::new();
-    for c in costs {
-        match c.cost_g {
-            Some(g) => run.push([(c.trial + 1) as f64, g]),
-            None if !run.is_empty() => runs.push(std::mem::take(&mut run)),
-            None => {}
-        }
-    }
-    if !run.is_empty() {
-        runs.push(run);
-    }
-    runs
-}
-
 /// The cost per trial: exploration as a line broken at gaps (a single trial between gaps
 /// as a dot), noise-free test trials as red dots, gaps as grey crosses on the axis, epoch
 /// boundaries as vertical lines; hovering shows the trial's numbers. `compare` overlays
@@ -66,7 +49,7 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
             }
         })
         .show(ui, |p| {
-            for run in cost_runs(&costs) {
+            for run in crate::front::cost_runs(&costs) {
                 if run.len() == 1 {
                     p.points(Points::new("exploration", run).color(BLUE).radius(2.5));
                 } else {
@@ -96,7 +79,7 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
                 p.vline(VLine::new("epoch end", e.trial as f64 + 1.5).color(Color32::from_gray(190)).width(1.0));
             }
             if let Some((name, other)) = compare {
-                for run in cost_runs(other) {
+                for run in crate::front::cost_runs(other) {
                     p.line(
                         Line::new(format!("compare: {name}"), run)
                             .color(ORANGE)
