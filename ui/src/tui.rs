@@ -633,12 +633,16 @@ fn footer(view: &SessionView) -> Paragraph<'_> {
         Span::styled("q ", Style::new().bold()),
         Span::raw("quit  "),
     ];
+    let replay = matches!(view.phase, Phase::Replay { .. });
     for (k, what, a) in KEYS.iter().skip(2) {
-        let shown = match a {
-            Some(a) => view.actions.contains(a),
-            None => !k.starts_with('←') || matches!(view.phase, Phase::Replay { .. }),
+        let shown = match (a, *k) {
+            (Some(a), _) => view.actions.contains(a),
+            // saving and the pace belong to a live session, the timeline to a replay
+            (None, "s" | "+ / -") => !replay,
+            (None, k) if k.starts_with('←') => replay,
+            _ => true,
         };
-        if shown && k.len() <= 5 {
+        if shown {
             spans.push(Span::styled(format!("{k} "), Style::new().bold()));
             spans.push(Span::raw(format!("{}  ", what.split(" (").next().unwrap_or(what))));
         }
