@@ -207,6 +207,33 @@ fn the_replay_timeline_moves_the_views_to_trial_n() {
     assert_eq!(v.trial.as_ref().unwrap().index, 8);
 }
 
+/// A replay at the trial with the servo alarm (trial 6 of the example session): the fault
+/// is named in the trial panel and in the log, and nothing live is offered — no e-stop,
+/// no answers, no grams field, no device state.
+#[test]
+fn a_replay_names_the_fault_and_offers_nothing_live() {
+    let file = SessionFile::from_ron(EXAMPLE).unwrap();
+    let app = GuiApp::replay(Replay::new(file, "example".into()).unwrap());
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app);
+    h.step();
+    h.get_by_role_and_label(egui::accesskit::Role::Slider, "trials shown").set_value_accesskit(6.0);
+    h.step();
+    h.step();
+    let v = h.state().view().unwrap().clone();
+    let t = v.trial.as_ref().unwrap();
+    assert_eq!(t.index, 5);
+    let line = t.fault_lines().into_iter().next().expect("trial 6 holds the servo alarm");
+    assert!(line.contains("servo alarm"), "{line}");
+    h.get_by_label(&line);
+    assert!(v.log.iter().any(|l| l.text.contains("servo alarm")), "the log of the record names it");
+    h.get_by_label("replay: no devices, nothing moves");
+    for live in ["E-STOP", "reset e-stop", "accept reading", "enter reading", "arm", "scale", "operator"] {
+        assert!(h.query_by_label(live).is_none(), "`{live}` is shown in a replay");
+    }
+}
+
 /// The keys of the help overlay do what it says.
 #[test]
 fn keyboard_shortcuts_do_what_the_overlay_says() {
