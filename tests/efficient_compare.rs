@@ -48,26 +48,31 @@ fn the_ablations_are_what_the_readme_says() {
     }
 }
 
+/// One seed's figures: the final test cost's quartiles, and the trials to 0.1 with the runs
+/// reaching it.
+type SeedFigures = ((f64, f64, f64), (Option<f64>, usize));
+
 /// The README's held-out table (`cargo run --release --example learner_seeds`): the
 /// trials to 0.1 on seeds 2–5 and the final cost, which is lower than PI²'s on every seed.
 #[test]
 fn held_out_seeds_are_what_the_readme_says() {
-    let reach = |name: &str, seed: u64| {
-        let (_, m, n) = figures(&method_with_seed(name, seed));
-        (m, n)
+    // every learner and seed run once: the final quartiles and the trials to 0.1 of each
+    let per_seed = |name: &str| -> Vec<SeedFigures> {
+        (2..=5)
+            .map(|seed| {
+                let runs = method_with_seed(name, seed);
+                let last: Vec<f64> = runs.iter().filter_map(|r| r.epoch_tests.last().copied().flatten()).collect();
+                let (_, m, n) = figures(&runs);
+                (summary::quartiles(&last), (m, n))
+            })
+            .collect()
     };
-    let cma: Vec<_> = (2..=5).map(|s| reach(learning::EFFICIENT, s)).collect();
-    let paper: Vec<_> = (2..=5).map(|s| reach("pi2", s)).collect();
-    assert_eq!(cma, [(Some(32.0), 19), (Some(32.0), 17), (Some(32.0), 17), (Some(48.0), 14)]);
-    assert_eq!(paper, [(Some(36.0), 15), (Some(32.0), 16), (Some(36.0), 15), (Some(48.0), 15)]);
-    for seed in 2..=5 {
-        let q3 = |name: &str| {
-            let runs = method_with_seed(name, seed);
-            let last: Vec<f64> = runs.iter().filter_map(|r| r.epoch_tests.last().copied().flatten()).collect();
-            summary::quartiles(&last)
-        };
-        let (c, p) = (q3(learning::EFFICIENT), q3("pi2"));
-        assert!(c.1 < p.1 && c.2 < p.2, "seed {seed}: PI²-CMA {c:?} vs PI² {p:?}");
+    let (cma, paper) = (per_seed(learning::EFFICIENT), per_seed("pi2"));
+    let reach = |v: &[SeedFigures]| v.iter().map(|x| x.1).collect::<Vec<_>>();
+    assert_eq!(reach(&cma), [(Some(32.0), 19), (Some(32.0), 17), (Some(32.0), 17), (Some(48.0), 14)]);
+    assert_eq!(reach(&paper), [(Some(36.0), 15), (Some(32.0), 16), (Some(36.0), 15), (Some(48.0), 15)]);
+    for (i, ((c, _), (p, _))) in cma.iter().zip(&paper).enumerate() {
+        assert!(c.1 < p.1 && c.2 < p.2, "seed {}: PI²-CMA {c:?} vs PI² {p:?}", i + 2);
     }
 }
 

@@ -19,6 +19,32 @@
 //! trial, a NaN cost, a singular matrix) leaves a learner unchanged or returns a typed
 //! [`LearnError`] — never NaN weights, never a panic.
 
+/// The part of a [`ShapeLearner`] impl every learner here writes alike: its [`Method`], its
+/// `weights` field read and replaced; with `pi2_like`, also an epoch of `cfg.trials`
+/// explorations and a noise-free test (every learner but NAC, which probes).
+macro_rules! shape_learner_basics {
+    ($method:expr) => {
+        fn method(&self) -> $crate::learn::Method {
+            $method
+        }
+
+        fn weights(&self) -> &[f64] {
+            &self.weights
+        }
+
+        fn set_weights(&mut self, weights: &[f64]) -> Result<(), $crate::learn::LearnError> {
+            $crate::learn::replace_weights(&mut self.weights, weights)
+        }
+    };
+    ($method:expr, pi2_like) => {
+        shape_learner_basics!($method);
+
+        fn layout(&self) -> $crate::learn::EpochLayout {
+            $crate::learn::EpochLayout { explore: self.cfg.trials, probe: 0, test: true }
+        }
+    };
+}
+
 pub mod nac;
 pub mod pi2;
 pub mod pi2_cma;
@@ -243,6 +269,12 @@ pub(crate) fn gaussian_vector(rng: &mut Rng, sigma: f64, len: usize) -> Vec<f64>
 /// of written files while they keep their default, so older files stay byte-identical.
 pub(crate) fn is_default<T: Default + PartialEq>(v: &T) -> bool {
     *v == T::default()
+}
+
+/// `min(1, e^{log_ratio})`, the truncated importance weight of a reused rollout (PI²-CMA,
+/// PI^BB-CMA); 0 only for NaN (a ratio that overflows is above 1 and so exactly 1).
+pub(crate) fn truncated_ratio(log_ratio: f64) -> f64 {
+    if log_ratio.is_nan() { 0.0 } else { log_ratio.min(0.0).exp() }
 }
 
 /// Checks that every value is finite.

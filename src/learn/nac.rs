@@ -34,7 +34,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, replace_weights};
+use super::{EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost};
 use crate::dmp::{Basis, DmpParams};
 use crate::error;
 use crate::pouring::CostTrace;
@@ -311,17 +311,7 @@ impl Nac {
 }
 
 impl ShapeLearner for Nac {
-    fn method(&self) -> Method {
-        Method::Nac
-    }
-
-    fn weights(&self) -> &[f64] {
-        &self.weights
-    }
-
-    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        replace_weights(&mut self.weights, weights)
-    }
+    shape_learner_basics!(Method::Nac);
 
     fn layout(&self) -> EpochLayout {
         EpochLayout { explore: self.cfg.trials, probe: self.cfg.probes, test: false }

@@ -35,10 +35,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{
-    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
-    replace_weights,
-};
+use super::{LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
@@ -260,21 +257,7 @@ impl Pi2 {
 }
 
 impl ShapeLearner for Pi2 {
-    fn method(&self) -> Method {
-        Method::Pi2
-    }
-
-    fn weights(&self) -> &[f64] {
-        &self.weights
-    }
-
-    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        replace_weights(&mut self.weights, weights)
-    }
-
-    fn layout(&self) -> EpochLayout {
-        EpochLayout { explore: self.cfg.trials, probe: 0, test: true }
-    }
+    shape_learner_basics!(Method::Pi2, pi2_like);
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
         let std_dev = self.cfg.sigma_reading.std_dev(self.sigma);

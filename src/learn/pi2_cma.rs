@@ -45,10 +45,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{
-    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
-    replace_weights,
-};
+use super::{LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
@@ -147,12 +144,6 @@ pub struct Pi2Cma {
     memory: Vec<Rollout>,
 }
 
-/// `min(1, e^{log_ratio})`, the truncated importance weight; 0 only for NaN (a ratio that
-/// overflows is above 1 and so exactly 1).
-pub(crate) fn truncated_ratio(log_ratio: f64) -> f64 {
-    if log_ratio.is_nan() { 0.0 } else { log_ratio.min(0.0).exp() }
-}
-
 /// `ln N(x; m, s²)` of one value.
 fn log_normal(x: f64, m: f64, s: f64) -> f64 {
     let z = (x - m) / s;
@@ -212,8 +203,9 @@ impl Pi2Cma {
                 let x = r.base[l] + r.noise[l];
                 d[k * l_count + l] = x - weights[l];
                 if k >= fresh.len() {
-                    importance[k * l_count + l] =
-                        truncated_ratio(log_normal(x, weights[l], sigma[l]) - log_normal(x, r.base[l], r.sigma[l]));
+                    importance[k * l_count + l] = super::truncated_ratio(
+                        log_normal(x, weights[l], sigma[l]) - log_normal(x, r.base[l], r.sigma[l]),
+                    );
                 }
             }
         }
@@ -280,21 +272,7 @@ impl Pi2Cma {
 }
 
 impl ShapeLearner for Pi2Cma {
-    fn method(&self) -> Method {
-        Method::Pi2Cma
-    }
-
-    fn weights(&self) -> &[f64] {
-        &self.weights
-    }
-
-    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        replace_weights(&mut self.weights, weights)
-    }
-
-    fn layout(&self) -> EpochLayout {
-        EpochLayout { explore: self.cfg.trials, probe: 0, test: true }
-    }
+    shape_learner_basics!(Method::Pi2Cma, pi2_like);
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
         Perturbation::LeadingKernel(self.sigma.iter().map(|s| crate::rng::normal(rng, *s)).collect())

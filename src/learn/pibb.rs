@@ -6,10 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{
-    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
-    replace_weights,
-};
+use super::{LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
@@ -61,21 +58,7 @@ impl PiBB {
 }
 
 impl ShapeLearner for PiBB {
-    fn method(&self) -> Method {
-        Method::PiBB
-    }
-
-    fn weights(&self) -> &[f64] {
-        &self.weights
-    }
-
-    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        replace_weights(&mut self.weights, weights)
-    }
-
-    fn layout(&self) -> EpochLayout {
-        EpochLayout { explore: self.cfg.trials, probe: 0, test: true }
-    }
+    shape_learner_basics!(Method::PiBB, pi2_like);
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
         Perturbation::Weights(super::gaussian_vector(rng, self.sigma, self.weights.len()))

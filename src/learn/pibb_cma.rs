@@ -49,10 +49,7 @@
 use nalgebra::{Cholesky, DMatrix, DVector, SymmetricEigen};
 use serde::{Deserialize, Serialize};
 
-use super::{
-    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
-    replace_weights,
-};
+use super::{LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
@@ -253,7 +250,7 @@ impl PiBBCma {
         let mut importance = vec![1.0; fresh.len()];
         for s in reused {
             let now = Self::log_density(&s.x, mean, covariance).ok_or(LearnError::Singular("PI^BB-CMA covariance"))?;
-            importance.push(super::pi2_cma::truncated_ratio(now - s.log_density));
+            importance.push(super::truncated_ratio(now - s.log_density));
         }
         let costs: Vec<f64> = pool.iter().map(|s| s.cost).collect();
         let mut p = Vec::with_capacity(pool.len());
@@ -324,21 +321,7 @@ fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
 }
 
 impl ShapeLearner for PiBBCma {
-    fn method(&self) -> Method {
-        Method::PiBBCma
-    }
-
-    fn weights(&self) -> &[f64] {
-        &self.weights
-    }
-
-    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        replace_weights(&mut self.weights, weights)
-    }
-
-    fn layout(&self) -> EpochLayout {
-        EpochLayout { explore: self.cfg.trials, probe: 0, test: true }
-    }
+    shape_learner_basics!(Method::PiBBCma, pi2_like);
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
         let l = self.weights.len();

@@ -18,10 +18,7 @@
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use super::{
-    EpochLayout, LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities,
-    replace_weights,
-};
+use super::{LearnError, Method, Perturbation, ShapeLearner, all_finite, check_cost, minmax_probabilities};
 use crate::dmp::Basis;
 use crate::error;
 use crate::pouring::CostTrace;
@@ -134,21 +131,7 @@ impl Power {
 }
 
 impl ShapeLearner for Power {
-    fn method(&self) -> Method {
-        Method::Power
-    }
-
-    fn weights(&self) -> &[f64] {
-        &self.weights
-    }
-
-    fn set_weights(&mut self, weights: &[f64]) -> Result<(), LearnError> {
-        replace_weights(&mut self.weights, weights)
-    }
-
-    fn layout(&self) -> EpochLayout {
-        EpochLayout { explore: self.cfg.trials, probe: 0, test: true }
-    }
+    shape_learner_basics!(Method::Power, pi2_like);
 
     fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
         Perturbation::LeadingKernel(super::gaussian_vector(rng, self.sigma, self.weights.len()))

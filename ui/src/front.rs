@@ -47,8 +47,8 @@ pub fn progress_text(p: &pourlab::session::view::Progress, clock: Clock) -> Stri
         return format!(
             "finished: {} of {} in {} · {times}",
             p.trials_done,
-            crate::session_cmd::plural(p.trials_total, "trial"),
-            crate::session_cmd::plural(p.epochs, "epoch")
+            plural(p.trials_total, "trial"),
+            plural(p.epochs, "epoch")
         );
     }
     format!(
@@ -136,6 +136,11 @@ pub fn cost_runs(costs: &[CostPoint]) -> Vec<Vec<[f64; 2]>> {
         runs.push(run);
     }
     runs
+}
+
+/// `1 trial`, `2 trials`.
+pub fn plural(n: usize, word: &str) -> String {
+    if n == 1 { format!("1 {word}") } else { format!("{n} {word}s") }
 }
 
 /// Seconds as h:mm:ss.

@@ -44,10 +44,7 @@ pub fn read_config(path: &Path) -> Result<SessionConfig> {
     Ok(cfg)
 }
 
-/// `1 trial`, `2 trials`.
-pub fn plural(n: usize, word: &str) -> String {
-    if n == 1 { format!("1 {word}") } else { format!("{n} {word}s") }
-}
+use crate::front::plural;
 
 /// One line describing a finished trial.
 pub fn trial_line(t: &SessionTrial) -> String {

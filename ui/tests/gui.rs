@@ -169,14 +169,17 @@ fn only_allowed_actions_are_offered() {
     h.state_mut().close();
 }
 
+/// The GUI replaying the shipped example session.
+fn replay_example() -> Harness<'static, GuiApp> {
+    let file = SessionFile::from_ron(EXAMPLE).unwrap();
+    let app = GuiApp::replay(Replay::new(file, "example".into()).unwrap());
+    Harness::builder().with_size(egui::vec2(1500.0, 950.0)).build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app)
+}
+
 /// The replay slider (and its step buttons and keys) move every view to trial n.
 #[test]
 fn the_replay_timeline_moves_the_views_to_trial_n() {
-    let file = SessionFile::from_ron(EXAMPLE).unwrap();
-    let app = GuiApp::replay(Replay::new(file, "example".into()).unwrap());
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1500.0, 950.0))
-        .build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app);
+    let mut h = replay_example();
     h.step();
     assert_eq!(h.state().view().unwrap().costs.len(), 24);
     h.key_press(egui::Key::Home);
@@ -212,11 +215,7 @@ fn the_replay_timeline_moves_the_views_to_trial_n() {
 /// no answers, no grams field, no device state.
 #[test]
 fn a_replay_names_the_fault_and_offers_nothing_live() {
-    let file = SessionFile::from_ron(EXAMPLE).unwrap();
-    let app = GuiApp::replay(Replay::new(file, "example".into()).unwrap());
-    let mut h = Harness::builder()
-        .with_size(egui::vec2(1500.0, 950.0))
-        .build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app);
+    let mut h = replay_example();
     h.step();
     h.get_by_role_and_label(egui::accesskit::Role::Slider, "trials shown").set_value_accesskit(6.0);
     h.step();
