@@ -27,6 +27,7 @@
 pub mod dmp;
 pub mod error;
 pub mod experiments;
+pub mod kinematics;
 pub mod learn;
 pub mod lfd;
 pub mod pouring;

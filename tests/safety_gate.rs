@@ -318,6 +318,12 @@ fn name_and_worst_ok(v: &Violation, t: &Trajectory, l: &SafetyLimits) -> (String
             let c = col(axis);
             (format!("StartPoseMismatch.{c}"), same(*tolerance, tolerance_of(l, c)) && !(w.abs() <= *tolerance))
         }
+        // the oracle's limits have no arm model: a joint violation is always a mismatch
+        ViolationKind::Unreachable { .. }
+        | ViolationKind::JointOutOfRange { .. }
+        | ViolationKind::JointTooFast { .. }
+        | ViolationKind::JointTooAbrupt { .. }
+        | ViolationKind::NearSingular { .. } => (format!("{:?}", v.kind), false),
     }
 }
 
@@ -489,6 +495,7 @@ fn base_limits() -> SafetyLimits {
         start_tolerance_rad: 0.02,
         max_duration_s: 60.0,
         max_samples: 10_000,
+        arm: None,
     }
 }
 

@@ -4,6 +4,7 @@
 //! reported a fault, an e-stop, a reset or a (re)connection; a reading is requested only
 //! after `STARTED` and `DONE` of the same motion — and `actions()` agrees with `handle()`.
 
+use pourlab::kinematics::{ArmModel, JOINTS};
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::fault::{FaultKind, LinkCause};
 use pourlab::session::machine::{Session, State};
@@ -110,9 +111,13 @@ proptest! {
     fn random_events_never_move_while_faulted_reading_or_unsaved(
         events in proptest::collection::vec((template(), 0.0..20.0f64), 1..250),
         headless in any::<bool>(),
+        joint_gate in any::<bool>(),
     ) {
         let mut cfg = SessionConfig::default();
         cfg.schedule.epochs = 2;
+        if joint_gate {
+            cfg.safety.arm = Some(Box::new(ArmModel::pa10()));
+        }
         if headless {
             cfg.policy = Policy::headless();
         }
@@ -188,6 +193,26 @@ proptest! {
                 if let Command::Robot(RobotCommand::Upload { trajectory, .. }) = &c {
                     let l = &s.config().safety;
                     prop_assert!(trajectory.samples().iter().all(|p| l.y_m.contains(p[1]) && l.z_m.contains(p[2]) && l.phi_rad.contains(p[3])));
+                    // with the joint gate, the upload carries joints that reproduce its
+                    // samples and keep the limits minus the margin
+                    if let Some(arm) = &l.arm {
+                        let path = trajectory.joints();
+                        prop_assert!(path.is_some(), "an upload without its checked joint path");
+                        let path = path.unwrap();
+                        prop_assert_eq!(path.joints_rad.len(), trajectory.samples().len());
+                        for (p, q) in trajectory.samples().iter().zip(&path.joints_rad) {
+                            let ([y, z, phi], off_m, off_rad) = arm.task_pose(&arm.neck(q));
+                            let miss_m = (y - p[1]).hypot(z - p[2]).max(off_m);
+                            prop_assert!(miss_m <= arm.tolerance_m && (phi - p[3]).abs().max(off_rad) <= arm.tolerance_rad);
+                            let within = (0..JOINTS).all(|j| {
+                                let d = q[j].to_degrees();
+                                d >= arm.joints[j].min_deg + arm.margin_deg && d <= arm.joints[j].max_deg - arm.margin_deg
+                            });
+                            prop_assert!(within, "joints {:?} outside the limits minus the margin", q);
+                        }
+                    } else {
+                        prop_assert!(trajectory.joints().is_none());
+                    }
                 }
             }
             if motion {

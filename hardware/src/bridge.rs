@@ -1043,6 +1043,7 @@ pub fn parse_bridge(line: &str) -> Result<BridgeMsg, ProtocolError> {
                 start_tolerance_rad: x.f64(14, "start_tol_rad")?,
                 max_duration_s: x.f64(15, "max_duration_s")?,
                 max_samples,
+                arm: None,
             };
             BridgeMsg::Limits { id: x.id(0)?, limits }
         }
@@ -1249,6 +1250,7 @@ mod tests {
             start_tolerance_rad: x,
             max_duration_s: x,
             max_samples: usize::MAX,
+            arm: None,
         };
         let line = BridgeMsg::Limits { id: id(u64::MAX), limits: worst }.to_string();
         assert!(line.len() <= MAX_LINE_BYTES, "{} bytes", line.len());

@@ -801,7 +801,12 @@ fn violation_code(kind: &ViolationKind) -> ErrorCode {
         ViolationKind::InvalidLimits { .. }
         | ViolationKind::OutOfWorkspace { .. }
         | ViolationKind::TooFast { .. }
-        | ViolationKind::TooAbrupt { .. } => ErrorCode::Limit,
+        | ViolationKind::TooAbrupt { .. }
+        | ViolationKind::Unreachable { .. }
+        | ViolationKind::JointOutOfRange { .. }
+        | ViolationKind::JointTooFast { .. }
+        | ViolationKind::JointTooAbrupt { .. }
+        | ViolationKind::NearSingular { .. } => ErrorCode::Limit,
         ViolationKind::BadSampleSpacing { .. }
         | ViolationKind::StartTimeNotZero
         | ViolationKind::TimeNotIncreasing

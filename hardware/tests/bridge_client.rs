@@ -679,6 +679,7 @@ fn limits() -> impl Strategy<Value = SafetyLimits> {
         start_tolerance_rad: v[13],
         max_duration_s: v[14],
         max_samples,
+        arm: None,
     })
 }
 

@@ -37,6 +37,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::kinematics::{ArmModel, JOINT_NAMES, JOINTS, JointPath};
 use crate::task::Range;
 
 /// How far (s) the time of sample `i` may be from `i·dt_s` (a robot client that plays the
@@ -221,6 +222,11 @@ pub struct SafetyLimits {
     pub max_duration_s: f64,
     /// Largest allowed number of samples.
     pub max_samples: usize,
+    /// The arm's kinematic model: when set, the gate also solves every sample's inverse
+    /// kinematics and checks the joint path ([`crate::kinematics`]); `None` checks the
+    /// task space only.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub arm: Option<Box<ArmModel>>,
 }
 
 impl Default for SafetyLimits {
@@ -249,6 +255,7 @@ impl Default for SafetyLimits {
             start_tolerance_rad: 0.02,
             max_duration_s: 60.0,
             max_samples: 10_000,
+            arm: None,
         }
     }
 }
@@ -318,6 +325,15 @@ impl SafetyLimits {
                     tighter.push("max_samples");
                 }
                 self.max_samples.min(other.max_samples)
+            },
+            // one layer's arm model: a layer without one checks less, never more
+            arm: match (&self.arm, &other.arm) {
+                (Some(a), _) => Some(a.clone()),
+                (None, Some(b)) => {
+                    tighter.push("arm");
+                    Some(b.clone())
+                }
+                (None, None) => None,
             },
         };
         (out, tighter)
@@ -391,6 +407,9 @@ impl SafetyLimits {
         positive_field("max_duration_s", self.max_duration_s)?;
         if self.max_samples < 2 {
             return Err(LimitsError::new("max_samples".into(), self.max_samples as f64, "at least 2".into()));
+        }
+        if let Some(arm) = &self.arm {
+            arm.validate().map_err(|e| LimitsError::new(format!("arm.{}", e.field), e.value, e.expected))?;
         }
         Ok(())
     }
@@ -509,6 +528,40 @@ pub enum ViolationKind {
         /// Allowed difference (m or rad).
         tolerance: f64,
     },
+    /// A sample's neck pose is out of the arm's reach: its inverse kinematics leaves a
+    /// residual above the model's tolerances.
+    Unreachable {
+        /// Position tolerance (m).
+        tolerance_m: f64,
+        /// Orientation tolerance (rad).
+        tolerance_rad: f64,
+    },
+    /// A joint outside its position limits minus the model's margin.
+    JointOutOfRange {
+        /// The joint (0 = S1 … 6 = W2).
+        joint: usize,
+        /// The range it must keep (°): the limits minus the margin.
+        range_deg: Range,
+    },
+    /// A joint's finite-difference speed above its limit.
+    JointTooFast {
+        /// The joint (0 = S1 … 6 = W2).
+        joint: usize,
+        /// Its speed limit (°/s).
+        max_deg_s: f64,
+    },
+    /// A joint's finite-difference acceleration above its limit.
+    JointTooAbrupt {
+        /// The joint (0 = S1 … 6 = W2).
+        joint: usize,
+        /// Its acceleration limit (°/s²).
+        max_deg_s2: f64,
+    },
+    /// The arm is (nearly) singular: manipulability below the model's floor.
+    NearSingular {
+        /// The floor.
+        min: f64,
+    },
 }
 
 impl ViolationKind {
@@ -519,6 +572,16 @@ impl ViolationKind {
             | ViolationKind::TooFast { axis, .. }
             | ViolationKind::TooAbrupt { axis, .. }
             | ViolationKind::StartPoseMismatch { axis, .. } => Some(*axis),
+            _ => None,
+        }
+    }
+
+    /// The joint of a per-joint kind (0 = S1 … 6 = W2).
+    pub const fn joint(&self) -> Option<usize> {
+        match self {
+            ViolationKind::JointOutOfRange { joint, .. }
+            | ViolationKind::JointTooFast { joint, .. }
+            | ViolationKind::JointTooAbrupt { joint, .. } => Some(*joint),
             _ => None,
         }
     }
@@ -540,7 +603,13 @@ impl ViolationKind {
 /// * `OutOfWorkspace`: first sample outside / how many / the value farthest outside;
 /// * `TooFast`: first `i` whose step to `i+1` is too fast / how many steps / the fastest speed (signed);
 /// * `TooAbrupt`: first interior sample too abrupt / how many / the largest acceleration (signed);
-/// * `StartPoseMismatch`: 0 / 1 / first sample minus current pose (signed; NaN if the pose is not finite).
+/// * `StartPoseMismatch`: 0 / 1 / first sample minus current pose (signed; NaN if the pose is not finite);
+/// * `Unreachable`: first unreached sample / how many / the largest residual in units of
+///   its tolerance (`max(residual_m / tolerance_m, residual_rad / tolerance_rad)`);
+/// * `JointOutOfRange`: first sample outside / how many / the angle farthest outside (°);
+/// * `JointTooFast`: first `i` whose step to `i+1` is too fast / how many steps / the fastest speed (°/s, signed);
+/// * `JointTooAbrupt`: first interior sample too abrupt / how many / the largest acceleration (°/s², signed);
+/// * `NearSingular`: first sample below the floor / how many / the lowest manipulability.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Violation {
@@ -613,8 +682,43 @@ impl fmt::Display for Violation {
                     Num(*tolerance)
                 )
             }
+            ViolationKind::Unreachable { tolerance_m, tolerance_rad } => write!(
+                f,
+                "out of the arm's reach at sample {i} ({n} samples; inverse kinematics misses by up to {w}× \
+                 its tolerance {} m / {} rad)",
+                Num(*tolerance_m),
+                Num(*tolerance_rad)
+            ),
+            ViolationKind::JointOutOfRange { joint, range_deg } => write!(
+                f,
+                "joint {} outside [{}°, {}°] (its limits minus the margin) at sample {i} ({n} samples, worst {w}°)",
+                joint_name(*joint),
+                Num(range_deg.min),
+                Num(range_deg.max)
+            ),
+            ViolationKind::JointTooFast { joint, max_deg_s } => write!(
+                f,
+                "joint {} too fast (limit {}°/s) at sample {i} ({n} steps, worst {w}°/s)",
+                joint_name(*joint),
+                Num(*max_deg_s)
+            ),
+            ViolationKind::JointTooAbrupt { joint, max_deg_s2 } => write!(
+                f,
+                "joint {} too abrupt (limit {}°/s²) at sample {i} ({n} samples, worst {w}°/s²)",
+                joint_name(*joint),
+                Num(*max_deg_s2)
+            ),
+            ViolationKind::NearSingular { min } => write!(
+                f,
+                "the arm is near a singularity at sample {i} ({n} samples, manipulability down to {w}, floor {})",
+                Num(*min)
+            ),
         }
     }
+}
+
+fn joint_name(joint: usize) -> &'static str {
+    JOINT_NAMES.get(joint).copied().unwrap_or("?")
 }
 
 /// A number for people: 4 significant digits, trailing zeros dropped.
@@ -642,7 +746,9 @@ impl fmt::Display for Num {
 ///
 /// The order is: `InvalidLimits`, `BadSampleSpacing`, `Empty`, `TooManySamples`, `TooLong`,
 /// `NonFinite`, `StartTimeNotZero`, `TimeNotIncreasing`, `TimeOffGrid`, then
-/// `OutOfWorkspace`, `TooFast`, `TooAbrupt` and `StartPoseMismatch`, each for y, z, φ.
+/// `OutOfWorkspace`, `TooFast`, `TooAbrupt` and `StartPoseMismatch`, each for y, z, φ, then
+/// (with an arm model) `Unreachable`, `JointOutOfRange`, `JointTooFast`, `JointTooAbrupt`
+/// (each for S1 … W2) and `NearSingular`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 #[error("trajectory refused by the safety gate: {}", Joined(.violations))]
@@ -682,6 +788,7 @@ pub struct SafeTrajectory {
     trajectory: Trajectory,
     peak_speed: AxisLimits,
     peak_accel: AxisLimits,
+    joints: Option<Box<JointPath>>,
 }
 
 impl SafeTrajectory {
@@ -727,10 +834,15 @@ impl SafeTrajectory {
         self.peak_accel
     }
 
+    /// The checked joint path, when the limits it was checked against had an arm model.
+    pub fn joints(&self) -> Option<&JointPath> {
+        self.joints.as_deref()
+    }
+
     /// Checks again against other limits and pose (the robot client's second line of
     /// defence, with limits from a hardware config).
     pub fn recheck(&self, limits: &SafetyLimits, from: Pose) -> Result<(), Refusal> {
-        let (violations, _) = inspect(&self.trajectory, limits, from);
+        let (violations, _, _) = inspect(&self.trajectory, limits, from);
         if violations.is_empty() { Ok(()) } else { Err(Refusal { violations }) }
     }
 }
@@ -740,12 +852,13 @@ impl SafeTrajectory {
 ///
 /// Takes the trajectory by value and moves it, unchanged, into the result.
 pub fn check(trajectory: Trajectory, limits: &SafetyLimits, from: Pose) -> Result<SafeTrajectory, Refusal> {
-    let (violations, peaks) = inspect(&trajectory, limits, from);
+    let (violations, peaks, joints) = inspect(&trajectory, limits, from);
     if violations.is_empty() {
         Ok(SafeTrajectory {
             trajectory,
             peak_speed: AxisLimits::from_array(peaks.speed),
             peak_accel: AxisLimits::from_array(peaks.accel),
+            joints,
         })
     } else {
         Err(Refusal { violations })
@@ -788,8 +901,9 @@ impl Tally {
     }
 }
 
-/// Most violations one trajectory can have: 9 whole-trajectory kinds and 4 per-axis kinds.
-const MAX_VIOLATIONS: usize = 9 + 4 * Axis::ALL.len();
+/// Most violations one trajectory can have: 9 whole-trajectory kinds, 4 per-axis kinds,
+/// 2 whole-path joint kinds and 3 per-joint kinds.
+const MAX_VIOLATIONS: usize = 9 + 4 * Axis::ALL.len() + 2 + 3 * JOINTS;
 
 /// The list of violations: allocated once, at the first one, with room for all.
 struct Violations(Vec<Violation>);
@@ -810,8 +924,13 @@ struct Peaks {
     accel: [f64; 3],
 }
 
-/// Every violation of `trajectory` (fixed order), and its peaks.
-fn inspect(trajectory: &Trajectory, limits: &SafetyLimits, from: Pose) -> (Vec<Violation>, Peaks) {
+/// Every violation of `trajectory` (fixed order), its peaks, and its joint path when the
+/// limits have an arm model and the trajectory is well-formed enough to solve.
+fn inspect(
+    trajectory: &Trajectory,
+    limits: &SafetyLimits,
+    from: Pose,
+) -> (Vec<Violation>, Peaks, Option<Box<JointPath>>) {
     let samples = &trajectory.samples;
     let dt_s = trajectory.dt_s;
     let dt_ok = dt_s.is_finite() && dt_s > 0.0;
@@ -954,7 +1073,91 @@ fn inspect(trajectory: &Trajectory, limits: &SafetyLimits, from: Pose) -> (Vec<V
         let tolerance = limits.start_tolerance(axis);
         start_pose[axis.index()].push_to(&mut violations, ViolationKind::StartPoseMismatch { axis, tolerance });
     }
-    (violations.0, peaks)
+    // the joint path needs finite samples on an increasing time grid and a valid model
+    let solvable = violations.0.is_empty()
+        || violations.0.iter().all(|v| {
+            !matches!(
+                v.kind,
+                ViolationKind::InvalidLimits { .. }
+                    | ViolationKind::BadSampleSpacing { .. }
+                    | ViolationKind::Empty
+                    | ViolationKind::TooManySamples { .. }
+                    | ViolationKind::NonFinite
+                    | ViolationKind::TimeNotIncreasing
+            )
+        });
+    let joints = match &limits.arm {
+        Some(arm) if solvable => Some(Box::new(inspect_joints(arm, trajectory, &mut violations))),
+        _ => None,
+    };
+    (violations.0, peaks, joints)
+}
+
+/// The joint checks of [`check`] with an arm model: inverse kinematics of every sample
+/// (warm-started, [`ArmModel::solve_path`]), then reach, position limits minus the
+/// margin, finite-difference speeds and accelerations (as the task-space checks compute
+/// them) and manipulability.
+fn inspect_joints(arm: &ArmModel, trajectory: &Trajectory, violations: &mut Violations) -> JointPath {
+    let samples = &trajectory.samples;
+    let path = arm.solve_path(samples);
+    let mut unreached = Tally::CLEAR;
+    let mut range = [Tally::CLEAR; JOINTS];
+    let mut fast = [Tally::CLEAR; JOINTS];
+    let mut abrupt = [Tally::CLEAR; JOINTS];
+    let mut singular = Tally::CLEAR;
+    let allowed: [Range; JOINTS] = std::array::from_fn(|j| {
+        let l = &arm.joints[j];
+        Range::new(l.min_deg + arm.margin_deg, l.max_deg - arm.margin_deg)
+    });
+    let deg = |i: usize, j: usize| path[i].joints[j].to_degrees();
+    for (i, p) in path.iter().enumerate() {
+        let miss = (p.residual_m / arm.tolerance_m).max(p.residual_rad / arm.tolerance_rad);
+        if !at_most(miss, 1.0) {
+            unreached.record(i, miss, miss - 1.0);
+        }
+        if !at_most(arm.min_manipulability, p.manipulability) {
+            singular.record(i, p.manipulability, arm.min_manipulability - p.manipulability);
+        }
+        for j in 0..JOINTS {
+            let q = deg(i, j);
+            if !allowed[j].contains(q) {
+                range[j].record(i, q, (allowed[j].min - q).max(q - allowed[j].max));
+            }
+            if i >= 1 {
+                let v = (q - deg(i - 1, j)) / (samples[i][0] - samples[i - 1][0]);
+                let max = arm.joints[j].max_speed_deg_s;
+                if !at_most(v.abs(), max) {
+                    fast[j].record(i - 1, v, v.abs() - max);
+                }
+            }
+            if i >= 2 {
+                let (ta, tm, tb) = (samples[i - 2][0], samples[i - 1][0], samples[i][0]);
+                let v_before = (deg(i - 1, j) - deg(i - 2, j)) / (tm - ta);
+                let v_after = (q - deg(i - 1, j)) / (tb - tm);
+                let acc = (v_after - v_before) / ((tb - ta) / 2.0);
+                let max = arm.joints[j].max_accel_deg_s2;
+                if !at_most(acc.abs(), max) {
+                    abrupt[j].record(i - 1, acc, acc.abs() - max);
+                }
+            }
+        }
+    }
+    unreached.push_to(
+        violations,
+        ViolationKind::Unreachable { tolerance_m: arm.tolerance_m, tolerance_rad: arm.tolerance_rad },
+    );
+    for (joint, tally) in range.iter().enumerate() {
+        tally.push_to(violations, ViolationKind::JointOutOfRange { joint, range_deg: allowed[joint] });
+    }
+    for (joint, tally) in fast.iter().enumerate() {
+        tally.push_to(violations, ViolationKind::JointTooFast { joint, max_deg_s: arm.joints[joint].max_speed_deg_s });
+    }
+    for (joint, tally) in abrupt.iter().enumerate() {
+        let max_deg_s2 = arm.joints[joint].max_accel_deg_s2;
+        tally.push_to(violations, ViolationKind::JointTooAbrupt { joint, max_deg_s2 });
+    }
+    singular.push_to(violations, ViolationKind::NearSingular { min: arm.min_manipulability });
+    JointPath::new(arm, trajectory.dt_s, samples, &path)
 }
 
 /// True when a minimum-jerk move over `distance` (per axis, absolute) in `duration_s`
