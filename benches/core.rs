@@ -208,5 +208,26 @@ fn fit_and_rollout(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, fit_and_rollout, rollout_and_pour, pi2_update, learning_runs, session_files);
+/// Inverse kinematics of a 300-sample pour (5 s at 60 Hz: the start pose to a goal behind
+/// the glass, tilting to 2.2 rad) on the PA-10 model, and the whole gate with the model.
+fn kinematics(c: &mut Criterion) {
+    use pourlab::kinematics::ArmModel;
+    use pourlab::session::safety::{self, AxisLimits, Pose, SafetyLimits};
+    let arm = ArmModel::pa10();
+    let limits = SafetyLimits {
+        max_speed: AxisLimits::new(10.0, 10.0, 100.0),
+        max_accel: AxisLimits::new(1000.0, 1000.0, 10_000.0),
+        arm: Some(Box::new(arm.clone())),
+        ..SafetyLimits::default()
+    };
+    let from = Pose::new(-0.18, 0.10, 0.0);
+    let t = safety::min_jerk_move(from, Pose::new(-0.30, -0.05, 2.2), 1.0 / 60.0, &limits, 1.0, 299.0 / 60.0);
+    assert_eq!(t.samples.len(), 300);
+    c.bench_function("ik_path_300_samples", |b| b.iter(|| black_box(arm.solve_path(black_box(&t.samples)))));
+    c.bench_function("gate_with_joints_300_samples", |b| {
+        b.iter(|| black_box(safety::check(black_box(t.clone()), &limits, from).is_ok()))
+    });
+}
+
+criterion_group!(benches, fit_and_rollout, rollout_and_pour, pi2_update, learning_runs, session_files, kinematics);
 criterion_main!(benches);

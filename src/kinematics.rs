@@ -321,8 +321,8 @@ const MAX_STEP_RAD: f64 = 0.25;
 const DAMPING: f64 = 1e-14;
 /// A solve stops when the pose error is below this (m, rad) and the last step below
 /// [`STEP_DONE_RAD`].
-const ERROR_DONE: f64 = 1e-12;
-const STEP_DONE_RAD: f64 = 1e-9;
+const ERROR_DONE: f64 = 1e-10;
+const STEP_DONE_RAD: f64 = 1e-6;
 /// Residuals (m, rad) below which [`ArmModel::solve_anywhere`] stops restarting.
 const CONVERGED: f64 = 1e-9;
 
@@ -487,6 +487,11 @@ impl ArmModel {
 
     /// [`ArmModel::solve`] with the redundancy resolved towards `rest` instead of home.
     pub fn solve_towards(&self, target: &Isometry3<f64>, seed: &Joints, rest: &Joints) -> IkSolution {
+        self.solve_with_frames(target, seed, rest).0
+    }
+
+    /// [`ArmModel::solve_towards`], with the frames of the solution.
+    fn solve_with_frames(&self, target: &Isometry3<f64>, seed: &Joints, rest: &Joints) -> (IkSolution, Frames) {
         let home = rest;
         let ranges: [(f64, f64); JOINTS] = std::array::from_fn(|i| self.range_rad(i));
         // W^{-1/2}: each joint's half range
@@ -499,8 +504,10 @@ impl ArmModel {
         let mut frames = self.forward(&q);
         let mut e = pose_error(target, &frames.neck);
         while iterations < MAX_ITERATIONS {
-            let j = jacobian_of(&frames);
-            let jw = j * Matrix7::from_diagonal(&scale);
+            let mut jw = jacobian_of(&frames);
+            for (i, mut column) in jw.column_iter_mut().enumerate() {
+                column *= scale[i];
+            }
             let a = jw * jw.transpose() + Matrix6::identity() * DAMPING;
             let Some(chol) = a.cholesky() else { break };
             let u_task = jw.transpose() * chol.solve(&e);
@@ -522,12 +529,13 @@ impl ArmModel {
                 break;
             }
         }
-        IkSolution {
+        let solution = IkSolution {
             joints: q,
             residual_m: e.fixed_rows::<3>(0).norm(),
             residual_rad: e.fixed_rows::<3>(3).norm(),
             iterations,
-        }
+        };
+        (solution, frames)
     }
 
     /// True when a solution's residuals are within the model's tolerances.
@@ -564,15 +572,16 @@ impl ArmModel {
     /// next one starts from them.
     pub fn solve_path(&self, samples: &[[f64; 4]]) -> Vec<PathSample> {
         let mut out = Vec::with_capacity(samples.len());
-        let mut seed = self.home_rad();
+        let home = self.home_rad();
+        let mut seed = home;
         for s in samples {
-            let sol = self.solve(&self.target(s[1], s[2], s[3]), &seed);
+            let (sol, frames) = self.solve_with_frames(&self.target(s[1], s[2], s[3]), &seed, &home);
             seed = sol.joints;
             out.push(PathSample {
                 joints: sol.joints,
                 residual_m: sol.residual_m,
                 residual_rad: sol.residual_rad,
-                manipulability: self.manipulability(&sol.joints),
+                manipulability: manipulability_of(&jacobian_of(&frames)),
             });
         }
         out
@@ -580,7 +589,6 @@ impl ArmModel {
 }
 
 type Vector7 = SMatrix<f64, JOINTS, 1>;
-type Matrix7 = SMatrix<f64, JOINTS, JOINTS>;
 
 /// `Rx(α) · Tx(a) · Rz(θ) · Tz(d)`.
 fn link(row: &DhRow, theta_rad: f64) -> Isometry3<f64> {
