@@ -1,7 +1,9 @@
 //! How much of the paper's robot learning the joint gate lets through: fig7 and fig8 on
-//! the simulated robot, run once with the task-space gate and once with the PA-10 model
-//! (`ArmModel::pa10`) in the gate, same seeds. Prints a Markdown table (README, "The
-//! PA-10's kinematics").
+//! the simulated robot (through the session machine), run with the task-space gate alone,
+//! with the PA-10 model (`ArmModel::pa10`) in the gate, and with the model's joint
+//! accelerations limited as ARTE's convention would (full speed within 0.1 s), same seeds.
+//! Prints a Markdown table (README, "The PA-10's kinematics") and, on stderr, what the
+//! joint gate refused.
 //!
 //! `cargo run --release --example joint_gate -- [runs]`
 
@@ -24,7 +26,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     );
     println!("|---|---|---|---|---|---|");
     for (name, panel) in &panels {
-        for factor in [0.0, 1.0, 3.0, 10.0, 30.0] {
+        // 0: no arm model; 1: the defaults (full speed within 0.01 s); 0.1: ARTE's
+        // convention (full speed within 0.1 s)
+        for factor in [0.0, 1.0, 0.1] {
             let joints = factor > 0.0;
             let mut p = panel.clone();
             for s in &mut p.stages {
@@ -82,10 +86,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let mean_spill = spill.iter().sum::<f64>() / spill.len() as f64;
             println!(
                 "| {name} | {} | {trials} | {joint_ref} / {task_ref} | {none} | {mean_spill:.1} |",
-                if joints { format!("joints x{factor}") } else { "task space".into() }
+                match factor {
+                    0.0 => "task space only",
+                    1.0 => "joints, default limits",
+                    _ => "joints, accel = speed / 0.1 s",
+                }
             );
             if joints {
-                eprintln!("{name}: {reasons:?}");
+                eprintln!("{name} x{factor}: {reasons:?}");
             }
         }
     }

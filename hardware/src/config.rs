@@ -184,6 +184,19 @@ pub enum ConfigError {
         /// Why.
         source: ScaleSettingsError,
     },
+    /// Its arm model's plane is not the plane the robot client sends.
+    #[error(
+        "{path}: limits.arm.plane_x_m = {arm_x_m} m but robot.x_m = {robot_x_m} m: the gate would check joints for \
+         another plane than the one the bridge is told"
+    )]
+    PlaneMismatch {
+        /// The file.
+        path: String,
+        /// The arm model's plane (m).
+        arm_x_m: f64,
+        /// The robot client's plane (m).
+        robot_x_m: f64,
+    },
     /// Its robot settings are unusable.
     #[error("{path}: robot: {source}")]
     Robot {
@@ -217,6 +230,15 @@ impl HardwareConfig {
         self.limits.validate().map_err(|source| ConfigError::Limits { path: path.into(), source })?;
         self.scale.validate().map_err(|source| ConfigError::Scale { path: path.into(), source })?;
         self.robot.validate().map_err(|source| ConfigError::Robot { path: path.into(), source })?;
+        if let Some(arm) = &self.limits.arm
+            && arm.plane_x_m != self.robot.x_m
+        {
+            return Err(ConfigError::PlaneMismatch {
+                path: path.into(),
+                arm_x_m: arm.plane_x_m,
+                robot_x_m: self.robot.x_m,
+            });
+        }
         Ok(())
     }
 
@@ -232,6 +254,22 @@ impl HardwareConfig {
             .filter(|r| r.session_too_loose())
             .map(|r| format!("the session's safety allows more than the hardware config: {}", r.describe()))
             .collect();
+        // the arm model: the session must plan with the set-up's, or its plans would be
+        // refused (or checked against another arm) by the robot client
+        match (&self.limits.arm, &session.safety.arm) {
+            (Some(hw), Some(own)) if hw != own => problems.push(
+                "the session's safety.arm differs from the hardware config's limits.arm: copy the hardware config's \
+                 arm section into the session config"
+                    .into(),
+            ),
+            (Some(_), None) => problems.push(
+                "the hardware config has a kinematic model (limits.arm) and the session's safety has none: the \
+                 session would plan trajectories the robot client refuses joint by joint; copy the arm section into \
+                 the session config"
+                    .into(),
+            ),
+            _ => {}
+        }
         let read_worst = self.scale.worst_case_reply_s(session.scale.mode);
         if session.timeouts.reading_s < read_worst + DEADLINE_MARGIN_S {
             problems.push(format!(
@@ -326,6 +364,29 @@ mod tests {
                 .filter(|r| ["y_m.min", "max_speed.z", "max_samples"].contains(&r.name))
                 .all(|r| r.set_by == LimitLayer::Session)
         );
+    }
+
+    #[test]
+    fn the_shipped_joint_config_is_the_default_with_the_pa10_model_and_sessions_must_plan_with_it() {
+        let text = include_str!("../pa10-lab-joints.ron");
+        let cfg = HardwareConfig::from_ron(text, "pa10-lab-joints.ron").unwrap();
+        assert_eq!(cfg.limits.arm.as_deref(), Some(&pourlab::kinematics::ArmModel::pa10()));
+        assert_eq!(SafetyLimits { arm: None, ..cfg.limits.clone() }, SafetyLimits::default());
+        let e = cfg.agree_with(&SessionConfig::default()).unwrap_err();
+        assert!(e.problems[0].contains("has a kinematic model") && e.problems[0].contains("copy the arm"), "{e}");
+        let mut s = SessionConfig::default();
+        s.safety.arm = cfg.limits.arm.clone();
+        assert_eq!(cfg.agree_with(&s), Ok(()));
+        s.safety.arm.as_mut().unwrap().margin_deg = 1.0;
+        assert!(cfg.agree_with(&s).unwrap_err().problems[0].contains("differs"));
+        // a model for another plane than the one uploads are sent for
+        let e = HardwareConfig::from_ron(&text.replace("\n  x_m: 0.0,", "\n  x_m: 0.1,"), "hw.ron")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("plane_x_m = 0 m but robot.x_m = 0.1 m"), "{e}");
+        // strict: a misspelt field of the arm section is named
+        let e = HardwareConfig::from_ron(&text.replace("margin_deg", "margin_dg"), "hw.ron").unwrap_err().to_string();
+        assert!(e.contains("margin_dg"), "{e}");
     }
 
     #[test]
