@@ -9,6 +9,7 @@ pub mod files;
 pub mod front;
 pub mod gui;
 pub mod gui_cmd;
+pub mod joints_cmd;
 pub mod learning;
 pub mod plot;
 pub mod session_cmd;

@@ -188,6 +188,17 @@ enum Command {
         #[arg(long, allow_negative_numbers = true, value_parser = positive)]
         for_s: Option<f64>,
     },
+    /// Check a trajectory (CSV t,y,z,phi, as `rollout` writes it) against the PA-10's
+    /// joints: per-joint ranges, margins, peak speeds and manipulability; exits 1 with the
+    /// reasons when the arm cannot execute it.
+    CheckTrajectory {
+        /// Trajectory CSV.
+        file: PathBuf,
+        /// Hardware config whose limits and arm model to use (default: the shipped limits
+        /// with the PA-10 model of hardware/pa10-lab-joints.ron).
+        #[arg(long)]
+        hardware: Option<PathBuf>,
+    },
     /// Integrate a DMP set (RON) and write the trajectory as CSV.
     Rollout {
         /// DMP set written by `fit-demo`.
@@ -417,6 +428,10 @@ fn real_main() -> Result<()> {
             time_scale,
             for_s,
         }),
+        Some(Command::CheckTrajectory { file, hardware }) => {
+            print!("{}", pourlab_ui::joints_cmd::check(&file, hardware.as_deref())?);
+            Ok(())
+        }
         Some(Command::Rollout { file, out }) => {
             let set = demo::read_set(&file)?;
             let n = demo::rollout(&set, &out)?;

@@ -225,3 +225,48 @@ fn replay_compare_in_the_tui_is_refused_and_a_missing_file_is_an_error() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("`--compare` is drawn by the GUI only"), "{}", stderr(&o));
 }
+
+/// A pour as CSV (times rounded to 4 decimals, as a spreadsheet would keep them): the
+/// neck from the start pose to (y_end, -0.05) and the tilt to 2.2 rad in `duration_s`,
+/// minimum-jerk profiles.
+fn pour_csv(path: &Path, y_end: f64, duration_s: f64) {
+    let n = (duration_s * 60.0).round() as usize;
+    let mut text = String::from("t,y,z,phi\n");
+    for i in 0..=n {
+        let s = i as f64 / n as f64;
+        let m = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+        let (y, z, phi) = (-0.18 + (y_end + 0.18) * m, 0.10 - 0.15 * m, 2.2 * m);
+        text.push_str(&format!("{:.4},{y},{z},{phi}\n", i as f64 / 60.0));
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+#[test]
+fn check_trajectory_reports_the_joints_and_refuses_what_the_arm_cannot_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let ok = dir.path().join("pour.csv");
+    pour_csv(&ok, -0.30, 3.0);
+    let o = pourlab(&["check-trajectory", ok.to_str().unwrap()]);
+    let out = stdout(&o);
+    assert!(o.status.success(), "{}{}", out, stderr(&o));
+    assert!(out.contains("181 samples") && out.contains("times put on the grid"), "{out}");
+    for name in ["S1", "S2", "S3", "E1", "E2", "W1", "W2"] {
+        assert!(out.lines().any(|l| l.starts_with(name)), "{name} missing:\n{out}");
+    }
+    assert!(
+        out.contains("lowest manipulability") && out.trim_end().ends_with("every joint within its limits"),
+        "{out}"
+    );
+    // the same pour in 0.4 s: too fast for S3 (and W2, and the tilt)
+    let fast = dir.path().join("fast.csv");
+    pour_csv(&fast, -0.30, 0.4);
+    let o = pourlab(&["check-trajectory", fast.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("not executable") && err.contains("joint S3 too fast (limit 114.6°/s)"), "{err}");
+    // a hardware config without an arm model says where one is
+    let o = pourlab(&["check-trajectory", ok.to_str().unwrap(), "--hardware", "../hardware/pa10-lab.ron"]);
+    assert!(stderr(&o).contains("hardware/pa10-lab-joints.ron"), "{}", stderr(&o));
+    let o = pourlab(&["check-trajectory", ok.to_str().unwrap(), "--hardware", "../hardware/pa10-lab-joints.ron"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}

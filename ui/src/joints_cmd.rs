@@ -1,0 +1,99 @@
+//! `pourlab check-trajectory`: a task-space trajectory (CSV `t,y,z,phi`) through the
+//! safety gate with the arm's kinematic model — per-joint ranges, margins, peak speeds and
+//! accelerations, manipulability, and the gate's verdict.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use pourlab::kinematics::{ArmModel, JOINT_NAMES, JointPath};
+use pourlab::session::safety::{self, Pose, SafetyLimits, Trajectory};
+use pourlab_hardware::config::HardwareConfig;
+
+use crate::demo;
+
+/// Largest difference (s) of a CSV time from the grid `i·dt` that counts as rounding.
+const SNAP_S: f64 = 5e-4;
+
+/// The report of a trajectory the gate passed, or an error naming every reason it refused.
+/// The gate's limits are the hardware config's (which must have `limits.arm`), by default
+/// the shipped limits with the PA-10 model; the current pose is taken to be the first
+/// sample.
+pub fn check(file: &Path, hardware: Option<&Path>) -> Result<String> {
+    let limits = match hardware {
+        Some(p) => {
+            let cfg = HardwareConfig::load(p)?;
+            if cfg.limits.arm.is_none() {
+                bail!(
+                    "{}: the hardware config has no kinematic model (limits.arm); hardware/pa10-lab-joints.ron has the \
+                     PA-10's",
+                    p.display()
+                );
+            }
+            cfg.limits
+        }
+        None => SafetyLimits { arm: Some(Box::new(ArmModel::pa10())), ..SafetyLimits::default() },
+    };
+    let arm = limits.arm.as_deref().context("an arm model")?;
+    let d = demo::read_demo(file)?;
+    if d.names.len() != 3 {
+        bail!("{}: a trajectory has the columns t,y,z,phi; this file has t,{}", file.display(), d.names.join(","));
+    }
+    // a CSV rounds its times: they are put on the grid i·dt (dt from the first and last
+    // time) when every one is within SNAP_S of it, and the largest shift is reported
+    let n = d.t.len();
+    let dt_s = if n >= 2 { (d.t[n - 1] - d.t[0]) / (n - 1) as f64 } else { 0.0 };
+    let shift_s = d.t.iter().enumerate().map(|(i, t)| (t - d.t[0] - i as f64 * dt_s).abs()).fold(0.0, f64::max);
+    let snapped = d.t[0] == 0.0 && shift_s <= SNAP_S;
+    let samples: Vec<[f64; 4]> = (0..n)
+        .map(|i| {
+            let t = if snapped { i as f64 * dt_s } else { d.t[i] };
+            [t, d.columns[0][i], d.columns[1][i], d.columns[2][i]]
+        })
+        .collect();
+    let trajectory = Trajectory { dt_s, samples };
+    let from = trajectory.first_pose().unwrap_or(Pose::new(f64::NAN, f64::NAN, f64::NAN));
+    let path = JointPath::new(arm, dt_s, &trajectory.samples, &arm.solve_path(&trajectory.samples));
+    let mut report = table(arm, &path, trajectory.samples.len());
+    if snapped && shift_s > 0.0 {
+        report = format!("times put on the grid i·{dt_s:.6} s (the file's differ by up to {shift_s:.1e} s)\n{report}");
+    }
+    match safety::check(trajectory, &limits, from) {
+        Ok(_) => Ok(format!("{report}executable: every sample reached, every joint within its limits\n")),
+        Err(refusal) => {
+            let reasons: Vec<String> = refusal.violations.iter().map(|v| format!("  {v}")).collect();
+            bail!("{report}not executable ({} reasons):\n{}", reasons.len(), reasons.join("\n"))
+        }
+    }
+}
+
+fn table(arm: &ArmModel, p: &JointPath, n: usize) -> String {
+    let mut s = format!("{n} samples, dt {:.4} s; joint limits minus a {}° margin\n", p.dt_s, arm.margin_deg);
+    let _ = writeln!(
+        s,
+        "joint  range over the path (°)   limits (°)          margin (°)  peak speed (°/s)   peak accel (°/s²)"
+    );
+    for (j, (l, name)) in arm.joints.iter().zip(JOINT_NAMES).enumerate() {
+        let _ = writeln!(
+            s,
+            "{:<5}  [{:>8.1}, {:>8.1}]      [{:>6.1}, {:>6.1}]   {:>8.1}    {:>7.1} / {:<7.1}  {:>8.0} / {:<8.0}",
+            name,
+            p.low_deg[j],
+            p.high_deg[j],
+            l.min_deg,
+            l.max_deg,
+            p.margin_deg[j],
+            p.peak_speed_deg_s[j],
+            l.max_speed_deg_s,
+            p.peak_accel_deg_s2[j],
+            l.max_accel_deg_s2
+        );
+    }
+    let (j, i) = p.worst;
+    let _ = writeln!(
+        s,
+        "closest to a limit: {} at sample {i} ({:.1}° from it); lowest manipulability {:.3} at sample {} (floor {})",
+        JOINT_NAMES[j], p.margin_deg[j], p.min_manipulability.0, p.min_manipulability.1, arm.min_manipulability
+    );
+    s
+}
