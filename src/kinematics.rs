@@ -566,6 +566,26 @@ impl ArmModel {
         best
     }
 
+    /// A given joint path against a task trajectory of samples `(t, y, z, φ)`: each
+    /// sample's residual (forward kinematics of its joints against the sample's pose) and
+    /// manipulability — what a receiver of joints checks instead of solving again.
+    pub fn evaluate_path(&self, samples: &[[f64; 4]], joints: &[Joints]) -> Vec<PathSample> {
+        samples
+            .iter()
+            .zip(joints)
+            .map(|(s, q)| {
+                let frames = self.forward(q);
+                let e = pose_error(&self.target(s[1], s[2], s[3]), &frames.neck);
+                PathSample {
+                    joints: *q,
+                    residual_m: e.fixed_rows::<3>(0).norm(),
+                    residual_rad: e.fixed_rows::<3>(3).norm(),
+                    manipulability: manipulability_of(&jacobian_of(&frames)),
+                }
+            })
+            .collect()
+    }
+
     /// Inverse kinematics of a task trajectory of samples `(t, y, z, φ)`: the first sample
     /// from the home posture, every later one warm-started from the one before, so the
     /// joint path is continuous. Unreached samples are kept (with their residuals) and the

@@ -170,3 +170,17 @@ fn a_whole_session_with_the_joint_gate_uploads_only_checked_joint_paths() {
     }
     assert!(uploads >= h.session.trials().len(), "{uploads} uploads for {} trials", h.session.trials().len());
 }
+
+/// The shipped joint-gated session config is `sessions/sim-robot.ron` with the PA-10 model
+/// in its gate (and a name saying so), and agrees with the shipped hardware config's model.
+#[test]
+fn the_shipped_joint_session_is_the_robot_session_with_the_pa10_model() {
+    use pourlab::session::config::SessionConfig;
+    let joints: SessionConfig = ron::from_str(include_str!("../sessions/sim-robot-joints.ron")).unwrap();
+    let plain: SessionConfig = ron::from_str(include_str!("../sessions/sim-robot.ron")).unwrap();
+    assert_eq!(joints.safety.arm.as_deref(), Some(&ArmModel::pa10()));
+    let mut same = joints.clone();
+    same.safety.arm = None;
+    same.name = plain.name.clone();
+    assert_eq!(same, plain);
+}

@@ -323,7 +323,8 @@ fn name_and_worst_ok(v: &Violation, t: &Trajectory, l: &SafetyLimits) -> (String
         | ViolationKind::JointOutOfRange { .. }
         | ViolationKind::JointTooFast { .. }
         | ViolationKind::JointTooAbrupt { .. }
-        | ViolationKind::NearSingular { .. } => (format!("{:?}", v.kind), false),
+        | ViolationKind::NearSingular { .. }
+        | ViolationKind::JointCount { .. } => (format!("{:?}", v.kind), false),
     }
 }
 

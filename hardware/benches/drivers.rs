@@ -162,7 +162,7 @@ fn robot(c: &mut Criterion) {
     assert!(trajectory.recheck(&limits, START).is_ok());
     g.bench_function("recheck_300", |b| b.iter(|| black_box(trajectory.recheck(black_box(&limits), black_box(START)))));
     g.bench_function("encode_upload_300", |b| {
-        b.iter(|| black_box(encode_upload(RequestId(7), black_box(x_m), black_box(&trajectory))))
+        b.iter(|| black_box(encode_upload(RequestId(7), black_box(x_m), black_box(&trajectory), false)))
     });
     g.bench_function("parse_bridge_progress", |b| {
         b.iter(|| black_box(parse_bridge(black_box(PROGRESS)).expect("progress")))

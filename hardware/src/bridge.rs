@@ -30,8 +30,17 @@ use pourlab::session::protocol::RequestId;
 use pourlab::session::safety::{AxisLimits, Pose, SafeTrajectory, SafetyLimits};
 use pourlab::task::Range;
 
-/// Version of the protocol this crate speaks (`HELLO <id> 1`).
-pub const PROTOCOL_VERSION: u32 = 1;
+/// The highest version of the protocol this crate speaks: 2 adds the joint path to an
+/// upload (`JT` after every `PT`) and the joint state (`JOINTS`) to the bridge's reports.
+pub const PROTOCOL_VERSION: u32 = 2;
+
+/// The version without joints (Cartesian samples only; the bridge does its own inverse
+/// kinematics): what a client without an arm model speaks, and what a version-2 client
+/// falls back to when a bridge refuses version 2.
+pub const CARTESIAN_VERSION: u32 = 1;
+
+/// Joint angles (rad), S1 … W2.
+pub type Joints = pourlab::kinematics::Joints;
 
 /// Longest line either side may send, in bytes, without its `\n` or `\r\n` terminator.
 pub const MAX_LINE_BYTES: usize = 512;
@@ -278,6 +287,16 @@ pub enum ClientMsg {
         /// Bottle tilt (rad).
         phi_rad: f64,
     },
+    /// `JT <id> <k> <q1> … <q7>` (version 2): the joints (rad) of sample `k` of upload
+    /// `id`, right after its `PT`.
+    Jt {
+        /// Request id of the upload.
+        id: RequestId,
+        /// Index of the sample, from 0.
+        k: u64,
+        /// S1 … W2 (rad).
+        joints_rad: Joints,
+    },
     /// `END <id>`: the upload is complete; answered by `ACCEPTED` or `REJECTED`.
     End {
         /// Request id of the upload.
@@ -321,6 +340,7 @@ impl ClientMsg {
             | Self::Disable { id }
             | Self::Traj { id, .. }
             | Self::Pt { id, .. }
+            | Self::Jt { id, .. }
             | Self::End { id }
             | Self::Start { id }
             | Self::Stop { id }
@@ -340,6 +360,7 @@ impl ClientMsg {
             Self::Disable { .. } => "DISABLE",
             Self::Traj { .. } => "TRAJ",
             Self::Pt { .. } => "PT",
+            Self::Jt { .. } => "JT",
             Self::End { .. } => "END",
             Self::Start { .. } => "START",
             Self::Stop { .. } => "STOP",
@@ -464,6 +485,15 @@ pub enum BridgeMsg {
         /// Details.
         text: String,
     },
+    /// `JOINTS <id|-> <q1> … <q7>` (version 2): the arm's joints (rad) now, right after
+    /// the `STATE`, `PROGRESS`, `DONE` or `STOPPED` it belongs to (that line's id; `-`
+    /// for an unsolicited report).
+    Joints {
+        /// The id of the report it follows, if any.
+        id: Option<RequestId>,
+        /// S1 … W2 (rad).
+        joints_rad: Joints,
+    },
     /// `HB <seq>`: heartbeat.
     Heartbeat {
         /// Sequence number (the bridge's own count).
@@ -487,7 +517,7 @@ impl BridgeMsg {
             | Self::Done { id, .. }
             | Self::Stopped { id, .. }
             | Self::Released { id } => Some(*id),
-            Self::EStop { id } | Self::Fault { id, .. } | Self::Err { id, .. } => *id,
+            Self::EStop { id } | Self::Fault { id, .. } | Self::Err { id, .. } | Self::Joints { id, .. } => *id,
             Self::Ready | Self::Heartbeat { .. } => None,
         }
     }
@@ -511,6 +541,7 @@ impl BridgeMsg {
             Self::Ready => "READY",
             Self::Fault { .. } => "FAULT",
             Self::Err { .. } => "ERR",
+            Self::Joints { .. } => "JOINTS",
             Self::Heartbeat { .. } => "HB",
         }
     }
@@ -531,7 +562,7 @@ impl BridgeMsg {
             | Self::Done { id, .. }
             | Self::Stopped { id, .. }
             | Self::Released { id } => *id = new,
-            Self::EStop { id } | Self::Fault { id, .. } | Self::Err { id, .. } => {
+            Self::EStop { id } | Self::Fault { id, .. } | Self::Err { id, .. } | Self::Joints { id, .. } => {
                 if id.is_some() {
                     *id = Some(new);
                 }
@@ -641,6 +672,21 @@ impl fmt::Display for Num {
     }
 }
 
+/// Seven joint angles, space-separated, each exactly (shortest round-trip form).
+struct JointFields<'a>(&'a Joints);
+
+impl fmt::Display for JointFields<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for (i, q) in self.0.iter().enumerate() {
+            if i > 0 {
+                f.write_str(" ")?;
+            }
+            write!(f, "{}", Num(*q))?;
+        }
+        Ok(())
+    }
+}
+
 /// `-` or the id.
 struct OptId(Option<RequestId>);
 
@@ -722,6 +768,7 @@ impl fmt::Display for ClientMsg {
             Self::Pt { id, k: index, t_s, y_m, z_m, phi_rad } => {
                 write!(f, "{k} {} {index} {} {} {} {}", id.0, Num(*t_s), Num(*y_m), Num(*z_m), Num(*phi_rad))
             }
+            Self::Jt { id, k: index, joints_rad } => write!(f, "{k} {} {index} {}", id.0, JointFields(joints_rad)),
             Self::Heartbeat { seq } => write!(f, "{k} {seq}"),
         }
     }
@@ -766,19 +813,26 @@ impl fmt::Display for BridgeMsg {
             Self::Ready => f.write_str(k),
             Self::Fault { id, code, text } => with_text(f, &format!("{k} {} {code}", OptId(*id)), text),
             Self::Err { id, code, text } => with_text(f, &format!("{k} {} {code}", OptId(*id)), text),
+            Self::Joints { id, joints_rad } => write!(f, "{k} {} {}", OptId(*id), JointFields(joints_rad)),
             Self::Heartbeat { seq } => write!(f, "{k} {seq}"),
         }
     }
 }
 
 /// Every line of one upload: `TRAJ <id> <n> <dt_s> <x_m>`, `n` lines
-/// `PT <id> <k> <t_s> <y_m> <z_m> <phi_rad>`, then `END <id>`.
-pub fn encode_upload(id: RequestId, x_m: f64, traj: &SafeTrajectory) -> Vec<String> {
+/// `PT <id> <k> <t_s> <y_m> <z_m> <phi_rad>` — each followed by its `JT <id> <k> <q1> …
+/// <q7>` when `with_joints` is set and the trajectory carries its checked joint path —
+/// then `END <id>`.
+pub fn encode_upload(id: RequestId, x_m: f64, traj: &SafeTrajectory, with_joints: bool) -> Vec<String> {
     let samples = traj.samples();
-    let mut lines = Vec::with_capacity(samples.len() + 2);
+    let joints = traj.joints().filter(|_| with_joints).map(|p| &p.joints_rad);
+    let mut lines = Vec::with_capacity(samples.len() * if joints.is_some() { 2 } else { 1 } + 2);
     lines.push(ClientMsg::Traj { id, n: samples.len() as u64, dt_s: traj.dt_s(), x_m }.to_string());
     for (k, s) in samples.iter().enumerate() {
         lines.push(ClientMsg::Pt { id, k: k as u64, t_s: s[0], y_m: s[1], z_m: s[2], phi_rad: s[3] }.to_string());
+        if let Some(q) = joints.and_then(|j| j.get(k)) {
+            lines.push(ClientMsg::Jt { id, k: k as u64, joints_rad: *q }.to_string());
+        }
     }
     lines.push(ClientMsg::End { id }.to_string());
     lines
@@ -916,6 +970,15 @@ impl Fields<'_> {
         if x.is_finite() { Ok(x) } else { Err(nonfinite()) }
     }
 
+    fn joints(&self, i: usize) -> Result<Joints, ProtocolError> {
+        const NAMES: [&str; 7] = ["q1", "q2", "q3", "q4", "q5", "q6", "q7"];
+        let mut q = [0.0; 7];
+        for (k, v) in q.iter_mut().enumerate() {
+            *v = self.f64(i + k, NAMES[k])?;
+        }
+        Ok(q)
+    }
+
     fn pose(&self, i: usize) -> Result<Pose, ProtocolError> {
         Ok(Pose::new(self.f64(i, "y_m")?, self.f64(i + 1, "z_m")?, self.f64(i + 2, "phi_rad")?))
     }
@@ -989,6 +1052,10 @@ pub fn parse_client(line: &str) -> Result<ClientMsg, ProtocolError> {
             let x = f("TRAJ", "TRAJ <id> <n> <dt_s> <x_m>", 4)?;
             ClientMsg::Traj { id: x.id(0)?, n: x.u64(1, "n")?, dt_s: x.f64(2, "dt_s")?, x_m: x.f64(3, "x_m")? }
         }
+        "JT" => {
+            let x = f("JT", "JT <id> <k> <q1> <q2> <q3> <q4> <q5> <q6> <q7>", 9)?;
+            ClientMsg::Jt { id: x.id(0)?, k: x.u64(1, "k")?, joints_rad: x.joints(2)? }
+        }
         "PT" => {
             let x = f("PT", "PT <id> <k> <t_s> <y_m> <z_m> <phi_rad>", 6)?;
             ClientMsg::Pt {
@@ -1061,6 +1128,10 @@ pub fn parse_bridge(line: &str) -> Result<BridgeMsg, ProtocolError> {
             BridgeMsg::Rejected { id: x.id(0)?, code: error_code(&x, 1)?, text: x.text() }
         }
         "STARTED" => BridgeMsg::Started { id: f("STARTED", "STARTED <id>", 1)?.id(0)? },
+        "JOINTS" => {
+            let x = f("JOINTS", "JOINTS <id|-> <q1> <q2> <q3> <q4> <q5> <q6> <q7>", 8)?;
+            BridgeMsg::Joints { id: x.opt_id(0)?, joints_rad: x.joints(1)? }
+        }
         "PROGRESS" => {
             let x = f("PROGRESS", "PROGRESS <id> <t_s> <y_m> <z_m> <phi_rad>", 5)?;
             BridgeMsg::Progress { id: x.id(0)?, t_s: x.f64(1, "t_s")?, pose: x.pose(2)? }
@@ -1325,7 +1396,7 @@ mod tests {
             Pose::new(-0.2, 0.0, 1.0)
         })
         .unwrap();
-        let lines = encode_upload(id(12), 0.25, &safe);
+        let lines = encode_upload(id(12), 0.25, &safe, false);
         assert_eq!(lines.len(), 5);
         assert_eq!(lines[0], "TRAJ 12 3 0.1 0.25");
         assert_eq!(lines[4], "END 12");

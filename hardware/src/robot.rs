@@ -84,8 +84,8 @@ use pourlab::session::protocol::{RefusedBy, RequestId, RobotCommand, RobotEvent}
 use pourlab::session::safety::{LimitsError, Pose, SafeTrajectory, SafetyLimits};
 
 use crate::bridge::{
-    ArmMode, BridgeMsg, ClientMsg, ErrorCode, LineBuffer, MAX_LINE_BYTES, PROTOCOL_VERSION, ProtocolError,
-    encode_upload, parse_bridge,
+    ArmMode, BridgeMsg, CARTESIAN_VERSION, ClientMsg, ErrorCode, LineBuffer, MAX_LINE_BYTES, PROTOCOL_VERSION,
+    ProtocolError, encode_upload, parse_bridge,
 };
 
 /// The client's own requests (handshake, state, enable) use ids from here up, so they
@@ -355,6 +355,11 @@ pub struct ClientCore {
     /// told about this outage.
     down_since_s: Option<f64>,
     outage_reported: bool,
+    /// The protocol version this connection asks for or speaks: 2 (joints) with an arm
+    /// model in the hardware config's limits, 1 without one or after a bridge refused 2.
+    version: u32,
+    /// The arm's joints (rad) as the bridge last reported them (`JOINTS`, version 2).
+    joints: Option<crate::bridge::Joints>,
     stats: ClientStats,
 }
 
@@ -394,8 +399,21 @@ impl ClientCore {
             last_connect_s: 0.0,
             down_since_s: None,
             outage_reported: false,
+            version: CARTESIAN_VERSION,
+            joints: None,
             stats: ClientStats::default(),
         })
+    }
+
+    /// The protocol version of the current (or last) connection: 2 when uploads carry the
+    /// checked joint path, 1 when they carry Cartesian samples only.
+    pub fn protocol_version(&self) -> u32 {
+        self.version
+    }
+
+    /// The arm's joints (rad) as the bridge last reported them (version 2 only).
+    pub fn joints(&self) -> Option<crate::bridge::Joints> {
+        self.joints
     }
 
     /// The settings.
@@ -467,7 +485,8 @@ impl ClientCore {
             LinkState::Handshake => "connecting",
             LinkState::Up => "connected",
         };
-        let _ = write!(s, " (protocol {PROTOCOL_VERSION}): {link}");
+        let form = if self.version >= PROTOCOL_VERSION { "joints" } else { "Cartesian" };
+        let _ = write!(s, " (protocol {}, {form}): {link}", self.version);
         if self.link == LinkState::Up
             && let Some(m) = self.mode
         {
@@ -521,6 +540,8 @@ impl ClientCore {
             self.estop_latched = false;
             self.internal_request(Internal::EStop, now_s);
         }
+        self.version = if self.limits.arm.is_some() { PROTOCOL_VERSION } else { CARTESIAN_VERSION };
+        self.joints = None;
         self.internal_request(Internal::Hello, now_s);
     }
 
@@ -588,7 +609,7 @@ impl ClientCore {
         self.next_internal = self.next_internal.wrapping_add(1).max(INTERNAL_ID_BASE);
         self.internal.push((id, what, now_s + self.settings.reply_timeout_s));
         self.send(match what {
-            Internal::Hello => ClientMsg::Hello { id, version: PROTOCOL_VERSION },
+            Internal::Hello => ClientMsg::Hello { id, version: self.version },
             Internal::Limits => ClientMsg::Limits { id },
             Internal::State | Internal::Refresh => ClientMsg::State { id },
             Internal::Enable => ClientMsg::Enable { id },
@@ -622,28 +643,36 @@ impl ClientCore {
         let up = self.link == LinkState::Up;
         match cmd {
             RobotCommand::Upload { id, trajectory, .. } => {
-                let refusal = self.motion_refusal("TRAJ").or_else(|| self.client_check(trajectory).err());
-                if let Some(r) = refusal {
-                    let ev = match &r {
-                        // the bridge is not ready: a fault of the arm, so that the session
-                        // waits for its READY instead of uploading again at once
-                        ClientRefusal::NotReady { .. } => {
-                            RobotEvent::Fault { id: Some(*id), kind: FaultKind::RobotFault, message: r.to_string() }
-                        }
-                        ClientRefusal::Check(_) => {
-                            self.stats.client_refusals += 1;
-                            RobotEvent::Rejected { id: *id, reason: r.to_string(), by: RefusedBy::Client }
-                        }
-                        ClientRefusal::NotConnected { .. } => {
-                            RobotEvent::Rejected { id: *id, reason: r.to_string(), by: RefusedBy::Client }
-                        }
-                    };
-                    self.events.push_back(ev);
-                    self.last_refusal = Some(r);
-                    return;
-                }
+                let checked = match self.motion_refusal("TRAJ") {
+                    Some(r) => Err(r),
+                    None => self.client_check(trajectory),
+                };
+                let checked = match checked {
+                    Ok(c) => c,
+                    Err(r) => {
+                        let ev = match &r {
+                            // the bridge is not ready: a fault of the arm, so that the session
+                            // waits for its READY instead of uploading again at once
+                            ClientRefusal::NotReady { .. } => {
+                                RobotEvent::Fault { id: Some(*id), kind: FaultKind::RobotFault, message: r.to_string() }
+                            }
+                            ClientRefusal::Check(_) => {
+                                self.stats.client_refusals += 1;
+                                RobotEvent::Rejected { id: *id, reason: r.to_string(), by: RefusedBy::Client }
+                            }
+                            ClientRefusal::NotConnected { .. } => {
+                                RobotEvent::Rejected { id: *id, reason: r.to_string(), by: RefusedBy::Client }
+                            }
+                        };
+                        self.events.push_back(ev);
+                        self.last_refusal = Some(r);
+                        return;
+                    }
+                };
                 self.remember(*id, SessionReq::Upload);
-                self.transmit.extend(encode_upload(*id, self.settings.x_m, trajectory));
+                // what goes on the wire is what the client just checked
+                let joints = self.version >= PROTOCOL_VERSION;
+                self.transmit.extend(encode_upload(*id, self.settings.x_m, &checked, joints));
             }
             RobotCommand::Start { id, .. } => {
                 if let Some(r) = self.motion_refusal("START") {
@@ -727,14 +756,15 @@ impl ClientCore {
     }
 
     /// The second line of defence: the trajectory against the hardware limits and the
-    /// last reported pose.
-    fn client_check(&self, trajectory: &SafeTrajectory) -> Result<(), ClientRefusal> {
+    /// last reported pose (with the hardware config's arm model: its joint path, as given
+    /// or solved), as the trajectory to send.
+    fn client_check(&self, trajectory: &SafeTrajectory) -> Result<SafeTrajectory, ClientRefusal> {
         let Some(pose) = self.last_pose else {
             return Err(ClientRefusal::Check(format!(
                 "{CLIENT_CHECK}: the arm's pose is unknown (the bridge never reported one)"
             )));
         };
-        trajectory.recheck(&self.effective, pose).map_err(|r| {
+        trajectory.rechecked(&self.effective, pose).map_err(|r| {
             let list: Vec<String> = r.violations.iter().map(ToString::to_string).collect();
             let by_bridge = if self.bridge_tighter.is_empty() {
                 String::new()
@@ -827,12 +857,19 @@ impl ClientCore {
     fn on_msg(&mut self, msg: BridgeMsg, now_s: f64) {
         match msg {
             BridgeMsg::Heartbeat { .. } => {}
+            BridgeMsg::Joints { joints_rad, .. } => {
+                if self.version >= PROTOCOL_VERSION && joints_rad.iter().all(|q| q.is_finite()) {
+                    self.joints = Some(joints_rad);
+                } else {
+                    self.stray();
+                }
+            }
             BridgeMsg::Welcome { id, version, text } => {
                 if !self.take_internal(id, Internal::Hello) {
                     return self.stray();
                 }
-                if version != PROTOCOL_VERSION {
-                    let problem = format!("bridge speaks protocol version {version}, the client {PROTOCOL_VERSION}");
+                if version != self.version {
+                    let problem = format!("bridge speaks protocol version {version}, the client {}", self.version);
                     return self.fail_link(
                         FaultKind::RobotFault,
                         LinkCause::Refused { problem: problem.clone() },
@@ -1044,6 +1081,15 @@ impl ClientCore {
         };
         if let Some(k) = self.internal.iter().position(|(i, _, _)| *i == id) {
             let (_, what, _) = self.internal.remove(k);
+            // a bridge without joints: say so and speak the Cartesian version
+            if what == Internal::Hello && code == ErrorCode::Version && self.version > CARTESIAN_VERSION {
+                self.version = CARTESIAN_VERSION;
+                self.last_problem = Some(format!(
+                    "the bridge does not speak protocol {PROTOCOL_VERSION} ({reason}): uploads carry Cartesian samples \
+                     only and the bridge does its own inverse kinematics; the client still checks the joints"
+                ));
+                return self.internal_request(Internal::Hello, now_s);
+            }
             let problem = format!("bridge refused {}: {reason}", what.keyword());
             return match what {
                 Internal::Hello | Internal::State => {

@@ -53,12 +53,14 @@ use std::time::{Duration, Instant};
 
 use pourlab::pouring::{self, PourGeometry, PourTrace};
 use pourlab::session::protocol::RequestId;
-use pourlab::session::safety::{Pose, SafetyLimits, Trajectory, ViolationKind, check};
+use std::ops::Not;
+
+use pourlab::session::safety::{Pose, SafetyLimits, Trajectory, ViolationKind, check, check_with_joints};
 
 use crate::bench::Bench;
 use crate::bridge::{
-    ArmMode, BridgeMsg, ClientMsg, ErrorCode, FaultCode, LineBuffer, MAX_LINE_BYTES, PROTOCOL_VERSION, parse_client,
-    request_id_hint,
+    ArmMode, BridgeMsg, CARTESIAN_VERSION, ClientMsg, ErrorCode, FaultCode, Joints, LineBuffer, MAX_LINE_BYTES,
+    PROTOCOL_VERSION, parse_client, request_id_hint,
 };
 use crate::faults::{FaultPlan, FaultSpec, Known};
 
@@ -106,6 +108,8 @@ struct Upload {
     dt_s: f64,
     x_m: f64,
     samples: Vec<[f64; 4]>,
+    /// The `JT` lines (version 2), one after each `PT`.
+    joints: Vec<Joints>,
     received: u64,
     error: Option<(ErrorCode, String)>,
     cut_after: Option<u64>,
@@ -116,6 +120,8 @@ struct Upload {
 struct Run {
     id: RequestId,
     traj: Trajectory,
+    /// The joint path to execute (version 2): the pose is its forward kinematics.
+    joints: Option<Vec<Joints>>,
     started_s: f64,
     poured_steps: usize,
     next_progress_s: f64,
@@ -140,7 +146,9 @@ pub struct BridgeSim {
     heartbeat_s: f64,
     pose: Pose,
     mode: ArmMode,
-    accepted: Option<(RequestId, Trajectory)>,
+    /// The arm's joints (rad), when the limits have an arm model.
+    joints: Option<Joints>,
+    accepted: Option<(RequestId, Trajectory, Option<Vec<Joints>>)>,
     upload: Option<Upload>,
     running: Option<Run>,
     trace: PourTrace,
@@ -149,6 +157,8 @@ pub struct BridgeSim {
     // per connection
     connected: bool,
     greeted: bool,
+    /// The protocol version of this connection's `HELLO`.
+    version: u32,
     lines: LineBuffer,
     outbox: VecDeque<(f64, String)>,
     last_due_s: f64,
@@ -195,6 +205,11 @@ impl BridgeSim {
         time_scale: f64,
     ) -> Self {
         let plan = FaultPlan::new(faults, seed);
+        // the arm's joints at the start pose: the model's solution from its home posture
+        let joints = limits
+            .arm
+            .as_deref()
+            .map(|arm| arm.solve(&arm.target(start.y_m, start.z_m, start.phi_rad), &arm.home_rad()).joints);
         Self {
             bench,
             geometry,
@@ -210,6 +225,7 @@ impl BridgeSim {
             plan,
             pose: start,
             mode: ArmMode::Disabled,
+            joints,
             accepted: None,
             upload: None,
             running: None,
@@ -218,6 +234,7 @@ impl BridgeSim {
             silent_until_s: None,
             connected: false,
             greeted: false,
+            version: CARTESIAN_VERSION,
             lines: LineBuffer::new(MAX_LINE_BYTES),
             outbox: VecDeque::new(),
             last_due_s: 0.0,
@@ -402,7 +419,8 @@ impl BridgeSim {
 
     fn handle(&mut self, msg: ClientMsg, now_s: f64) {
         match (&msg, &mut self.upload) {
-            (ClientMsg::Pt { .. } | ClientMsg::End { .. } | ClientMsg::Heartbeat { .. }, _) | (_, None) => {}
+            (ClientMsg::Pt { .. } | ClientMsg::Jt { .. } | ClientMsg::End { .. } | ClientMsg::Heartbeat { .. }, _)
+            | (_, None) => {}
             // A new upload replaces an unfinished one, which is answered now.
             (ClientMsg::Traj { .. }, Some(_)) => {
                 if let Some(u) = self.upload.take() {
@@ -425,14 +443,18 @@ impl BridgeSim {
             ClientMsg::Heartbeat { .. } => {}
             ClientMsg::EStop { id } => self.estop(Some(id), now_s),
             ClientMsg::Hello { id, version } => {
-                if version == PROTOCOL_VERSION {
+                // version 2 (joints) needs the arm model to execute them
+                let speaks = version == CARTESIAN_VERSION || (version == PROTOCOL_VERSION && self.limits.arm.is_some());
+                if speaks {
                     self.greeted = true;
+                    self.version = version;
                     // the simulator declares its time scale, so that a session at another pace
                     // is refused at connect
                     let text = format!("{SIM_BRIDGE_TEXT} time-scale={}", self.time_scale);
                     self.send(BridgeMsg::Welcome { id, version, text }, now_s);
                 } else {
-                    let text = format!("this bridge speaks protocol version {PROTOCOL_VERSION}, not {version}");
+                    let top = if self.limits.arm.is_some() { PROTOCOL_VERSION } else { CARTESIAN_VERSION };
+                    let text = format!("this bridge speaks protocol versions 1 to {top}, not {version}");
                     self.send(BridgeMsg::Err { id: Some(id), code: ErrorCode::Version, text }, now_s);
                 }
             }
@@ -444,6 +466,7 @@ impl BridgeSim {
             ClientMsg::State { id } => {
                 let (mode, pose) = (self.mode, self.pose);
                 self.send(BridgeMsg::State { id, mode, pose }, now_s);
+                self.report_joints(Some(id), now_s);
             }
             ClientMsg::Enable { id } => {
                 let refusal = match self.mode {
@@ -486,9 +509,11 @@ impl BridgeSim {
                 });
                 let cut_after = self.plan.fires("disconnect-upload").then_some((n / 2).max(1));
                 let samples = if error.is_none() { Vec::with_capacity(n as usize) } else { Vec::new() };
-                self.upload = Some(Upload { id, n, dt_s, x_m, samples, received: 0, error, cut_after });
+                let joints = Vec::new();
+                self.upload = Some(Upload { id, n, dt_s, x_m, samples, joints, received: 0, error, cut_after });
             }
             ClientMsg::Pt { id, k, t_s, y_m, z_m, phi_rad } => self.point(id, k, [t_s, y_m, z_m, phi_rad], now_s),
+            ClientMsg::Jt { id, k, joints_rad } => self.joint_point(id, k, joints_rad, now_s),
             ClientMsg::End { id } => self.end(id, now_s),
             ClientMsg::Start { id } => self.start(id, now_s),
             ClientMsg::Stop { id } => {
@@ -498,6 +523,7 @@ impl BridgeSim {
                 }
                 let pose = self.pose;
                 self.reply(BridgeMsg::Stopped { id, pose }, now_s);
+                self.report_joints(Some(id), now_s);
             }
             ClientMsg::Reset { id } => match self.mode {
                 ArmMode::EStop | ArmMode::Fault => {
@@ -535,6 +561,32 @@ impl BridgeSim {
         }
     }
 
+    /// A `JT` line (version 2): the joints of the sample whose `PT` came just before.
+    fn joint_point(&mut self, id: RequestId, k: u64, joints: Joints, now_s: f64) {
+        let Some(u) = &mut self.upload else {
+            let text = "JT outside an upload (TRAJ first)".into();
+            return self.send(BridgeMsg::Err { id: Some(id), code: ErrorCode::Syntax, text }, now_s);
+        };
+        if u.error.is_none() {
+            if self.version < PROTOCOL_VERSION {
+                u.error = Some((ErrorCode::Syntax, "JT in a protocol 1 conversation".into()));
+            } else if id != u.id {
+                u.error = Some((ErrorCode::Count, format!("JT of request {} inside upload {}", id.0, u.id.0)));
+            } else if u.samples.len() as u64 != k + 1 || u.joints.len() as u64 != k {
+                u.error = Some((ErrorCode::Count, format!("JT {k} not right after PT {k}")));
+            } else {
+                u.joints.push(joints);
+            }
+        }
+    }
+
+    /// `JOINTS` after a report (version 2, with an arm model).
+    fn report_joints(&mut self, id: Option<RequestId>, now_s: f64) {
+        if let (true, Some(joints_rad)) = (self.version >= PROTOCOL_VERSION, self.joints) {
+            self.send(BridgeMsg::Joints { id, joints_rad }, now_s);
+        }
+    }
+
     fn end(&mut self, id: RequestId, now_s: f64) {
         let Some(u) = self.upload.take() else {
             let text = "END outside an upload (TRAJ first)".into();
@@ -547,7 +599,8 @@ impl BridgeSim {
         match self.validate_upload(&u, id) {
             Ok(traj) => {
                 self.stats.accepted += 1;
-                self.accepted = Some((u.id, traj));
+                let joints = (self.version >= PROTOCOL_VERSION).then_some(u.joints);
+                self.accepted = Some((u.id, traj, joints));
                 self.reply(BridgeMsg::Accepted { id: u.id }, now_s);
             }
             Err((code, text)) => {
@@ -577,7 +630,29 @@ impl BridgeSim {
             ));
         }
         let traj = Trajectory { dt_s: u.dt_s, samples: u.samples.clone() };
-        match check(traj, &self.limits, self.pose) {
+        let checked = if self.version >= PROTOCOL_VERSION {
+            if u.joints.len() as u64 != u.n {
+                return Err((ErrorCode::Count, format!("{} PT lines but {} JT lines", u.n, u.joints.len())));
+            }
+            // the joints must start where the arm's are
+            if let (Some(now), Some(first)) = (self.joints, u.joints.first()) {
+                let tolerance = self.limits.start_tolerance_rad;
+                if let Some(j) = (0..now.len()).find(|&j| (first[j] - now[j]).abs().le(&tolerance).not()) {
+                    return Err((
+                        ErrorCode::StartPose,
+                        format!(
+                            "joint {} of the first sample is {:.4} rad from the arm's (tolerance {tolerance} rad)",
+                            pourlab::kinematics::JOINT_NAMES[j],
+                            first[j] - now[j]
+                        ),
+                    ));
+                }
+            }
+            check_with_joints(traj, &self.limits, self.pose, &u.joints)
+        } else {
+            check(traj, &self.limits, self.pose)
+        };
+        match checked {
             Ok(safe) => Ok(safe.trajectory().clone()),
             Err(refusal) => {
                 let code = refusal.violations.first().map_or(ErrorCode::Limit, |v| violation_code(&v.kind));
@@ -602,7 +677,7 @@ impl BridgeSim {
         if let Err((code, text)) = self.may_move() {
             return self.send(BridgeMsg::Err { id: Some(id), code, text }, now_s);
         }
-        let Some((_, traj)) = self.accepted.take() else {
+        let Some((_, traj, joints)) = self.accepted.take() else {
             let text = "no accepted trajectory".into();
             return self.send(BridgeMsg::Err { id: Some(id), code: ErrorCode::NoTrajectory, text }, now_s);
         };
@@ -629,6 +704,7 @@ impl BridgeSim {
         self.running = Some(Run {
             id,
             traj,
+            joints,
             started_s: now_s,
             poured_steps: 0,
             next_progress_s: now_s + 1.0 / self.progress_hz,
@@ -670,7 +746,22 @@ impl BridgeSim {
             }
             run.poured_steps = k + 1;
         }
-        self.pose = Pose::from_sample(&run.traj.samples[k]);
+        match (run.joints.as_ref().and_then(|j| j.get(k)), self.limits.arm.as_deref()) {
+            // executing joints: the pose is where they put the neck
+            (Some(q), Some(arm)) => {
+                let ([y, z, phi], _, _) = arm.task_pose(&arm.neck(q));
+                self.pose = Pose::new(y, z, phi);
+                self.joints = Some(*q);
+            }
+            _ => {
+                self.pose = Pose::from_sample(&run.traj.samples[k]);
+                // a Cartesian motion: the bridge's own inverse kinematics, warm-started
+                if let (Some(arm), Some(q)) = (self.limits.arm.as_deref(), self.joints) {
+                    self.joints =
+                        Some(arm.solve(&arm.target(self.pose.y_m, self.pose.z_m, self.pose.phi_rad), &q).joints);
+                }
+            }
+        }
     }
 
     /// Stops the running motion where it is at `now_s`.
@@ -746,7 +837,8 @@ impl BridgeSim {
             self.mode = ArmMode::Ready;
             self.stats.done += 1;
             let pose = self.pose;
-            return self.reply(BridgeMsg::Done { id, pose }, now_s);
+            self.reply(BridgeMsg::Done { id, pose }, now_s);
+            return self.report_joints(Some(id), now_s);
         }
         self.advance_to(t);
         let due = self.running.as_ref().is_some_and(|r| now_s >= r.next_progress_s);
@@ -762,6 +854,7 @@ impl BridgeSim {
                 pose.y_m = f64::NAN;
             }
             self.send(BridgeMsg::Progress { id, t_s: t, pose }, now_s);
+            self.report_joints(Some(id), now_s);
         }
     }
 
@@ -807,6 +900,7 @@ fn violation_code(kind: &ViolationKind) -> ErrorCode {
         | ViolationKind::JointTooFast { .. }
         | ViolationKind::JointTooAbrupt { .. }
         | ViolationKind::NearSingular { .. } => ErrorCode::Limit,
+        ViolationKind::JointCount { .. } => ErrorCode::Count,
         ViolationKind::BadSampleSpacing { .. }
         | ViolationKind::StartTimeNotZero
         | ViolationKind::TimeNotIncreasing
@@ -1024,7 +1118,7 @@ mod tests {
         let l = SafetyLimits::default();
         let t = min_jerk_move(START, Pose::new(START.y_m, 0.0, to_phi), 1.0 / 60.0, &l, 0.5, min_s);
         let safe = check(t, &l, START).unwrap();
-        encode_upload(RequestId(10), 0.0, &safe)
+        encode_upload(RequestId(10), 0.0, &safe, false)
     }
 
     #[test]

@@ -12,7 +12,7 @@ use pourlab::session::safety::{AxisLimits, Pose, SafeTrajectory, SafetyLimits, T
 use pourlab::task::Range;
 use pourlab_hardware::bench::Bench;
 use pourlab_hardware::bridge::{
-    ArmMode, BridgeMsg, ClientMsg, ErrorCode, FaultCode, LineBuffer, MAX_LINE_BYTES, PROTOCOL_VERSION, encode_upload,
+    ArmMode, BridgeMsg, CARTESIAN_VERSION, ClientMsg, ErrorCode, FaultCode, LineBuffer, MAX_LINE_BYTES, encode_upload,
     parse_bridge, parse_client,
 };
 use pourlab_hardware::faults::FaultSpec;
@@ -53,7 +53,7 @@ fn core_in(limits: SafetyLimits, mode: ArmMode, pose: Pose) -> ClientCore {
     assert_eq!(hello.len(), 1);
     let hello_id = id_of(&hello[0]);
     assert!(hello_id.0 >= INTERNAL_ID_BASE);
-    assert_eq!(hello[0], format!("HELLO {} {PROTOCOL_VERSION}", hello_id.0));
+    assert_eq!(hello[0], format!("HELLO {} {CARTESIAN_VERSION}", hello_id.0));
     c.line_in(&format!("WELCOME {} 1 scripted bridge", hello_id.0), 0.01);
     let next = lines_out(&mut c);
     assert_eq!(next.len(), 2, "{next:?}");
@@ -154,7 +154,7 @@ fn session_commands_become_the_documented_lines() {
     let safe = gated(START, to, &SafetyLimits::default(), 0.5);
     c.command(&upload(7, safe.clone()), 0.1);
     let up = lines_out(&mut c);
-    assert_eq!(up, encode_upload(id(7), 0.0, &safe));
+    assert_eq!(up, encode_upload(id(7), 0.0, &safe, false));
     assert_eq!(up[0], format!("TRAJ 7 {} {:?} 0.0", safe.samples().len(), DT_S));
     assert_eq!(up.last().map(String::as_str), Some("END 7"));
     c.command(&RobotCommand::Start { id: id(8), motion: Motion::Trial(0) }, 0.2);

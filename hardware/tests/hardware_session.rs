@@ -11,6 +11,7 @@
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use pourlab::kinematics::ArmModel;
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::fault::FaultKind;
 use pourlab::session::machine::{Session, State};
@@ -93,8 +94,16 @@ fn run(epochs: usize, faults: &str) -> Run {
 
 /// [`run`], failing if it takes longer than `limit` (wall time).
 fn run_within(epochs: usize, faults: &str, limit: Duration) -> Run {
-    let cfg = session_config(epochs);
+    run_with(epochs, faults, limit, None)
+}
+
+/// [`run_within`], with `arm` in every layer's limits (the session's gate, the hardware
+/// config, the bridge simulator): protocol version 2, joints on the wire.
+fn run_with(epochs: usize, faults: &str, limit: Duration, arm: Option<ArmModel>) -> Run {
+    let mut cfg = session_config(epochs);
+    cfg.safety.arm = arm.clone().map(Box::new);
     let mut opts = LabOptions::loopback(cfg.clone());
+    opts.limits.arm = arm.clone().map(Box::new);
     // both watchdogs at 2 s against 0.1 s heartbeats (20×: a loaded test machine must not
     // trip them); an injected heartbeat gap lasts 5 s
     opts.faults = format!("{faults},watchdog-s:2,silence-s:5");
@@ -104,6 +113,7 @@ fn run_within(epochs: usize, faults: &str, limit: Duration) -> Run {
     let scale = format!("tcp://{}", lab.scale_addr().unwrap());
     let robot = format!("tcp://{}", lab.robot_addr().unwrap());
     let mut hw = HardwareConfig::default();
+    hw.limits.arm = arm.map(Box::new);
     // generous driver timeouts (wall time), well above what the simulators need
     hw.scale.stable_timeout_s = 5.0;
     hw.robot.watchdog_s = 2.0;
@@ -236,6 +246,31 @@ fn a_session_over_the_real_protocols_completes() {
 /// in the middle of a trajectory, and a heartbeat gap that trips the watchdog. The session
 /// completes after the operator's answers, every fault is in the record, no trial is lost,
 /// and nothing moves while a fault is active.
+/// The same with the PA-10 model in every layer: the client speaks version 2 and every
+/// trial's upload carries the joint path the session's gate checked (the wire itself is
+/// read in `tests/joint_mode.rs`).
+#[test]
+fn a_session_with_the_joint_gate_over_the_real_protocols_completes() {
+    let r = run_with(1, "false-zero=0", Duration::from_secs(120), Some(ArmModel::pa10()));
+    trials_complete(&r.session, 8);
+    assert!(all_faults(&r.session).is_empty(), "{:?}", all_faults(&r.session));
+    let refused = r.log.iter().filter(|e| matches!(e, Entry::Ev(Event::Robot(RobotEvent::Rejected { .. })))).count();
+    assert_eq!(refused, 0, "neither the client nor the bridge refused a joint path");
+    let uploads: Vec<&Command> = r
+        .log
+        .iter()
+        .filter_map(
+            |e| if let Entry::Cmd(c @ Command::Robot(RobotCommand::Upload { .. })) = e { Some(c) } else { None },
+        )
+        .collect();
+    assert!(uploads.len() >= 8);
+    for c in uploads {
+        let Command::Robot(RobotCommand::Upload { trajectory, .. }) = c else { unreachable!() };
+        assert_eq!(trajectory.joints().map(|p| p.joints_rad.len()), Some(trajectory.samples().len()));
+    }
+    nothing_moves_while_faulted(&r.log);
+}
+
 #[test]
 fn faults_over_the_real_protocols_are_recorded_and_the_session_completes() {
     let r = run(1, "false-zero=0.3,robot.disconnect-upload@3,estop@4,watchdog@7");

@@ -44,7 +44,7 @@ use pourlab::session::record::{DecidedBy, Decision, FaultRecord, TrialStatus};
 use pourlab::session::safety::{Pose, SafetyLimits, Trajectory, check};
 use pourlab_hardware::bench::Bench;
 use pourlab_hardware::bridge::{
-    ArmMode, BridgeMsg, ClientMsg, ErrorCode, FaultCode, LineBuffer, PROTOCOL_VERSION, parse_client, request_id_hint,
+    ArmMode, BridgeMsg, CARTESIAN_VERSION, ClientMsg, ErrorCode, FaultCode, LineBuffer, parse_client, request_id_hint,
 };
 use pourlab_hardware::config::HardwareConfig;
 use pourlab_hardware::devices::{Devices, HardwareDevices};
@@ -305,12 +305,13 @@ impl Bridge {
                 if self.m == Misbehaviour::NoWelcome {
                     return;
                 }
-                if version != PROTOCOL_VERSION {
+                if version != CARTESIAN_VERSION {
                     return self.err(id, ErrorCode::Version, "protocol 1 only");
                 }
                 self.greeted = true;
                 self.send(BridgeMsg::Welcome { id, version, text: "hostile scripted bridge".into() });
             }
+            ClientMsg::Jt { id, .. } => self.err(id, ErrorCode::Syntax, "JT in protocol 1"),
             ClientMsg::Limits { id } => self.send(BridgeMsg::Limits { id, limits: self.limits.clone() }),
             ClientMsg::State { id } => self.send(BridgeMsg::State { id, mode: self.mode, pose: self.pose }),
             ClientMsg::Enable { id } => match self.mode {

@@ -562,6 +562,14 @@ pub enum ViolationKind {
         /// The floor.
         min: f64,
     },
+    /// A joint path given with the trajectory has another number of rows than it has
+    /// samples.
+    JointCount {
+        /// Rows of joints.
+        joints: usize,
+        /// Samples.
+        samples: usize,
+    },
 }
 
 impl ViolationKind {
@@ -609,7 +617,8 @@ impl ViolationKind {
 /// * `JointOutOfRange`: first sample outside / how many / the angle farthest outside (°);
 /// * `JointTooFast`: first `i` whose step to `i+1` is too fast / how many steps / the fastest speed (°/s, signed);
 /// * `JointTooAbrupt`: first interior sample too abrupt / how many / the largest acceleration (°/s², signed);
-/// * `NearSingular`: first sample below the floor / how many / the lowest manipulability.
+/// * `NearSingular`: first sample below the floor / how many / the lowest manipulability;
+/// * `JointCount`: 0 / 1 / the number of rows of joints.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Violation {
@@ -684,8 +693,8 @@ impl fmt::Display for Violation {
             }
             ViolationKind::Unreachable { tolerance_m, tolerance_rad } => write!(
                 f,
-                "out of the arm's reach at sample {i} ({n} samples; inverse kinematics misses by up to {w}× \
-                 its tolerance {} m / {} rad)",
+                "out of the arm's reach at sample {i} ({n} samples; the joints miss the pose by up to {w}× \
+                 the tolerance {} m / {} rad)",
                 Num(*tolerance_m),
                 Num(*tolerance_rad)
             ),
@@ -708,6 +717,9 @@ impl fmt::Display for Violation {
                 joint_name(*joint),
                 Num(*max_deg_s2)
             ),
+            ViolationKind::JointCount { joints, samples } => {
+                write!(f, "{joints} rows of joints for {samples} samples")
+            }
             ViolationKind::NearSingular { min } => write!(
                 f,
                 "the arm is near a singularity at sample {i} ({n} samples, manipulability down to {w}, floor {})",
@@ -747,8 +759,8 @@ impl fmt::Display for Num {
 /// The order is: `InvalidLimits`, `BadSampleSpacing`, `Empty`, `TooManySamples`, `TooLong`,
 /// `NonFinite`, `StartTimeNotZero`, `TimeNotIncreasing`, `TimeOffGrid`, then
 /// `OutOfWorkspace`, `TooFast`, `TooAbrupt` and `StartPoseMismatch`, each for y, z, φ, then
-/// (with an arm model) `Unreachable`, `JointOutOfRange`, `JointTooFast`, `JointTooAbrupt`
-/// (each for S1 … W2) and `NearSingular`.
+/// (with an arm model) `JointCount` or `Unreachable`, `JointOutOfRange`, `JointTooFast`,
+/// `JointTooAbrupt` (each for S1 … W2) and `NearSingular`.
 #[derive(Debug, Clone, PartialEq, thiserror::Error, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 #[error("trajectory refused by the safety gate: {}", Joined(.violations))]
@@ -842,8 +854,17 @@ impl SafeTrajectory {
     /// Checks again against other limits and pose (the robot client's second line of
     /// defence, with limits from a hardware config).
     pub fn recheck(&self, limits: &SafetyLimits, from: Pose) -> Result<(), Refusal> {
-        let (violations, _, _) = inspect(&self.trajectory, limits, from);
-        if violations.is_empty() { Ok(()) } else { Err(Refusal { violations }) }
+        self.rechecked(limits, from).map(|_| ())
+    }
+
+    /// [`SafeTrajectory::recheck`], returning the trajectory as checked against `limits`:
+    /// with an arm model there, the joint path this trajectory carries is checked as given
+    /// (forward kinematics against every sample, limits, speeds, accelerations,
+    /// manipulability) — so what is sent on is exactly what was checked — and one is solved
+    /// when it carries none.
+    pub fn rechecked(&self, limits: &SafetyLimits, from: Pose) -> Result<SafeTrajectory, Refusal> {
+        let given = self.joints.as_deref().map(|p| p.joints_rad.as_slice());
+        checked(self.trajectory.clone(), limits, from, given)
     }
 }
 
@@ -852,7 +873,30 @@ impl SafeTrajectory {
 ///
 /// Takes the trajectory by value and moves it, unchanged, into the result.
 pub fn check(trajectory: Trajectory, limits: &SafetyLimits, from: Pose) -> Result<SafeTrajectory, Refusal> {
-    let (violations, peaks, joints) = inspect(&trajectory, limits, from);
+    checked(trajectory, limits, from, None)
+}
+
+/// [`check`] of a trajectory that comes with its joint path (rad, one row per sample; a
+/// bridge that receives joints): with an arm model in `limits` the given joints are
+/// checked instead of solved — each must reproduce its sample's pose within the model's
+/// tolerances — and a count that differs from the samples' is refused. Without an arm
+/// model the joints are not looked at.
+pub fn check_with_joints(
+    trajectory: Trajectory,
+    limits: &SafetyLimits,
+    from: Pose,
+    joints: &[crate::kinematics::Joints],
+) -> Result<SafeTrajectory, Refusal> {
+    checked(trajectory, limits, from, Some(joints))
+}
+
+fn checked(
+    trajectory: Trajectory,
+    limits: &SafetyLimits,
+    from: Pose,
+    given: Option<&[crate::kinematics::Joints]>,
+) -> Result<SafeTrajectory, Refusal> {
+    let (violations, peaks, joints) = inspect(&trajectory, limits, from, given);
     if violations.is_empty() {
         Ok(SafeTrajectory {
             trajectory,
@@ -902,8 +946,8 @@ impl Tally {
 }
 
 /// Most violations one trajectory can have: 9 whole-trajectory kinds, 4 per-axis kinds,
-/// 2 whole-path joint kinds and 3 per-joint kinds.
-const MAX_VIOLATIONS: usize = 9 + 4 * Axis::ALL.len() + 2 + 3 * JOINTS;
+/// 3 whole-path joint kinds and 3 per-joint kinds.
+const MAX_VIOLATIONS: usize = 9 + 4 * Axis::ALL.len() + 3 + 3 * JOINTS;
 
 /// The list of violations: allocated once, at the first one, with room for all.
 struct Violations(Vec<Violation>);
@@ -930,6 +974,7 @@ fn inspect(
     trajectory: &Trajectory,
     limits: &SafetyLimits,
     from: Pose,
+    given: Option<&[crate::kinematics::Joints]>,
 ) -> (Vec<Violation>, Peaks, Option<Box<JointPath>>) {
     let samples = &trajectory.samples;
     let dt_s = trajectory.dt_s;
@@ -1086,8 +1131,13 @@ fn inspect(
                     | ViolationKind::TimeNotIncreasing
             )
         });
-    let joints = match &limits.arm {
-        Some(arm) if solvable => Some(Box::new(inspect_joints(arm, trajectory, &mut violations))),
+    let joints = match (&limits.arm, given) {
+        (Some(_), Some(g)) if g.len() != samples.len() => {
+            let kind = ViolationKind::JointCount { joints: g.len(), samples: samples.len() };
+            violations.push(Violation { kind, first_index: 0, count: 1, worst: g.len() as f64 });
+            None
+        }
+        (Some(arm), _) if solvable => Some(Box::new(inspect_joints(arm, trajectory, given, &mut violations))),
         _ => None,
     };
     (violations.0, peaks, joints)
@@ -1097,9 +1147,17 @@ fn inspect(
 /// (warm-started, [`ArmModel::solve_path`]), then reach, position limits minus the
 /// margin, finite-difference speeds and accelerations (as the task-space checks compute
 /// them) and manipulability.
-fn inspect_joints(arm: &ArmModel, trajectory: &Trajectory, violations: &mut Violations) -> JointPath {
+fn inspect_joints(
+    arm: &ArmModel,
+    trajectory: &Trajectory,
+    given: Option<&[crate::kinematics::Joints]>,
+    violations: &mut Violations,
+) -> JointPath {
     let samples = &trajectory.samples;
-    let path = arm.solve_path(samples);
+    let path = match given {
+        Some(joints) => arm.evaluate_path(samples, joints),
+        None => arm.solve_path(samples),
+    };
     let mut unreached = Tally::CLEAR;
     let mut range = [Tally::CLEAR; JOINTS];
     let mut fast = [Tally::CLEAR; JOINTS];

@@ -900,8 +900,12 @@ pub fn sim_hardware(o: SimHardwareOptions) -> Result<()> {
     }
     if let (Some(s), Some(r)) = (scale_url, robot_addr) {
         let speed = if o.time_scale != 1.0 { format!(" --speed {}", o.time_scale) } else { String::new() };
+        // the hint names the files this simulator was started with
+        let config = o.config.as_ref().map_or("sessions/sim-robot.ron".into(), |p| p.display().to_string());
+        let hardware = o.hardware.as_ref().map(|p| format!(" --hardware {}", p.display())).unwrap_or_default();
         println!(
-            "connect: {} run --config sessions/sim-robot.ron --out hw-sim.ron --scale {s} --robot tcp://{r}{speed} --auto-accept",
+            "connect: {} run --config {config} --out hw-sim.ron --scale {s} --robot tcp://{r}{hardware}{speed} \
+             --auto-accept",
             crate::invocation()
         );
     }
