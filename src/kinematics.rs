@@ -463,6 +463,17 @@ impl ArmModel {
         Frames { joints, flange, neck: flange * self.tool.isometry() }
     }
 
+    /// The arm as a stick figure seen along x (the side view of the task's y–z plane): the
+    /// base, the shoulder, the elbow, the wrist centre, the flange and the neck, `(y, z)`
+    /// each (m).
+    pub fn stick_yz(&self, q: &Joints) -> [[f64; 2]; 6] {
+        let f = self.forward(q);
+        let yz = |t: &Isometry3<f64>| [t.translation.vector.y, t.translation.vector.z];
+        // frames 1, 3 and 5 sit at the base-to-shoulder, shoulder-to-elbow and
+        // elbow-to-wrist offsets: the shoulder, the elbow, the wrist centre
+        [yz(&self.base.isometry()), yz(&f.joints[0]), yz(&f.joints[2]), yz(&f.joints[4]), yz(&f.flange), yz(&f.neck)]
+    }
+
     /// The neck pose at `q`, in the task frame.
     pub fn neck(&self, q: &Joints) -> Isometry3<f64> {
         self.forward(q).neck

@@ -67,6 +67,19 @@ fn timeline_trajectory_is_the_one_that_ran() {
 fn live_view_equals_replay_view() {
     let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
     cfg.schedule.epochs = 2;
+    live_equals_replay(cfg.clone());
+    // with the joint gate: the trial's joint path (the gate's in the live session, solved
+    // again from the regenerated trajectory in the replay) is the same
+    cfg.safety.arm = Some(Box::new(pourlab::kinematics::ArmModel::pa10()));
+    let (live, replay) = live_equals_replay(cfg);
+    let (a, b) = (live.trial.unwrap(), replay.trial.unwrap());
+    assert!(a.joints.is_some() && a.joints == b.joints);
+    assert!(live.setup.arm.is_some());
+}
+
+fn live_equals_replay(
+    cfg: SessionConfig,
+) -> (pourlab::session::view::SessionView, pourlab::session::view::SessionView) {
     let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
     h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
     h.run(1_000_000);
@@ -94,9 +107,10 @@ fn live_view_equals_replay_view() {
     assert_eq!(live.progress.trials_done, replay.progress.trials_done);
     assert_eq!(live.best, replay.best);
     assert_eq!(live.initial, replay.initial);
-    let (a, b) = (live.trial.unwrap(), replay.trial.unwrap());
+    let (a, b) = (live.trial.clone().unwrap(), replay.trial.clone().unwrap());
     assert_eq!((a.index, &a.readings), (b.index, &b.readings));
     assert!(a.trajectory == b.trajectory, "the same trajectory");
     let (pa, pb) = (a.pour.unwrap(), b.pour.unwrap());
     assert!(pa.in_glass == pb.in_glass && pa.bottle == pb.bottle, "the same pour");
+    (live, replay)
 }

@@ -41,6 +41,7 @@ use super::timer::{Timer, TimerTable};
 use super::trajectory::{Fnv, PourPrediction, trajectory_of};
 use super::view::FieldCache;
 use crate::error::ParamError;
+use crate::kinematics::JointPath;
 use crate::learn::ShapeLearner;
 use crate::learn::schedule::{Schedule, ScheduleError, TrialOutcome, TrialPlan};
 use crate::pouring::CostTrace;
@@ -378,6 +379,8 @@ pub struct ShownTrajectory {
     pub trajectory: Arc<Trajectory>,
     /// The pouring model's prediction along it.
     pub pour: Option<Arc<PourPrediction>>,
+    /// Its joint path, when the gate has an arm model.
+    pub joints: Option<Arc<JointPath>>,
 }
 
 /// One line of the session's log (the newest [`LOG_LEN`] are kept).
@@ -630,7 +633,14 @@ impl Session {
     fn shown_of(&mut self, plan: &TrialPlan) -> Option<ShownTrajectory> {
         let t = trajectory_of(&mut self.evaluator, plan, self.cfg.schedule.task.workspace.phi_rad).ok()?;
         let pour = PourPrediction::of(&self.cfg.schedule.task.geometry, &t).map(Arc::new);
-        Some(ShownTrajectory { trial: plan.index, trajectory: Arc::new(t), pour })
+        // the gate's joint path, solved again: the same function of the same samples
+        let joints = self
+            .cfg
+            .safety
+            .arm
+            .as_deref()
+            .map(|arm| Arc::new(JointPath::new(arm, t.dt_s, &t.samples, &arm.solve_path(&t.samples))));
+        Some(ShownTrajectory { trial: plan.index, trajectory: Arc::new(t), pour, joints })
     }
 
     fn outcome_of(&self, t: &SessionTrial) -> Option<TrialOutcome> {
@@ -1592,6 +1602,7 @@ impl Session {
                     trial: plan.index,
                     pour: PourPrediction::of(&self.cfg.schedule.task.geometry, safe.trajectory()).map(Arc::new),
                     trajectory: Arc::new(safe.trajectory().clone()),
+                    joints: safe.joints().cloned().map(Arc::new),
                 };
                 if self.initial.is_none() {
                     self.initial = Some(shown.clone());

@@ -21,6 +21,7 @@ use super::record::{DecisionRecord, FaultRecord, Flag, IgnoredEvent, RawReading,
 use super::safety::Trajectory;
 use super::timer::Timer;
 use super::trajectory::PourPrediction;
+use crate::kinematics::{ArmModel, JointPath};
 use crate::learn::schedule::Stage;
 use crate::learn::vfa::Vfa;
 use crate::pouring::PourGeometry;
@@ -214,6 +215,9 @@ pub struct TrialView {
     pub trajectory: Option<Arc<Trajectory>>,
     /// The pouring model's prediction along it.
     pub pour: Option<Arc<PourPrediction>>,
+    /// Its joint path (with an arm model in the gate): what the hardware panel shows
+    /// against the limits, and the stick figure of the side view.
+    pub joints: Option<Arc<JointPath>>,
     /// Time into the trajectory now (s), while it runs.
     pub motion_t_s: Option<f64>,
     /// Tilt-check and gate attempts.
@@ -394,6 +398,8 @@ pub struct SetupView {
     pub geometry: PourGeometry,
     /// Sample spacing of trajectories (s).
     pub dt_s: f64,
+    /// The arm's kinematic model of the gate, if it has one.
+    pub arm: Option<Arc<ArmModel>>,
 }
 
 /// Everything an operator UI draws.
@@ -525,6 +531,7 @@ impl Session {
                 workspace: self.cfg.schedule.task.workspace,
                 geometry: self.cfg.schedule.task.geometry.clone(),
                 dt_s: self.cfg.schedule.task.dmp.dt_s,
+                arm: self.cfg.safety.arm.as_deref().cloned().map(Arc::new),
             },
             log: self.log.iter().skip(self.log.len().saturating_sub(VIEW_LOG)).cloned().collect(),
             counts: [
@@ -637,6 +644,7 @@ impl Session {
             cost_g: t.cost_g,
             trajectory: shown.map(|s| s.trajectory.clone()),
             pour: shown.and_then(|s| s.pour.clone()),
+            joints: shown.and_then(|s| s.joints.clone()),
             motion_t_s,
             attempts: t.tilt_attempts.clone(),
             readings: t.readings.clone(),

@@ -5,6 +5,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use pourlab::kinematics::{ArmModel, JOINT_NAMES, JointPath};
 use pourlab::session::fault::FaultKind;
 use pourlab::session::file::SessionFile;
 use pourlab::session::protocol::{Action, OperatorEvent, PromptKind};
@@ -147,6 +148,83 @@ pub fn plural(n: usize, word: &str) -> String {
 pub fn hms(s: f64) -> String {
     let s = s.max(0.0) as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// One joint of a trajectory's joint path against its limits, as every front end (the
+/// hardware panels, `check-trajectory`) shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointRow {
+    /// S1 … W2.
+    pub name: &'static str,
+    /// Its lower limit (°).
+    pub min_deg: f64,
+    /// Its upper limit (°).
+    pub max_deg: f64,
+    /// The lowest angle over the path (°).
+    pub low_deg: f64,
+    /// The highest angle over the path (°).
+    pub high_deg: f64,
+    /// Its smallest distance from a limit over the path (°).
+    pub margin_deg: f64,
+    /// Peak speed over the path and its limit (°/s).
+    pub speed_deg_s: (f64, f64),
+    /// Peak acceleration over the path and its limit (°/s²).
+    pub accel_deg_s2: (f64, f64),
+    /// The joint closest to a limit.
+    pub worst: bool,
+}
+
+/// The seven rows of a joint path.
+pub fn joint_rows(arm: &ArmModel, path: &JointPath) -> Vec<JointRow> {
+    arm.joints
+        .iter()
+        .zip(JOINT_NAMES)
+        .enumerate()
+        .map(|(j, (l, name))| JointRow {
+            name,
+            min_deg: l.min_deg,
+            max_deg: l.max_deg,
+            low_deg: path.low_deg[j],
+            high_deg: path.high_deg[j],
+            margin_deg: path.margin_deg[j],
+            speed_deg_s: (path.peak_speed_deg_s[j], l.max_speed_deg_s),
+            accel_deg_s2: (path.peak_accel_deg_s2[j], l.max_accel_deg_s2),
+            worst: path.worst.0 == j,
+        })
+        .collect()
+}
+
+/// One line: the joint closest to a limit and where, and the lowest manipulability.
+pub fn joint_summary(arm: &ArmModel, path: &JointPath) -> String {
+    let (j, i) = path.worst;
+    format!(
+        "closest to a limit: {} at sample {i} ({:.1}° from it; margin {}°), lowest manipulability {:.3} at sample {} \
+         (floor {})",
+        JOINT_NAMES.get(j).copied().unwrap_or("?"),
+        path.margin_deg.get(j).copied().unwrap_or(f64::NAN),
+        arm.margin_deg,
+        path.min_manipulability.0,
+        path.min_manipulability.1,
+        arm.min_manipulability
+    )
+}
+
+/// The side view's window `([y0, y1], [z0, z1])` (m): the glass and the workspace, and, with
+/// an arm model, the whole arm over the trial (every 10th sample), so that the figure does
+/// not move while the trial plays.
+pub fn side_window(view: &SessionView) -> ([f64; 2], [f64; 2]) {
+    let g = &view.setup.geometry;
+    let (mut y, mut z): ([f64; 2], [f64; 2]) = ([-0.5, 0.05], [g.glass_rim_z_m - g.glass_height_m - 0.02, 0.2]);
+    if let (Some(arm), Some(path)) = (view.setup.arm.as_deref(), view.trial.as_ref().and_then(|t| t.joints.as_deref()))
+    {
+        for q in path.joints_rad.iter().step_by(10) {
+            for p in arm.stick_yz(q) {
+                y = [y[0].min(p[0] - 0.03), y[1].max(p[0] + 0.03)];
+                z = [z[0].min(p[1] - 0.03), z[1].max(p[1] + 0.03)];
+            }
+        }
+    }
+    (y, z)
 }
 
 /// True for the phases of a trial before its pouring motion starts.

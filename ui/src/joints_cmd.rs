@@ -6,11 +6,11 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use pourlab::kinematics::{ArmModel, JOINT_NAMES, JointPath};
+use pourlab::kinematics::{ArmModel, JointPath};
 use pourlab::session::safety::{self, Pose, SafetyLimits, Trajectory};
 use pourlab_hardware::config::HardwareConfig;
 
-use crate::demo;
+use crate::{demo, front};
 
 /// Largest difference (s) of a CSV time from the grid `i·dt` that counts as rounding.
 const SNAP_S: f64 = 5e-4;
@@ -73,27 +73,22 @@ fn table(arm: &ArmModel, p: &JointPath, n: usize) -> String {
         s,
         "joint  range over the path (°)   limits (°)          margin (°)  peak speed (°/s)   peak accel (°/s²)"
     );
-    for (j, (l, name)) in arm.joints.iter().zip(JOINT_NAMES).enumerate() {
+    for r in front::joint_rows(arm, p) {
         let _ = writeln!(
             s,
             "{:<5}  [{:>8.1}, {:>8.1}]      [{:>6.1}, {:>6.1}]   {:>8.1}    {:>7.1} / {:<7.1}  {:>8.0} / {:<8.0}",
-            name,
-            p.low_deg[j],
-            p.high_deg[j],
-            l.min_deg,
-            l.max_deg,
-            p.margin_deg[j],
-            p.peak_speed_deg_s[j],
-            l.max_speed_deg_s,
-            p.peak_accel_deg_s2[j],
-            l.max_accel_deg_s2
+            r.name,
+            r.low_deg,
+            r.high_deg,
+            r.min_deg,
+            r.max_deg,
+            r.margin_deg,
+            r.speed_deg_s.0,
+            r.speed_deg_s.1,
+            r.accel_deg_s2.0,
+            r.accel_deg_s2.1
         );
     }
-    let (j, i) = p.worst;
-    let _ = writeln!(
-        s,
-        "closest to a limit: {} at sample {i} ({:.1}° from it); lowest manipulability {:.3} at sample {} (floor {})",
-        JOINT_NAMES[j], p.margin_deg[j], p.min_manipulability.0, p.min_manipulability.1, arm.min_manipulability
-    );
+    let _ = writeln!(s, "{}", front::joint_summary(arm, p));
     s
 }

@@ -460,12 +460,10 @@ fn side_view(f: &mut Frame, view: &SessionView, step: Option<usize>, area: Rect)
         return;
     };
     let fill_g = view.setup.fill_g;
-    let canvas = Canvas::default()
-        .block(block)
-        .marker(Marker::Braille)
-        .x_bounds([-0.5, 0.05])
-        .y_bounds([g.glass_rim_z_m - g.glass_height_m - 0.02, 0.2])
-        .paint(move |ctx| {
+    let arm = view.setup.arm.clone();
+    let window = crate::front::side_window(view);
+    let canvas = Canvas::default().block(block).marker(Marker::Braille).x_bounds(window.0).y_bounds(window.1).paint(
+        move |ctx| {
             let (gy, r, rim) = (g.glass_center_y_m, g.glass_radius_m, g.glass_rim_z_m);
             let bottom = rim - g.glass_height_m;
             let wall = Color::Gray;
@@ -499,6 +497,14 @@ fn side_view(f: &mut Frame, view: &SessionView, step: Option<usize>, area: Rect)
                 let (a, b) = (c[i], c[(i + 1) % 4]);
                 ctx.draw(&CLine { x1: a.0, y1: a.1, x2: b.0, y2: b.1, color: Color::White });
             }
+            if let (Some(arm), Some(path)) = (arm.as_deref(), t.joints.as_deref())
+                && let Some(q) = path.joints_rad.get(k.min(path.joints_rad.len().saturating_sub(1)))
+            {
+                let pts = arm.stick_yz(q);
+                for w in pts.windows(2) {
+                    ctx.draw(&CLine { x1: w[0][0], y1: w[0][1], x2: w[1][0], y2: w[1][1], color: Color::DarkGray });
+                }
+            }
             let stream = g.stream_points(y, zz, bottle * g.fill_volume_m3, phi, 16);
             let land = stream.last().map(|p| p.0).unwrap_or(y);
             let colour = if g.lands_in_glass(land) { Color::Blue } else { Color::Red };
@@ -506,11 +512,12 @@ fn side_view(f: &mut Frame, view: &SessionView, step: Option<usize>, area: Rect)
                 ctx.draw(&CLine { x1: w[0].0, y1: w[0].1, x2: w[1].0, y2: w[1].1, color: colour });
             }
             ctx.print(
-                -0.49,
-                0.17,
+                window.0[0] + 0.01,
+                window.1[1] - 0.03,
                 format!("model: trial {} in {:.0} g spilt {:.0} g", t.index + 1, in_glass * fill_g, spilled * fill_g),
             );
-        });
+        },
+    );
     f.render_widget(canvas, area);
 }
 
@@ -533,6 +540,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
             let red = Style::new().fg(Color::Red);
             lines.extend(t.fault_lines().into_iter().map(|l| Line::styled(l, red)));
         }
+        lines.extend(joint_lines(view));
         return Paragraph::new(lines)
             .wrap(Wrap { trim: true })
             .block(Block::default().borders(Borders::ALL).title(" hardware "));
@@ -576,6 +584,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
             t.attempts.len()
         )));
     }
+    lines.extend(joint_lines(view));
     match &view.prompt {
         Some(p) => {
             let text = match &p.kind {
@@ -608,6 +617,38 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
         lines.push(Line::styled(c.clone(), red));
     }
     Paragraph::new(lines).wrap(Wrap { trim: true }).block(Block::default().borders(Borders::ALL).title(" hardware "))
+}
+
+/// The trial's joint path against the limits (with an arm model in the gate): one line per
+/// joint, `S2 ▕··▓▓▓·······▏ 49…60° 30° to spare`, the sweep's cells between the limits
+/// (the margin's cells `░`), the joint closest to a limit in red, then the summary.
+fn joint_lines(view: &SessionView) -> Vec<Line<'static>> {
+    let (Some(arm), Some(path)) = (view.setup.arm.as_deref(), view.trial.as_ref().and_then(|t| t.joints.as_deref()))
+    else {
+        return Vec::new();
+    };
+    const CELLS: usize = 16;
+    let mut out = vec![Line::from("joints (this trial's trajectory):")];
+    for r in crate::front::joint_rows(arm, path) {
+        let cell = |deg: f64| (((deg - r.min_deg) / (r.max_deg - r.min_deg)) * CELLS as f64).floor() as isize;
+        let (a, b) = (cell(r.low_deg), cell(r.high_deg));
+        let (m0, m1) = (cell(r.min_deg + arm.margin_deg), cell(r.max_deg - arm.margin_deg));
+        let bar: String = (0..CELLS as isize)
+            .map(|c| {
+                if c >= a && c <= b {
+                    '▓'
+                } else if c < m0 || c > m1 {
+                    '░'
+                } else {
+                    '·'
+                }
+            })
+            .collect();
+        let text = format!("{} ▕{bar}▏ {:.0}…{:.0}° {:.0}° to spare", r.name, r.low_deg, r.high_deg, r.margin_deg);
+        out.push(if r.worst { Line::styled(text, Style::new().fg(Color::Red)) } else { Line::from(text) });
+    }
+    out.push(Line::from(crate::front::joint_summary(arm, path)));
+    out
 }
 
 fn log_pane(view: &SessionView, height: u16) -> Paragraph<'_> {

@@ -280,3 +280,26 @@ fn keyboard_shortcuts_do_what_the_overlay_says() {
     assert_eq!(h.state().front.sent.last(), Some(&OperatorEvent::EStop));
     h.state_mut().close();
 }
+
+/// With the PA-10 model in the gate, the replay's hardware panel has the joint bars and
+/// the summary of the joint closest to a limit.
+#[test]
+fn the_hardware_panel_shows_the_joints_against_their_limits() {
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 1;
+    cfg.safety.arm = Some(Box::new(pourlab::kinematics::ArmModel::pa10()));
+    let mut s = pourlab::session::sim::Harness::new(
+        pourlab::session::machine::Session::new(cfg).unwrap(),
+        pourlab::session::sim::headless_operator(),
+    );
+    s.feed(pourlab::session::protocol::Event::Operator(pourlab::session::protocol::OperatorEvent::Start)).unwrap();
+    s.run(1_000_000);
+    let app = GuiApp::replay(Replay::new(s.session.to_file(s.now_s), "joints".into()).unwrap());
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app);
+    h.step();
+    h.get_by_label("joints (this trial's trajectory)");
+    h.get_by_label_contains("closest to a limit:");
+    assert_eq!(h.query_all_by_label_contains("° to a limit").count(), 7, "one row per joint");
+}

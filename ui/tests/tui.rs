@@ -302,3 +302,23 @@ fn a_replay_names_the_faults_logs_the_record_and_marks_the_curve() {
     assert!(text.contains("FAULT robot fault at"), "the fault is named on the panel: {text}");
     assert!(text.contains("with faults"), "the curve's title counts the trials with faults: {text}");
 }
+
+/// A session with the PA-10 model in its gate: the hardware panel shows each joint's sweep
+/// against its limits, the closest one and where, in replay as live.
+#[test]
+fn the_hardware_panel_shows_the_joints_against_their_limits() {
+    let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
+    cfg.schedule.epochs = 1;
+    cfg.safety.arm = Some(Box::new(pourlab::kinematics::ArmModel::pa10()));
+    let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
+    h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
+    h.run(1_000_000);
+    let app = replay_of(h.session.to_file(h.now_s), 8);
+    let text = format!("{}", screen(&app, 200, 60).backend());
+    assert!(text.contains("joints (this trial's trajectory):"), "{text}");
+    for j in ["S1 ▕", "S2 ▕", "E1 ▕", "W2 ▕"] {
+        assert!(text.contains(j), "{j} missing:\n{text}");
+    }
+    assert!(text.contains("closest to a limit:"), "{text}");
+    assert!(text.contains("° to spare"), "{text}");
+}

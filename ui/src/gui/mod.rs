@@ -315,6 +315,7 @@ impl GuiApp {
         if replay {
             // the devices' live state is not recorded: the trial, its faults and its log are
             self.trial_panel(ui, &view);
+            views::joint_bars(ui, &view);
             return;
         }
         let d = &view.devices;
@@ -338,6 +339,7 @@ impl GuiApp {
         if ui.add_enabled(view.actions.contains(&Action::ResetEStop), egui::Button::new("reset e-stop")).clicked() {
             self.front.act(Action::ResetEStop);
         }
+        views::joint_bars(ui, &view);
         ui.heading("scale");
         ui.label(d.scale.link_text());
         match &d.scale.last {

@@ -5,6 +5,8 @@ use eframe::egui::{self, Color32, Pos2, Rect, Shape, Stroke, Ui, Vec2};
 use egui_plot::{Arrows, HLine, Heatmap, Legend, Line, MarkerShape, Plot, PlotPoint, Points, VLine};
 use pourlab::session::view::{CostPoint, FieldView, SessionView};
 
+use crate::front;
+
 /// Exploration line colour.
 pub const BLUE: Color32 = Color32::from_rgb(40, 110, 200);
 /// Test trials (the paper's red dots).
@@ -241,8 +243,7 @@ pub fn side_view(ui: &mut Ui, view: &SessionView, k: Option<usize>, size: Vec2) 
     painter.rect_filled(rect, 4.0, Color32::from_gray(250));
     let g = &view.setup.geometry;
     // world window: y (m) left to right, z (m) bottom to top
-    let (y0, y1) = (-0.5, 0.05);
-    let (z0, z1) = (g.glass_rim_z_m - g.glass_height_m - 0.02, 0.2);
+    let ([y0, y1], [z0, z1]) = front::side_window(view);
     let s = (rect.width() / (y1 - y0) as f32).min(rect.height() / (z1 - z0) as f32);
     let to = |y: f64, z: f64| Pos2::new(rect.left() + ((y - y0) as f32) * s, rect.bottom() - ((z - z0) as f32) * s);
     // the glass
@@ -326,6 +327,16 @@ pub fn side_view(ui: &mut Ui, view: &SessionView, k: Option<usize>, size: Vec2) 
         }
         painter.circle_filled(to(y, z), 3.0, Color32::BLACK);
     }
+    // the arm, seen along x, at the same sample (with an arm model in the gate)
+    if let (Some(arm), Some(path)) = (view.setup.arm.as_deref(), t.joints.as_deref())
+        && let Some(q) = path.joints_rad.get(k.min(path.joints_rad.len().saturating_sub(1)))
+    {
+        let pts: Vec<Pos2> = arm.stick_yz(q).iter().map(|p| to(p[0], p[1])).collect();
+        painter.add(Shape::line(pts.clone(), Stroke::new(4.0, Color32::from_rgba_unmultiplied(90, 90, 110, 150))));
+        for p in &pts[..pts.len() - 1] {
+            painter.circle_filled(*p, 3.5, Color32::from_gray(70));
+        }
+    }
     let fill_g = view.setup.fill_g;
     painter.text(
         rect.left_top() + Vec2::new(6.0, 4.0),
@@ -340,4 +351,44 @@ pub fn side_view(ui: &mut Ui, view: &SessionView, k: Option<usize>, size: Vec2) 
         egui::FontId::proportional(13.0),
         Color32::from_gray(30),
     );
+}
+
+/// The trial's joint path against the limits (with an arm model in the gate): one bar per
+/// joint over its whole range, the margin at both ends shaded red, the range the path
+/// sweeps in blue (red for the joint closest to a limit), and the numbers beside it.
+pub fn joint_bars(ui: &mut Ui, view: &SessionView) {
+    let (Some(arm), Some(path)) = (view.setup.arm.as_deref(), view.trial.as_ref().and_then(|t| t.joints.as_deref()))
+    else {
+        return;
+    };
+    ui.heading("joints (this trial's trajectory)");
+    let margin_colour = Color32::from_rgb(240, 190, 190);
+    for r in front::joint_rows(arm, path) {
+        ui.horizontal(|ui| {
+            ui.monospace(r.name);
+            let (rect, _) = ui.allocate_exact_size(egui::vec2(150.0, 12.0), egui::Sense::hover());
+            let painter = ui.painter_at(rect);
+            let x = |deg: f64| rect.left() + (((deg - r.min_deg) / (r.max_deg - r.min_deg)) as f32) * rect.width();
+            painter.rect_filled(rect, 2.0, Color32::from_gray(232));
+            let m = arm.margin_deg;
+            painter.rect_filled(
+                Rect::from_x_y_ranges(rect.left()..=x(r.min_deg + m), rect.y_range()),
+                0.0,
+                margin_colour,
+            );
+            painter.rect_filled(
+                Rect::from_x_y_ranges(x(r.max_deg - m)..=rect.right(), rect.y_range()),
+                0.0,
+                margin_colour,
+            );
+            let (a, b) = (x(r.low_deg), x(r.high_deg).max(x(r.low_deg) + 2.0));
+            let colour = if r.worst { RED } else { BLUE };
+            painter.rect_filled(Rect::from_x_y_ranges(a..=b, rect.y_range().shrink(2.0)), 1.0, colour);
+            ui.small(format!(
+                "{:.0}…{:.0}° of {:.0}…{:.0}° · {:.0}° to a limit · {:.0} of {:.0}°/s",
+                r.low_deg, r.high_deg, r.min_deg, r.max_deg, r.margin_deg, r.speed_deg_s.0, r.speed_deg_s.1
+            ));
+        });
+    }
+    ui.small(front::joint_summary(arm, path));
 }
