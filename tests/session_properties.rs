@@ -49,6 +49,34 @@ fn template() -> impl Strategy<Value = Template> {
     ]
 }
 
+/// With an arm model, an uploaded trajectory carries a joint path whose forward kinematics
+/// reproduces every sample and whose joints keep their limits minus the margin; without
+/// one, it carries none.
+fn joints_checked(arm: Option<&ArmModel>, trajectory: &pourlab::session::safety::SafeTrajectory) -> Result<(), String> {
+    let Some(arm) = arm else {
+        return if trajectory.joints().is_none() { Ok(()) } else { Err("joints without an arm model".into()) };
+    };
+    let path = trajectory.joints().ok_or("an upload without its checked joint path")?;
+    if path.joints_rad.len() != trajectory.samples().len() {
+        return Err(format!("{} rows of joints for {} samples", path.joints_rad.len(), trajectory.samples().len()));
+    }
+    for (i, (p, q)) in trajectory.samples().iter().zip(&path.joints_rad).enumerate() {
+        let ([y, z, phi], off_m, off_rad) = arm.task_pose(&arm.neck(q));
+        let miss_m = (y - p[1]).hypot(z - p[2]).max(off_m);
+        if miss_m > arm.tolerance_m || (phi - p[3]).abs().max(off_rad) > arm.tolerance_rad {
+            return Err(format!("sample {i}: the joints miss the pose by {miss_m} m"));
+        }
+        let within = (0..JOINTS).all(|j| {
+            let d = q[j].to_degrees();
+            d >= arm.joints[j].min_deg + arm.margin_deg && d <= arm.joints[j].max_deg - arm.margin_deg
+        });
+        if !within {
+            return Err(format!("sample {i}: joints {q:?} outside the limits minus the margin"));
+        }
+    }
+    Ok(())
+}
+
 fn build(t: &Template, s: &Session) -> Event {
     let wrong = RequestId(987_654);
     let pick = |right: bool, id: Option<RequestId>| if right { id.unwrap_or(wrong) } else { wrong };
@@ -195,24 +223,8 @@ proptest! {
                     prop_assert!(trajectory.samples().iter().all(|p| l.y_m.contains(p[1]) && l.z_m.contains(p[2]) && l.phi_rad.contains(p[3])));
                     // with the joint gate, the upload carries joints that reproduce its
                     // samples and keep the limits minus the margin
-                    if let Some(arm) = &l.arm {
-                        let path = trajectory.joints();
-                        prop_assert!(path.is_some(), "an upload without its checked joint path");
-                        let path = path.unwrap();
-                        prop_assert_eq!(path.joints_rad.len(), trajectory.samples().len());
-                        for (p, q) in trajectory.samples().iter().zip(&path.joints_rad) {
-                            let ([y, z, phi], off_m, off_rad) = arm.task_pose(&arm.neck(q));
-                            let miss_m = (y - p[1]).hypot(z - p[2]).max(off_m);
-                            prop_assert!(miss_m <= arm.tolerance_m && (phi - p[3]).abs().max(off_rad) <= arm.tolerance_rad);
-                            let within = (0..JOINTS).all(|j| {
-                                let d = q[j].to_degrees();
-                                d >= arm.joints[j].min_deg + arm.margin_deg && d <= arm.joints[j].max_deg - arm.margin_deg
-                            });
-                            prop_assert!(within, "joints {:?} outside the limits minus the margin", q);
-                        }
-                    } else {
-                        prop_assert!(trajectory.joints().is_none());
-                    }
+                    let checked = joints_checked(l.arm.as_deref(), trajectory);
+                    prop_assert!(checked.is_ok(), "{:?}", checked);
                 }
             }
             if motion {
@@ -289,9 +301,13 @@ mod injected {
         #[test]
         fn random_bridge_reports_never_move_an_unready_arm(
             injections in proptest::collection::vec((0.0..120.0f64, 0u8..6), 1..20),
+            joint_gate in any::<bool>(),
         ) {
             let mut cfg = SessionConfig { policy: Policy::headless(), ..SessionConfig::default() };
             cfg.schedule.epochs = 1;
+            if joint_gate {
+                cfg.safety.arm = Some(Box::new(ArmModel::pa10()));
+            }
             cfg.sim.robot_fault_trials = vec![1, 3];
             let mut h = Harness::new(Session::new(cfg).unwrap(), headless_operator());
             for (at, k) in &injections {
@@ -304,6 +320,7 @@ mod injected {
             let (mut ready, mut connected, mut estop) = (false, false, false);
             let mut in_flight: Option<RequestId> = None;
             let mut moves = 0;
+            let mut uploads_with_joints = 0;
             for l in &h.log {
                 match l {
                     Logged::Command(_, c) => {
@@ -314,6 +331,11 @@ mod injected {
                                 other => format!("{other:?}"),
                             };
                             prop_assert!(ready, "{what} while the bridge's last word was not READY");
+                        }
+                        if let Command::Robot(RobotCommand::Upload { trajectory, .. }) = c {
+                            let checked = joints_checked(h.session.config().safety.arm.as_deref(), trajectory);
+                            prop_assert!(checked.is_ok(), "{:?}", checked);
+                            uploads_with_joints += usize::from(trajectory.joints().is_some());
                         }
                         if let Command::Robot(rc) = c {
                             in_flight = Some(match rc {
@@ -343,6 +365,7 @@ mod injected {
             // not vacuous: a session left alone for its first trial moves
             if injections.iter().all(|(at, _)| *at > 20.0) {
                 prop_assert!(moves > 0, "the session never moved: the test would prove nothing");
+                prop_assert!(!joint_gate || uploads_with_joints > 0, "no upload carried a joint path");
             }
         }
     }
