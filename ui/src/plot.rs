@@ -122,7 +122,163 @@ pub fn experiment_caption(name: &str, runs: usize, seed: Option<u64>) -> String 
 const CAPTION_PX: u32 = 26;
 
 /// A drawing area of a figure being drawn.
-pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
+pub type Area<'a> = DrawingArea<Png<'a>, Shift>;
+
+pub use png::Png;
+
+/// The PNG backend, in its own module: plotters' backend traits are in scope only here.
+mod png {
+    use plotters::prelude::*;
+    use plotters_backend::{BackendColor, BackendCoord, BackendStyle, BackendTextStyle, DrawingErrorKind, text_anchor};
+
+    /// The PNG backend: plotters' `BitMapBackend` for everything but text, which it draws
+    /// with each glyph at its own left side bearing. (plotters 0.3.7's ab_glyph text drops the
+    /// bearing, `px_bounds().min.x`, so glyphs start at the pen position and the spacing of
+    /// every label is uneven: "att empts"; and it truncates the glyph's top towards zero,
+    /// which lifts some glyphs by a pixel: "poᵘring".) The baseline is half the font size
+    /// below the anchor, as in plotters.
+    pub struct Png<'a>(pub(super) BitMapBackend<'a>);
+
+    impl Png<'_> {
+        fn font() -> Option<ab_glyph::FontRef<'static>> {
+            ab_glyph::FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT).ok()
+        }
+    }
+
+    impl DrawingBackend for Png<'_> {
+        type ErrorType = <BitMapBackend<'static> as DrawingBackend>::ErrorType;
+
+        fn get_size(&self) -> (u32, u32) {
+            self.0.get_size()
+        }
+
+        fn ensure_prepared(&mut self) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.ensure_prepared()
+        }
+
+        fn present(&mut self) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.present()
+        }
+
+        fn draw_pixel(&mut self, p: BackendCoord, c: BackendColor) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.draw_pixel(p, c)
+        }
+
+        fn draw_line<S: BackendStyle>(
+            &mut self,
+            from: BackendCoord,
+            to: BackendCoord,
+            style: &S,
+        ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.draw_line(from, to, style)
+        }
+
+        fn draw_rect<S: BackendStyle>(
+            &mut self,
+            a: BackendCoord,
+            b: BackendCoord,
+            style: &S,
+            fill: bool,
+        ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.draw_rect(a, b, style, fill)
+        }
+
+        fn draw_path<S: BackendStyle, I: IntoIterator<Item = BackendCoord>>(
+            &mut self,
+            path: I,
+            style: &S,
+        ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.draw_path(path, style)
+        }
+
+        fn draw_circle<S: BackendStyle>(
+            &mut self,
+            center: BackendCoord,
+            radius: u32,
+            style: &S,
+            fill: bool,
+        ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.draw_circle(center, radius, style, fill)
+        }
+
+        fn fill_polygon<S: BackendStyle, I: IntoIterator<Item = BackendCoord>>(
+            &mut self,
+            vert: I,
+            style: &S,
+        ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.fill_polygon(vert, style)
+        }
+
+        fn blit_bitmap(
+            &mut self,
+            pos: BackendCoord,
+            (w, h): (u32, u32),
+            src: &[u8],
+        ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            self.0.blit_bitmap(pos, (w, h), src)
+        }
+
+        fn draw_text<S: BackendTextStyle>(
+            &mut self,
+            text: &str,
+            style: &S,
+            pos: BackendCoord,
+        ) -> Result<(), DrawingErrorKind<Self::ErrorType>> {
+            use ab_glyph::{Font, ScaleFont};
+            let colour = style.color();
+            let Some(font) = Self::font() else { return self.0.draw_text(text, style, pos) };
+            if colour.alpha == 0.0 {
+                return Ok(());
+            }
+            // the anchor as plotters computes it, from the same layout box
+            let ((min_x, min_y), (max_x, max_y)) =
+                style.layout_box(text).map_err(|e| DrawingErrorKind::FontError(Box::new(e)))?;
+            let (width, height) = (max_x - min_x, max_y - min_y);
+            let dx = match style.anchor().h_pos {
+                text_anchor::HPos::Left => 0,
+                text_anchor::HPos::Right => -width,
+                text_anchor::HPos::Center => -width / 2,
+            };
+            let dy = match style.anchor().v_pos {
+                text_anchor::VPos::Top => 0,
+                text_anchor::VPos::Center => -height / 2,
+                text_anchor::VPos::Bottom => -height,
+            };
+            let trans = style.transform();
+            let (w, h) = self.get_size();
+            let size = style.size() as f32;
+            let scaled = font.as_scaled(size);
+            let mut pen = 0.0_f32;
+            let mut prev = None;
+            let mut pixels = Vec::new();
+            for c in text.chars() {
+                let id = scaled.glyph_id(c);
+                if let Some(p) = prev {
+                    pen += scaled.kern(p, id);
+                }
+                prev = Some(id);
+                let glyph = id.with_scale_and_position(size, ab_glyph::point(pen, 0.0));
+                if let Some(outline) = font.outline_glyph(glyph) {
+                    let bounds = outline.px_bounds();
+                    // px_bounds are whole pixels; truncating `size / 2 + min.y` towards zero
+                    // (as plotters does) lifts glyphs whose box starts one pixel lower
+                    let (gx, gy) = (bounds.min.x as i32, (size / 2.0).floor() as i32 + bounds.min.y as i32);
+                    outline.draw(|x, y, coverage| pixels.push((gx + x as i32, gy + y as i32, coverage)));
+                }
+                pen += scaled.h_advance(id);
+            }
+            for (x, y, coverage) in pixels {
+                let (x, y) = trans.transform(x + dx - min_x, y + dy - min_y);
+                let (x, y) = (pos.0 + x, pos.1 + y);
+                if x >= 0 && x < w as i32 && y >= 0 && y < h as i32 {
+                    let c = BackendColor { alpha: colour.alpha * f64::from(coverage), rgb: colour.rgb };
+                    self.0.draw_pixel((x, y), c)?;
+                }
+            }
+            Ok(())
+        }
+    }
+}
 
 /// Starts a `width × height` PNG at `path` (checked writable first): white, with
 /// `caption` in a strip along the bottom. Returns the root (to `present`) and the area
@@ -130,7 +286,7 @@ pub type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 pub fn figure<'a>(path: &'a Path, (width, height): (u32, u32), caption: &str) -> Result<(Area<'a>, Area<'a>)> {
     init_font();
     ensure_writable(path)?;
-    let root = BitMapBackend::new(path, (width, height + CAPTION_PX)).into_drawing_area();
+    let root = Png(BitMapBackend::new(path, (width, height + CAPTION_PX))).into_drawing_area();
     root.fill(&WHITE).map_err(|e| anyhow!("{e}"))?;
     let (body, foot) = root.split_vertically(height);
     foot.draw(&Text::new(caption.to_string(), (10, 6), ("sans-serif", 13).into_font().color(&RGBColor(90, 90, 90))))
@@ -308,5 +464,43 @@ mod tests {
         assert_eq!(super::tick(&-1.0), "-1");
         assert_eq!(super::tick(&-0.0), "0");
         assert_eq!(super::tick(&-1e-17), "0");
+    }
+
+    /// Columns and rows with ink in an RGB buffer of width `w` (dark: any channel < 128).
+    fn ink(buf: &[u8], w: usize) -> Vec<(usize, usize)> {
+        buf.chunks(3).enumerate().filter(|(_, p)| p.iter().any(|c| *c < 128)).map(|(i, _)| (i % w, i / w)).collect()
+    }
+
+    fn draw(text: &str, size: f64) -> Vec<(usize, usize)> {
+        use plotters::prelude::*;
+        super::init_font();
+        let (w, h) = (200u32, 40u32);
+        let mut buf = vec![255u8; (w * h * 3) as usize];
+        {
+            let root = super::Png(BitMapBackend::with_buffer(&mut buf, (w, h))).into_drawing_area();
+            root.draw(&Text::new(text.to_string(), (50, 10), ("sans-serif", size).into_font().color(&BLACK))).unwrap();
+            root.present().unwrap();
+        }
+        ink(&buf, w as usize)
+    }
+
+    #[test]
+    fn png_text_keeps_each_glyphs_side_bearing_and_baseline() {
+        use ab_glyph::{Font, ScaleFont};
+        let font = ab_glyph::FontRef::try_from_slice(epaint_default_fonts::UBUNTU_LIGHT).unwrap();
+        let scaled = font.as_scaled(15.0);
+        // a glyph with a left side bearing starts that far right of the pen
+        let l = draw("l", 15.0);
+        let lsb = font.outline_glyph(scaled.scaled_glyph('l')).unwrap().px_bounds().min.x as usize;
+        assert!(lsb >= 1);
+        assert_eq!(l.iter().map(|p| p.0).min(), Some(50 + lsb), "'l' drawn at its bearing");
+        // 'n' and 'u' stand on one baseline and reach one x-height
+        let nu = draw("nu", 15.0);
+        let split = 50 + scaled.h_advance(scaled.glyph_id('n')) as usize;
+        let rows = |left: bool| {
+            let r: Vec<usize> = nu.iter().filter(|p| (p.0 < split) == left).map(|p| p.1).collect();
+            (r.iter().min().copied(), r.iter().max().copied())
+        };
+        assert_eq!(rows(true), rows(false), "n and u on one line");
     }
 }

@@ -99,15 +99,28 @@ pub fn trajectory_plots(ui: &mut Ui, view: &SessionView, height: f32) {
     let col = |t: &pourlab::session::safety::Trajectory, i: usize| -> Vec<[f64; 2]> {
         t.samples.iter().map(|s| [s[0], s[i]]).collect()
     };
+    // one legend for the three plots, above them: a legend inside a plot covers its curves
+    let purple = Color32::from_rgb(160, 90, 200);
+    let legend = ui.horizontal_wrapped(|ui| {
+        if let Some(init) = &view.initial {
+            ui.colored_label(ORANGE, format!("— initial (trial {})", init.trial + 1));
+        }
+        if let Some(t) = &view.trial {
+            ui.colored_label(BLUE, format!("— current (trial {})", t.index + 1));
+        }
+        if let Some(best) = &view.best {
+            ui.colored_label(
+                GREEN,
+                format!("— best (trial {}, {:.1} g)", best.trial + 1, best.cost_g.unwrap_or(f64::NAN)),
+            );
+        }
+        ui.colored_label(purple, "— tilt check 5π/8, - - its final part");
+        ui.colored_label(RED, "- - φ limit");
+    });
+    let height = height - legend.response.rect.height() - 4.0;
     let link = egui::Id::unique("traj-link");
     for (i, (name, unit)) in [("y", "m"), ("z", "m"), ("φ", "rad")].into_iter().enumerate() {
-        let mut plot = Plot::new(("traj", i)).height(height / 3.0 - 4.0);
-        if i == 0 {
-            plot = plot.legend(Legend::default().position(egui_plot::Corner::RightBottom).background_alpha(0.6));
-        }
-        if i == 2 {
-            plot = plot.legend(Legend::default().position(egui_plot::Corner::RightBottom).background_alpha(0.6));
-        }
+        let plot = Plot::new(("traj", i)).height(height / 3.0 - 4.0);
         plot.link_axis(link, [true, false])
             .link_cursor(link, [true, false])
             .y_axis_label(format!("{name} [{unit}]"))
