@@ -2,7 +2,7 @@
 //! Nothing here computes what the view model already gives.
 
 use eframe::egui::{self, Color32, Pos2, Rect, Shape, Stroke, Ui, Vec2};
-use egui_plot::{Arrows, HLine, Heatmap, Legend, Line, MarkerShape, Plot, PlotPoint, Points, VLine};
+use egui_plot::{Arrows, HLine, Heatmap, Line, MarkerShape, Plot, PlotPoint, Points, VLine};
 use pourlab::session::view::{CostPoint, FieldView, SessionView};
 
 use crate::front;
@@ -18,6 +18,19 @@ pub const ORANGE: Color32 = Color32::from_rgb(230, 140, 30);
 /// The best trial.
 pub const GREEN: Color32 = Color32::from_rgb(40, 160, 80);
 
+/// A legend as a row of coloured labels above a plot (a legend inside a plot covers its
+/// data); returns the height it took.
+fn legend_above(ui: &mut Ui, items: &[(Color32, String)]) -> f32 {
+    ui.horizontal_wrapped(|ui| {
+        for (colour, label) in items {
+            ui.colored_label(*colour, label);
+        }
+    })
+    .response
+    .rect
+    .height()
+}
+
 /// The cost per trial: exploration as a line broken at gaps (a single trial between gaps
 /// as a dot), noise-free test trials as red dots, gaps as grey crosses on the axis, epoch
 /// boundaries as vertical lines; hovering shows the trial's numbers. `compare` overlays
@@ -25,9 +38,21 @@ pub const GREEN: Color32 = Color32::from_rgb(40, 160, 80);
 pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<CostPoint>)>, height: f32) {
     let costs = view.costs.clone();
     let hover = costs.clone();
+    let fault_colour = Color32::from_rgb(230, 160, 0);
+    let mut items = vec![(BLUE, "— exploration".to_string()), (RED, "• test (noise-free)".to_string())];
+    if costs.iter().any(|c| c.cost_g.is_none()) {
+        items.push((GREY, "× gap (rejected / skipped)".into()));
+    }
+    if !view.fault_marks().is_empty() {
+        items.push((fault_colour, "• trial with faults".into()));
+    }
+    items.push((Color32::from_gray(190), "| epoch end".into()));
+    if let Some((name, _)) = compare {
+        items.push((ORANGE, format!("- - compare: {name}")));
+    }
+    let height = height - legend_above(ui, &items) - 4.0;
     Plot::new("cost")
         .height(height)
-        .legend(Legend::default().position(egui_plot::Corner::RightTop).background_alpha(0.6))
         .x_axis_label("trial")
         .y_axis_label("spilled [g]")
         .include_y(0.0)
@@ -72,7 +97,7 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
             if !faults.is_empty() {
                 p.points(
                     Points::new("trial with faults", faults)
-                        .color(Color32::from_rgb(230, 160, 0))
+                        .color(fault_colour)
                         .shape(MarkerShape::Diamond)
                         .radius(6.0),
                 );
@@ -99,25 +124,21 @@ pub fn trajectory_plots(ui: &mut Ui, view: &SessionView, height: f32) {
     let col = |t: &pourlab::session::safety::Trajectory, i: usize| -> Vec<[f64; 2]> {
         t.samples.iter().map(|s| [s[0], s[i]]).collect()
     };
-    // one legend for the three plots, above them: a legend inside a plot covers its curves
+    // one legend for the three plots, above them
     let purple = Color32::from_rgb(160, 90, 200);
-    let legend = ui.horizontal_wrapped(|ui| {
-        if let Some(init) = &view.initial {
-            ui.colored_label(ORANGE, format!("— initial (trial {})", init.trial + 1));
-        }
-        if let Some(t) = &view.trial {
-            ui.colored_label(BLUE, format!("— current (trial {})", t.index + 1));
-        }
-        if let Some(best) = &view.best {
-            ui.colored_label(
-                GREEN,
-                format!("— best (trial {}, {:.1} g)", best.trial + 1, best.cost_g.unwrap_or(f64::NAN)),
-            );
-        }
-        ui.colored_label(purple, "— tilt check 5π/8, - - its final part");
-        ui.colored_label(RED, "- - φ limit");
-    });
-    let height = height - legend.response.rect.height() - 4.0;
+    let mut items = Vec::new();
+    if let Some(init) = &view.initial {
+        items.push((ORANGE, format!("— initial (trial {})", init.trial + 1)));
+    }
+    if let Some(t) = &view.trial {
+        items.push((BLUE, format!("— current (trial {})", t.index + 1)));
+    }
+    if let Some(best) = &view.best {
+        items.push((GREEN, format!("— best (trial {}, {:.1} g)", best.trial + 1, best.cost_g.unwrap_or(f64::NAN))));
+    }
+    items.push((purple, "— tilt check 5π/8, - - its final part".into()));
+    items.push((RED, "- - φ limit".into()));
+    let height = height - legend_above(ui, &items) - 4.0;
     let link = egui::Id::unique("traj-link");
     for (i, (name, unit)) in [("y", "m"), ("z", "m"), ("φ", "rad")].into_iter().enumerate() {
         let plot = Plot::new(("traj", i)).height(height / 3.0 - 4.0);
@@ -175,13 +196,17 @@ pub fn value_field_plot(ui: &mut Ui, view: &SessionView, height: f32) {
     };
     let path: Vec<[f64; 2]> = view.goals.iter().map(|g| [g.goal[0], g.goal[1]]).collect();
     let current = view.learner.current_goal.clone();
-    Plot::new("field")
-        .height(height)
-        .data_aspect(1.0)
-        .legend(Legend::default().position(egui_plot::Corner::RightBottom).background_alpha(0.6))
-        .x_axis_label(field.x_label)
-        .y_axis_label(field.y_label)
-        .show(ui, |p| {
+    let items = [
+        // the arrows' navy is unreadable as text on the dark panel: a lighter blue
+        (Color32::from_rgb(120, 150, 220), "— grad V (dark arrows)".to_string()),
+        (ORANGE, "— goals tried".into()),
+        (RED, "• current goal".into()),
+        (GREEN, "• best goal".into()),
+    ];
+    let height = height - legend_above(ui, &items) - 4.0;
+    Plot::new("field").height(height).data_aspect(1.0).x_axis_label(field.x_label).y_axis_label(field.y_label).show(
+        ui,
+        |p| {
             p.heatmap(heatmap(&field));
             let (o, t): (Vec<[f64; 2]>, Vec<[f64; 2]>) = field.arrows.iter().copied().unzip();
             p.arrows(Arrows::new("grad V", o, t).color(Color32::from_rgb(20, 40, 90)));
@@ -196,7 +221,8 @@ pub fn value_field_plot(ui: &mut Ui, view: &SessionView, height: f32) {
             }
             let b = view.learner.best_goal;
             p.points(Points::new("best goal", vec![[b[0], b[1]]]).color(GREEN).radius(5.0).shape(MarkerShape::Square));
-        });
+        },
+    );
 }
 
 /// The value function's colours, low to high: the lowest is a grey-blue, not the plot's
