@@ -258,6 +258,21 @@ fn context(endpoint: &Endpoint, step: &str, e: impl fmt::Display, kind: io::Erro
     io::Error::new(kind, format!("{endpoint}: {step}: {e}"))
 }
 
+/// Resolves `addr` and connects to the first of its addresses that answers within
+/// `timeout` (each tried in turn); the error is the last address's, or `NotFound` when it
+/// resolves to none. The one TCP connect of the drivers (scale links and the bridge
+/// client).
+pub fn connect_tcp(addr: &str, timeout: Duration) -> io::Result<TcpStream> {
+    let mut last = io::Error::new(io::ErrorKind::NotFound, format!("`{addr}` resolves to no address"));
+    for a in addr.to_socket_addrs()? {
+        match TcpStream::connect_timeout(&a, timeout) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = io::Error::new(e.kind(), format!("{a}: {e}")),
+        }
+    }
+    Err(last)
+}
+
 /// Opens `endpoint`. Reads on the link return `TimedOut` or `WouldBlock` after
 /// `read_timeout` without data. Errors name the endpoint.
 pub fn open(endpoint: &Endpoint, read_timeout: Duration) -> io::Result<Box<dyn Link>> {
@@ -269,28 +284,15 @@ pub fn open(endpoint: &Endpoint, read_timeout: Duration) -> io::Result<Box<dyn L
     }
     match endpoint {
         Endpoint::Tcp { addr } => {
-            let addrs: Vec<_> = addr
-                .to_socket_addrs()
-                .map_err(|e| context(endpoint, "cannot resolve the address", &e, e.kind()))?
-                .collect();
-            let mut last = None;
-            for a in &addrs {
-                match TcpStream::connect_timeout(a, Duration::from_secs_f64(CONNECT_TIMEOUT_S)) {
-                    Ok(stream) => {
-                        let setup = |s: &TcpStream| -> io::Result<()> {
-                            s.set_read_timeout(Some(read_timeout))?;
-                            s.set_write_timeout(Some(Duration::from_secs_f64(WRITE_TIMEOUT_S)))?;
-                            s.set_nodelay(true)
-                        };
-                        setup(&stream).map_err(|e| context(endpoint, "cannot set up the connection", &e, e.kind()))?;
-                        return Ok(Box::new(stream));
-                    }
-                    Err(e) => last = Some(context(endpoint, &format!("cannot connect to {a}"), &e, e.kind())),
-                }
-            }
-            Err(last.unwrap_or_else(|| {
-                context(endpoint, "cannot resolve the address", "no address found", io::ErrorKind::NotFound)
-            }))
+            let stream = connect_tcp(addr, Duration::from_secs_f64(CONNECT_TIMEOUT_S))
+                .map_err(|e| context(endpoint, "cannot connect", &e, e.kind()))?;
+            let setup = |s: &TcpStream| -> io::Result<()> {
+                s.set_read_timeout(Some(read_timeout))?;
+                s.set_write_timeout(Some(Duration::from_secs_f64(WRITE_TIMEOUT_S)))?;
+                s.set_nodelay(true)
+            };
+            setup(&stream).map_err(|e| context(endpoint, "cannot set up the connection", &e, e.kind()))?;
+            Ok(Box::new(stream))
         }
         Endpoint::Serial { path, settings } => {
             settings.validate().map_err(|e| context(endpoint, "bad settings", e, io::ErrorKind::InvalidInput))?;
