@@ -1,5 +1,8 @@
 //! Core benchmarks: `cargo bench -p pourlab`.
 
+// a benchmark of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use criterion::{Criterion, criterion_group, criterion_main};
 use pourlab::task::{Evaluator, PourTask, TrialShape};
 use std::hint::black_box;

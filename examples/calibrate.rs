@@ -10,6 +10,9 @@
 //! Keys: y0 z0 gy gz gphi neck glass radius rim dir bottle. This is how the defaults in
 //! `pourlab::pouring` / `pourlab::task` were chosen (README, "Pouring model geometry").
 
+// an example of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::rng;
 use pourlab::task::{Evaluator, PourTask, TrialShape};
 

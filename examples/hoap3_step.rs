@@ -8,6 +8,9 @@
 //! single-experiment reading of "the rewards starting with the 3rd trial were always
 //! high". `cargo run --release --example hoap3_step` (README, "Results").
 
+// an example of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::dmp::Order;
 use pourlab::experiments::hoap3::{self, PlaneConfig, UniformDemo};
 

@@ -7,6 +7,9 @@
 //!
 //! `cargo run --release --example joint_gate -- [runs]`
 
+// an example of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::experiments::robot::{self, RobotPanel};
 use pourlab::kinematics::ArmModel;
 use pourlab::session::record::TrialStatus;

@@ -9,6 +9,9 @@
 //! be given as a RON `ShapeConfig` and epoch count instead: `cargo run --release --example
 //! learner_seeds -- 'Pi2Cma((sigma: 30))' 9 1,2`.
 
+// an example of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::experiments::learning::{self, RunResult};
 use pourlab::experiments::summary;
 use pourlab::learn::schedule::{ScheduleConfig, ShapeConfig};

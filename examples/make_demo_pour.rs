@@ -17,6 +17,9 @@
 //!
 //! Run: `cargo run --example make_demo_pour > sessions/demo-pour.csv`.
 
+// an example of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::rng;
 
 fn min_jerk(u: f64) -> f64 {

@@ -7,6 +7,9 @@
 //! runs end ≤ 0.5.
 //! `cargo run --release --example nac_scale` (README, "Results").
 
+// an example of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::experiments::{learning, summary};
 use pourlab::learn::nac::{NacConfig, NacFisher};
 use pourlab::learn::schedule::{ScheduleConfig, ShapeConfig};

@@ -2,6 +2,9 @@
 //! `examples/make_demo_pour.rs`) fitted third order with global regression reproduces the
 //! recorded pour, also when rolled out as the second phase of the two-phase trial.
 
+// a test of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::dmp::{DmpState, Order};
 use pourlab::experiments::hoap3::{UniformDemo, phase_params, pour_movement};
 use pourlab::lfd;

@@ -1,5 +1,8 @@
 //! Invariant: the core crate depends on no UI, terminal, serial or network crate.
 
+// a test of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use std::process::Command;
 
 const FORBIDDEN: &[&str] = &[

@@ -3,6 +3,9 @@
 //! hand, the Jacobian against finite differences, inverse-kinematics round trips, and the
 //! reach over a box around the task's workspace.
 
+// a test of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use nalgebra::{Isometry3, Matrix4, Vector3};
 use pourlab::kinematics::{ArmModel, JOINTS, Joints, Placement};
 use pourlab::rng;

@@ -4,6 +4,9 @@
 //! uploaded to the robot) — and that, with it, NAC's natural gradient points towards the
 //! optimum of a problem whose optimum is known.
 
+// a test of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::dmp::{Basis, DmpParams, DmpState, Rollout};
 use pourlab::learn::nac::{Nac, NacConfig, NacFisher};
 use pourlab::learn::schedule::{Mode, Schedule, ScheduleConfig, ShapeConfig, Stage, TrialPlan};

@@ -24,6 +24,8 @@
 //! good trajectory passes" direction is really exercised; `check_allocates_only_the_violation_list`
 //! counts allocations with a counting global allocator.
 
+// a test of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
 // The oracle is written as plain indexed loops, and as `!(a <= b)` so that NaN counts as
 // a violation, on purpose.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]

@@ -1,5 +1,8 @@
 //! The RON session file: round trip, previous format version, bad files.
 
+// a test of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::file::{FORMAT_VERSION, FileError, SessionFile};
 use pourlab::session::machine::{Session, State};

@@ -1,6 +1,9 @@
 //! Strict input: a misspelt field in a file a person writes is an
 //! error that names it, its line and the closest known field — never a silent default.
 
+// a test of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
 use pourlab::session::SessionConfig;
 use pourlab::session::file::{FileError, SessionFile};
 
