@@ -28,6 +28,7 @@ use thiserror::Error;
 
 use super::config::{FlaggedPolicy, SessionConfig};
 use super::fault::{FaultKind, LinkCause};
+use super::field::FieldCache;
 use super::protocol::{
     Action, Answer, Command, Event, GivenUp, Motion, Notice, OperatorEvent, Prompt, PromptId, PromptKind, ReadMode,
     RefusedBy, RequestId, RobotCommand, RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
@@ -39,7 +40,6 @@ use super::record::{
 use super::safety::{self, Pose, SafeTrajectory, Trajectory};
 use super::timer::{Timer, TimerTable};
 use super::trajectory::{Fnv, PourPrediction, trajectory_of};
-use super::view::FieldCache;
 use crate::error::ParamError;
 use crate::kinematics::JointPath;
 use crate::learn::ShapeLearner;

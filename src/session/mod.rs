@@ -27,6 +27,7 @@
 
 pub mod config;
 pub mod fault;
+pub mod field;
 pub mod file;
 pub mod machine;
 pub mod protocol;

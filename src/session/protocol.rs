@@ -13,8 +13,41 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 
 use super::fault::{FaultKind, LinkCause};
-use super::record::Flag;
 use super::safety::{Pose, SafeTrajectory};
+
+/// Why a reading was flagged.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Flag {
+    /// Below the zero threshold although the glass is on the scale.
+    Zero,
+    /// Negative.
+    Negative,
+    /// More than the fill plus tolerance.
+    AboveFill,
+    /// Not reported stable.
+    Unstable,
+    /// Differs from an earlier reading of the same trial by more than the tolerance.
+    Inconsistent,
+    /// The scale reported overload (`S +`).
+    Overload,
+    /// The scale reported underload (`S -`).
+    Underload,
+}
+
+impl Flag {
+    /// A short word for UIs and logs.
+    pub fn word(self) -> &'static str {
+        match self {
+            Flag::Zero => "zero",
+            Flag::Negative => "negative",
+            Flag::AboveFill => "above fill",
+            Flag::Unstable => "unstable",
+            Flag::Inconsistent => "inconsistent",
+            Flag::Overload => "overload",
+            Flag::Underload => "underload",
+        }
+    }
+}
 
 /// Id of a device or shell request; its reply carries the same id.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
