@@ -169,6 +169,9 @@ pub struct CostPoint {
     pub status: TrialStatus,
     /// Faults recorded in it (each retried or decided before the trial ended).
     pub faults: usize,
+    /// Readings of it that were not taken: flagged (a false zero, unstable, …) or failed
+    /// (timeout, error), each read again or rejected.
+    pub refused_readings: usize,
 }
 
 /// The test cost of an epoch.
@@ -234,6 +237,16 @@ impl SessionView {
     /// or 0 for a gap), one per trial that met a fault.
     pub fn fault_marks(&self) -> Vec<(f64, f64)> {
         self.costs.iter().filter(|c| c.faults > 0).map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(0.0))).collect()
+    }
+
+    /// Where to mark trials with refused readings (flagged or failed, read again or
+    /// rejected) on the cost curve: (trial number from 1, its cost or 0 for a gap).
+    pub fn refused_reading_marks(&self) -> Vec<(f64, f64)> {
+        self.costs
+            .iter()
+            .filter(|c| c.refused_readings > 0)
+            .map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(0.0)))
+            .collect()
     }
 }
 
@@ -397,6 +410,7 @@ impl Session {
                 test: t.stage == Some(Stage::Test),
                 status: t.status,
                 faults: t.faults.len(),
+                refused_readings: t.readings.iter().filter(|r| r.grams.is_none() || !r.flags.is_empty()).count(),
             })
             .collect();
         let epoch_tests = self

@@ -301,12 +301,25 @@ fn cost_chart(f: &mut Frame, view: &SessionView, area: Rect) {
                 .data(&faults),
         );
     }
+    let refused = view.refused_reading_marks();
+    if !refused.is_empty() {
+        ds.push(
+            Dataset::default()
+                .marker(Marker::Dot)
+                .graph_type(GraphType::Scatter)
+                .style(Style::new().fg(Color::Magenta))
+                .data(&refused),
+        );
+    }
     let mut title = match gaps.len() {
         0 => " spilled per trial [g] · red: test".to_string(),
         n => format!(" spilled per trial [g] · red: test · grey: {n} gap{}", if n == 1 { "" } else { "s" }),
     };
     if !faults.is_empty() {
         title.push_str(&format!(" · yellow: {} with faults", faults.len()));
+    }
+    if !refused.is_empty() {
+        title.push_str(&format!(" · magenta: {} with refused readings", refused.len()));
     }
     title.push(' ');
     let chart = Chart::new(ds)

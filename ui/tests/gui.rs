@@ -228,6 +228,11 @@ fn a_replay_names_the_fault_and_offers_nothing_live() {
     h.get_by_label(&line);
     assert!(v.log.iter().any(|l| l.text.contains("servo alarm")), "the log of the record names it");
     h.get_by_label("replay: no devices, nothing moves");
+    // the curve marks the trial with the fault and the trials whose readings were refused
+    assert_eq!(v.fault_marks().len(), 1);
+    assert_eq!(v.refused_reading_marks().iter().map(|m| m.0).collect::<Vec<_>>(), vec![1.0, 5.0], "false zeros");
+    h.get_by_label("• trial with faults");
+    h.get_by_label("o reading refused (read again or rejected)");
     for live in ["E-STOP", "reset e-stop", "accept reading", "enter reading", "arm", "scale", "operator"] {
         assert!(h.query_by_label(live).is_none(), "`{live}` is shown in a replay");
     }

@@ -301,6 +301,8 @@ fn a_replay_names_the_faults_logs_the_record_and_marks_the_curve() {
     let text = format!("{}", screen(&app, 160, 44).backend());
     assert!(text.contains("FAULT robot fault at"), "the fault is named on the panel: {text}");
     assert!(text.contains("with faults"), "the curve's title counts the trials with faults: {text}");
+    assert_eq!(view.refused_reading_marks().len(), 2, "two false zeros so far");
+    assert!(text.contains("magenta: 2 with refused readings"), "and those with refused readings: {text}");
 }
 
 /// A session with the PA-10 model in its gate: the hardware panel shows each joint's sweep

@@ -46,6 +46,10 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
     if !view.fault_marks().is_empty() {
         items.push((fault_colour, "• trial with faults".into()));
     }
+    let reading_colour = Color32::from_rgb(170, 110, 220);
+    if !view.refused_reading_marks().is_empty() {
+        items.push((reading_colour, "o reading refused (read again or rejected)".into()));
+    }
     items.push((Color32::from_gray(190), "| epoch end".into()));
     if let Some((name, _)) = compare {
         items.push((ORANGE, format!("- - compare: {name}")));
@@ -100,6 +104,16 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
                         .color(fault_colour)
                         .shape(MarkerShape::Diamond)
                         .radius(6.0),
+                );
+            }
+            let refused: Vec<[f64; 2]> = view.refused_reading_marks().into_iter().map(|(x, y)| [x, y]).collect();
+            if !refused.is_empty() {
+                p.points(
+                    Points::new("reading refused", refused)
+                        .color(reading_colour)
+                        .shape(MarkerShape::Circle)
+                        .filled(false)
+                        .radius(8.0),
                 );
             }
             for e in &view.epoch_tests {
