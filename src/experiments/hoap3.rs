@@ -331,6 +331,55 @@ impl Contour {
         }
         best
     }
+
+    /// The iso-line of the reward at `level` as line segments, by marching squares
+    /// (Lorensen & Cline 1987, in 2-D): in every grid cell, the points where the level
+    /// crosses an edge (linear interpolation between the corners) joined in pairs; a
+    /// saddle cell (opposite corners on the same side) is split by the cell's mean.
+    pub fn iso_line(&self, level: f64) -> Vec<[[f64; 2]; 2]> {
+        let (nx, ny) = (self.xs.len(), self.ys.len());
+        let mut out = Vec::new();
+        if nx < 2 || ny < 2 || self.rewards.len() != nx * ny {
+            return out;
+        }
+        let r = |i: usize, j: usize| self.rewards[j * nx + i];
+        for j in 0..ny - 1 {
+            for i in 0..nx - 1 {
+                // corners counter-clockwise from the lower left
+                let c = [(i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)];
+                let v = c.map(|(a, b)| r(a, b));
+                if v.iter().any(|x| !x.is_finite()) {
+                    continue;
+                }
+                let p = c.map(|(a, b)| [self.xs[a], self.ys[b]]);
+                let mut cross = Vec::with_capacity(4);
+                for e in 0..4 {
+                    let (a, b) = (e, (e + 1) % 4);
+                    if (v[a] < level) != (v[b] < level) {
+                        let t = (level - v[a]) / (v[b] - v[a]);
+                        cross.push([p[a][0] + t * (p[b][0] - p[a][0]), p[a][1] + t * (p[b][1] - p[a][1])]);
+                    }
+                }
+                match cross.len() {
+                    2 => out.push([cross[0], cross[1]]),
+                    4 => {
+                        // a saddle: the mean decides which corners the high region joins
+                        let centre_high = v.iter().sum::<f64>() / 4.0 >= level;
+                        let corner0_high = v[0] >= level;
+                        if centre_high == corner0_high {
+                            out.push([cross[0], cross[1]]);
+                            out.push([cross[2], cross[3]]);
+                        } else {
+                            out.push([cross[0], cross[3]]);
+                            out.push([cross[1], cross[2]]);
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        out
+    }
 }
 
 /// Samples the reward on an `n0 × n1` grid spanning the plane's ranges.
@@ -348,4 +397,34 @@ pub fn contour(cfg: &PlaneConfig, pour: &PourMovement, n0: usize, n1: usize) -> 
         }
     }
     Ok(Contour { xs, ys, rewards })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_iso_line_of_a_cone_is_a_closed_ring_at_its_radius() {
+        // reward 1 − r on a grid over [−1, 1]²: the 0.47 line is the circle r = 0.53 (a
+        // radius through no grid point)
+        let n = 41;
+        let xs: Vec<f64> = (0..n).map(|i| -1.0 + 2.0 * i as f64 / (n - 1) as f64).collect();
+        let rewards: Vec<f64> = (0..n * n).map(|k| 1.0 - xs[k % n].hypot(xs[k / n])).collect();
+        let c = Contour { xs: xs.clone(), ys: xs, rewards };
+        let segs = c.iso_line(0.47);
+        assert!(segs.len() > 20);
+        for s in &segs {
+            for p in s {
+                assert!((p[0].hypot(p[1]) - 0.53).abs() < 0.01, "{p:?}");
+            }
+        }
+        // closed: every end point is the end point of another segment too
+        let ends: Vec<[f64; 2]> = segs.iter().flatten().copied().collect();
+        for p in &ends {
+            let same = ends.iter().filter(|q| (q[0] - p[0]).abs() < 1e-12 && (q[1] - p[1]).abs() < 1e-12).count();
+            assert_eq!(same, 2, "{p:?}");
+        }
+        // above the top, nothing
+        assert!(c.iso_line(1.5).is_empty());
+    }
 }

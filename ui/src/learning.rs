@@ -460,7 +460,10 @@ pub fn hoap3(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let names = [("HOAP-3 plane (eq. 13)", "x [m]", "y [m]"), ("PA-10 at fixed x", "y [m]", "z [m]")];
     let fields: Vec<FieldPanel<'_>> = (0..2)
         .map(|p| FieldPanel {
-            title: format!("{}: reward sampled on a grid, goals tried in run 0, final grad V", names[p].0),
+            title: format!(
+                "{}: reward sampled on a grid with its contours, goals tried in run 0, final grad V",
+                names[p].0
+            ),
             x_label: names[p].1,
             y_label: names[p].2,
             contour: &contours[p],
@@ -505,7 +508,10 @@ struct FieldPanel<'a> {
     vfa: Option<&'a pourlab::learn::vfa::Vfa>,
 }
 
-/// The reward sampled on a grid (filled cells, colour bar) under the exploratory paths,
+/// Reward levels of the contour lines and their grey.
+const CONTOUR_LEVELS: [(f64, u8); 3] = [(0.25, 150), (0.5, 100), (0.75, 50)];
+
+/// The reward sampled on a grid (filled cells, colour bar, contour lines) under the exploratory paths,
 /// the start goal and the best sampled point, and the final value-function gradient
 /// (arrows with heads), as Humanoids Fig. 5A / 6A / 7.
 fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> Result<()> {
@@ -548,6 +554,17 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
                 Rectangle::new([(x - dx / 2.0, y - dy / 2.0), (x + dx / 2.0, y + dy / 2.0)], colour(*r).filled())
             }))
             .map_err(|e| anyhow!("{e}"))?;
+        // reward contours at 0.25, 0.5 and 0.75 (thin, darker for higher rewards)
+        for (level, grey) in CONTOUR_LEVELS {
+            let style = RGBColor(grey, grey, grey).stroke_width(1);
+            chart
+                .draw_series(
+                    c.iso_line(level)
+                        .into_iter()
+                        .map(|[a, b]| PathElement::new(vec![(a[0], a[1]), (b[0], b[1])], style)),
+                )
+                .map_err(|e| anyhow!("{e}"))?;
+        }
         let Some(vfa) = p.vfa else { continue };
         let field = pourlab::session::view::FieldView::of(vfa, 20, None);
         // where V is 0 the learner has not been (σ_V is 2 cm): a faint cross, no arrow
@@ -603,6 +620,7 @@ fn contour_field_png(path: &Path, panels: &[FieldPanel<'_>], caption: &str) -> R
     draw_legend(
         &legend,
         &[
+            LegendEntry { label: "reward 0.25 / 0.5 / 0.75", color: RGBColor(90, 90, 90), mark: Mark::Line },
             LegendEntry { label: "goals tried (run 0)", color: COLORS[1], mark: Mark::Line },
             LegendEntry { label: "grad V (final)", color: BLACK, mark: Mark::Line },
             LegendEntry { label: "V ≈ 0: not explored", color: RGBColor(150, 150, 150), mark: Mark::Dots },
