@@ -487,6 +487,14 @@ impl ClientCore {
         if let Some(p) = self.last_pose {
             let _ = write!(s, "; arm at y {:.4} m, z {:.4} m, phi {:.4} rad", p.y_m, p.z_m, p.phi_rad);
         }
+        if let Some(q) = self.joints {
+            let joints: Vec<String> = pourlab::kinematics::JOINT_NAMES
+                .iter()
+                .zip(q)
+                .map(|(n, v)| format!("{n} {:.1}°", v.to_degrees()))
+                .collect();
+            let _ = write!(s, "; joints {}", joints.join(" "));
+        }
         let st = &self.stats;
         let _ = write!(s, "; {} connection(s)", st.connections);
         for (n, what) in [

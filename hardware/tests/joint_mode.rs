@@ -135,6 +135,8 @@ fn a_client_with_an_arm_model_uploads_the_checked_joints_and_the_bridge_executes
     assert!(p.wire[0].starts_with("HELLO ") && p.wire[0].ends_with(" 2"), "{:?}", p.wire[0]);
     assert_eq!(p.client.protocol_version(), 2);
     assert!(p.client.describe().contains("protocol 2, joints"), "{}", p.client.describe());
+    // the hardware panels' devices line shows the arm's joints as the bridge reports them
+    assert!(p.client.describe().contains("; joints S1 "), "{}", p.client.describe());
     // the bridge's joints at the start pose came with its STATE
     let at_start = p.client.joints().expect("JOINTS after STATE");
     let (neck, _) = neck_by_table(&at_start);
