@@ -25,6 +25,10 @@ enum Template {
     Scale(u8, f64, bool),
     Saved(bool, bool),
     Deadline,
+    /// What a well-behaved set-up does next (see [`progress`]): mixed in, so that random
+    /// sessions get as far as motion and the properties below are tested where they
+    /// matter.
+    Progress,
 }
 
 fn template() -> impl Strategy<Value = Template> {
@@ -46,7 +50,54 @@ fn template() -> impl Strategy<Value = Template> {
             .prop_map(|(k, g, r)| Template::Scale(k, g, r)),
         (any::<bool>(), any::<bool>()).prop_map(|(ok, r)| Template::Saved(ok, r)),
         Just(Template::Deadline),
+        Just(Template::Progress),
+        Just(Template::Progress),
+        Just(Template::Progress),
+        Just(Template::Progress),
     ]
+}
+
+/// What the devices, the shell and the operator of a well-behaved set-up would send the
+/// session next: the reply its request in flight waits for (the save, the tare, the
+/// reading, the upload's acceptance, the start, the motion's end at the trajectory's end
+/// pose), the arm's connection and `READY`, the first answer a prompt allows, a start.
+fn progress(s: &Session, upload_accepted: bool, started: bool) -> Event {
+    let pose = Pose::new(-0.18, 0.10, 0.0);
+    if let Some(id) = s.save_request() {
+        return Event::Shell(ShellEvent::Saved { id });
+    }
+    if let Some(id) = s.scale_request() {
+        return Event::Scale(match s.state() {
+            State::Taring => ScaleEvent::Tared { id, tare_g: 150.0 },
+            _ => ScaleEvent::Reading { id, grams: 60.0, stable: true, mode: ReadMode::Stable },
+        });
+    }
+    if let Some(id) = s.robot_request() {
+        let end = match s.state() {
+            State::Returning => s.trajectory().map(|t| t.first_pose()),
+            _ => s.trajectory().map(|t| t.last_pose()),
+        };
+        return Event::Robot(if !upload_accepted {
+            RobotEvent::Accepted { id }
+        } else if !started {
+            RobotEvent::Started { id }
+        } else {
+            RobotEvent::Done { id, pose: end.unwrap_or(pose) }
+        });
+    }
+    if let Some(p) = s.prompt()
+        && let Some(a) = s.actions().into_iter().find(|a| a.is_answer())
+    {
+        return Event::Operator(a.event(Some(p.id), 60.0));
+    }
+    match s.arm() {
+        pourlab::session::machine::ArmState::Disconnected => Event::Robot(RobotEvent::Connected { pose }),
+        pourlab::session::machine::ArmState::Ready { .. } if s.state() == State::Idle => {
+            Event::Operator(OperatorEvent::Start)
+        }
+        pourlab::session::machine::ArmState::Ready { .. } => Event::Deadline,
+        _ => Event::Robot(RobotEvent::Ready),
+    }
 }
 
 /// With an arm model, an uploaded trajectory carries a joint path whose forward kinematics
@@ -77,7 +128,7 @@ fn joints_checked(arm: Option<&ArmModel>, trajectory: &pourlab::session::safety:
     Ok(())
 }
 
-fn build(t: &Template, s: &Session) -> Event {
+fn build(t: &Template, s: &Session, upload_accepted: bool, started: bool) -> Event {
     let wrong = RequestId(987_654);
     let pick = |right: bool, id: Option<RequestId>| if right { id.unwrap_or(wrong) } else { wrong };
     let pose = Pose::new(-0.18, 0.10, 0.0);
@@ -130,6 +181,7 @@ fn build(t: &Template, s: &Session) -> Event {
             })
         }
         Template::Deadline => Event::Deadline,
+        Template::Progress => progress(s, upload_accepted, started),
     }
 }
 
@@ -157,14 +209,30 @@ proptest! {
         let mut connected = false;
         let mut estop = false;
         let mut started: Vec<RequestId> = Vec::new();
+        let mut accepted: Vec<RequestId> = Vec::new();
+        let mut motions = 0;
         for (t, dt) in events {
             now += dt;
-            let e = build(&t, &s);
             let in_flight = s.robot_request();
+            let e = build(
+                &t,
+                &s,
+                in_flight.is_some_and(|id| accepted.contains(&id)),
+                in_flight.is_some_and(|id| started.contains(&id)),
+            );
+            if let Event::Robot(RobotEvent::Accepted { id }) = &e
+                && Some(*id) == in_flight
+            {
+                accepted.push(*id);
+            }
             match &e {
+                // a (re)connection reports the bridge's mode afresh: an e-stop the operator
+                // pressed meanwhile is the client's to send first on the new link (its latch,
+                // `hardware/tests/bridge_client.rs`), and the bridge then reports it
                 Event::Robot(RobotEvent::Connected { .. }) => {
                     connected = true;
                     bridge_ready = false;
+                    estop = false;
                 }
                 Event::Robot(RobotEvent::Ready) => bridge_ready = connected && !estop,
                 Event::Robot(RobotEvent::Fault { id, .. }) if id.is_none() || *id == in_flight => bridge_ready = false,
@@ -194,6 +262,7 @@ proptest! {
                 _ => true,
             };
             let listed = matches!(&e, Event::Operator(op) if s.actions().contains(&op.action()));
+            let before = s.state();
             let r = s.handle(e.clone(), now);
             if let Some(allowed) = expect {
                 prop_assert_eq!(listed, allowed);
@@ -204,7 +273,9 @@ proptest! {
                     prop_assert!(r.as_ref().is_err_and(|e| e.is_refusal()), "{:?} is not in actions() but was taken", e);
                 }
             }
+            // a DONE that ended the motion (the session moved on from it) is its own
             if let Event::Robot(RobotEvent::Done { id, .. }) = &e
+                && before == State::Moving
                 && matches!(s.state(), State::Settling | State::Reading)
             {
                 prop_assert!(started.contains(id), "DONE {id} taken without STARTED");
@@ -213,6 +284,7 @@ proptest! {
             while let Some(c) = s.poll_command() {
                 if c.is_motion() {
                     motion = true;
+                    motions += 1;
                     prop_assert!(bridge_ready, "{c:?} although the bridge has not said READY, after {e:?}");
                 }
                 if let (Command::Scale(pourlab::session::protocol::ScaleCommand::Read { .. }), Event::Robot(RobotEvent::Done { id, .. })) = (&c, &e) {
@@ -236,6 +308,49 @@ proptest! {
             }
             prop_assert!(s.schedule().weights().iter().flatten().all(|w| w.is_finite()));
         }
+    }
+}
+
+/// The generator's `Progress` alone takes a session through all its trials (with and
+/// without the joint gate): the random sessions above get as far as motion, so their
+/// properties are tested where they matter (a generator that never reached motion once
+/// made them pass without testing anything).
+#[test]
+fn progress_alone_runs_a_whole_session() {
+    for joint_gate in [false, true] {
+        let mut cfg = SessionConfig::default();
+        cfg.schedule.epochs = 1;
+        if joint_gate {
+            cfg.safety.arm = Some(Box::new(ArmModel::pa10()));
+        }
+        let mut s = Session::new(cfg).unwrap();
+        let (mut accepted, mut started, mut uploads, mut now) = (Vec::new(), Vec::new(), 0, 0.0);
+        for _ in 0..5000 {
+            now += 1.0;
+            let in_flight = s.robot_request();
+            let e = progress(
+                &s,
+                in_flight.is_some_and(|id| accepted.contains(&id)),
+                in_flight.is_some_and(|id| started.contains(&id)),
+            );
+            match &e {
+                Event::Robot(RobotEvent::Accepted { id }) => accepted.push(*id),
+                Event::Robot(RobotEvent::Started { id }) => started.push(*id),
+                _ => {}
+            }
+            let _ = s.handle(e, now);
+            while let Some(c) = s.poll_command() {
+                if let Command::Robot(RobotCommand::Upload { trajectory, .. }) = &c {
+                    uploads += 1;
+                    assert_eq!(joints_checked(s.config().safety.arm.as_deref(), trajectory), Ok(()));
+                }
+            }
+            if s.state() == State::Finished {
+                break;
+            }
+        }
+        assert_eq!(s.state(), State::Finished, "joint gate {joint_gate}");
+        assert!(uploads >= 8, "{uploads} uploads");
     }
 }
 
