@@ -210,7 +210,6 @@ proptest! {
         let mut estop = false;
         let mut started: Vec<RequestId> = Vec::new();
         let mut accepted: Vec<RequestId> = Vec::new();
-        let mut motions = 0;
         for (t, dt) in events {
             now += dt;
             let in_flight = s.robot_request();
@@ -284,7 +283,6 @@ proptest! {
             while let Some(c) = s.poll_command() {
                 if c.is_motion() {
                     motion = true;
-                    motions += 1;
                     prop_assert!(bridge_ready, "{c:?} although the bridge has not said READY, after {e:?}");
                 }
                 if let (Command::Scale(pourlab::session::protocol::ScaleCommand::Read { .. }), Event::Robot(RobotEvent::Done { id, .. })) = (&c, &e) {
