@@ -236,29 +236,29 @@ pub enum ClientMsg {
     /// `HELLO <id> <version>`: opens the conversation; answered by `WELCOME` or
     /// `ERR <id> VERSION`.
     Hello {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
         /// Protocol version the client speaks.
         version: u32,
     },
     /// `LIMITS <id>`: asks for the bridge's own limits.
     Limits {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `STATE <id>`: asks for the mode and pose.
     State {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `ENABLE <id>`: drives on (from `DISABLED`).
     Enable {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `DISABLE <id>`: drives off (when not moving).
     Disable {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `TRAJ <id> <n> <dt_s> <x_m>`: an upload of `n` samples follows, then `END <id>`.
@@ -304,22 +304,22 @@ pub enum ClientMsg {
     },
     /// `START <id>`: execute the accepted trajectory.
     Start {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `STOP <id>`: controlled stop now; answered by `STOPPED` (also when idle).
     Stop {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `ESTOP <id>`: protective stop; accepted in every state, even before `HELLO`.
     EStop {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `RESET <id>`: reset after a released e-stop; answered by `RELEASED`.
     Reset {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// `HB <seq>`: heartbeat.

@@ -321,7 +321,7 @@ impl TrialOutcome {
 pub struct TrialRecord {
     /// Global index.
     pub index: usize,
-    /// Epoch.
+    /// Epoch of the trial, from 0.
     pub epoch: usize,
     /// Stage.
     pub stage: Stage,

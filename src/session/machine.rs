@@ -373,7 +373,7 @@ pub(super) enum AfterSave {
 /// A trial's trajectory with what the pouring model predicts for it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ShownTrajectory {
-    /// Trial index.
+    /// Index of the trial, from 0 (the operator sees it plus 1).
     pub trial: usize,
     /// The gated trajectory.
     pub trajectory: Arc<Trajectory>,

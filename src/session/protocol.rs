@@ -485,12 +485,12 @@ impl Prompt {
 pub enum PromptKind {
     /// Refill the bottle, empty the glass, then confirm.
     PrepareTrial {
-        /// Trial index.
+        /// Index of the trial, from 0 (the operator sees it plus 1).
         trial: usize,
     },
     /// Decide about a reading: accept, reject, retry, or enter a value.
     DecideReading {
-        /// Trial index.
+        /// Index of the trial, from 0 (the operator sees it plus 1).
         trial: usize,
         /// The reading, if there was one.
         grams: Option<f64>,
@@ -499,7 +499,7 @@ pub enum PromptKind {
     },
     /// A typed value was flagged: confirm it, or choose otherwise.
     ConfirmReading {
-        /// Trial index.
+        /// Index of the trial, from 0 (the operator sees it plus 1).
         trial: usize,
         /// The typed value.
         grams: f64,
@@ -523,7 +523,7 @@ pub enum RobotCommand {
     /// Upload a whole trajectory (validated by the bridge before any motion). Only a
     /// [`SafeTrajectory`] can be uploaded: it exists only after the safety gate passed it.
     Upload {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
         /// What the motion is for.
         motion: Motion,
@@ -532,24 +532,24 @@ pub enum RobotCommand {
     },
     /// Execute the uploaded trajectory.
     Start {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
         /// What the motion is for.
         motion: Motion,
     },
     /// Stop the arm now (controlled stop, the session goes on).
     Stop {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// Protective stop (software e-stop).
     EStop {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// Reset after a released e-stop.
     Reset {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
 }
@@ -568,12 +568,12 @@ pub enum Motion {
 pub enum ScaleCommand {
     /// Tare (empty glass on the scale).
     Tare {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// Ask for a weight.
     Read {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
         /// Stable or immediate.
         mode: ReadMode,
@@ -584,7 +584,7 @@ pub enum ScaleCommand {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GivenUp {
-    /// Trial index.
+    /// Index of the trial, from 0 (the operator sees it plus 1).
     pub trial: usize,
     /// Attempts that failed the tilt check.
     pub tilt_failures: u32,
@@ -598,7 +598,7 @@ pub enum Notice {
     /// Save the session file now, then report `ShellEvent::Saved` / `SaveFailed` with
     /// this id. No motion is commanded until the save is confirmed.
     Save {
-        /// Request id.
+        /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
     /// The learners were updated at the end of an epoch.

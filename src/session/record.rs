@@ -215,7 +215,7 @@ impl TrialStatus {
 pub struct SessionTrial {
     /// Global trial index.
     pub index: usize,
-    /// Epoch.
+    /// Epoch of the trial, from 0.
     pub epoch: usize,
     /// Stage in the epoch.
     pub stage: Option<Stage>,

@@ -157,9 +157,9 @@ pub struct Progress {
 /// One point of the cost curve.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CostPoint {
-    /// Trial index.
+    /// Index of the trial, from 0 (the operator sees it plus 1).
     pub trial: usize,
-    /// Epoch.
+    /// Epoch of the trial, from 0.
     pub epoch: usize,
     /// Cost (g); `None` for rejected or skipped trials (a gap).
     pub cost_g: Option<f64>,
@@ -177,7 +177,7 @@ pub struct CostPoint {
 /// The test cost of an epoch.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EpochTest {
-    /// Epoch.
+    /// The epoch, from 0.
     pub epoch: usize,
     /// Trial that ended it.
     pub trial: usize,
@@ -188,7 +188,7 @@ pub struct EpochTest {
 /// A goal tried.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GoalPoint {
-    /// Trial index.
+    /// Index of the trial, from 0 (the operator sees it plus 1).
     pub trial: usize,
     /// Goal (y, z, φ).
     pub goal: [f64; DOFS],
@@ -199,9 +199,9 @@ pub struct GoalPoint {
 /// The current trial (in flight), or the last completed one.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrialView {
-    /// Trial index.
+    /// Index of the trial, from 0 (the operator sees it plus 1).
     pub index: usize,
-    /// Epoch.
+    /// Epoch of the trial, from 0.
     pub epoch: usize,
     /// Stage.
     pub stage: Option<Stage>,
@@ -267,7 +267,7 @@ impl TrialView {
 /// A trajectory to compare the current one with.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReferenceTrajectory {
-    /// Trial index.
+    /// Index of the trial, from 0 (the operator sees it plus 1).
     pub trial: usize,
     /// Its cost (g), for the best trial.
     pub cost_g: Option<f64>,
