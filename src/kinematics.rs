@@ -48,7 +48,8 @@
 //! in the task frame and [`ArmModel::tool`] the neck in the flange frame. The default tool
 //! holds the bottle 0.12 m ahead of the flange on the flange's axis, with that axis
 //! pointing forward (+x, parallel to the sagittal plane, as RAS §2.1 describes the wrist):
-//! the tilt about the neck is then a rotation of W2 alone.
+//! W2 alone could then tilt about the neck (the inverse kinematics, resolving towards
+//! home, spreads a tilt over several joints).
 //!
 //! ## Inverse kinematics
 //!
@@ -56,11 +57,14 @@
 //! the 6-D pose error (position, and the rotation vector of `R_target · Rᵀ`) with the
 //! damped, weighted pseudo-inverse, the redundancy resolved in the null space towards the
 //! home posture: each step solves the linearised problem `min ‖W^½ (q + Δq − q_home)‖
-//! subject to J Δq = e` (Nakamura, *Advanced Robotics: Redundancy and Optimization*, 1991,
-//! §4; the damped inverse after Wampler 1986 / Nakamura & Hanafusa 1986), with each joint
-//! weighted by the inverse square of its half range, so a joint near its limit costs more
-//! than one in the middle of its range. The solution is therefore the home-nearest point
-//! of the self-motion manifold, a continuous function of the target: [`ArmModel::solve_path`]
+//! subject to J Δq = e` (Nakamura, *Advanced Robotics: Redundancy and Optimization*, 1991;
+//! the damped inverse after Wampler 1986 / Nakamura & Hanafusa 1986), with each joint
+//! weighted by the inverse square of its half range, so that the distance from home is
+//! measured in fractions of each joint's range; the home posture is chosen far from every
+//! limit (see [`ArmModel::pa10`]), and the gate refuses what comes within the margin of
+//! one. (No gradient pushes a joint away from its limit beyond that.) The solution is
+//! therefore the home-nearest point of the self-motion manifold, a continuous function of
+//! the target: [`ArmModel::solve_path`]
 //! solves a whole trajectory with each sample warm-started from the last, and the joint
 //! path is as smooth as the task path. Steps are clamped to the joint limits.
 //!
