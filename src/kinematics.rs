@@ -648,7 +648,9 @@ fn jacobian_of(frames: &Frames) -> Jacobian {
 }
 
 fn manipulability_of(j: &Jacobian) -> f64 {
-    (j * j.transpose()).determinant().max(0.0).sqrt()
+    // a NaN determinant stays NaN (f64::max would make it 0), and the gate refuses it
+    let d = (j * j.transpose()).determinant();
+    if d < 0.0 { 0.0 } else { d.sqrt() }
 }
 
 /// `(p_target − p, rotation vector of R_target · Rᵀ)`.

@@ -68,6 +68,7 @@
 
 use std::collections::{BTreeMap, VecDeque};
 use std::fmt::Write as _;
+use std::ops::Not;
 
 use serde::{Deserialize, Serialize};
 
@@ -764,7 +765,7 @@ impl ClientCore {
                 "{CLIENT_CHECK}: the arm's pose is unknown (the bridge never reported one)"
             )));
         };
-        trajectory.rechecked(&self.effective, pose).map_err(|r| {
+        let checked = trajectory.rechecked(&self.effective, pose).map_err(|r| {
             let list: Vec<String> = r.violations.iter().map(ToString::to_string).collect();
             let by_bridge = if self.bridge_tighter.is_empty() {
                 String::new()
@@ -772,7 +773,30 @@ impl ClientCore {
                 format!(" (the bridge's LIMITS set {})", self.bridge_tighter.join(", "))
             };
             ClientRefusal::Check(format!("{CLIENT_CHECK}: {}{by_bridge}", list.join("; ")))
-        })
+        })?;
+        if self.version >= PROTOCOL_VERSION {
+            // the joints go on the wire: they must start where the arm's joints are (the
+            // same neck pose has many postures), as the bridge last reported them
+            let Some(path) = checked.joints() else {
+                return Err(ClientRefusal::Check(format!("{CLIENT_CHECK}: no joint path to send with protocol 2")));
+            };
+            let Some(now) = self.joints else {
+                return Err(ClientRefusal::Check(format!(
+                    "{CLIENT_CHECK}: the arm's joints are unknown (the bridge has not reported JOINTS)"
+                )));
+            };
+            let tolerance = self.effective.start_tolerance_rad;
+            if let Some(first) = path.joints_rad.first()
+                && let Some(j) = (0..now.len()).find(|&j| (first[j] - now[j]).abs().le(&tolerance).not())
+            {
+                return Err(ClientRefusal::Check(format!(
+                    "{CLIENT_CHECK}: joint {} of the first sample is {:.4} rad from the arm's (tolerance {tolerance} rad)",
+                    pourlab::kinematics::JOINT_NAMES[j],
+                    first[j] - now[j]
+                )));
+            }
+        }
+        Ok(checked)
     }
 
     /// Asks the bridge for its mode (after something that leaves it unknown).
@@ -1086,7 +1110,8 @@ impl ClientCore {
                 self.version = CARTESIAN_VERSION;
                 self.last_problem = Some(format!(
                     "the bridge does not speak protocol {PROTOCOL_VERSION} ({reason}): uploads carry Cartesian samples \
-                     only and the bridge does its own inverse kinematics; the client still checks the joints"
+                     only and the bridge does its own inverse kinematics, so the joints the arm runs are not the ones \
+                     the client checked (it checks that some joint path within the limits exists)"
                 ));
                 return self.internal_request(Internal::Hello, now_s);
             }

@@ -572,7 +572,7 @@ impl BridgeSim {
                 u.error = Some((ErrorCode::Syntax, "JT in a protocol 1 conversation".into()));
             } else if id != u.id {
                 u.error = Some((ErrorCode::Count, format!("JT of request {} inside upload {}", id.0, u.id.0)));
-            } else if u.samples.len() as u64 != k + 1 || u.joints.len() as u64 != k {
+            } else if u.joints.len() as u64 != k || u.samples.len() != u.joints.len() + 1 {
                 u.error = Some((ErrorCode::Count, format!("JT {k} not right after PT {k}")));
             } else {
                 u.joints.push(joints);
@@ -866,12 +866,14 @@ impl BridgeSim {
         match fault {
             MidFault::EStop => {
                 self.send(BridgeMsg::Progress { id, t_s: at_s, pose }, now_s);
+                self.report_joints(Some(id), now_s);
                 self.mode = ArmMode::EStop;
                 self.accepted = None;
                 self.send(BridgeMsg::EStop { id: None }, now_s);
             }
             MidFault::Arm(code, text) => {
                 self.send(BridgeMsg::Progress { id, t_s: at_s, pose }, now_s);
+                self.report_joints(Some(id), now_s);
                 self.mode = ArmMode::Fault;
                 self.fault_clears_s = Some(now_s + FAULT_CLEAR_S);
                 self.send(BridgeMsg::Fault { id: Some(id), code, text: text.into() }, now_s);

@@ -271,6 +271,27 @@ fn a_session_with_the_joint_gate_over_the_real_protocols_completes() {
     nothing_moves_while_faulted(&r.log);
 }
 
+/// Faults mid-motion with the joint gate: the arm halts between samples, reports its
+/// joints, and the move back to the start (gated with joints, checked by the client against
+/// the joints the bridge reported, and by the bridge) runs; the session completes.
+#[test]
+fn faults_with_the_joint_gate_stop_halfway_and_the_joint_checked_move_back_runs() {
+    let r = run_with(1, "false-zero=0,robot.servo-alarm@2,estop@4", Duration::from_secs(120), Some(ArmModel::pa10()));
+    trials_complete(&r.session, 8);
+    let faults = all_faults(&r.session);
+    assert!(faults.contains(&FaultKind::RobotFault) && faults.contains(&FaultKind::EStop), "{faults:?}");
+    let refused: Vec<String> = r
+        .log
+        .iter()
+        .filter_map(|e| match e {
+            Entry::Ev(Event::Robot(RobotEvent::Rejected { reason, .. })) => Some(reason.clone()),
+            _ => None,
+        })
+        .collect();
+    assert!(refused.is_empty(), "{refused:?}");
+    nothing_moves_while_faulted(&r.log);
+}
+
 #[test]
 fn faults_over_the_real_protocols_are_recorded_and_the_session_completes() {
     let r = run(1, "false-zero=0.3,robot.disconnect-upload@3,estop@4,watchdog@7");

@@ -275,3 +275,36 @@ fn joint_lines_round_trip_exactly_and_bad_ones_are_named() {
     let e = parse_bridge("JOINTS 4 0 0 0").unwrap_err().to_string();
     assert!(e.contains("JOINTS <id|-> <q1>"), "{e}");
 }
+
+#[test]
+fn a_jt_index_from_the_far_end_of_u64_is_refused_not_a_crash() {
+    let traj = pour();
+    let (mut b, now) = greeted_v2();
+    let mut lines = upload_lines(10, &traj, &traj.joints().unwrap().joints_rad);
+    // the first JT names sample 2^64 − 1
+    lines[2] = format!("JT 10 {} 0 0 0 0 0 0 0", u64::MAX);
+    for l in &lines {
+        b.line_in(l, now);
+    }
+    let verdict = replies(&mut b, now).into_iter().find(|m| matches!(m, BridgeMsg::Rejected { .. }));
+    let Some(BridgeMsg::Rejected { code, .. }) = verdict else { panic!("not refused") };
+    assert_eq!(code.to_string(), "COUNT");
+}
+
+/// The client's own start check in version 2: the first row of joints must be where the
+/// bridge last reported the arm's joints (the same neck pose has many postures).
+#[test]
+fn the_client_refuses_joints_that_start_away_from_the_arms() {
+    let mut p = Pair::new(with_arm(), with_arm());
+    assert!(p.run_until(5.0, |e| matches!(e, RobotEvent::Ready)), "{:?}", p.events);
+    let mut q = p.client.joints().unwrap();
+    q[0] += 0.3;
+    let v: Vec<String> = q.iter().map(|x| format!("{x:?}")).collect();
+    p.client.line_in(&format!("JOINTS - {}", v.join(" ")), p.now_s);
+    let before = p.wire.len();
+    p.client.command(&RobotCommand::Upload { id: RequestId(5), motion: Motion::Trial(0), trajectory: pour() }, p.now_s);
+    assert!(p.run_until(1.0, |e| matches!(e, RobotEvent::Rejected { .. })), "{:?}", p.events);
+    let Some(RobotEvent::Rejected { reason, .. }) = p.events.last() else { unreachable!() };
+    assert!(reason.contains("joint S1 of the first sample is -0.3"), "{reason}");
+    assert!(p.wire[before..].iter().all(|l| !l.starts_with("TRAJ")), "nothing was sent");
+}

@@ -281,8 +281,9 @@ impl LimitField {
 }
 
 impl SafetyLimits {
-    /// The limits both `self` and `other` allow (the tighter number of each field), and
-    /// the fields where `other` is the tighter one. Two layers of limits (a hardware
+    /// The limits both `self` and `other` allow (the tighter number of each field; the arm
+    /// model of `self`, or of `other` when `self` has none), and the fields where `other`
+    /// is the tighter one. Two layers of limits (a hardware
     /// config and a bridge's `LIMITS`) are enforced together by checking against this.
     pub fn intersect(&self, other: &SafetyLimits) -> (SafetyLimits, Vec<&'static str>) {
         let mut tighter = Vec::new();
@@ -1169,7 +1170,9 @@ fn inspect_joints(
     });
     let deg = |i: usize, j: usize| path[i].joints[j].to_degrees();
     for (i, p) in path.iter().enumerate() {
-        let miss = (p.residual_m / arm.tolerance_m).max(p.residual_rad / arm.tolerance_rad);
+        let (miss_m, miss_rad) = (p.residual_m / arm.tolerance_m, p.residual_rad / arm.tolerance_rad);
+        // NaN in either is a miss (f64::max would drop it)
+        let miss = if miss_m.is_nan() || miss_rad.is_nan() { f64::NAN } else { miss_m.max(miss_rad) };
         if !at_most(miss, 1.0) {
             unreached.record(i, miss, miss - 1.0);
         }
