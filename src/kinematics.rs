@@ -300,21 +300,40 @@ impl JointPath {
                     least = margin;
                     out.worst = (j, i);
                 }
-                if i >= 1 {
-                    let dt = samples[i][0] - samples[i - 1][0];
-                    let v = (q - path[i - 1].joints[j].to_degrees()) / dt;
+                let (speed, accel) = joint_rates_deg(samples, path, i, j);
+                if let Some(v) = speed {
                     out.peak_speed_deg_s[j] = out.peak_speed_deg_s[j].max(v.abs());
                 }
-                if i >= 2 {
-                    let (ta, tm, tb) = (samples[i - 2][0], samples[i - 1][0], samples[i][0]);
-                    let (qa, qm) = (path[i - 2].joints[j].to_degrees(), path[i - 1].joints[j].to_degrees());
-                    let acc = ((q - qm) / (tb - tm) - (qm - qa) / (tm - ta)) / ((tb - ta) / 2.0);
-                    out.peak_accel_deg_s2[j] = out.peak_accel_deg_s2[j].max(acc.abs());
+                if let Some(a) = accel {
+                    out.peak_accel_deg_s2[j] = out.peak_accel_deg_s2[j].max(a.abs());
                 }
             }
         }
         out
     }
+}
+
+/// The finite-difference rates of joint `j` at sample `i` of a path, with the task-space
+/// gate's formulas: the speed of the step from sample `i − 1` to `i` (°/s, from `i = 1`)
+/// and the acceleration at sample `i − 1`, `(v_after − v_before) / ((t_{i} − t_{i−2}) / 2)`
+/// (°/s², from `i = 2`). `samples` give the times `(t, …)`.
+pub fn joint_rates_deg(samples: &[[f64; 4]], path: &[PathSample], i: usize, j: usize) -> (Option<f64>, Option<f64>) {
+    let deg = |k: usize| path[k].joints[j].to_degrees();
+    let speed = (i >= 1).then(|| (deg(i) - deg(i - 1)) / (samples[i][0] - samples[i - 1][0]));
+    let accel = (i >= 2).then(|| {
+        let (ta, tm, tb) = (samples[i - 2][0], samples[i - 1][0], samples[i][0]);
+        let v_before = (deg(i - 1) - deg(i - 2)) / (tm - ta);
+        let v_after = (deg(i) - deg(i - 1)) / (tb - tm);
+        (v_after - v_before) / ((tb - ta) / 2.0)
+    });
+    (speed, accel)
+}
+
+/// The first joint whose angles in `a` and `b` differ by more than `tolerance_rad` (NaN
+/// counts as more), and the difference `a − b` (rad): where a path's first joints are not
+/// where the arm's are.
+pub fn first_joint_apart(a: &Joints, b: &Joints, tolerance_rad: f64) -> Option<(usize, f64)> {
+    (0..JOINTS).map(|j| (j, a[j] - b[j])).find(|(_, d)| d.is_nan() || d.abs() > tolerance_rad)
 }
 
 /// Most Gauss–Newton steps of one solve.

@@ -68,7 +68,6 @@
 
 use std::collections::{BTreeMap, VecDeque};
 use std::fmt::Write as _;
-use std::ops::Not;
 
 use serde::{Deserialize, Serialize};
 
@@ -787,12 +786,11 @@ impl ClientCore {
             };
             let tolerance = self.effective.start_tolerance_rad;
             if let Some(first) = path.joints_rad.first()
-                && let Some(j) = (0..now.len()).find(|&j| (first[j] - now[j]).abs().le(&tolerance).not())
+                && let Some((j, off)) = pourlab::kinematics::first_joint_apart(first, &now, tolerance)
             {
                 return Err(ClientRefusal::Check(format!(
-                    "{CLIENT_CHECK}: joint {} of the first sample is {:.4} rad from the arm's (tolerance {tolerance} rad)",
-                    pourlab::kinematics::JOINT_NAMES[j],
-                    first[j] - now[j]
+                    "{CLIENT_CHECK}: joint {} of the first sample is {off:.4} rad from the arm's (tolerance {tolerance} rad)",
+                    pourlab::kinematics::JOINT_NAMES[j]
                 )));
             }
         }

@@ -53,8 +53,6 @@ use std::time::{Duration, Instant};
 
 use pourlab::pouring::{self, PourGeometry, PourTrace};
 use pourlab::session::protocol::RequestId;
-use std::ops::Not;
-
 use pourlab::session::safety::{Pose, SafetyLimits, Trajectory, ViolationKind, check, check_with_joints};
 
 use crate::bench::Bench;
@@ -637,13 +635,12 @@ impl BridgeSim {
             // the joints must start where the arm's are
             if let (Some(now), Some(first)) = (self.joints, u.joints.first()) {
                 let tolerance = self.limits.start_tolerance_rad;
-                if let Some(j) = (0..now.len()).find(|&j| (first[j] - now[j]).abs().le(&tolerance).not()) {
+                if let Some((j, off)) = pourlab::kinematics::first_joint_apart(first, &now, tolerance) {
                     return Err((
                         ErrorCode::StartPose,
                         format!(
-                            "joint {} of the first sample is {:.4} rad from the arm's (tolerance {tolerance} rad)",
-                            pourlab::kinematics::JOINT_NAMES[j],
-                            first[j] - now[j]
+                            "joint {} of the first sample is {off:.4} rad from the arm's (tolerance {tolerance} rad)",
+                            pourlab::kinematics::JOINT_NAMES[j]
                         ),
                     ));
                 }

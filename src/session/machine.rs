@@ -41,7 +41,7 @@ use super::safety::{self, Pose, SafeTrajectory, Trajectory};
 use super::timer::{Timer, TimerTable};
 use super::trajectory::{Fnv, PourPrediction, trajectory_of};
 use crate::error::ParamError;
-use crate::kinematics::JointPath;
+use crate::kinematics::{ArmModel, JointPath};
 use crate::learn::ShapeLearner;
 use crate::learn::schedule::{Schedule, ScheduleError, TrialOutcome, TrialPlan};
 use crate::pouring::CostTrace;
@@ -442,6 +442,8 @@ pub struct Session {
     pub(super) now_s: f64,
     pub(super) log: VecDeque<LogEntry>,
     pub(super) field_cache: FieldCache,
+    /// The gate's arm model, shared with every view (the config never changes).
+    pub(super) arm_model: Option<Arc<ArmModel>>,
 }
 
 type Step = Result<(), SessionError>;
@@ -453,6 +455,7 @@ impl Session {
         let schedule = Schedule::new(cfg.schedule.clone(), cfg.seed, 0)?;
         let evaluator = Evaluator::new(&cfg.schedule.task)?;
         Ok(Self {
+            arm_model: cfg.safety.arm.as_deref().cloned().map(Arc::new),
             cfg,
             schedule,
             evaluator,

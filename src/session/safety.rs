@@ -37,7 +37,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-use crate::kinematics::{ArmModel, JOINT_NAMES, JOINTS, JointPath};
+use crate::kinematics::{ArmModel, JOINT_NAMES, JOINTS, JointPath, joint_rates_deg};
 use crate::task::Range;
 
 /// How far (s) the time of sample `i` may be from `i·dt_s` (a robot client that plays the
@@ -1168,7 +1168,6 @@ fn inspect_joints(
         let l = &arm.joints[j];
         Range::new(l.min_deg + arm.margin_deg, l.max_deg - arm.margin_deg)
     });
-    let deg = |i: usize, j: usize| path[i].joints[j].to_degrees();
     for (i, p) in path.iter().enumerate() {
         let (miss_m, miss_rad) = (p.residual_m / arm.tolerance_m, p.residual_rad / arm.tolerance_rad);
         // NaN in either is a miss (f64::max would drop it)
@@ -1180,22 +1179,18 @@ fn inspect_joints(
             singular.record(i, p.manipulability, arm.min_manipulability - p.manipulability);
         }
         for j in 0..JOINTS {
-            let q = deg(i, j);
+            let q = p.joints[j].to_degrees();
             if !allowed[j].contains(q) {
                 range[j].record(i, q, (allowed[j].min - q).max(q - allowed[j].max));
             }
-            if i >= 1 {
-                let v = (q - deg(i - 1, j)) / (samples[i][0] - samples[i - 1][0]);
+            let (speed, accel) = joint_rates_deg(samples, &path, i, j);
+            if let Some(v) = speed {
                 let max = arm.joints[j].max_speed_deg_s;
                 if !at_most(v.abs(), max) {
                     fast[j].record(i - 1, v, v.abs() - max);
                 }
             }
-            if i >= 2 {
-                let (ta, tm, tb) = (samples[i - 2][0], samples[i - 1][0], samples[i][0]);
-                let v_before = (deg(i - 1, j) - deg(i - 2, j)) / (tm - ta);
-                let v_after = (q - deg(i - 1, j)) / (tb - tm);
-                let acc = (v_after - v_before) / ((tb - ta) / 2.0);
+            if let Some(acc) = accel {
                 let max = arm.joints[j].max_accel_deg_s2;
                 if !at_most(acc.abs(), max) {
                     abrupt[j].record(i - 1, acc, acc.abs() - max);

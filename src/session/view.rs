@@ -459,7 +459,7 @@ impl Session {
                 workspace: self.cfg.schedule.task.workspace,
                 geometry: self.cfg.schedule.task.geometry.clone(),
                 dt_s: self.cfg.schedule.task.dmp.dt_s,
-                arm: self.cfg.safety.arm.as_deref().cloned().map(Arc::new),
+                arm: self.arm_model.clone(),
             },
             log: self.log.iter().skip(self.log.len().saturating_sub(VIEW_LOG)).cloned().collect(),
             counts: [

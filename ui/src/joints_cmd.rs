@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use pourlab::kinematics::{ArmModel, JointPath};
+use pourlab::kinematics::{ArmModel, JointPath, Joints};
 use pourlab::session::safety::{self, Pose, SafetyLimits, Trajectory};
 use pourlab_hardware::config::HardwareConfig;
 
@@ -53,12 +53,15 @@ pub fn check(file: &Path, hardware: Option<&Path>) -> Result<String> {
         .collect();
     let trajectory = Trajectory { dt_s, samples };
     let from = trajectory.first_pose().unwrap_or(Pose::new(f64::NAN, f64::NAN, f64::NAN));
-    let path = JointPath::new(arm, dt_s, &trajectory.samples, &arm.solve_path(&trajectory.samples));
+    // one inverse-kinematics solve: the table's path is the one the gate checks
+    let solved = arm.solve_path(&trajectory.samples);
+    let joints: Vec<Joints> = solved.iter().map(|p| p.joints).collect();
+    let path = JointPath::new(arm, dt_s, &trajectory.samples, &solved);
     let mut report = table(arm, &path, trajectory.samples.len());
     if snapped && shift_s > 0.0 {
         report = format!("times put on the grid i·{dt_s:.6} s (the file's differ by up to {shift_s:.1e} s)\n{report}");
     }
-    match safety::check(trajectory, &limits, from) {
+    match safety::check_with_joints(trajectory, &limits, from, &joints) {
         Ok(_) => Ok(format!("{report}executable: every sample reached, every joint within its limits\n")),
         Err(refusal) => {
             let reasons: Vec<String> = refusal.violations.iter().map(|v| format!("  {v}")).collect();
