@@ -1,7 +1,7 @@
 //! The README's "Fewer pours" figures, pinned: `pourlab experiment compare --runs 20
-//! --seed 1` for the paper's PI² and for PI²-CMA — final median test cost, trials to a
-//! test cost ≤ 0.1 and runs reaching it — against the goal (median ≤ 24, 20 of 20 runs),
-//! which the median meets and the runs miss.
+//! --seed 1` for the paper's PI² and for the sample-efficient learner (PI²-CMA with its
+//! goal learning and restart) — final median test cost, trials to a test cost ≤ 0.1 and
+//! runs reaching it — against the goal (median ≤ 24, 20 of 20 runs), which both miss.
 
 use pourlab::experiments::learning::{self, RunResult};
 use pourlab::experiments::summary;
@@ -25,22 +25,25 @@ fn figures(runs: &[RunResult]) -> (f64, Option<f64>, usize) {
 }
 
 #[test]
-fn pi2_cma_halves_the_final_cost_and_reaches_it_in_two_thirds_of_the_trials() {
+fn pi2_cma_reaches_a_third_of_the_final_cost_sooner_in_more_runs_and_misses_the_goal() {
     let (paper_final, paper_reach, paper_runs) = figures(&method("pi2"));
     let (final_cost, reach, runs) = figures(&method(learning::EFFICIENT));
     assert_eq!((format!("{paper_final:.3}"), paper_reach, paper_runs), ("0.086".into(), Some(36.0), 15));
-    // the goal (median ≤ 24, 20 of 20): the median is met, the runs are not
-    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.034".into(), Some(24.0), 18));
+    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.024".into(), Some(32.0), 18));
+    // the goal (median ≤ 24, 20 of 20) is missed on both counts
+    assert!(reach.is_some_and(|m| m > 24.0) && runs < 20);
 }
 
 #[test]
 fn the_ablations_are_what_the_readme_says() {
     let rows = [
-        ("pi2-cma, no adaptation", "0.026", Some(32.0), 18),
-        ("pi2-cma, no reuse", "0.042", Some(28.0), 19),
-        ("pi2-cma, neither", "0.052", Some(32.0), 19),
-        ("pibb-cma", "0.040", Some(44.0), 13),
-        ("pi2-cma, goal by cma", "0.027", Some(44.0), 16),
+        ("pi2-cma, no adaptation", "0.042", Some(32.0), 16),
+        ("pi2-cma, no reuse", "0.045", Some(32.0), 19),
+        ("pi2-cma, no restart", "0.049", Some(32.0), 18),
+        ("pi2-cma, the papers' goal learning", "0.029", Some(32.0), 15),
+        ("pi2 with pi2-cma's goal learning and restart", "0.043", Some(32.0), 19),
+        ("pibb-cma", "0.039", Some(40.0), 15),
+        ("pi2-cma, goal by cma", "0.026", Some(36.0), 13),
     ];
     for (name, final_cost, reach, runs) in rows {
         let (f, m, n) = figures(&method(name));
@@ -52,8 +55,9 @@ fn the_ablations_are_what_the_readme_says() {
 /// reaching it.
 type SeedFigures = ((f64, f64, f64), (Option<f64>, usize));
 
-/// The README's held-out table (`cargo run --release --example learner_seeds`): the
-/// trials to 0.1 on seeds 2–5 and the final cost, which is lower than PI²'s on every seed.
+/// The README's held-out table (`cargo run --release --example learner_seeds`): on seeds
+/// 2–5 the efficient learner needs no more trials to 0.1 than PI², gets there in more
+/// runs, and ends lower (median and q3) on every seed.
 #[test]
 fn held_out_seeds_are_what_the_readme_says() {
     // every learner and seed run once: the final quartiles and the trials to 0.1 of each
@@ -69,17 +73,18 @@ fn held_out_seeds_are_what_the_readme_says() {
     };
     let (cma, paper) = (per_seed(learning::EFFICIENT), per_seed("pi2"));
     let reach = |v: &[SeedFigures]| v.iter().map(|x| x.1).collect::<Vec<_>>();
-    assert_eq!(reach(&cma), [(Some(32.0), 19), (Some(32.0), 17), (Some(32.0), 17), (Some(48.0), 14)]);
+    assert_eq!(reach(&cma), [(Some(28.0), 20), (Some(28.0), 18), (Some(32.0), 19), (Some(24.0), 17)]);
     assert_eq!(reach(&paper), [(Some(36.0), 15), (Some(32.0), 16), (Some(36.0), 15), (Some(48.0), 15)]);
-    for (i, ((c, _), (p, _))) in cma.iter().zip(&paper).enumerate() {
+    for (i, ((c, (cm, cn)), (p, (pm, pn)))) in cma.iter().zip(&paper).enumerate() {
         assert!(c.1 < p.1 && c.2 < p.2, "seed {}: PI²-CMA {c:?} vs PI² {p:?}", i + 2);
+        assert!(cm <= pm && cn > pn, "seed {}: trials {cm:?} vs {pm:?}, runs {cn} vs {pn}", i + 2);
     }
 }
 
 /// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): after
-/// 24 trials PI²-CMA's median test is within the scale's ±10 g of the paper's final one,
-/// but its runs are spread five times as far (mean |cost| 25 g against 5 g) — the goal of
-/// a third of the trials is not met.
+/// 24 trials the efficient learner's median test is within the scale's ±10 g of the
+/// paper's final one, but its runs are spread three times as far (mean |cost| 15 g against
+/// 5 g) — the goal of a third of the trials is not met.
 #[test]
 fn the_robot_goal_is_missed_as_the_readme_says() {
     use pourlab::experiments::robot::{self, is_gap};
@@ -109,7 +114,41 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     let (paper, cma) = (per_epoch(&panels[0]), per_epoch(&panels[1]));
     let r = |v: f64| v.round();
     assert_eq!((r(paper[8].0), r(paper[8].1)), (-2.0, 5.0), "the paper's learner at the end");
-    assert_eq!((r(cma[2].0), r(cma[2].1)), (4.0, 25.0), "PI²-CMA after 24 trials");
+    assert_eq!((r(cma[2].0), r(cma[2].1)), (4.0, 15.0), "PI²-CMA after 24 trials");
+    assert_eq!((r(cma[1].0), r(cma[1].1)), (4.0, 10.0), "PI²-CMA after 16 trials");
+    assert_eq!((r(cma[8].0), r(cma[8].1)), (-1.0, 5.0), "PI²-CMA at the end");
     assert!((cma[2].0 - paper[8].0).abs() <= 10.0, "medians within the scale's noise");
     assert!(cma[2].1 > 2.0 * paper[8].1, "but the runs are spread far wider");
+}
+
+/// The README's "what makes the difference" (`cargo run --release --example learner_seeds
+/// -- --ablations`): pooled over the 20 seeds the parameters were chosen (1, 11–19) and
+/// checked on (21–30), the runs reaching 0.1 (of 400), the mean of the seeds' median trials
+/// to 0.1 and the mean of their median final test costs.
+#[test]
+fn the_twenty_seed_study_is_what_the_readme_says() {
+    const SEEDS: [u64; 20] = [1, 11, 12, 13, 14, 15, 16, 17, 18, 19, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30];
+    let pooled = |name: &str| -> (usize, String, String) {
+        let (mut reached, mut trials, mut finals) = (0, 0.0, 0.0);
+        for seed in SEEDS {
+            let runs = method_with_seed(name, seed);
+            let (f, m, n) = figures(&runs);
+            reached += n;
+            trials += m.expect("every seed's median reaches 0.1");
+            finals += f;
+        }
+        (reached, format!("{:.1}", trials / 20.0), format!("{:.3}", finals / 20.0))
+    };
+    let rows = [
+        ("pi2", 302, "42.0", "0.079"),
+        (learning::EFFICIENT, 370, "30.6", "0.024"),
+        ("pi2-cma, no adaptation", 368, "30.4", "0.031"),
+        ("pi2-cma, no reuse", 374, "28.4", "0.038"),
+        ("pi2-cma, no restart", 366, "30.6", "0.044"),
+        ("pi2-cma, the papers' goal learning", 323, "35.6", "0.029"),
+        ("pi2 with pi2-cma's goal learning and restart", 333, "37.8", "0.062"),
+    ];
+    for (name, reached, trials, finals) in rows {
+        assert_eq!(pooled(name), (reached, trials.to_string(), finals.to_string()), "{name}");
+    }
 }

@@ -2,8 +2,9 @@
 //! other: selected in the configuration file (strictly), it learns with PI²-CMA, and a
 //! recorded file resumes from any autosave and replays to the same learner, bit for bit.
 
+use pourlab::experiments::learning;
 use pourlab::learn::pi2_cma::Pi2CmaConfig;
-use pourlab::learn::schedule::{AnyShapeLearner, ShapeConfig};
+use pourlab::learn::schedule::{AnyShapeLearner, RestartFromBest, ShapeConfig};
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::file::SessionFile;
 use pourlab::session::machine::{Session, State};
@@ -35,12 +36,13 @@ fn the_shipped_configuration_is_the_robot_one_with_pi2_cma() {
     let efficient: SessionConfig = ron::from_str(SHIPPED).unwrap();
     let mut paper: SessionConfig = ron::from_str(PAPER).unwrap();
     assert_eq!(efficient.schedule.shape, ShapeConfig::Pi2Cma(Pi2CmaConfig::default()));
-    paper.schedule.shape = efficient.schedule.shape.clone();
+    assert_eq!(efficient.schedule.restart, RestartFromBest::WeightsAndFinalGoal);
+    paper.schedule = learning::efficient(paper.schedule);
     paper.name = efficient.name.clone();
     assert_eq!(paper, efficient, "only the learner (and the name) differ from sessions/sim-robot.ron");
     efficient.validate().unwrap();
     // strict: a misspelt or out-of-range learner setting is an error, not a default
-    let typo = SHIPPED.replace("adapt_rate: 0.5", "adapt_rat: 0.5");
+    let typo = SHIPPED.replace("adapt_rate: 0.6", "adapt_rat: 0.6");
     assert!(ron::from_str::<SessionConfig>(&typo).unwrap_err().to_string().contains("adapt_rat"));
     let mut bad = efficient.clone();
     bad.schedule.shape = ShapeConfig::Pi2Cma(Pi2CmaConfig { sigma_min: 0.0, ..Pi2CmaConfig::default() });
@@ -55,7 +57,13 @@ fn a_pi2_cma_session_learns_with_pi2_cma_and_resumes_bit_exactly() {
     let learners = full.session.schedule().shape_learners();
     assert!(matches!(learners[0].1, AnyShapeLearner::Pi2Cma(_)));
     let AnyShapeLearner::Pi2Cma(l) = &learners[0].1 else { unreachable!("checked above") };
-    assert!(l.sigmas().iter().any(|s| *s != 40.0), "σ adapted: {:?}", l.sigmas());
+    assert!(l.sigmas().iter().any(|s| *s != 52.0), "σ adapted: {:?}", l.sigmas());
+    // the restart from the best test took effect: epoch 1's test was worse than epoch 0's,
+    // so the session ends with epoch 0's weights
+    let tests = full.session.schedule().epoch_tests();
+    assert!(tests[1] > tests[0], "the premise: the second test spilt more ({tests:?})");
+    let Some(best) = full.session.schedule().best_test() else { panic!("the best test is kept") };
+    assert_eq!(full.session.schedule().weights()[2], best.weights[2]);
     assert_eq!(l.memory().len(), 1, "the best rollout is kept for reuse");
     assert!(full.session.trials().iter().any(|t| t.readings.len() > 1), "re-reads happened");
     assert!(full.session.trials().iter().any(|t| !t.faults.is_empty()), "a fault happened");

@@ -12,8 +12,10 @@ use crate::learn::pibb::PiBBConfig;
 use crate::learn::pibb_cma::PiBBCmaConfig;
 use crate::learn::power::PowerConfig;
 use crate::learn::schedule::{
-    GoalLearning, Mode, Schedule, ScheduleConfig, ScheduleError, ShapeConfig, TrialOutcome, TrialRecord,
+    GoalLearning, Mode, RestartFromBest, Schedule, ScheduleConfig, ScheduleError, ShapeConfig, TrialOutcome,
+    TrialRecord,
 };
+use crate::learn::vfa::VfaConfig;
 use crate::task::{DOFS, Evaluator, TrialShape};
 
 /// Everything one run produced.
@@ -149,16 +151,41 @@ pub fn compare_methods() -> Vec<(&'static str, ScheduleConfig)> {
 /// README.
 pub const EFFICIENT: &str = "pi2-cma";
 
-/// The sample-efficient learner on the combined task: PI²-CMA (see
-/// [`crate::learn::pi2_cma`]) with its default parameters, chosen on seed 1 and checked on
-/// seeds 2–5 (`examples/learner_seeds.rs`); goals by VFA as in the papers.
+/// The goal learning of the sample-efficient learner: the papers' VFA (RAS §2.4.1, the
+/// same rules and kernels) with a step of 1.1 cm instead of 2.2 cm, a random step with
+/// probability 0.27 instead of 0.5, μ 0.68 instead of 0.7, smoothing c from 1.0 instead
+/// of 1.5 and a step that shrinks by 0.94 instead of 0.85 per epoch: chosen with the
+/// shape learner's parameters (README, "Fewer pours").
+pub fn efficient_vfa() -> VfaConfig {
+    VfaConfig { step_m: 0.011, random_p: 0.27, mu: 0.68, smoothing: 1.0, step_decay: 0.94, ..VfaConfig::default() }
+}
+
+/// `base` made the sample-efficient learner: PI²-CMA (see [`crate::learn::pi2_cma`]) with
+/// its default parameters, goals by the VFA of [`efficient_vfa`] for 7 epochs instead of
+/// 6, and [`RestartFromBest::WeightsAndFinalGoal`]. The parameters were chosen by a random
+/// search on seeds 1 and 11–19 (20 runs each), the pick checked on seeds 21–30; seeds 2–5
+/// are held out (`examples/learner_seeds.rs`). The task, the epochs and the trials per
+/// epoch stay `base`'s.
+pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
+    ScheduleConfig {
+        shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+        goal_epochs: 7,
+        vfa: efficient_vfa(),
+        restart: RestartFromBest::WeightsAndFinalGoal,
+        ..base
+    }
+}
+
+/// The sample-efficient learner on the combined task ([`efficient`] of the default).
 pub fn efficient_combined() -> ScheduleConfig {
-    ScheduleConfig { shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()), ..ScheduleConfig::default() }
+    efficient(ScheduleConfig::default())
 }
 
 /// `compare`'s learners: the four of [`compare_methods`], then PI²-CMA and its ablations
-/// (noise adaptation off, reuse off, both off), PI^BB-CMA (the black-box learner with a
-/// full covariance) and PI²-CMA with the goal learned by CMA instead of VFA; same seeds.
+/// (noise adaptation off, reuse off, restart off, the papers' goal learning instead of its
+/// own), the paper's PI² with PI²-CMA's goal learning and restart, PI^BB-CMA (the
+/// black-box learner with a full covariance) and PI²-CMA with the goal learned by CMA
+/// instead of VFA; same seeds.
 pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     let pi2_cma = |f: fn(&mut Pi2CmaConfig)| {
         let mut c = Pi2CmaConfig::default();
@@ -167,20 +194,23 @@ pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     };
     let goal_cma =
         PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, reuse: 0, ..PiBBCmaConfig::default() };
+    let papers = ScheduleConfig::default();
     let mut methods = compare_methods();
     methods.push((EFFICIENT, efficient_combined()));
     methods.push(("pi2-cma, no adaptation", pi2_cma(|c| c.adapt = false)));
     methods.push(("pi2-cma, no reuse", pi2_cma(|c| c.reuse = 0)));
+    methods.push(("pi2-cma, no restart", ScheduleConfig { restart: RestartFromBest::Off, ..efficient_combined() }));
     methods.push((
-        "pi2-cma, neither",
-        pi2_cma(|c| {
-            c.adapt = false;
-            c.reuse = 0;
-        }),
+        "pi2-cma, the papers' goal learning",
+        ScheduleConfig { vfa: papers.vfa.clone(), goal_epochs: papers.goal_epochs, ..efficient_combined() },
+    ));
+    methods.push((
+        "pi2 with pi2-cma's goal learning and restart",
+        ScheduleConfig { shape: pi2_combined(30.0, 10.0).shape, ..efficient_combined() },
     ));
     methods.push((
         "pibb-cma",
-        ScheduleConfig { shape: ShapeConfig::PiBBCma(PiBBCmaConfig::default()), ..ScheduleConfig::default() },
+        ScheduleConfig { shape: ShapeConfig::PiBBCma(PiBBCmaConfig::default()), ..efficient_combined() },
     ));
     methods.push((
         "pi2-cma, goal by cma",

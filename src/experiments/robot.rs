@@ -4,7 +4,6 @@
 
 use crate::dmp::{DmpParams, Order};
 use crate::learn::pi2::Pi2Config;
-use crate::learn::pi2_cma::Pi2CmaConfig;
 use crate::learn::schedule::{Mode, ShapeConfig};
 use crate::lfd::{self, FitMethod};
 use crate::session::config::{FlaggedPolicy, Policy, SessionConfig};
@@ -125,12 +124,13 @@ pub fn fig7() -> Vec<RobotPanel> {
 }
 
 /// Fig. 7's set-up with the sample-efficient learner: A the paper's learner as fig7 A
-/// (PI², σ_P = 30, γ_P = 5), B PI²-CMA with its defaults (chosen in the pouring model,
+/// (PI², σ_P = 30, γ_P = 5), B the sample-efficient learner of [`super::learning::efficient`]
+/// (PI²-CMA, its goal learning and restart; chosen in the pouring model,
 /// not on the robot) on the same session seeds — the same scale, noise, false readings
 /// and gaps.
 pub fn fig7_efficient() -> Vec<RobotPanel> {
     let mut b = robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9);
-    b.schedule.shape = ShapeConfig::Pi2Cma(Pi2CmaConfig::default());
+    b.schedule = super::learning::efficient(b.schedule);
     vec![
         RobotPanel {
             panel: "A",
@@ -138,7 +138,7 @@ pub fn fig7_efficient() -> Vec<RobotPanel> {
             stages: vec![robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9)],
             chain: false,
         },
-        RobotPanel { panel: "B", label: "PI²-CMA (defaults)".into(), stages: vec![b], chain: false },
+        RobotPanel { panel: "B", label: "PI²-CMA (its goal learning, restart)".into(), stages: vec![b], chain: false },
     ]
 }
 

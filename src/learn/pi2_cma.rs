@@ -77,17 +77,17 @@ pub struct Pi2CmaConfig {
 
 impl Default for Pi2CmaConfig {
     fn default() -> Self {
-        // chosen on the combined task with seed 1 (`examples/learner_seeds.rs`, README
-        // "Fewer pours"), checked on seeds 2–5
+        // chosen on the combined task together with the goal learning of
+        // `experiments::learning::efficient` (README "Fewer pours"), checked on held-out seeds
         Self {
-            sigma: 40.0,
-            gamma: 1.5,
+            sigma: 52.0,
+            gamma: 1.2,
             c: 10.0,
             trials: 7,
             adapt: true,
-            adapt_rate: 0.5,
-            sigma_min: 20.0,
-            sigma_max: 80.0,
+            adapt_rate: 0.6,
+            sigma_min: 40.0,
+            sigma_max: 53.0,
             reuse: 1,
         }
     }

@@ -162,6 +162,38 @@ pub struct ScheduleConfig {
     /// How the goals of y and z are learned (default: VFA, as the papers).
     #[serde(skip_serializing_if = "super::is_default")]
     pub goal_learning: GoalLearning,
+    /// Restart from the best test (default off, as the papers): see [`RestartFromBest`].
+    #[serde(skip_serializing_if = "super::is_default")]
+    pub restart: RestartFromBest,
+}
+
+/// Whether an epoch whose test is worse than the best test so far hands the next epoch
+/// the best test's weights (and, once goal learning has ended, its goal) instead of its
+/// own. Not in the papers: an elitist guard against an update or a goal change that made
+/// the pour worse (the "restart from the best" of evolution strategies, e.g. the elitist
+/// (1+λ)-ES; Beyer & Schwefel 2002, "Evolution strategies — A comprehensive
+/// introduction", §4.1.1). Only test trials count: a test is a pour the operator runs
+/// anyway, and it measures the noise-free weights with the goal the run would end with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum RestartFromBest {
+    /// Every epoch goes on from its own update (the papers).
+    #[default]
+    Off,
+    /// The weights of the best test when an epoch's test is worse; the goal of the best
+    /// test once goal learning has ended.
+    WeightsAndFinalGoal,
+}
+
+/// The best test trial so far: its cost, goal and weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BestTest {
+    /// Its cost.
+    pub cost: f64,
+    /// The goal it ran at.
+    pub goal: [f64; DOFS],
+    /// The weights it ran with.
+    pub weights: [Vec<f64>; DOFS],
 }
 
 impl Default for ScheduleConfig {
@@ -181,6 +213,7 @@ impl Default for ScheduleConfig {
             redundant_sigma: [3.0, 3.0, 30.0],
             initial_weights: [vec![0.0; l], vec![0.0; l], vec![0.0; l]],
             goal_learning: GoalLearning::Vfa,
+            restart: RestartFromBest::Off,
         }
     }
 }
@@ -463,6 +496,9 @@ pub struct Schedule {
     probe_costs: Vec<Option<f64>>,
     epoch_tests: Vec<Option<f64>>,
     history: Vec<TrialRecord>,
+    /// The best test so far (kept with [`RestartFromBest`] on).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    best_test: Option<BestTest>,
 }
 
 impl Schedule {
@@ -527,6 +563,13 @@ impl Schedule {
                 }));
             }
         };
+        if cfg.restart != RestartFromBest::Off && matches!(cfg.shape, ShapeConfig::Nac(_)) {
+            return Err(ScheduleError::Param(ParamError {
+                name: "restart",
+                value: f64::NAN,
+                expected: "Off with Nac (its epochs end in probing trials, not in a test the restart could keep)",
+            }));
+        }
         let vfa = match cfg.mode {
             _ if goal_search.is_some() => None,
             Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly => Some(Vfa::new(
@@ -577,6 +620,7 @@ impl Schedule {
             probe_costs: Vec::new(),
             epoch_tests: Vec::new(),
             history: Vec::new(),
+            best_test: None,
             cfg,
         })
     }
@@ -604,6 +648,11 @@ impl Schedule {
     /// Test cost of every finished epoch.
     pub fn epoch_tests(&self) -> &[Option<f64>] {
         &self.epoch_tests
+    }
+
+    /// The best test so far, kept with [`RestartFromBest`] on.
+    pub fn best_test(&self) -> Option<&BestTest> {
+        self.best_test.as_ref()
     }
 
     /// The goal learner, if goals are learned.
@@ -846,10 +895,34 @@ impl Schedule {
             }
             Stage::Test => {
                 let test = outcome.map(|o| o.cost.total());
+                let restart = self.keep_best(&plan, test)?;
                 self.finish_epoch(test, &mut rep);
+                if let Some(best) = restart
+                    && !self.goal_active()
+                {
+                    self.fixed_goal = best.goal;
+                }
             }
         }
         Ok(rep)
+    }
+
+    /// With [`RestartFromBest`] on: records a test that beats the best so far, or puts the
+    /// best test's weights back after one that does not, and returns the best test then.
+    fn keep_best(&mut self, plan: &TrialPlan, test: Option<f64>) -> Result<Option<BestTest>, ScheduleError> {
+        if self.cfg.restart == RestartFromBest::Off {
+            return Ok(None);
+        }
+        let Some(cost) = test else { return Ok(self.best_test.clone()) };
+        match &self.best_test {
+            Some(best) if best.cost <= cost => {
+                for (dof, l) in &mut self.shape {
+                    l.set_weights(&best.weights[*dof])?;
+                }
+            }
+            _ => self.best_test = Some(BestTest { cost, goal: plan.goal, weights: plan.weights.clone() }),
+        }
+        Ok(self.best_test.clone())
     }
 
     fn finish_epoch(&mut self, test: Option<f64>, rep: &mut Reported) {
@@ -920,6 +993,82 @@ mod tests {
         let c = run(ScheduleConfig { epochs: 2, ..ScheduleConfig::default() }, 5);
         assert_eq!(a, b);
         assert_ne!(a.history(), c.history());
+    }
+
+    /// Drives four epochs (goal learning in the first two) with the simulator's outcomes for
+    /// the exploration trials and the given test costs; returns the schedule after each
+    /// epoch and every test's plan.
+    fn with_test_costs(restart: RestartFromBest, tests: [f64; 4]) -> (Vec<Schedule>, Vec<TrialPlan>) {
+        let cfg = ScheduleConfig {
+            shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+            epochs: 4,
+            goal_epochs: 2,
+            restart,
+            ..ScheduleConfig::default()
+        };
+        let mut s = Schedule::new(cfg, 3, 0).unwrap();
+        let mut ev = Evaluator::new(&s.config().task).unwrap();
+        let (mut after, mut plans) = (Vec::new(), Vec::new());
+        while let Some(plan) = s.plan() {
+            let plan = plan.clone();
+            let outcome = if plan.is_test() {
+                plans.push(plan.clone());
+                let steps = s.config().task.dmp.steps;
+                TrialOutcome::new(CostTrace::terminal_only(steps, tests[plan.epoch]), 1.0 - tests[plan.epoch])
+            } else {
+                ev.evaluate(&plan.shape()).unwrap();
+                TrialOutcome::new(ev.cost().clone(), ev.pour().total_target())
+            };
+            s.report(Some(&outcome)).unwrap();
+            if plan.is_test() {
+                after.push(s.clone());
+            }
+        }
+        (after, plans)
+    }
+
+    #[test]
+    fn a_worse_test_hands_the_next_epoch_the_best_tests_weights_and_after_goal_learning_its_goal() {
+        let (after, tests) = with_test_costs(RestartFromBest::WeightsAndFinalGoal, [0.5, 0.9, 0.3, 0.4]);
+        let w = |s: &Schedule| s.weights()[2].clone();
+        // epoch 0's test is the best so far: its weights stand
+        assert_eq!(w(&after[0]), tests[0].weights[2]);
+        // epoch 1's update was tested worse (0.9 > 0.5): epoch 2 starts from epoch 0's
+        // weights, and goal learning has ended, so from epoch 0's goal too
+        assert_ne!(tests[1].weights[2], tests[0].weights[2], "the update of epoch 1 moved the weights");
+        assert_eq!(w(&after[1]), tests[0].weights[2]);
+        assert_eq!(after[1].best_goal(), tests[0].goal);
+        assert_eq!(tests[2].goal, tests[0].goal, "epoch 2's test runs at the best test's goal");
+        // epoch 2 is the new best (0.3); epoch 3 worse (0.4): back to epoch 2's
+        assert_eq!(w(&after[2]), tests[2].weights[2]);
+        assert_ne!(tests[3].weights[2], tests[2].weights[2]);
+        assert_eq!(w(&after[3]), tests[2].weights[2]);
+        assert_eq!(after[3].best_goal(), tests[2].goal);
+        // the final weights are the best test's: what a run ends with was tested at 0.3
+        let Some(best) = &after[3].best_test else { panic!("a best test is kept") };
+        assert_eq!((best.cost, best.goal), (0.3, tests[2].goal));
+    }
+
+    #[test]
+    fn without_restart_every_epoch_goes_on_from_its_own_update() {
+        let (after, tests) = with_test_costs(RestartFromBest::Off, [0.5, 0.9, 0.3, 0.4]);
+        assert_eq!(after[1].weights()[2], tests[1].weights[2]);
+        assert_eq!(after[3].weights()[2], tests[3].weights[2]);
+        assert!(after[3].best_test.is_none());
+        // and the recorded form of a schedule without restart has no trace of it
+        let text = ron::to_string(&after[3]).unwrap();
+        assert!(!text.contains("restart") && !text.contains("best_test"), "{text}");
+    }
+
+    #[test]
+    fn restart_with_nac_is_refused() {
+        let cfg = ScheduleConfig {
+            shape: ShapeConfig::Nac(NacConfig::default()),
+            restart: RestartFromBest::WeightsAndFinalGoal,
+            ..ScheduleConfig::default()
+        };
+        let Err(e) = Schedule::new(cfg, 1, 0) else { panic!("NAC has no test to restart from") };
+        assert!(e.to_string().contains("restart"), "{e}");
     }
 
     #[test]

@@ -775,9 +775,11 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
             learning::EFFICIENT => (COLORS[5], Mark::Line),
             "pi2-cma, no adaptation" => (COLORS[2], Mark::Dashed),
             "pi2-cma, no reuse" => (COLORS[3], Mark::Dashed),
-            "pi2-cma, neither" => (COLORS[4], Mark::Dashed),
+            "pi2-cma, no restart" => (COLORS[4], Mark::Dashed),
+            "pi2-cma, the papers' goal learning" => (COLORS[0], Mark::Dashed),
+            "pi2 with pi2-cma's goal learning and restart" => (COLORS[1], Mark::Dashed),
             "pibb-cma" => (COLORS[0], Mark::Line),
-            _ => (COLORS[0], Mark::Dashed),
+            _ => (COLORS[5], Mark::Dots),
         }
     };
     let series_of = |names: &[&str]| -> Vec<Series<'_>> {
