@@ -8,7 +8,9 @@ use pourlab::learn::pi2_cma::{Pi2Cma, Pi2CmaConfig};
 use pourlab::learn::pibb::{PiBB, PiBBConfig};
 use pourlab::learn::pibb_cma::{CovarianceUpdate, PiBBCma, PiBBCmaConfig};
 use pourlab::learn::power::{Power, PowerConfig};
-use pourlab::learn::schedule::{GoalLearning, Mode, Schedule, ScheduleConfig, ShapeConfig, TrialOutcome};
+use pourlab::learn::schedule::{
+    GoalLearning, Mode, RestartFromBest, Schedule, ScheduleConfig, ShapeConfig, Stage, TrialOutcome,
+};
 use pourlab::learn::vfa::{GoalDim, Vfa, VfaConfig};
 use pourlab::learn::{Perturbation, ShapeLearner};
 use pourlab::pouring::CostTrace;
@@ -129,6 +131,46 @@ proptest! {
             prop_assert!(s.weights().iter().flatten().all(|w| w.is_finite()));
             let g = s.best_goal();
             prop_assert!(g.iter().all(|v| v.is_finite()) && s.config().task.workspace.clamp(g) == g, "{g:?}");
+        }
+    }
+
+    /// With restart on, after every epoch whose test was read the weights are the best
+    /// test's, its cost is the lowest test so far, and once goal learning has ended the
+    /// goal is the best test's: whatever the outcomes (rejected, NaN, ties), the mode and
+    /// the learner.
+    #[test]
+    fn restart_always_leaves_the_best_tests_weights(
+        outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..80),
+        method in 0usize..3,
+        mode in 0usize..5,
+    ) {
+        let shape = match method {
+            0 => ShapeConfig::Pi2(Pi2Config::default()),
+            1 => ShapeConfig::Power(PowerConfig::default()),
+            _ => ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+        };
+        let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
+        let cfg = ScheduleConfig {
+            shape, mode, epochs: 6, goal_epochs: 3, restart: RestartFromBest::WeightsAndFinalGoal, ..ScheduleConfig::default()
+        };
+        let mut s = Schedule::new(cfg, 2, 0).unwrap();
+        let steps = s.config().task.dmp.steps;
+        let mut lowest = f64::INFINITY;
+        for o in &outcomes {
+            let Some(plan) = s.plan() else { break };
+            let is_test = plan.stage == Stage::Test;
+            let outcome = o.map(|c| TrialOutcome::new(CostTrace { per_step: vec![c / steps as f64; steps], terminal: c }, 1.0 - c / 10.0));
+            s.report(outcome.as_ref()).unwrap();
+            let Some(best) = s.best_test() else { continue };
+            let read = outcome.as_ref().map(|o| o.cost.total()).filter(|c| c.is_finite());
+            if is_test && let Some(c) = read {
+                lowest = lowest.min(c);
+                prop_assert_eq!(&s.weights(), &best.weights);
+            }
+            prop_assert_eq!(best.cost, lowest);
+            if s.epoch() >= 3 && is_test {
+                prop_assert_eq!(s.best_goal(), best.goal);
+            }
         }
     }
 
