@@ -119,7 +119,7 @@ fn session_files(c: &mut Criterion) {
     h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
     h.run(usize::MAX);
     let file = h.session.to_file(h.now_s);
-    assert_eq!(file.trials.len(), 1000);
+    assert_eq!(file.record.trials.len(), 1000);
     let text = file.to_ron().unwrap();
     eprintln!("1000-trial session file: {} bytes", text.len());
     let mut group = c.benchmark_group("session_1000_trials");

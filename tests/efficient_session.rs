@@ -77,7 +77,7 @@ fn a_pi2_cma_session_learns_with_pi2_cma_and_resumes_bit_exactly() {
     for (_, file) in full.saves.iter().step_by(3) {
         let text = file.to_ron().unwrap();
         let resumed = run_to_end(SessionFile::from_ron(&text).unwrap().restore().unwrap());
-        assert_eq!(resumed.session.digest(), digest, "resumed after {} trials diverged", file.trials.len());
+        assert_eq!(resumed.session.digest(), digest, "resumed after {} trials diverged", file.record.trials.len());
         // the same trials and readings (the clock of a resumed session runs on from its save)
         let grams = |h: &Harness<'_>| h.session.trials().iter().map(|t| (t.index, t.accepted_g)).collect::<Vec<_>>();
         assert_eq!(grams(&resumed), grams(&full));

@@ -122,8 +122,19 @@ fn the_cores_modules_import_each_other_without_circles() {
                 continue;
             }
             let c = code(f);
+            let mut names = names_after(&c, "super::");
+            names.extend(names_after(&c, &format!("crate::{m}::")));
+            // a file's own child modules (`machine.rs` and `machine/*.rs`) are part of it:
+            // their `super::super::NAME` are its siblings
+            let children = dir.join(&me);
+            let child_code: Vec<String> =
+                if children.is_dir() { rs_files(&children).iter().map(|p| code(p)).collect() } else { Vec::new() };
+            for cc in &child_code {
+                names.extend(names_after(cc, "super::super::"));
+                names.extend(names_after(cc, &format!("crate::{m}::")));
+            }
             let mut deps: BTreeSet<String> = BTreeSet::new();
-            for n in names_after(&c, "super::").into_iter().chain(names_after(&c, &format!("crate::{m}::"))) {
+            for n in names {
                 if n != me && siblings.contains(n) {
                     deps.insert(n.to_string());
                 }

@@ -53,7 +53,7 @@ fn timeline_trajectory_is_the_one_that_ran() {
         let t = tl.view(n).unwrap().trial.unwrap();
         let pour = t.pour.unwrap();
         let true_g = pour.in_glass.last().unwrap() * file.config.fill_g;
-        let rec = &file.trials[n - 1];
+        let rec = &file.record.trials[n - 1];
         if let Some(g) = rec.accepted_g {
             assert!((g - true_g).abs() <= file.config.sim.noise_g + 0.1, "trial {n}: read {g}, model {true_g}");
         }

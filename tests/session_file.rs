@@ -25,7 +25,7 @@ fn version_2_file_loads_through_the_migration() {
     assert!(V2_FIXTURE.contains("kind: \"robot fault\""));
     let file = SessionFile::from_ron(V2_FIXTURE).unwrap();
     assert_eq!(file.format_version, FORMAT_VERSION);
-    let t = file.trials.iter().find(|t| !t.faults.is_empty()).unwrap();
+    let t = file.record.trials.iter().find(|t| !t.faults.is_empty()).unwrap();
     assert_eq!(t.faults[0].kind, pourlab::session::fault::FaultKind::RobotFault);
     let s = file.restore().unwrap();
     assert_eq!(s.trials().len(), 16);
@@ -43,7 +43,7 @@ fn version_2_aborted_session_becomes_resumable() {
     let text = V2_FIXTURE.replacen("status: Running", "status: Finished", 1);
     let mut f = SessionFile::from_ron(&text).unwrap();
     assert_eq!(f.status, pourlab::session::file::SessionStatus::Finished, "all epochs were done");
-    f.trials.truncate(10);
+    f.record.trials.truncate(10);
     f.snapshots.truncate(1);
     f.format_version = 2;
     f.status = pourlab::session::file::SessionStatus::Finished;
@@ -163,7 +163,7 @@ fn truncated_and_corrupt_files_name_line_and_column() {
     let f = SessionFile::from_ron(&edited).unwrap();
     assert!(matches!(f.restore(), Err(FileError::Session(_))), "tampered outcomes must be detected");
     let mut f = SessionFile::from_ron(&text).unwrap();
-    f.trials[3].goal[0] += 1e-6;
+    f.record.trials[3].goal[0] += 1e-6;
     let err = f.restore().unwrap_err().to_string();
     assert!(err.contains("trial 3") && err.contains("goal"), "{err}");
 }

@@ -54,9 +54,9 @@ fn resume_from_every_cut_point_gives_the_same_learners() {
 fn resumed_session_keeps_every_record() {
     let full = run_to_end(Session::new(config()).unwrap());
     let (_, mid) = &full.saves[7];
-    let n = mid.trials.len();
+    let n = mid.record.trials.len();
     assert!(n >= 6, "{n}");
     let resumed = run_to_end(SessionFile::from_ron(&mid.to_ron().unwrap()).unwrap().restore().unwrap());
-    assert_eq!(&resumed.session.trials()[..n], &mid.trials[..]);
-    assert_eq!(resumed.session.interrupted().len(), mid.interrupted.len());
+    assert_eq!(&resumed.session.trials()[..n], &mid.record.trials[..]);
+    assert_eq!(resumed.session.interrupted().len(), mid.record.interrupted.len());
 }

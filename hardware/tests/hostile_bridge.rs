@@ -1021,8 +1021,8 @@ impl Outcome {
         }
         let mut file = Vec::new();
         if let Some(f) = self.files.last() {
-            file.extend(f.session_faults.iter().cloned());
-            for t in f.trials.iter().chain(&f.interrupted) {
+            file.extend(f.record.session_faults.iter().cloned());
+            for t in f.record.trials.iter().chain(&f.record.interrupted) {
                 file.extend(t.faults.iter().cloned());
             }
         }

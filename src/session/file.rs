@@ -19,7 +19,9 @@ use thiserror::Error;
 
 use super::config::SessionConfig;
 use super::machine::{Session, SessionError};
-use super::record::{ConnectionRecord, DecisionRecord, EpochSnapshot, FaultRecord, IgnoredEvent, SessionTrial};
+use super::record::{
+    ConnectionRecord, DecisionRecord, EpochSnapshot, FaultRecord, IgnoredEvent, SessionRecord, SessionTrial,
+};
 
 /// Current format version.
 pub const FORMAT_VERSION: u32 = 3;
@@ -46,9 +48,9 @@ impl SessionStatus {
     }
 }
 
-/// The saved session.
+/// The saved session: the configuration, the record and the learner snapshots.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[serde(from = "FileForm", into = "FileForm")]
 pub struct SessionFile {
     /// Format version.
     pub format_version: u32,
@@ -58,18 +60,8 @@ pub struct SessionFile {
     pub saved_at_s: f64,
     /// Full configuration.
     pub config: SessionConfig,
-    /// Completed trials, in order.
-    pub trials: Vec<SessionTrial>,
-    /// Trials that did not finish (abort, kill).
-    pub interrupted: Vec<SessionTrial>,
-    /// Faults outside any trial.
-    pub session_faults: Vec<FaultRecord>,
-    /// Decisions outside any trial (about failed saves).
-    pub session_decisions: Vec<DecisionRecord>,
-    /// Events recorded and otherwise ignored (replies to nobody, stale answers).
-    pub ignored: Vec<IgnoredEvent>,
-    /// Every connect, reconnect and loss of connection of the devices.
-    pub connections: Vec<ConnectionRecord>,
+    /// Everything the session recorded.
+    pub record: SessionRecord,
     /// Learner state after every epoch.
     pub snapshots: Vec<EpochSnapshot>,
 }
@@ -81,13 +73,73 @@ impl Default for SessionFile {
             status: SessionStatus::Running,
             saved_at_s: 0.0,
             config: SessionConfig::default(),
-            trials: Vec::new(),
-            interrupted: Vec::new(),
-            session_faults: Vec::new(),
-            session_decisions: Vec::new(),
-            ignored: Vec::new(),
-            connections: Vec::new(),
+            record: SessionRecord::default(),
             snapshots: Vec::new(),
+        }
+    }
+}
+
+/// The file as it is written: the record's lists at the top level, beside the
+/// configuration, as every format version has had them. (RON cannot flatten a struct
+/// into another, so the layout is spelled out here, once.)
+#[derive(Serialize, Deserialize)]
+#[serde(rename = "SessionFile", deny_unknown_fields, default)]
+struct FileForm {
+    format_version: u32,
+    status: SessionStatus,
+    saved_at_s: f64,
+    config: SessionConfig,
+    trials: Vec<SessionTrial>,
+    interrupted: Vec<SessionTrial>,
+    session_faults: Vec<FaultRecord>,
+    session_decisions: Vec<DecisionRecord>,
+    ignored: Vec<IgnoredEvent>,
+    connections: Vec<ConnectionRecord>,
+    snapshots: Vec<EpochSnapshot>,
+}
+
+impl Default for FileForm {
+    fn default() -> Self {
+        SessionFile::default().into()
+    }
+}
+
+impl From<FileForm> for SessionFile {
+    fn from(f: FileForm) -> Self {
+        let record = SessionRecord {
+            trials: f.trials,
+            interrupted: f.interrupted,
+            session_faults: f.session_faults,
+            session_decisions: f.session_decisions,
+            ignored: f.ignored,
+            connections: f.connections,
+        };
+        Self {
+            format_version: f.format_version,
+            status: f.status,
+            saved_at_s: f.saved_at_s,
+            config: f.config,
+            record,
+            snapshots: f.snapshots,
+        }
+    }
+}
+
+impl From<SessionFile> for FileForm {
+    fn from(f: SessionFile) -> Self {
+        let SessionRecord { trials, interrupted, session_faults, session_decisions, ignored, connections } = f.record;
+        Self {
+            format_version: f.format_version,
+            status: f.status,
+            saved_at_s: f.saved_at_s,
+            config: f.config,
+            trials,
+            interrupted,
+            session_faults,
+            session_decisions,
+            ignored,
+            connections,
+            snapshots: f.snapshots,
         }
     }
 }
@@ -163,7 +215,8 @@ impl SessionFile {
         crate::learn::schedule::Schedule::new(self.config.schedule.clone(), self.config.seed, 0)
             .map_err(|e| FileError::Session(SessionError::Schedule(e)))?;
         time("saved_at_s".into(), self.saved_at_s)?;
-        for (list, trials) in [("trials", &self.trials), ("interrupted", &self.interrupted)] {
+        let r = &self.record;
+        for (list, trials) in [("trials", &r.trials), ("interrupted", &r.interrupted)] {
             for (i, t) in trials.iter().enumerate() {
                 let at = |f: &str| format!("{list}[{i}].{f}");
                 time(at("started_s"), t.started_s)?;
@@ -193,16 +246,16 @@ impl SessionFile {
                 }
             }
         }
-        for (k, f) in self.session_faults.iter().enumerate() {
+        for (k, f) in r.session_faults.iter().enumerate() {
             time(format!("session_faults[{k}].at_s"), f.at_s)?;
         }
-        for (k, d) in self.session_decisions.iter().enumerate() {
+        for (k, d) in r.session_decisions.iter().enumerate() {
             time(format!("session_decisions[{k}].at_s"), d.at_s)?;
         }
-        for (k, e) in self.ignored.iter().enumerate() {
+        for (k, e) in r.ignored.iter().enumerate() {
             time(format!("ignored[{k}].at_s"), e.at_s)?;
         }
-        for (k, c) in self.connections.iter().enumerate() {
+        for (k, c) in r.connections.iter().enumerate() {
             time(format!("connections[{k}].at_s"), c.at_s)?;
         }
         Ok(())
@@ -232,16 +285,7 @@ impl SessionFile {
     }
 
     fn replay(&self) -> Result<Session, SessionError> {
-        let mut s = Session::restore(
-            self.config.clone(),
-            self.trials.clone(),
-            self.interrupted.clone(),
-            self.session_faults.clone(),
-        )?;
-        s.session_decisions = self.session_decisions.clone();
-        s.ignored = self.ignored.clone();
-        s.connections = self.connections.clone();
-        Ok(s)
+        Session::restore(self.config.clone(), self.record.clone())
     }
 
     /// Rebuilds the session; checks that the stored snapshots match the replay.
@@ -271,11 +315,11 @@ impl SessionFile {
 impl Session {
     /// The session as a file, to save at session time `now_s`.
     pub fn to_file(&self, now_s: f64) -> SessionFile {
-        let mut interrupted = self.interrupted().to_vec();
+        let mut record = self.record().clone();
         // a trial that got as far as moving the arm is part of the record even if the
         // session dies now; one that was only planned is simply planned again on resume
         if let Some(c) = self.current().filter(|_| self.in_flight_started()) {
-            interrupted.push(c.clone());
+            record.interrupted.push(c.clone());
         }
         SessionFile {
             format_version: FORMAT_VERSION,
@@ -288,12 +332,7 @@ impl Session {
             },
             saved_at_s: now_s,
             config: self.config().clone(),
-            trials: self.trials().to_vec(),
-            interrupted,
-            session_faults: self.session_faults().to_vec(),
-            session_decisions: self.session_decisions().to_vec(),
-            ignored: self.ignored().to_vec(),
-            connections: self.connections().to_vec(),
+            record,
             snapshots: self.snapshots().to_vec(),
         }
     }

@@ -21,6 +21,10 @@
 //! ([`SessionError::Refused`]); [`Session::actions`] lists exactly the operator events
 //! [`Session::handle`] accepts.
 
+mod view_model;
+
+pub use super::status::{ArmStatus, LOG_LEN, LogEntry, ScaleStatus, State};
+
 use std::collections::VecDeque;
 use std::sync::Arc;
 
@@ -35,7 +39,7 @@ use super::protocol::{
 };
 use super::record::{
     ConnectionRecord, DecidedBy, Decision, DecisionRecord, DeviceKind, EpochSnapshot, FaultRecord, Flag, IgnoredEvent,
-    RawReading, ReadingSource, SessionTrial, TiltAttempt, TrialStatus,
+    RawReading, ReadingSource, SessionRecord, SessionTrial, TiltAttempt, TrialStatus,
 };
 use super::safety::{self, Pose, SafeTrajectory, Trajectory};
 use super::timer::{Timer, TimerTable};
@@ -46,49 +50,6 @@ use crate::learn::ShapeLearner;
 use crate::learn::schedule::{Schedule, ScheduleError, TrialOutcome, TrialPlan};
 use crate::pouring::CostTrace;
 use crate::task::{Evaluator, TaskError};
-
-/// State of the machine.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub enum State {
-    /// Waiting for `Start` (new or resumed session) or paused before the next trial.
-    Idle,
-    /// A trial is planned but the arm cannot move yet (not connected, not ready, e-stop,
-    /// pose unknown, a stop not yet confirmed).
-    WaitingForRobot,
-    /// The arm moves back to the start pose (upload or motion).
-    Returning,
-    /// Waiting for the operator to prepare the trial.
-    Preparing,
-    /// Waiting for the tare.
-    Taring,
-    /// Waiting for the bridge to accept the trial's trajectory.
-    Uploading,
-    /// The trial's trajectory runs.
-    Moving,
-    /// Motion done; drips settle before the reading.
-    Settling,
-    /// Waiting for a reading.
-    Reading,
-    /// Waiting for the operator's decision about a reading.
-    Deciding,
-    /// Waiting for the operator to confirm a flagged typed value.
-    Confirming,
-    /// Waiting for the shell to confirm a save.
-    Saving,
-    /// A fault is active; no motion until the operator decides.
-    Faulted,
-    /// All epochs done.
-    Finished,
-    /// Aborted by the operator; the saved file resumes.
-    Aborted,
-}
-
-impl State {
-    /// True for the end states of this run.
-    pub fn is_terminal(self) -> bool {
-        matches!(self, State::Finished | State::Aborted)
-    }
-}
 
 /// Why an event was refused (nothing changed).
 #[derive(Debug, Clone, PartialEq, Error)]
@@ -158,34 +119,6 @@ impl SessionError {
     /// True for "refused, nothing changed".
     pub fn is_refusal(&self) -> bool {
         matches!(self, SessionError::Refused { .. })
-    }
-}
-
-/// What the session knows about the arm, for the UIs: a summary of [`ArmState`].
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct ArmStatus {
-    /// Connected to the bridge.
-    pub connected: bool,
-    /// The bridge last said `READY` and nothing since took it back.
-    pub ready: bool,
-    /// An e-stop is active.
-    pub estop: bool,
-    /// The fault the bridge holds (until it says `READY` again).
-    pub held_fault: Option<FaultKind>,
-    /// Last reported pose (`None` while moving or after a disconnect, until reported).
-    pub pose: Option<Pose>,
-    /// Why the link to the bridge was last lost, while it is down.
-    pub lost: Option<LinkCause>,
-}
-
-impl ArmStatus {
-    /// The link in words, with the cause of its loss: what every front end shows.
-    pub fn link_text(&self) -> String {
-        match (&self.lost, self.connected) {
-            (_, true) => "connected".into(),
-            (Some(cause), false) => format!("NOT CONNECTED (lost: {cause})"),
-            (None, false) => "NOT CONNECTED".into(),
-        }
     }
 }
 
@@ -333,30 +266,6 @@ impl RobotRequest {
     }
 }
 
-/// What the session knows about the scale.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct ScaleStatus {
-    /// What the scale reported about itself, once connected.
-    pub device: Option<String>,
-    /// Lost its connection (until it reports again), and why, as the driver saw it.
-    pub lost: Option<LinkCause>,
-    /// Last tare (g).
-    pub tare_g: Option<f64>,
-    /// Last reading, with its flags.
-    pub last: Option<RawReading>,
-}
-
-impl ScaleStatus {
-    /// The link in words (the scale's own report, or the cause of its loss).
-    pub fn link_text(&self) -> String {
-        match (&self.lost, &self.device) {
-            (Some(cause), _) => format!("DISCONNECTED (lost: {cause})"),
-            (None, Some(device)) => device.clone(),
-            (None, None) => "no report yet".into(),
-        }
-    }
-}
-
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(super) enum ScaleRequest {
     Tare,
@@ -383,67 +292,49 @@ pub struct ShownTrajectory {
     pub joints: Option<Arc<JointPath>>,
 }
 
-/// One line of the session's log (the newest [`LOG_LEN`] are kept).
-#[derive(Debug, Clone, PartialEq)]
-pub struct LogEntry {
-    /// Session time (s).
-    pub at_s: f64,
-    /// A warning or a fault (shown highlighted).
-    pub warn: bool,
-    /// What happened.
-    pub text: String,
-}
-
-/// Lines kept in the session's log.
-pub const LOG_LEN: usize = 200;
-
 /// The running session.
 #[derive(Debug, Clone)]
 pub struct Session {
-    pub(super) cfg: SessionConfig,
-    pub(super) schedule: Schedule,
+    cfg: SessionConfig,
+    schedule: Schedule,
     evaluator: Evaluator,
-    pub(super) state: State,
-    pub(super) started: bool,
-    pub(super) paused: bool,
-    pub(super) aborted: bool,
+    state: State,
+    started: bool,
+    paused: bool,
+    aborted: bool,
     commands: VecDeque<Command>,
-    pub(super) timers: TimerTable,
+    timers: TimerTable,
     next_id: u64,
-    pub(super) robot_req: Option<RobotRequest>,
-    pub(super) scale_req: Option<(RequestId, ScaleRequest)>,
-    pub(super) save_req: Option<RequestId>,
+    robot_req: Option<RobotRequest>,
+    scale_req: Option<(RequestId, ScaleRequest)>,
+    save_req: Option<RequestId>,
     after_save: Option<AfterSave>,
-    pub(super) save_failed: bool,
-    pub(super) prompt: Option<Prompt>,
-    pub(super) fault: Option<FaultRecord>,
-    pub(super) arm: ArmState,
+    save_failed: bool,
+    prompt: Option<Prompt>,
+    fault: Option<FaultRecord>,
+    arm: ArmState,
     /// Why the link to the bridge was last lost (until it connects again).
-    pub(super) arm_lost: Option<LinkCause>,
-    pub(super) scale: ScaleStatus,
-    pub(super) trials: Vec<SessionTrial>,
-    pub(super) interrupted: Vec<SessionTrial>,
-    pub(super) session_faults: Vec<FaultRecord>,
-    pub(super) session_decisions: Vec<DecisionRecord>,
-    pub(super) ignored: Vec<IgnoredEvent>,
-    pub(super) connections: Vec<ConnectionRecord>,
-    pub(super) snapshots: Vec<EpochSnapshot>,
-    pub(super) current: Option<SessionTrial>,
+    arm_lost: Option<LinkCause>,
+    scale: ScaleStatus,
+    /// Everything recorded so far (what the session file stores).
+    record: SessionRecord,
+    snapshots: Vec<EpochSnapshot>,
+    current: Option<SessionTrial>,
     trajectory: Option<SafeTrajectory>,
-    pub(super) shown: Option<ShownTrajectory>,
-    pub(super) initial: Option<ShownTrajectory>,
-    pub(super) best: Option<(f64, ShownTrajectory)>,
-    pub(super) reading_attempts: u32,
+    shown: Option<ShownTrajectory>,
+    initial: Option<ShownTrajectory>,
+    best: Option<(f64, ShownTrajectory)>,
+    reading_attempts: u32,
     reading_retries: u32,
     returns: u32,
     /// A reset (of an e-stop or a held fault) never restarts motion: after one, the arm may
     /// become ready, but nothing moves until the operator resumes or retries.
     hold_after_reset: bool,
-    pub(super) now_s: f64,
-    pub(super) log: VecDeque<LogEntry>,
-    pub(super) field_cache: FieldCache,
+    now_s: f64,
+    log: VecDeque<LogEntry>,
+    field_cache: FieldCache,
     /// The gate's arm model, shared with every view (the config never changes).
-    pub(super) arm_model: Option<Arc<ArmModel>>,
+    arm_model: Option<Arc<ArmModel>>,
 }
 
 type Step = Result<(), SessionError>;
@@ -476,12 +367,7 @@ impl Session {
             arm: ArmState::Disconnected,
             arm_lost: None,
             scale: ScaleStatus::default(),
-            trials: Vec::new(),
-            interrupted: Vec::new(),
-            session_faults: Vec::new(),
-            session_decisions: Vec::new(),
-            ignored: Vec::new(),
-            connections: Vec::new(),
+            record: SessionRecord::default(),
             snapshots: Vec::new(),
             current: None,
             trajectory: None,
@@ -501,24 +387,19 @@ impl Session {
     /// Rebuilds a session from its records: the learners are fed the recorded outcomes in
     /// order, which reproduces them bit for bit (planning depends only on the seed and
     /// the outcomes). The in-flight trial of an interrupted session is kept as
-    /// `interrupted` and will be run again.
-    pub fn restore(
-        cfg: SessionConfig,
-        trials: Vec<SessionTrial>,
-        interrupted: Vec<SessionTrial>,
-        session_faults: Vec<FaultRecord>,
-    ) -> Result<Self, SessionError> {
-        Self::restore_with(cfg, trials, interrupted, session_faults, &mut |_, _| {})
+    /// `interrupted` and will be run again; the rest of the record (faults, decisions,
+    /// ignored events, connections) is kept as it is.
+    pub fn restore(cfg: SessionConfig, record: SessionRecord) -> Result<Self, SessionError> {
+        Self::restore_with(cfg, record, &mut |_, _| {})
     }
 
     /// [`Session::restore`], calling `on_trial` with the plan each recorded trial ran.
     pub fn restore_with(
         cfg: SessionConfig,
-        trials: Vec<SessionTrial>,
-        interrupted: Vec<SessionTrial>,
-        session_faults: Vec<FaultRecord>,
+        record: SessionRecord,
         on_trial: &mut dyn FnMut(&TrialPlan, &SessionTrial),
     ) -> Result<Self, SessionError> {
+        let SessionRecord { trials, interrupted, session_faults, session_decisions, ignored, connections } = record;
         let mut s = Self::new(cfg)?;
         let mut first_plan: Option<TrialPlan> = None;
         let mut last_plan: Option<TrialPlan> = None;
@@ -561,7 +442,7 @@ impl Session {
                 s.snapshots.push(s.snapshot(epoch, t.index, test));
             }
             s.now_s = s.now_s.max(t.finished_s);
-            s.trials.push(t);
+            s.record.trials.push(t);
         }
         s.initial = first_plan.and_then(|p| s.shown_of(&p));
         s.shown = last_plan.and_then(|p| s.shown_of(&p));
@@ -573,8 +454,11 @@ impl Session {
         for f in &session_faults {
             s.now_s = s.now_s.max(f.at_s);
         }
-        s.interrupted = interrupted;
-        s.session_faults = session_faults;
+        s.record.interrupted = interrupted;
+        s.record.session_faults = session_faults;
+        s.record.session_decisions = session_decisions;
+        s.record.ignored = ignored;
+        s.record.connections = connections;
         s.log_the_record();
         if s.schedule.is_done() {
             s.state = State::Finished;
@@ -595,8 +479,8 @@ impl Session {
                 None => format!("FAULT {}: {}", f.kind, f.message),
             },
         };
-        let interrupted = self.interrupted.iter().map(|t| (t, true));
-        for (t, cut_short) in self.trials.iter().map(|t| (t, false)).chain(interrupted) {
+        let interrupted = self.record.interrupted.iter().map(|t| (t, true));
+        for (t, cut_short) in self.record.trials.iter().map(|t| (t, false)).chain(interrupted) {
             let n = t.index + 1;
             for r in &t.readings {
                 let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
@@ -627,7 +511,7 @@ impl Session {
             };
             entries.push(LogEntry { at_s: t.finished_s, warn: cut_short, text: format!("trial {n}: {end}") });
         }
-        entries.extend(self.session_faults.iter().map(fault));
+        entries.extend(self.record.session_faults.iter().map(fault));
         entries.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
         let skip = entries.len().saturating_sub(LOG_LEN);
         self.log = entries.into_iter().skip(skip).collect();
@@ -710,9 +594,14 @@ impl Session {
         &self.schedule
     }
 
-    /// Completed trials.
+    /// Everything recorded so far: what the session file stores besides the snapshots.
+    pub fn record(&self) -> &SessionRecord {
+        &self.record
+    }
+
+    /// The completed trials.
     pub fn trials(&self) -> &[SessionTrial] {
-        &self.trials
+        &self.record.trials
     }
 
     /// The trial in flight, if any.
@@ -722,31 +611,31 @@ impl Session {
 
     /// Trials that were interrupted (abort, or a kill before they finished).
     pub fn interrupted(&self) -> &[SessionTrial] {
-        &self.interrupted
+        &self.record.interrupted
     }
 
     /// Faults outside any trial.
     pub fn session_faults(&self) -> &[FaultRecord] {
-        &self.session_faults
+        &self.record.session_faults
     }
 
     /// Decisions outside any trial (about failed saves).
     pub fn session_decisions(&self) -> &[DecisionRecord] {
-        &self.session_decisions
+        &self.record.session_decisions
     }
 
     /// Events that were recorded and otherwise ignored (replies to nobody, stale answers).
     pub fn ignored(&self) -> &[IgnoredEvent] {
-        &self.ignored
+        &self.record.ignored
     }
 
     /// Every connect, reconnect and loss of connection of the devices, in order.
     pub fn connections(&self) -> &[ConnectionRecord] {
-        &self.connections
+        &self.record.connections
     }
 
     fn connection(&mut self, device: DeviceKind, connected: bool, detail: String) {
-        self.connections.push(ConnectionRecord { at_s: self.now_s, device, connected, detail });
+        self.record.connections.push(ConnectionRecord { at_s: self.now_s, device, connected, detail });
     }
 
     /// Learner snapshots per epoch.
@@ -910,7 +799,7 @@ impl Session {
     fn ignore(&mut self, event: &Event, reason: Refused) -> Step {
         let r = self.refuse(event, reason.clone());
         self.note(true, format!("ignored {}: {reason}", describe(event)));
-        self.ignored.push(IgnoredEvent { at_s: self.now_s, event: event.clone(), reason: reason.to_string() });
+        self.record.ignored.push(IgnoredEvent { at_s: self.now_s, event: event.clone(), reason: reason.to_string() });
         r
     }
 
@@ -1515,7 +1404,7 @@ impl Session {
         }
         if self.schedule.is_done() {
             self.state = State::Finished;
-            self.note(false, format!("session finished: {} trials", self.trials.len()));
+            self.note(false, format!("session finished: {} trials", self.record.trials.len()));
             self.commands.push_back(Command::Notice(Notice::Finished));
             return Ok(());
         }
@@ -1919,13 +1808,13 @@ impl Session {
         let rec = DecisionRecord { at_s: self.now_s, decision, by, prompted_at_s };
         match &mut self.current {
             Some(c) => c.decisions.push(rec),
-            None => self.session_decisions.push(rec),
+            None => self.record.session_decisions.push(rec),
         }
     }
 
     /// The fault recorded last (in the trial in flight, else outside any trial).
     fn last_fault_record(&self) -> Option<&FaultRecord> {
-        self.current.as_ref().and_then(|c| c.faults.last()).or(self.session_faults.last())
+        self.current.as_ref().and_then(|c| c.faults.last()).or(self.record.session_faults.last())
     }
 
     /// Records a fault, stops motion in progress, and either retries (the headless policy,
@@ -1958,7 +1847,7 @@ impl Session {
         self.note(true, format!("FAULT {kind}: {message}"));
         match &mut self.current {
             Some(c) => c.faults.push(record.clone()),
-            None => self.session_faults.push(record.clone()),
+            None => self.record.session_faults.push(record.clone()),
         }
         self.fault = Some(record);
         self.state = State::Faulted;
@@ -2065,7 +1954,7 @@ impl Session {
             self.best = Some((c, shown.clone()));
         }
         self.note(false, format!("trial {} {}", rec.index + 1, status.word()));
-        self.trials.push(rec);
+        self.record.trials.push(rec);
         self.trajectory = None;
         self.save_then(AfterSave::BeginTrial);
         Ok(())
@@ -2100,7 +1989,7 @@ impl Session {
                 by: DecidedBy::Operator,
                 prompted_at_s: None,
             });
-            self.interrupted.push(c);
+            self.record.interrupted.push(c);
         }
         self.trajectory = None;
         self.note(true, "aborted by the operator: the saved file resumes".into());
@@ -2108,7 +1997,7 @@ impl Session {
     }
 
     pub(super) fn current_index(&self) -> usize {
-        self.current.as_ref().map(|c| c.index).unwrap_or(self.trials.len())
+        self.current.as_ref().map(|c| c.index).unwrap_or(self.record.trials.len())
     }
 
     /// A stable 64-bit digest of the learner state (weights, VFA θ, best goal, epoch

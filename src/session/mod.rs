@@ -15,6 +15,7 @@
 //! * [`timer`] — the named deadlines.
 //! * [`safety`] — the gate: only a [`SafeTrajectory`](safety::SafeTrajectory) can be uploaded.
 //! * [`machine`] — the state machine (`handle`, `poll_command`, `poll_deadline`, `actions`).
+//! * [`status`] — what the session reports of itself: its state, the devices, its log.
 //! * [`view`] — the view model both UIs draw ([`Session::view`]).
 //! * [`trajectory`] — trajectories of trials and the pouring model's prediction of them.
 //! * [`config`] — everything a session is configured with (saved inside its file).
@@ -35,6 +36,7 @@ pub mod record;
 pub mod replay;
 pub mod safety;
 pub mod sim;
+pub mod status;
 pub mod timer;
 pub mod trajectory;
 pub mod view;

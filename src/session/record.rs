@@ -304,3 +304,26 @@ pub struct ConnectionRecord {
     /// was lost.
     pub detail: String,
 }
+
+/// What a session records as it runs, apart from the learner snapshots (which a replay of
+/// the trials gives again): the completed trials with their readings, decisions, faults
+/// and tilt attempts, the trials cut short, faults and decisions outside any trial, the
+/// events recorded and otherwise ignored, and every connection and loss of the devices.
+///
+/// `Session` owns one and extends it as events arrive; `SessionFile` stores it;
+/// `Session::restore` rebuilds a session from one, all of it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct SessionRecord {
+    /// Completed trials, in order.
+    pub trials: Vec<SessionTrial>,
+    /// Trials that did not finish (abort, kill).
+    pub interrupted: Vec<SessionTrial>,
+    /// Faults outside any trial.
+    pub session_faults: Vec<FaultRecord>,
+    /// Decisions outside any trial (about failed saves).
+    pub session_decisions: Vec<DecisionRecord>,
+    /// Events recorded and otherwise ignored (replies to nobody, stale answers).
+    pub ignored: Vec<IgnoredEvent>,
+    /// Every connect, reconnect and loss of connection of the devices.
+    pub connections: Vec<ConnectionRecord>,
+}

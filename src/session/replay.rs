@@ -3,6 +3,7 @@
 
 use super::file::{FileError, SessionFile};
 use super::machine::Session;
+use super::record::SessionRecord;
 use super::view::{Phase, SessionView, ViewOptions};
 
 /// Replay model of a saved session.
@@ -20,12 +21,12 @@ impl Timeline {
 
     /// Number of completed trials.
     pub fn len(&self) -> usize {
-        self.file.trials.len()
+        self.file.record.trials.len()
     }
 
     /// True for a session without trials.
     pub fn is_empty(&self) -> bool {
-        self.file.trials.is_empty()
+        self.file.record.trials.is_empty()
     }
 
     /// The file.
@@ -42,7 +43,8 @@ impl Timeline {
     /// [`Timeline::view`] with options.
     pub fn view_with(&self, n: usize, opts: &ViewOptions) -> Result<SessionView, FileError> {
         let n = n.min(self.len());
-        let s = Session::restore(self.file.config.clone(), self.file.trials[..n].to_vec(), Vec::new(), Vec::new())?;
+        let trials = self.file.record.trials[..n].to_vec();
+        let s = Session::restore(self.file.config.clone(), SessionRecord { trials, ..SessionRecord::default() })?;
         let mut v = s.view_with(opts);
         v.phase = Phase::Replay { trials_done: n, of: self.len() };
         v.actions.clear();

@@ -163,7 +163,11 @@ pub fn run(opts: RunOptions) -> Result<()> {
         (Some(file), _) => {
             let f = read_session(file)?;
             if !f.status.is_resumable() {
-                bail!("{}: the session is finished ({} trials); nothing to resume", file.display(), f.trials.len());
+                bail!(
+                    "{}: the session is finished ({} trials); nothing to resume",
+                    file.display(),
+                    f.record.trials.len()
+                );
             }
             let mut s = f.restore().map_err(|e| anyhow!("{}: {e}", file.display()))?;
             if opts.auto_accept || opts.epochs.is_some() {
@@ -175,8 +179,7 @@ pub fn run(opts: RunOptions) -> Result<()> {
                 if let Some(e) = opts.epochs {
                     cfg.schedule.epochs = e;
                 }
-                s = Session::restore(cfg, f.trials.clone(), f.interrupted.clone(), f.session_faults.clone())
-                    .map_err(|e| anyhow!("{}: {e}", file.display()))?;
+                s = Session::restore(cfg, f.record.clone()).map_err(|e| anyhow!("{}: {e}", file.display()))?;
             }
             println!("resuming {} after {} trials", file.display(), s.trials().len());
             (s, opts.out.clone().unwrap_or_else(|| file.clone()))
@@ -352,12 +355,12 @@ fn refuse_existing(out: &Path) -> Result<()> {
         Ok(f) if f.status.is_resumable() => bail!(
             "{p} exists and holds an unfinished session ({} trials): continue it with `{} run --resume {p} --sim` \
              (or your --scale/--robot), or pass --force to overwrite it",
-            f.trials.len(),
+            f.record.trials.len(),
             crate::invocation()
         ),
         Ok(f) => bail!(
             "{p} exists and holds a finished session ({} trials); choose another --out, or pass --force to overwrite it",
-            f.trials.len()
+            f.record.trials.len()
         ),
         Err(_) => bail!("{p} exists; choose another --out, or pass --force to overwrite it"),
     }
@@ -611,7 +614,7 @@ pub fn export_csv(f: &SessionFile, out: &Path) -> Result<()> {
         "finished_s",
     ])?;
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
-    for t in &f.trials {
+    for t in &f.record.trials {
         w.write_record([
             (t.index + 1).to_string(),
             (t.epoch + 1).to_string(),
@@ -673,22 +676,23 @@ pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
 pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<&Path>) -> Result<()> {
     let f = read_session(path)?;
     let s = f.restore().map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    let count = |st: TrialStatus| f.trials.iter().filter(|t| t.status == st).count();
-    let readings: usize = f.trials.iter().map(|t| t.readings.len()).sum();
+    let count = |st: TrialStatus| f.record.trials.iter().filter(|t| t.status == st).count();
+    let readings: usize = f.record.trials.iter().map(|t| t.readings.len()).sum();
     // every fault: of completed trials, of interrupted attempts, and outside any trial
-    let faults: usize =
-        f.trials.iter().chain(&f.interrupted).map(|t| t.faults.len()).sum::<usize>() + f.session_faults.len();
+    let faults: usize = f.record.trials.iter().chain(&f.record.interrupted).map(|t| t.faults.len()).sum::<usize>()
+        + f.record.session_faults.len();
     println!("{}: format {}, {:?}", path.display(), f.format_version, f.status);
     println!(
         "trials {} (accepted {}, rejected {}, skipped {}), interrupted {}, readings {readings}, faults {faults}",
-        f.trials.len(),
+        f.record.trials.len(),
         count(TrialStatus::Accepted),
         count(TrialStatus::Rejected),
         count(TrialStatus::Skipped),
-        f.interrupted.len()
+        f.record.interrupted.len()
     );
     let mut by_kind: Vec<(pourlab::session::fault::FaultKind, usize)> = Vec::new();
-    let all = f.trials.iter().chain(&f.interrupted).flat_map(|t| &t.faults).chain(&f.session_faults);
+    let all =
+        f.record.trials.iter().chain(&f.record.interrupted).flat_map(|t| &t.faults).chain(&f.record.session_faults);
     for rec in all {
         match by_kind.iter_mut().find(|(k, _)| *k == rec.kind) {
             Some((_, n)) => *n += 1,
@@ -699,7 +703,8 @@ pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<
         let list: Vec<String> = by_kind.iter().map(|(k, n)| format!("{k} {n}")).collect();
         println!("faults by kind: {}", list.join(", "));
     }
-    let all = f.trials.iter().chain(&f.interrupted).flat_map(|t| &t.faults).chain(&f.session_faults);
+    let all =
+        f.record.trials.iter().chain(&f.record.interrupted).flat_map(|t| &t.faults).chain(&f.record.session_faults);
     let mut lost: Vec<(&'static str, usize, String)> = Vec::new();
     for (rec, cause) in all.filter_map(|r| r.cause.as_ref().map(|c| (r, c))) {
         match lost.iter_mut().find(|(w, _, _)| *w == cause.word()) {
@@ -711,8 +716,14 @@ pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<
         let list: Vec<String> = lost.iter().map(|(w, n, first)| format!("{w} {n} (first: {first})")).collect();
         println!("links lost by cause: {}", list.join("; "));
     }
-    let reading_errors: Vec<&str> =
-        f.trials.iter().chain(&f.interrupted).flat_map(|t| &t.readings).filter_map(|r| r.error.as_deref()).collect();
+    let reading_errors: Vec<&str> = f
+        .record
+        .trials
+        .iter()
+        .chain(&f.record.interrupted)
+        .flat_map(|t| &t.readings)
+        .filter_map(|r| r.error.as_deref())
+        .collect();
     if !reading_errors.is_empty() {
         println!("reading errors {}: {}", reading_errors.len(), reading_errors.join("; "));
     }

@@ -95,8 +95,8 @@ fn a_bad_reading_rejected_with_the_button_is_a_gap() {
     assert_eq!(v.costs[0].cost_g, None);
     assert!(pourlab_ui::front::cost_runs(&v.costs).is_empty(), "no line through a gap");
     let files = storage.files.lock().unwrap();
-    let saved: &SessionFile = files.iter().rev().find(|f| !f.trials.is_empty()).unwrap();
-    assert_eq!(saved.trials[0].status, TrialStatus::Rejected);
+    let saved: &SessionFile = files.iter().rev().find(|f| !f.record.trials.is_empty()).unwrap();
+    assert_eq!(saved.record.trials[0].status, TrialStatus::Rejected);
     drop(files);
     h.state_mut().close();
 }

@@ -68,7 +68,7 @@ fn resume_from_a_cut_file_matches_the_uninterrupted_run() {
     let file = SessionFile::from_ron(&std::fs::read_to_string(&full).unwrap()).unwrap();
     for keep in [0usize, 3, 7, 8, 13] {
         let mut cut = file.clone();
-        cut.trials.truncate(keep);
+        cut.record.trials.truncate(keep);
         cut.snapshots.retain(|s| s.after_trial < keep);
         cut.status = SessionStatus::Running;
         let path = dir.path().join(format!("cut{keep}.ron"));
@@ -78,8 +78,14 @@ fn resume_from_a_cut_file_matches_the_uninterrupted_run() {
         assert_eq!(digest_of(&text), full_digest, "resumed after {keep} trials");
         // the resumed run saved into the same file
         let resumed = SessionFile::from_ron(&std::fs::read_to_string(&path).unwrap()).unwrap();
-        assert_eq!(resumed.trials.len(), 16);
+        assert_eq!(resumed.record.trials.len(), 16);
         assert_eq!(resumed.status, SessionStatus::Finished);
+        // `--auto-accept` rebuilds the session with the changed policy: the whole record
+        // goes with it, the devices' connections and the ignored events included
+        assert!(!cut.record.connections.is_empty(), "the premise: the cut file records connections");
+        assert!(resumed.record.connections.starts_with(&cut.record.connections), "connections kept");
+        assert!(resumed.record.ignored.starts_with(&cut.record.ignored), "ignored events kept");
+        assert!(resumed.record.session_decisions.starts_with(&cut.record.session_decisions));
     }
 }
 
@@ -160,11 +166,11 @@ fn terminal_operator_drives_a_session_and_end_of_input_aborts_resumably() {
     let hint = format!("resume with `{} run --resume {out_s}", env!("CARGO_BIN_EXE_pourlab"));
     assert!(text.contains("aborted after 3 trials") && text.contains(&hint), "{text}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    assert_eq!(f.trials.len(), 3);
-    assert_eq!(f.trials[2].status, pourlab::session::record::TrialStatus::Rejected);
+    assert_eq!(f.record.trials.len(), 3);
+    assert_eq!(f.record.trials[2].status, pourlab::session::record::TrialStatus::Rejected);
     assert_eq!(f.status, SessionStatus::Aborted, "end of input is an abort, not the end");
     // the operator's think time is in the record: every decision after its prompt
-    for t in &f.trials {
+    for t in &f.record.trials {
         for d in &t.decisions {
             let asked = d.prompted_at_s.expect("answered a prompt");
             assert!(d.at_s >= asked, "{d:?}");
@@ -197,7 +203,7 @@ fn plain_pourlab_runs_the_demo_session() {
     let text = ok(&o);
     assert_eq!(text.lines().filter(|l| l.starts_with("epoch ")).count(), 4, "{text}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(dir.path().join("out/demo-session.ron")).unwrap()).unwrap();
-    assert_eq!(f.trials.len(), 32);
+    assert_eq!(f.record.trials.len(), 32);
     assert_eq!(f.status, SessionStatus::Finished);
 }
 
@@ -234,13 +240,13 @@ fn ctrl_c_mid_motion_saves_the_interrupted_attempt_and_resume_finishes() {
     assert!(stdout.contains(&format!("pourlab run --resume {out_s}")), "{stdout}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(f.status, SessionStatus::Aborted);
-    assert_eq!(f.trials.len(), 0, "interrupted in the first trial");
-    assert_eq!(f.interrupted.len(), 1, "the interrupted attempt is in the file");
+    assert_eq!(f.record.trials.len(), 0, "interrupted in the first trial");
+    assert_eq!(f.record.interrupted.len(), 1, "the interrupted attempt is in the file");
     let resumed = ok(&pourlab(&["run", "--resume", out_s, "--sim", "--auto-accept"]));
     assert!(resumed.contains("finished"), "{resumed}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(f.status, SessionStatus::Finished);
-    assert_eq!(f.interrupted.len(), 1, "the interrupted attempt stays in the record");
+    assert_eq!(f.record.interrupted.len(), 1, "the interrupted attempt stays in the record");
 }
 
 /// `check-session` counts every fault in the file: of trials, of interrupted attempts and
@@ -248,10 +254,10 @@ fn ctrl_c_mid_motion_saves_the_interrupted_attempt_and_resume_finishes() {
 #[test]
 fn check_session_counts_the_faults_of_interrupted_attempts() {
     let mut f = SessionFile::from_ron(&std::fs::read_to_string(EXAMPLE).unwrap()).unwrap();
-    let with_fault = f.trials.iter().find(|t| !t.faults.is_empty()).unwrap().clone();
-    let in_trials: usize = f.trials.iter().map(|t| t.faults.len()).sum();
-    f.interrupted.push(with_fault.clone());
-    f.session_faults.push(pourlab::session::record::FaultRecord {
+    let with_fault = f.record.trials.iter().find(|t| !t.faults.is_empty()).unwrap().clone();
+    let in_trials: usize = f.record.trials.iter().map(|t| t.faults.len()).sum();
+    f.record.interrupted.push(with_fault.clone());
+    f.record.session_faults.push(pourlab::session::record::FaultRecord {
         at_s: 812.5,
         kind: pourlab::session::fault::FaultKind::RobotDisconnected,
         message: "connection to the robot bridge lost".into(),
@@ -261,7 +267,7 @@ fn check_session_counts_the_faults_of_interrupted_attempts() {
     let p = dir.path().join("s.ron");
     std::fs::write(&p, f.to_ron().unwrap()).unwrap();
     let text = ok(&pourlab(&["check-session", p.to_str().unwrap()]));
-    let expected = in_trials + with_fault.faults.len() + f.session_faults.len();
+    let expected = in_trials + with_fault.faults.len() + f.record.session_faults.len();
     assert!(text.contains(&format!("faults {expected}")), "{text}");
     // a lost link's typed cause is counted and shown
     assert!(
@@ -330,8 +336,8 @@ fn q_during_a_motion_stops_it_at_once_and_the_file_says_so() {
     assert!(stdout.contains(&format!("pourlab run --resume {out_s}")), "{stdout}");
     let f = SessionFile::from_ron(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(f.status, SessionStatus::Aborted, "{stdout}");
-    assert_eq!(f.trials.len(), 0, "{stdout}");
-    let t = &f.interrupted[0];
+    assert_eq!(f.record.trials.len(), 0, "{stdout}");
+    let t = &f.record.interrupted[0];
     assert!(t.readings.is_empty(), "no reading of a stopped pour: {:?}", t.readings);
     // the trial was planned at started_s; tare + upload + the whole motion take 5.55 s
     assert!(

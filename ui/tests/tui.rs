@@ -64,7 +64,7 @@ fn a_rejected_reading_is_shown_as_a_gap() {
     h.feed(Event::Operator(OperatorEvent::Start)).unwrap();
     h.run(1_000_000);
     let file = h.session.to_file(h.now_s);
-    assert!(file.trials.iter().any(|t| t.status == TrialStatus::Rejected), "some trial was rejected");
+    assert!(file.record.trials.iter().any(|t| t.status == TrialStatus::Rejected), "some trial was rejected");
     let app = replay_of(file, 8);
     let t = screen(&app, 120, 36);
     let text = format!("{}", t.backend());
@@ -292,7 +292,7 @@ fn quitting_names_the_file_and_the_command_that_continues_it() {
 #[test]
 fn a_replay_names_the_faults_logs_the_record_and_marks_the_curve() {
     let file = SessionFile::from_ron(EXAMPLE).unwrap();
-    let sixth = file.trials.iter().position(|t| !t.faults.is_empty()).unwrap();
+    let sixth = file.record.trials.iter().position(|t| !t.faults.is_empty()).unwrap();
     let app = replay_of(file, sixth + 1);
     let view = app.front.view().unwrap();
     assert_eq!(view.fault_marks().len(), 1, "one trial with a fault so far");
