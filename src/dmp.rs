@@ -633,7 +633,7 @@ pub struct DofRun<'a> {
     pub weights: &'a [f64],
     /// Leading-kernel exploration noise (length `L`), see [`Basis::forcing_leading_noise_into`].
     pub noise: Option<&'a [f64]>,
-    /// Per-sample acceleration noise (length `T`), see [`Rollout::run_dof_perturbed`].
+    /// Per-sample acceleration noise (length `T`), see [`Rollout::run_dof`].
     pub accel_noise: Option<&'a [f64]>,
 }
 
@@ -711,7 +711,9 @@ impl DmpSet {
         let basis = Basis::new(&self.params)?;
         let mut ws = Rollout::new(&basis, self.dofs.len());
         for (i, dof) in self.dofs.iter().enumerate() {
-            ws.run_dof(&self.params, &basis, i, dof.start, dof.goal, &dof.weights, None)?;
+            let run =
+                DofRun { start: dof.start, goal: dof.goal, weights: &dof.weights, noise: None, accel_noise: None };
+            ws.run_dof(&self.params, &basis, i, run)?;
         }
         Ok(ws.tracks)
     }
@@ -738,38 +740,18 @@ impl Rollout {
         }
     }
 
-    /// Integrates DOF `index` with weights `weights`, optionally with leading-kernel
-    /// noise `noise` (length `L`). Returns the final state.
-    #[allow(clippy::too_many_arguments)]
+    /// Integrates DOF `index` alone as `run` says: its start, goal and weights, with
+    /// leading-kernel noise (length `L`) and per-sample noise on the acceleration `v̇`
+    /// (length `T`; the exploration of NAC, RAS Appendix: the forcing becomes `f_t + τ ξ_t`)
+    /// where given. Returns the final state.
     pub fn run_dof(
         &mut self,
         params: &DmpParams,
         basis: &Basis,
         index: usize,
-        start: DmpState,
-        goal: f64,
-        weights: &[f64],
-        noise: Option<&[f64]>,
+        run: DofRun<'_>,
     ) -> Result<DmpState, DmpError> {
-        self.run_dof_perturbed(params, basis, index, start, goal, weights, noise, None)
-    }
-
-    /// Like [`Rollout::run_dof`], additionally with per-sample noise `accel_noise` (length
-    /// `T`) added to the acceleration `v̇` (the exploration of NAC, RAS Appendix): the
-    /// forcing becomes `f_t + τ ξ_t`.
-    #[allow(clippy::too_many_arguments)]
-    pub fn run_dof_perturbed(
-        &mut self,
-        params: &DmpParams,
-        basis: &Basis,
-        index: usize,
-        start: DmpState,
-        goal: f64,
-        weights: &[f64],
-        noise: Option<&[f64]>,
-        accel_noise: Option<&[f64]>,
-    ) -> Result<DmpState, DmpError> {
-        let run = DofRun { start, goal, weights, noise, accel_noise };
+        let start = run.start;
         if index >= self.tracks.len() {
             return Err(DmpError::Length { what: "DOF index", got: index, expected: self.tracks.len() });
         }
@@ -783,7 +765,7 @@ impl Rollout {
 
     /// Rolls out DOFs `0..runs.len()` at once, interleaved sample by sample (the rollout
     /// of [`crate::task::Evaluator`] and of a fitted set). Each DOF gets exactly the
-    /// samples and final state [`Rollout::run_dof_perturbed`] would give it alone.
+    /// samples and final state [`Rollout::run_dof`] would give it alone.
     /// Returns the final states.
     pub fn run_dofs(
         &mut self,
@@ -1017,9 +999,7 @@ mod tests {
             let ends = together.run_dofs(&p, &basis, &runs).unwrap().to_vec();
             for (i, run) in runs.iter().enumerate() {
                 let mut alone = Rollout::new(&basis, 3);
-                let end = alone
-                    .run_dof_perturbed(&p, &basis, i, run.start, run.goal, run.weights, run.noise, run.accel_noise)
-                    .unwrap();
+                let end = alone.run_dof(&p, &basis, i, *run).unwrap();
                 assert_eq!(end, ends[i], "{order:?} τ {tau_s}: DOF {i}");
                 assert_eq!(alone.tracks[i], together.tracks[i], "{order:?} τ {tau_s}: DOF {i}");
                 // and alone is: forcing buffer, + τ ξ, integrate

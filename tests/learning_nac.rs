@@ -7,7 +7,7 @@
 // a test of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
 
-use pourlab::dmp::{Basis, DmpParams, DmpState, Rollout};
+use pourlab::dmp::{Basis, DmpParams, DmpState, DofRun, Rollout};
 use pourlab::learn::nac::{Nac, NacConfig, NacFisher};
 use pourlab::learn::schedule::{Mode, Schedule, ScheduleConfig, ShapeConfig, Stage, TrialPlan};
 use pourlab::learn::{Perturbation, ShapeLearner};
@@ -34,7 +34,8 @@ fn acceleration_noise(plan: &TrialPlan) -> &[f64] {
 fn phi_rollout(task: &PourTask, goal: f64, weights: &[f64], xi: Option<&[f64]>) -> Vec<f64> {
     let basis = Basis::new(&task.dmp).unwrap();
     let mut r = Rollout::new(&basis, 1);
-    r.run_dof_perturbed(&task.dmp, &basis, 0, DmpState::at_rest(task.start[2]), goal, weights, None, xi).unwrap();
+    let run = DofRun { start: DmpState::at_rest(task.start[2]), goal, weights, noise: None, accel_noise: xi };
+    r.run_dof(&task.dmp, &basis, 0, run).unwrap();
     r.tracks[0].position.clone()
 }
 

@@ -501,25 +501,38 @@ pub enum BridgeMsg {
     },
 }
 
+/// The one list of which bridge messages carry which kind of request id, for
+/// [`BridgeMsg::id`] and [`BridgeMsg::with_id`]: `required` runs with `$id` bound to the id
+/// of a message that always has one, `optional` with `$id` bound to the `Option` of one
+/// that may (`-` on the wire), `none` for a message without.
+macro_rules! match_request_id {
+    ($msg:expr, |$id:ident| required => $required:expr, optional => $optional:expr, none => $none:expr $(,)?) => {
+        match $msg {
+            BridgeMsg::Welcome { id: $id, .. }
+            | BridgeMsg::Limits { id: $id, .. }
+            | BridgeMsg::State { id: $id, .. }
+            | BridgeMsg::Enabled { id: $id }
+            | BridgeMsg::Disabled { id: $id }
+            | BridgeMsg::Accepted { id: $id }
+            | BridgeMsg::Rejected { id: $id, .. }
+            | BridgeMsg::Started { id: $id }
+            | BridgeMsg::Progress { id: $id, .. }
+            | BridgeMsg::Done { id: $id, .. }
+            | BridgeMsg::Stopped { id: $id, .. }
+            | BridgeMsg::Released { id: $id } => $required,
+            BridgeMsg::EStop { id: $id }
+            | BridgeMsg::Fault { id: $id, .. }
+            | BridgeMsg::Err { id: $id, .. }
+            | BridgeMsg::Joints { id: $id, .. } => $optional,
+            BridgeMsg::Ready | BridgeMsg::Heartbeat { .. } => $none,
+        }
+    };
+}
+
 impl BridgeMsg {
     /// The request id the line carries, if any.
     pub fn id(&self) -> Option<RequestId> {
-        match self {
-            Self::Welcome { id, .. }
-            | Self::Limits { id, .. }
-            | Self::State { id, .. }
-            | Self::Enabled { id }
-            | Self::Disabled { id }
-            | Self::Accepted { id }
-            | Self::Rejected { id, .. }
-            | Self::Started { id }
-            | Self::Progress { id, .. }
-            | Self::Done { id, .. }
-            | Self::Stopped { id, .. }
-            | Self::Released { id } => Some(*id),
-            Self::EStop { id } | Self::Fault { id, .. } | Self::Err { id, .. } | Self::Joints { id, .. } => *id,
-            Self::Ready | Self::Heartbeat { .. } => None,
-        }
+        match_request_id!(self, |id| required => Some(*id), optional => *id, none => None)
     }
 
     /// Its keyword (`"DONE"`).
@@ -549,26 +562,15 @@ impl BridgeMsg {
     /// This message with its request id replaced by `id` (fault injection: a wrong id).
     /// Messages without an id are returned unchanged.
     pub fn with_id(mut self, new: RequestId) -> Self {
-        match &mut self {
-            Self::Welcome { id, .. }
-            | Self::Limits { id, .. }
-            | Self::State { id, .. }
-            | Self::Enabled { id }
-            | Self::Disabled { id }
-            | Self::Accepted { id }
-            | Self::Rejected { id, .. }
-            | Self::Started { id }
-            | Self::Progress { id, .. }
-            | Self::Done { id, .. }
-            | Self::Stopped { id, .. }
-            | Self::Released { id } => *id = new,
-            Self::EStop { id } | Self::Fault { id, .. } | Self::Err { id, .. } | Self::Joints { id, .. } => {
+        match_request_id!(&mut self,
+            |id| required => *id = new,
+            optional => {
                 if id.is_some() {
                     *id = Some(new);
                 }
-            }
-            Self::Ready | Self::Heartbeat { .. } => {}
-        }
+            },
+            none => {},
+        );
         self
     }
 }

@@ -776,6 +776,21 @@ proptest! {
         prop_assert_eq!(parse_bridge(&line), Ok(m));
     }
 
+    /// `with_id` (the simulator's wrong-id fault) changes the id a message carries, on the
+    /// wire too, and nothing else; a message without an id stays as it is.
+    #[test]
+    fn with_id_replaces_only_the_id(m in bridge_msg(), new in any::<u32>()) {
+        let new = RequestId(u64::from(new));
+        let moved = m.clone().with_id(new);
+        prop_assert_eq!(moved.id(), m.id().map(|_| new));
+        prop_assert_eq!(parse_bridge(&moved.to_string()).map(|p| p.id()), Ok(moved.id()));
+        prop_assert_eq!(moved.keyword(), m.keyword());
+        match m.id() {
+            Some(old) => prop_assert_eq!(moved.with_id(old), m),
+            None => prop_assert_eq!(moved, m),
+        }
+    }
+
     #[test]
     fn parsers_never_panic_on_any_string(s in any::<String>()) {
         let _ = parse_client(&s);
