@@ -25,6 +25,7 @@
 
 use std::fmt;
 
+use crate::framing::{Endings, FrameError, Framing, LineFramer};
 use pourlab::session::fault::FaultKind;
 use pourlab::session::protocol::RequestId;
 use pourlab::session::safety::{AxisLimits, Pose, SafeTrajectory, SafetyLimits};
@@ -1188,21 +1189,18 @@ pub fn request_id_hint(line: &str) -> Option<RequestId> {
 // Line framing
 // ---------------------------------------------------------------------------------------
 
-/// Cuts a byte stream into lines: `\n`-terminated, a `\r` before the `\n` dropped, at most
-/// `max_line_bytes` bytes each (terminator not counted).
+/// Cuts a byte stream into lines ([`crate::framing`] with [`Endings::Lf`]): `\n`-terminated,
+/// a `\r` right before the `\n` dropped (a `\r` elsewhere is part of the line, and its
+/// parser refuses it), at most `max_line_bytes` bytes each (terminator not counted).
 ///
 /// A line that grows past the cap is reported once as [`ProtocolError::Overlong`] and its
 /// bytes are dropped up to its `\n`; a line with a byte that is not ASCII is reported as
-/// [`ProtocolError::NotPrintable`]. However long a line, at most `max_line_bytes + 1` of
-/// its bytes are kept (pushed bytes wait until [`LineBuffer::next_line`] reads them).
+/// [`ProtocolError::NotPrintable`]. However long a line, at most `max_line_bytes` of its
+/// bytes are kept (pushed bytes wait until [`LineBuffer::next_line`] reads them).
 #[derive(Debug, Clone)]
 pub struct LineBuffer {
-    buf: Vec<u8>,
+    framer: LineFramer,
     max: usize,
-    /// Dropping the rest of an overlong line (already reported).
-    skipping: bool,
-    /// Input not yet looked at.
-    pending: std::collections::VecDeque<u8>,
 }
 
 impl Default for LineBuffer {
@@ -1214,56 +1212,31 @@ impl Default for LineBuffer {
 impl LineBuffer {
     /// A buffer for lines of at most `max_line_bytes` bytes.
     pub fn new(max_line_bytes: usize) -> Self {
-        Self { buf: Vec::new(), max: max_line_bytes, skipping: false, pending: std::collections::VecDeque::new() }
+        let framing = Framing { endings: Endings::Lf, max_line_bytes, skip_blank: false, allowed: |b| b.is_ascii() };
+        Self { framer: LineFramer::new(framing), max: max_line_bytes }
     }
 
     /// Adds received bytes.
     pub fn push(&mut self, bytes: &[u8]) {
-        self.pending.extend(bytes);
+        self.framer.push(bytes);
     }
 
     /// Bytes held that do not make a complete line yet.
     pub fn buffered(&self) -> usize {
-        self.buf.len() + self.pending.len()
+        self.framer.buffered()
     }
 
     /// The next complete line (without terminator), or the next problem; `None` when more
     /// bytes are needed.
     pub fn next_line(&mut self) -> Option<Result<String, ProtocolError>> {
-        while let Some(b) = self.pending.pop_front() {
-            if b == b'\n' {
-                if self.skipping {
-                    self.skipping = false;
-                    self.buf.clear();
-                    continue;
-                }
-                let mut line = std::mem::take(&mut self.buf);
-                if line.last() == Some(&b'\r') {
-                    line.pop();
-                }
-                if line.len() > self.max {
-                    return Some(Err(ProtocolError::Overlong { len: line.len(), max: self.max }));
-                }
-                if let Some((index, &byte)) = line.iter().enumerate().find(|(_, b)| !b.is_ascii()) {
-                    return Some(Err(ProtocolError::NotPrintable { index, byte }));
-                }
-                // Only ASCII bytes: always valid UTF-8.
-                return Some(String::from_utf8(line).map_err(|_| ProtocolError::NotPrintable { index: 0, byte: 0 }));
-            }
-            if self.skipping {
-                continue;
-            }
-            self.buf.push(b);
-            // Room for the content and one `\r` that may precede the `\n`.
-            let content = if self.buf.last() == Some(&b'\r') { self.buf.len() - 1 } else { self.buf.len() };
-            if content > self.max {
-                let len = self.buf.len();
-                self.buf.clear();
-                self.skipping = true;
-                return Some(Err(ProtocolError::Overlong { len, max: self.max }));
-            }
-        }
-        None
+        let max = self.max;
+        self.framer.next_line().map(|r| {
+            r.map_err(|e| match e {
+                // the kept bytes and the one that passed the cap
+                FrameError::TooLong { start } => ProtocolError::Overlong { len: start.len() + 1, max },
+                FrameError::Bad { index, byte, .. } => ProtocolError::NotPrintable { index, byte },
+            })
+        })
     }
 }
 

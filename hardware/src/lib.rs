@@ -7,6 +7,7 @@
 //! * [`devices`] — the [`Devices`](devices::Devices) trait every device set implements: the
 //!   core's in-process simulated robot and scale, and the real drivers below.
 //! * [`link`] — byte links to devices: TCP and serial ports (`tcp://…`, `serial://…`).
+//! * [`framing`] — the one line framer of both protocols (endings, cap, alphabet).
 //! * [`mtsics`] / [`scale`] — the Mettler-Toledo MT-SICS subset: line framing and reply
 //!   parsing, and the scale driver (one command in flight, timeouts, resynchronised with
 //!   `I4` after a timeout or a stray line).
@@ -34,6 +35,7 @@ pub mod bridge;
 pub mod config;
 pub mod devices;
 pub mod faults;
+pub mod framing;
 pub mod link;
 pub mod mtsics;
 pub mod robot;

@@ -3,7 +3,8 @@
 //! driver ([`crate::scale`]) and the simulator ([`crate::sim_scale`]) do that.
 //!
 //! * [`Request`] — `@`, `I2`, `I4`, `S`, `SI`, `Z`, `T`, each sent as ASCII ending CR LF.
-//! * [`LineReader`] — cuts a byte stream into lines. A line ends at CR LF, bare LF or bare
+//! * [`LineReader`] — cuts a byte stream into lines ([`crate::framing`] with MT-SICS's
+//!   [`FRAMING`]). A line ends at CR LF, bare LF or bare
 //!   CR (a CR LF split across two reads is one ending); lines are capped at
 //!   [`MAX_LINE_BYTES`]; a line with bytes that are not printable ASCII is reported as
 //!   such, never dropped silently; empty lines are skipped.
@@ -15,6 +16,8 @@
 //! streaming (`SIR`) are not part of the subset: a `B` line is reported as malformed.
 
 use std::fmt::Write as _;
+
+use crate::framing::{Endings, FrameError, Framing, LineFramer};
 
 /// Longest line accepted, without its ending (bytes).
 pub const MAX_LINE_BYTES: usize = 128;
@@ -141,79 +144,53 @@ fn is_printable(b: u8) -> bool {
     (0x20..=0x7e).contains(&b)
 }
 
-/// Cuts a byte stream into lines; keeps partial lines between reads.
-#[derive(Debug, Clone, Default)]
+/// How the scale's lines are cut ([`crate::framing`]): CR LF, LF or CR ends one, at most
+/// [`MAX_LINE_BYTES`], printable ASCII only, blank lines skipped.
+pub const FRAMING: Framing =
+    Framing { endings: Endings::CrLfOrEither, max_line_bytes: MAX_LINE_BYTES, skip_blank: true, allowed: is_printable };
+
+/// Cuts the scale's byte stream into lines ([`FRAMING`]); keeps partial lines between reads.
+#[derive(Debug, Clone)]
 pub struct LineReader {
-    buf: Vec<u8>,
-    /// The last byte seen was a CR that ended a line: an LF right after it (perhaps in the
-    /// next read) belongs to the same ending.
-    after_cr: bool,
-    /// The current line is over the cap: discard up to its end.
-    overlong: bool,
-    /// The current line holds a byte that is not printable ASCII.
-    not_ascii: bool,
+    framer: LineFramer,
+}
+
+impl Default for LineReader {
+    fn default() -> Self {
+        Self::new()
+    }
 }
 
 impl LineReader {
     /// An empty reader.
     pub fn new() -> Self {
-        Self::default()
+        Self { framer: LineFramer::new(FRAMING) }
     }
 
     /// Feeds `bytes`; returns the lines they complete, in order (errors for lines that
-    /// could not be read). Empty and all-blank lines are skipped.
+    /// could not be read).
     pub fn push(&mut self, bytes: &[u8]) -> Vec<Result<String, LineError>> {
-        let mut out = Vec::new();
-        for &b in bytes {
-            if b == b'\n' && self.after_cr {
-                self.after_cr = false;
-                continue;
-            }
-            self.after_cr = false;
-            if b == b'\r' || b == b'\n' {
-                self.end_line(&mut out);
-                self.after_cr = b == b'\r';
-                continue;
-            }
-            if self.overlong {
-                continue;
-            }
-            if self.buf.len() >= MAX_LINE_BYTES {
-                out.push(Err(LineError::TooLong { limit: MAX_LINE_BYTES, start: escape(&self.buf) }));
-                self.buf.clear();
-                self.not_ascii = false;
-                self.overlong = true;
-                continue;
-            }
-            if !is_printable(b) {
-                self.not_ascii = true;
-            }
-            self.buf.push(b);
-        }
-        out
-    }
-
-    fn end_line(&mut self, out: &mut Vec<Result<String, LineError>>) {
-        if self.overlong {
-            self.overlong = false;
-        } else if self.not_ascii {
-            out.push(Err(LineError::NotAscii { line: escape(&self.buf) }));
-        } else if self.buf.iter().any(|b| *b != b' ') {
-            // only printable ASCII is in the buffer, so this is valid UTF-8
-            out.push(Ok(self.buf.iter().map(|&b| char::from(b)).collect()));
-        }
-        self.buf.clear();
-        self.not_ascii = false;
+        self.framer.push(bytes);
+        std::iter::from_fn(|| self.framer.next_line())
+            .map(|r| {
+                r.map_err(|e| match e {
+                    FrameError::TooLong { start } => {
+                        LineError::TooLong { limit: MAX_LINE_BYTES, start: escape(&start) }
+                    }
+                    FrameError::Bad { line, .. } => LineError::NotAscii { line: escape(&line) },
+                })
+            })
+            .collect()
     }
 
     /// True when part of a line is buffered (waiting for its ending).
     pub fn has_partial(&self) -> bool {
-        !self.buf.is_empty() || self.overlong
+        self.framer.has_partial()
     }
 
     /// Forgets any partial line (after a reconnect).
     pub fn clear(&mut self) {
-        *self = Self::default();
+        self.framer.clear();
     }
 }
 
