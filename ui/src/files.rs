@@ -7,11 +7,18 @@
 //! `dofs`, a hardware config `limits` with `scale` or `robot` settings, a session config
 //! any of its own fields. CSV files by their header: a demonstration starts with `t`, a
 //! trials export with `trial`.
+//!
+//! Also the readers of the files every front end opens (a session, a session
+//! configuration, a hardware configuration), and the exports of a session (trials CSV,
+//! cost-curve PNG), so that the CLI, the GUI and the TUI read and write them one way.
 
 use std::fmt;
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
+use pourlab::session::config::SessionConfig;
+use pourlab::session::file::SessionFile;
+use pourlab_hardware::config::HardwareConfig;
 
 /// The kinds of files pourlab reads and writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -130,6 +137,108 @@ pub fn check_kind(path: &Path, text: &str, want: FileKind, what: &str) -> Result
         }
         _ => Ok(()),
     }
+}
+
+/// Reads a session file; errors name the file, line and column.
+pub fn read_session(path: &Path) -> Result<SessionFile> {
+    let text = read_expecting(path, FileKind::Session, "this command")?;
+    SessionFile::from_ron(&text).map_err(|e| anyhow!("{}: {e}", path.display()))
+}
+
+/// Reads a session configuration (RON); errors name the file, line and column.
+pub fn read_config(path: &Path) -> Result<SessionConfig> {
+    let text = read_expecting(path, FileKind::SessionConfig, "--config")?;
+    let cfg: SessionConfig = ron::from_str(&text).map_err(|e| {
+        let (line, col, msg) = pourlab::error::ron_error(&e, &text);
+        anyhow!("{}:{line}:{col}: {msg}", path.display())
+    })?;
+    cfg.validate().map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    Ok(cfg)
+}
+
+/// Reads a hardware config (limits and device settings); errors name the file, line and
+/// column, and a file of another kind is refused.
+pub fn read_hardware(path: &Path) -> Result<HardwareConfig> {
+    let text = read_expecting(path, FileKind::HardwareConfig, "--hardware")?;
+    Ok(HardwareConfig::from_ron(&text, &path.display().to_string())?)
+}
+
+/// Writes every trial of a session as CSV (one row per trial, gaps as empty cells).
+pub fn export_csv(f: &SessionFile, out: &Path) -> Result<()> {
+    let mut w = csv::Writer::from_path(out).with_context(|| format!("creating {}", out.display()))?;
+    w.write_record([
+        "trial",
+        "epoch",
+        "kind",
+        "status",
+        "goal_y_m",
+        "goal_z_m",
+        "goal_phi_rad",
+        "accepted_g",
+        "cost_g",
+        "readings",
+        "tilt_attempts",
+        "faults",
+        "started_s",
+        "finished_s",
+    ])?;
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
+    for t in &f.record.trials {
+        w.write_record([
+            (t.index + 1).to_string(),
+            (t.epoch + 1).to_string(),
+            t.stage.map(|s| s.kind()).unwrap_or("").to_string(),
+            t.status.word().to_string(),
+            format!("{:.5}", t.goal[0]),
+            format!("{:.5}", t.goal[1]),
+            format!("{:.5}", t.goal[2]),
+            opt(t.accepted_g),
+            opt(t.cost_g),
+            t.readings.len().to_string(),
+            t.tilt_attempts.len().to_string(),
+            t.faults.len().to_string(),
+            format!("{:.3}", t.started_s),
+            format!("{:.3}", t.finished_s),
+        ])?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Draws the session's cost curve (gaps for rejected readings, tests as red dots).
+pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
+    use crate::plot::{COLORS, Mark, Panel, Series, panels_png};
+    let timeline = pourlab::session::replay::Timeline::new(f.clone()).map_err(|e| anyhow!("{e}"))?;
+    let frame = timeline.view(usize::MAX).map_err(|e| anyhow!("{e}"))?;
+    let all: Vec<(f64, f64)> =
+        frame.costs.iter().map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
+    let tests: Vec<(f64, f64)> =
+        frame.costs.iter().filter(|c| c.test).map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
+    let panel = Panel {
+        title: "Spilled per trial".into(),
+        x_label: "trial".into(),
+        y_label: "spilled [g] (eq. 14)".into(),
+        series: vec![
+            Series {
+                label: "all trials (gaps: rejected readings)".into(),
+                points: &all,
+                color: COLORS[0],
+                mark: Mark::Line,
+            },
+            Series { label: "noise-free test".into(), points: &tests, color: COLORS[1], mark: Mark::Dots },
+        ],
+    };
+    // the session's name can be a sentence: at most 90 characters of it in the caption
+    let name: String = f.config.name.chars().take(90).collect();
+    let more = if f.config.name.chars().count() > 90 { "…" } else { "" };
+    let caption = format!(
+        "session \"{name}{more}\" (seed {}): {} trials, {} accepted   ·   pourlab {}",
+        f.config.seed,
+        frame.costs.len(),
+        frame.costs.iter().filter(|c| c.cost_g.is_some()).count(),
+        env!("CARGO_PKG_VERSION")
+    );
+    panels_png(out, &[panel], 1, (1100, 450), &caption)
 }
 
 #[cfg(test)]

@@ -561,7 +561,7 @@ impl Front {
     pub fn file(&self) -> Result<Option<(SessionFile, PathBuf)>, String> {
         match &self.source {
             Source::Replay(r) => Ok(Some((r.timeline.file().clone(), PathBuf::from(&r.name)))),
-            Source::Live { out: Some(out), .. } => match crate::session_cmd::read_session(out) {
+            Source::Live { out: Some(out), .. } => match crate::files::read_session(out) {
                 Ok(f) => Ok(Some((f, out.clone()))),
                 Err(_) if !out.exists() => Ok(None),
                 Err(e) => Err(format!("{e:#}")),

@@ -13,9 +13,10 @@ use pourlab_hardware::devices::Devices;
 use pourlab_hardware::runner::{self, Pace, RunnerOptions};
 use pourlab_hardware::storage::FileStorage;
 
+use crate::files::{read_config, read_session};
 use crate::front::Front;
 use crate::gui::{self, DEMO_SPEED, GuiApp, Replay};
-use crate::session_cmd::{DeviceArgs, open_devices, read_config, read_session};
+use crate::session_cmd::{DeviceArgs, open_devices};
 use crate::tui::{self, TuiApp};
 
 /// The demo configuration: 9 epochs of the combined learner against the simulated robot,

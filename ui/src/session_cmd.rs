@@ -14,7 +14,6 @@ use anyhow::{Context, Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use pourlab::session::config::{FlaggedPolicy, Policy, SessionConfig};
 use pourlab::session::fault::FaultKind;
-use pourlab::session::file::SessionFile;
 use pourlab::session::machine::{Session, State};
 use pourlab::session::protocol::{Action, Answer, OperatorEvent, Prompt, PromptKind};
 use pourlab::session::record::{SessionTrial, TrialStatus};
@@ -25,24 +24,7 @@ use pourlab_hardware::runner::{self, Control, Pace, RunnerHandle, RunnerOptions,
 use pourlab_hardware::simulators::{Lab, LabOptions};
 use pourlab_hardware::storage::{FileStorage, Storage};
 
-use crate::files::{self, FileKind};
-
-/// Reads a session file; errors name the file, line and column.
-pub fn read_session(path: &Path) -> Result<SessionFile> {
-    let text = files::read_expecting(path, FileKind::Session, "this command")?;
-    SessionFile::from_ron(&text).map_err(|e| anyhow!("{}: {e}", path.display()))
-}
-
-/// Reads a session configuration (RON); errors name the file, line and column.
-pub fn read_config(path: &Path) -> Result<SessionConfig> {
-    let text = files::read_expecting(path, FileKind::SessionConfig, "--config")?;
-    let cfg: SessionConfig = ron::from_str(&text).map_err(|e| {
-        let (line, col, msg) = pourlab::error::ron_error(&e, &text);
-        anyhow!("{}:{line}:{col}: {msg}", path.display())
-    })?;
-    cfg.validate().map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    Ok(cfg)
-}
+use crate::files::{export_csv, export_png, read_config, read_hardware, read_session};
 
 use crate::front::plural;
 
@@ -337,13 +319,6 @@ pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig, speed: f64) -> Resul
     Ok((Box::new(devices), format!("--scale {scale} --robot {robot}{hw_flag}")))
 }
 
-/// Reads a hardware config (limits and device settings); errors name the file, line and
-/// column, and a file of another kind is refused.
-pub fn read_hardware(path: &Path) -> Result<HardwareConfig> {
-    let text = files::read_expecting(path, FileKind::HardwareConfig, "--hardware")?;
-    Ok(HardwareConfig::from_ron(&text, &path.display().to_string())?)
-}
-
 /// Refuses to start a new session over an existing file: an unfinished session there is
 /// pointed to `--resume`, anything else to `--force`.
 fn refuse_existing(out: &Path) -> Result<()> {
@@ -592,84 +567,6 @@ fn view_trial_line(t: &pourlab::session::view::TrialView) -> String {
         ..SessionTrial::default()
     };
     trial_line(&rec)
-}
-
-/// Writes every trial of a session as CSV (one row per trial, gaps as empty cells).
-pub fn export_csv(f: &SessionFile, out: &Path) -> Result<()> {
-    let mut w = csv::Writer::from_path(out).with_context(|| format!("creating {}", out.display()))?;
-    w.write_record([
-        "trial",
-        "epoch",
-        "kind",
-        "status",
-        "goal_y_m",
-        "goal_z_m",
-        "goal_phi_rad",
-        "accepted_g",
-        "cost_g",
-        "readings",
-        "tilt_attempts",
-        "faults",
-        "started_s",
-        "finished_s",
-    ])?;
-    let opt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
-    for t in &f.record.trials {
-        w.write_record([
-            (t.index + 1).to_string(),
-            (t.epoch + 1).to_string(),
-            t.stage.map(|s| s.kind()).unwrap_or("").to_string(),
-            t.status.word().to_string(),
-            format!("{:.5}", t.goal[0]),
-            format!("{:.5}", t.goal[1]),
-            format!("{:.5}", t.goal[2]),
-            opt(t.accepted_g),
-            opt(t.cost_g),
-            t.readings.len().to_string(),
-            t.tilt_attempts.len().to_string(),
-            t.faults.len().to_string(),
-            format!("{:.3}", t.started_s),
-            format!("{:.3}", t.finished_s),
-        ])?;
-    }
-    w.flush()?;
-    Ok(())
-}
-
-/// Draws the session's cost curve (gaps for rejected readings, tests as red dots).
-pub fn export_png(f: &SessionFile, out: &Path) -> Result<()> {
-    use crate::plot::{COLORS, Mark, Panel, Series, panels_png};
-    let timeline = pourlab::session::replay::Timeline::new(f.clone()).map_err(|e| anyhow!("{e}"))?;
-    let frame = timeline.view(usize::MAX).map_err(|e| anyhow!("{e}"))?;
-    let all: Vec<(f64, f64)> =
-        frame.costs.iter().map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
-    let tests: Vec<(f64, f64)> =
-        frame.costs.iter().filter(|c| c.test).map(|c| ((c.trial + 1) as f64, c.cost_g.unwrap_or(f64::NAN))).collect();
-    let panel = Panel {
-        title: "Spilled per trial".into(),
-        x_label: "trial".into(),
-        y_label: "spilled [g] (eq. 14)".into(),
-        series: vec![
-            Series {
-                label: "all trials (gaps: rejected readings)".into(),
-                points: &all,
-                color: COLORS[0],
-                mark: Mark::Line,
-            },
-            Series { label: "noise-free test".into(), points: &tests, color: COLORS[1], mark: Mark::Dots },
-        ],
-    };
-    // the session's name can be a sentence: at most 90 characters of it in the caption
-    let name: String = f.config.name.chars().take(90).collect();
-    let more = if f.config.name.chars().count() > 90 { "…" } else { "" };
-    let caption = format!(
-        "session \"{name}{more}\" (seed {}): {} trials, {} accepted   ·   pourlab {}",
-        f.config.seed,
-        frame.costs.len(),
-        frame.costs.iter().filter(|c| c.cost_g.is_some()).count(),
-        env!("CARGO_PKG_VERSION")
-    );
-    panels_png(out, &[panel], 1, (1100, 450), &caption)
 }
 
 /// `pourlab check-session FILE [--digest] [--csv OUT] [--png OUT]`.

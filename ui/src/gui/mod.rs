@@ -261,11 +261,11 @@ impl GuiApp {
         };
         let (p, r) = if csv {
             let p = base.with_extension("trials.csv");
-            let r = crate::session_cmd::export_csv(&file, &p);
+            let r = crate::files::export_csv(&file, &p);
             (p, r)
         } else {
             let p = base.with_extension("costs.png");
-            let r = crate::session_cmd::export_png(&file, &p);
+            let r = crate::files::export_png(&file, &p);
             (p, r)
         };
         self.front.message = Some(match r {
