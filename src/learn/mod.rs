@@ -281,3 +281,21 @@ pub(crate) fn truncated_ratio(log_ratio: f64) -> f64 {
 pub(crate) fn all_finite(v: &[f64]) -> bool {
     v.iter().all(|x| x.is_finite())
 }
+
+/// 3 kernels, 4 steps, widely separated centres: the activation rows are (almost) one-hot —
+/// kernel 0 leads at t = 0, kernel 1 at t = 1, kernel 2 at t = 2 and 3 — so `M ε` is the
+/// leading kernel's noise and every number of an update can be followed by hand (the
+/// learners' hand-case tests).
+#[cfg(test)]
+pub(crate) fn tiny_basis() -> Basis {
+    let p = crate::dmp::DmpParams {
+        kernels: 3,
+        steps: 4,
+        sigma_d: 1e-4,
+        alpha: 20.0,
+        dt_s: 0.01,
+        ..crate::dmp::DmpParams::simulation()
+    };
+    // the parameters are valid: a failure here is a broken test set-up
+    Basis::new(&p).expect("the tiny basis")
+}

@@ -292,15 +292,8 @@ impl ShapeLearner for Pi2 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dmp::DmpParams;
 
-    /// 3 kernels, 4 steps, widely separated centres: the activation rows are (almost)
-    /// one-hot, so M ε is the leading kernel's noise and every number can be followed by
-    /// hand.
-    fn tiny_basis() -> Basis {
-        let p = DmpParams { kernels: 3, steps: 4, sigma_d: 1e-4, alpha: 20.0, dt_s: 0.01, ..DmpParams::simulation() };
-        Basis::new(&p).unwrap()
-    }
+    use crate::learn::tiny_basis;
 
     fn trial(noise: [f64; 3], per_step: [f64; 4], terminal: f64) -> Pi2Trial {
         Pi2Trial { noise: noise.to_vec(), cost: CostTrace { per_step: per_step.to_vec(), terminal } }

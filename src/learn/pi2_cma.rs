@@ -315,14 +315,8 @@ impl ShapeLearner for Pi2Cma {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dmp::DmpParams;
 
-    /// 3 kernels, 4 steps, widely separated centres: the activation rows are (almost)
-    /// one-hot, kernel 0 leads at t = 0, kernel 1 at t = 1, kernel 2 at t = 2, 3.
-    fn tiny_basis() -> Basis {
-        let p = DmpParams { kernels: 3, steps: 4, sigma_d: 1e-4, alpha: 20.0, dt_s: 0.01, ..DmpParams::simulation() };
-        Basis::new(&p).unwrap()
-    }
+    use crate::learn::tiny_basis;
 
     fn rollout(base: [f64; 3], noise: [f64; 3], sigma: f64, per_step: [f64; 4], terminal: f64) -> Rollout {
         Rollout {

@@ -172,12 +172,8 @@ impl ShapeLearner for Power {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::dmp::DmpParams;
 
-    fn tiny_basis() -> Basis {
-        let p = DmpParams { kernels: 3, steps: 4, sigma_d: 1e-4, alpha: 20.0, dt_s: 0.01, ..DmpParams::simulation() };
-        Basis::new(&p).unwrap()
-    }
+    use crate::learn::tiny_basis;
 
     /// With one-hot activations, PoWER's update of kernel l is the Q-weighted mean of the
     /// noise of l over the steps where l leads.
