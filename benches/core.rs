@@ -130,7 +130,9 @@ fn session_files(c: &mut Criterion) {
         b.iter(|| black_box(SessionFile::from_ron(&text).unwrap().restore().unwrap()))
     });
     // the view model both UIs draw, every frame: target ≤ 1 ms
-    group.bench_function("session_view", |b| b.iter(|| black_box(h.session.view())));
+    let mut cache = pourlab::session::view::FieldCache::default();
+    let opts = pourlab::session::view::ViewOptions::default();
+    group.bench_function("session_view", |b| b.iter(|| black_box(h.session.view_cached(&opts, &mut cache))));
     // the same with the value field recomputed (after every trial that changes the learners)
     group.bench_function("session_view_with_new_value_field", |b| {
         let mut k = 0u64;

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant};
 
 use pourlab::session::machine::{Session, State, describe};
 use pourlab::session::protocol::{Command, Event, Notice, OperatorEvent, RobotCommand, ShellEvent};
-use pourlab::session::view::{SessionView, ViewOptions};
+use pourlab::session::view::{FieldCache, SessionView, ViewOptions};
 
 use crate::config::LimitRow;
 use crate::devices::{Devices, DevicesStatus};
@@ -270,6 +270,8 @@ pub struct Worker {
     revision: u64,
     status: RunnerStatus,
     field_slice: Option<f64>,
+    /// The value field of the last view, drawn again while the learners stay as they are.
+    field_cache: FieldCache,
     decided_at: Option<Instant>,
     last_publish: Instant,
     shutting_down: bool,
@@ -313,6 +315,7 @@ impl Worker {
             revision: 0,
             status,
             field_slice: None,
+            field_cache: FieldCache::default(),
             decided_at: None,
             last_publish: Instant::now(),
             shutting_down: false,
@@ -406,7 +409,7 @@ impl Worker {
         let opts = ViewOptions { field_slice_phi_rad: self.field_slice, now_s: Some(self.now_s) };
         self.views.publish(Snapshot {
             revision: self.revision,
-            view: self.session.view_with(&opts),
+            view: self.session.view_cached(&opts, &mut self.field_cache),
             runner: self.status.clone(),
         });
     }

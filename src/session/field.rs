@@ -1,9 +1,9 @@
 //! The value function of the goal learner as a UI draws it: [`FieldView`] samples the
 //! VFA on a grid with its gradient arrows (RAS §2.3, the value function `V` over the goal
-//! plane); [`FieldCache`] keeps the last one until the learners or the slice change.
-//! Shared by the session (which owns the cache) and its view.
+//! plane); [`FieldCache`] keeps the last one until the learners or the slice change. The
+//! cache belongs to whoever draws views again and again (the runner); the session holds
+//! none, so its state is plain data.
 
-use std::cell::RefCell;
 use std::sync::Arc;
 
 use crate::learn::vfa::Vfa;
@@ -88,7 +88,23 @@ impl FieldView {
 
 /// Cache of the value field: recomputed only when the learners or the slice change.
 #[derive(Debug, Clone, Default)]
-pub struct FieldCache(pub(super) RefCell<Option<(FieldKey, Arc<FieldView>)>>);
+pub struct FieldCache(Option<(FieldKey, Arc<FieldView>)>);
 
 /// What a cached field was computed for: trials reported to the learners, slice bits.
-pub(super) type FieldKey = (usize, u64);
+type FieldKey = (usize, u64);
+
+impl FieldCache {
+    /// The field of `vfa` after `trials` reported trials at `slice_phi_rad`: the cached one
+    /// if it was computed for the same, else computed and kept.
+    pub fn get(&mut self, vfa: &Vfa, trials: usize, slice_phi_rad: Option<f64>) -> Arc<FieldView> {
+        let key = (trials, slice_phi_rad.map(f64::to_bits).unwrap_or(u64::MAX));
+        match &self.0 {
+            Some((k, f)) if *k == key => f.clone(),
+            _ => {
+                let f = Arc::new(FieldView::of(vfa, FIELD_GRID, slice_phi_rad));
+                self.0 = Some((key, f.clone()));
+                f
+            }
+        }
+    }
+}

@@ -32,7 +32,6 @@ use thiserror::Error;
 
 use super::config::{FlaggedPolicy, SessionConfig};
 use super::fault::{FaultKind, LinkCause};
-use super::field::FieldCache;
 use super::protocol::{
     Action, Answer, Command, Event, GivenUp, Motion, Notice, OperatorEvent, Prompt, PromptId, PromptKind, ReadMode,
     RefusedBy, RequestId, RobotCommand, RobotEvent, ScaleCommand, ScaleEvent, ShellEvent,
@@ -332,7 +331,6 @@ pub struct Session {
     hold_after_reset: bool,
     now_s: f64,
     log: VecDeque<LogEntry>,
-    field_cache: FieldCache,
     /// The gate's arm model, shared with every view (the config never changes).
     arm_model: Option<Arc<ArmModel>>,
 }
@@ -380,7 +378,6 @@ impl Session {
             hold_after_reset: false,
             now_s: 0.0,
             log: VecDeque::new(),
-            field_cache: FieldCache::default(),
         })
     }
 

@@ -2,8 +2,6 @@
 //! machine, so it reads the session's state directly; the view's types and their
 //! documentation live in `session::view`.
 
-use std::sync::Arc;
-
 use super::super::fault::FaultKind;
 use super::super::protocol::Motion;
 use super::super::record::TrialStatus;
@@ -18,8 +16,16 @@ impl Session {
         self.view_with(&ViewOptions::default())
     }
 
-    /// [`Session::view`] with options.
+    /// [`Session::view`] with options. The value field is computed afresh: a caller that
+    /// draws views again and again keeps a [`FieldCache`] and calls [`Session::view_cached`].
     pub fn view_with(&self, opts: &ViewOptions) -> SessionView {
+        self.view_cached(opts, &mut FieldCache::default())
+    }
+
+    /// [`Session::view_with`], with the value field from `cache` when the learners and the
+    /// slice are those it was computed for (a view of a session whose goals are learned
+    /// costs microseconds instead of milliseconds then).
+    pub fn view_cached(&self, opts: &ViewOptions, cache: &mut FieldCache) -> SessionView {
         let now_s = opts.now_s.filter(|t| t.is_finite()).map_or(self.now_s, |t| t.max(self.now_s));
         let phase = self.phase();
         let costs: Vec<CostPoint> = self
@@ -62,7 +68,7 @@ impl Session {
             costs,
             epoch_tests,
             goals,
-            learner: self.learner_view(opts),
+            learner: self.learner_view(opts, cache),
             devices: DevicesView {
                 arm: ArmStatus { lost: self.arm_lost.clone(), ..self.arm.status() },
                 robot_request: self.robot_request(),
@@ -205,20 +211,9 @@ impl Session {
         })
     }
 
-    fn learner_view(&self, opts: &ViewOptions) -> LearnerView {
+    fn learner_view(&self, opts: &ViewOptions, cache: &mut FieldCache) -> LearnerView {
         let vfa = self.schedule.vfa();
-        let field = vfa.map(|v| {
-            let key = (self.schedule.history().len(), opts.field_slice_phi_rad.map(f64::to_bits).unwrap_or(u64::MAX));
-            let mut cache = self.field_cache.0.borrow_mut();
-            match &*cache {
-                Some((k, f)) if *k == key => f.clone(),
-                _ => {
-                    let f = Arc::new(FieldView::of(v, FIELD_GRID, opts.field_slice_phi_rad));
-                    *cache = Some((key, f.clone()));
-                    f
-                }
-            }
-        });
+        let field = vfa.map(|v| cache.get(v, self.schedule.history().len(), opts.field_slice_phi_rad));
         LearnerView {
             weights: self.schedule.weights(),
             current_goal: vfa.map(|v| v.current().to_vec()),
