@@ -327,3 +327,37 @@ pub struct SessionRecord {
     /// Every connect, reconnect and loss of connection of the devices.
     pub connections: Vec<ConnectionRecord>,
 }
+
+impl SessionRecord {
+    /// How the trials ended, and the readings and faults recorded: the one count the view,
+    /// the front ends and `check-session` show.
+    pub fn counts(&self) -> TrialCounts {
+        let status = |s: TrialStatus| self.trials.iter().filter(|t| t.status == s).count();
+        let all_trials = || self.trials.iter().chain(&self.interrupted);
+        TrialCounts {
+            accepted: status(TrialStatus::Accepted),
+            rejected: status(TrialStatus::Rejected),
+            skipped: status(TrialStatus::Skipped),
+            interrupted: self.interrupted.len(),
+            readings: self.trials.iter().map(|t| t.readings.len()).sum(),
+            faults: all_trials().map(|t| t.faults.len()).sum::<usize>() + self.session_faults.len(),
+        }
+    }
+}
+
+/// How a session's trials ended so far ([`SessionRecord::counts`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct TrialCounts {
+    /// Completed with an accepted reading (they taught the learners).
+    pub accepted: usize,
+    /// Completed with the reading rejected (a gap the learners skip).
+    pub rejected: usize,
+    /// Skipped by the operator.
+    pub skipped: usize,
+    /// Cut short (abort, kill) and to be run again on resume.
+    pub interrupted: usize,
+    /// Raw readings of the completed trials, re-reads included.
+    pub readings: usize,
+    /// Faults in completed and interrupted trials and outside any trial.
+    pub faults: usize,
+}

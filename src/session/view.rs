@@ -16,7 +16,9 @@ use std::sync::Arc;
 use super::fault::FaultKind;
 pub use super::field::{ARROW_EVERY, FIELD_GRID, FieldCache, FieldView};
 use super::protocol::{Action, Prompt, RequestId};
-use super::record::{DecisionRecord, FaultRecord, Flag, IgnoredEvent, RawReading, TiltAttempt, TrialStatus};
+use super::record::{
+    DecisionRecord, FaultRecord, Flag, IgnoredEvent, RawReading, TiltAttempt, TrialCounts, TrialStatus,
+};
 use super::safety::Trajectory;
 use super::status::{ArmStatus, LogEntry, ScaleStatus, State};
 use super::timer::Timer;
@@ -373,8 +375,8 @@ pub struct SessionView {
     pub setup: SetupView,
     /// Recent log lines, oldest first.
     pub log: Vec<LogEntry>,
-    /// Counts: accepted, rejected, skipped, interrupted trials.
-    pub counts: [usize; 4],
+    /// How the trials ended so far, readings and faults.
+    pub counts: TrialCounts,
 }
 
 /// What a view is computed with.

@@ -9,6 +9,7 @@ use pourlab::kinematics::{ArmModel, JOINT_NAMES, JointPath};
 use pourlab::session::fault::FaultKind;
 use pourlab::session::file::SessionFile;
 use pourlab::session::protocol::{Action, OperatorEvent, PromptKind};
+use pourlab::session::record::TrialCounts;
 use pourlab::session::replay::Timeline;
 use pourlab::session::view::{CostPoint, Phase, SessionView};
 use pourlab_hardware::runner::{Control, Pace, RunnerHandle, Snapshot};
@@ -22,9 +23,22 @@ pub const DEMO_SPEED: f64 = 20.0;
 pub const SPEEDS: [Option<f64>; 9] =
     [Some(0.1), Some(0.5), Some(1.0), Some(2.0), Some(5.0), Some(DEMO_SPEED), Some(50.0), Some(200.0), None];
 
-/// Progress in words, the same in both UIs: "epoch 2/9 · trial 4/8 · done 11/72 · 5.7
-/// trials/min · elapsed 0:01:59 · left 0:10:41".
-pub fn progress_text(p: &pourlab::session::view::Progress, clock: Clock) -> String {
+/// How the completed trials ended, in words: "10 accepted, 1 rejected" (the categories
+/// that are not zero, accepted always).
+pub fn outcome_text(c: &TrialCounts) -> String {
+    let mut parts = vec![format!("{} accepted", c.accepted)];
+    for (n, word) in [(c.rejected, "rejected"), (c.skipped, "skipped"), (c.interrupted, "interrupted")] {
+        if n > 0 {
+            parts.push(format!("{n} {word}"));
+        }
+    }
+    parts.join(", ")
+}
+
+/// Progress in words, the same in both UIs: "epoch 2/9 · trial 4/8 · done 11/72 (10
+/// accepted, 1 rejected) · 5.7 trials/min · elapsed 0:01:59 · left 0:10:41".
+pub fn progress_text(p: &pourlab::session::view::Progress, counts: &TrialCounts, clock: Clock) -> String {
+    let outcomes = if p.trials_done > 0 { format!(" ({})", outcome_text(counts)) } else { String::new() };
     let finished = p.trials_total > 0 && p.trials_done >= p.trials_total;
     let left = |wall: Option<f64>| match (finished, p.eta_s) {
         (true, _) => String::new(),
@@ -46,14 +60,14 @@ pub fn progress_text(p: &pourlab::session::view::Progress, clock: Clock) -> Stri
     };
     if finished {
         return format!(
-            "finished: {} of {} in {} · {times}",
+            "finished: {} of {} in {}{outcomes} · {times}",
             p.trials_done,
             plural(p.trials_total, "trial"),
             plural(p.epochs, "epoch")
         );
     }
     format!(
-        "epoch {}/{} · trial {}/{} · done {}/{} · {} trials/min · {times}",
+        "epoch {}/{} · trial {}/{} · done {}/{}{outcomes} · {} trials/min · {times}",
         (p.epoch + 1).min(p.epochs),
         p.epochs,
         (p.trial_in_epoch + 1).min(p.trials_per_epoch),
@@ -497,8 +511,8 @@ impl Front {
     }
 
     /// The progress line with its times in the right clock.
-    pub fn progress_text(&self, p: &pourlab::session::view::Progress) -> String {
-        progress_text(p, self.clock())
+    pub fn progress_text(&self, p: &pourlab::session::view::Progress, counts: &TrialCounts) -> String {
+        progress_text(p, counts, self.clock())
     }
 
     /// Chooses entry `i` of [`SPEEDS`].
@@ -579,5 +593,18 @@ impl Front {
         {
             self.ended = Some((session.state(), session.trials().len()));
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_outcomes_name_every_kind_that_happened_and_accepted_always() {
+        let none = TrialCounts::default();
+        assert_eq!(outcome_text(&none), "0 accepted");
+        let c = TrialCounts { accepted: 10, rejected: 1, skipped: 0, interrupted: 2, readings: 14, faults: 1 };
+        assert_eq!(outcome_text(&c), "10 accepted, 1 rejected, 2 interrupted");
     }
 }

@@ -573,19 +573,17 @@ fn view_trial_line(t: &pourlab::session::view::TrialView) -> String {
 pub fn check(path: &Path, digest: bool, csv_out: Option<&Path>, png_out: Option<&Path>) -> Result<()> {
     let f = read_session(path)?;
     let s = f.restore().map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    let count = |st: TrialStatus| f.record.trials.iter().filter(|t| t.status == st).count();
-    let readings: usize = f.record.trials.iter().map(|t| t.readings.len()).sum();
-    // every fault: of completed trials, of interrupted attempts, and outside any trial
-    let faults: usize = f.record.trials.iter().chain(&f.record.interrupted).map(|t| t.faults.len()).sum::<usize>()
-        + f.record.session_faults.len();
+    let c = f.record.counts();
     println!("{}: format {}, {:?}", path.display(), f.format_version, f.status);
     println!(
-        "trials {} (accepted {}, rejected {}, skipped {}), interrupted {}, readings {readings}, faults {faults}",
+        "trials {} (accepted {}, rejected {}, skipped {}), interrupted {}, readings {}, faults {}",
         f.record.trials.len(),
-        count(TrialStatus::Accepted),
-        count(TrialStatus::Rejected),
-        count(TrialStatus::Skipped),
-        f.record.interrupted.len()
+        c.accepted,
+        c.rejected,
+        c.skipped,
+        c.interrupted,
+        c.readings,
+        c.faults
     );
     let mut by_kind: Vec<(pourlab::session::fault::FaultKind, usize)> = Vec::new();
     let all =

@@ -227,7 +227,7 @@ fn header<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
     ]);
     let l2 = Line::from(format!(
         "{}{}",
-        app.front.progress_text(&view.progress),
+        app.front.progress_text(&view.progress, &view.counts),
         app.front.message.as_ref().map(|m| format!(" · {m}")).unwrap_or_default()
     ));
     Paragraph::new(vec![l1, l2])

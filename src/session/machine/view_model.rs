@@ -54,7 +54,6 @@ impl Session {
             .chain(self.current.iter())
             .map(|t| GoalPoint { trial: t.index, goal: t.goal, test: t.stage == Some(Stage::Test) })
             .collect();
-        let count = |s: TrialStatus| self.record.trials.iter().filter(|t| t.status == s).count();
         SessionView {
             now_s,
             state: self.state,
@@ -92,12 +91,7 @@ impl Session {
                 arm: self.arm_model.clone(),
             },
             log: self.log.iter().skip(self.log.len().saturating_sub(VIEW_LOG)).cloned().collect(),
-            counts: [
-                count(TrialStatus::Accepted),
-                count(TrialStatus::Rejected),
-                count(TrialStatus::Skipped),
-                self.record.interrupted.len(),
-            ],
+            counts: self.record.counts(),
             phase,
         }
     }

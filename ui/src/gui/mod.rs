@@ -176,7 +176,7 @@ impl GuiApp {
         });
         let p = &view.progress;
         ui.horizontal_wrapped(|ui| {
-            ui.label(self.front.progress_text(p));
+            ui.label(self.front.progress_text(p, &view.counts));
             ui.add(egui::ProgressBar::new(p.trials_done as f32 / p.trials_total.max(1) as f32).desired_width(140.0));
         });
         ui.horizontal_wrapped(|ui| match &mut self.front.source {
