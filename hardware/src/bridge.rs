@@ -56,7 +56,7 @@ pub enum ArmMode {
     Disabled,
     /// Enabled and idle: a trajectory may be uploaded and started.
     Ready,
-    /// Executing a trajectory.
+    /// Executing a started trajectory; `DONE` or `STOPPED` brings it back to `READY`.
     Moving,
     /// Holding after a fault; `READY` follows when the fault has cleared.
     Fault,
@@ -65,7 +65,7 @@ pub enum ArmMode {
 }
 
 impl ArmMode {
-    /// Every mode.
+    /// Every mode, for [`ArmMode::from_token`] and tests.
     pub const ALL: [ArmMode; 5] = [Self::Disabled, Self::Ready, Self::Moving, Self::Fault, Self::EStop];
 
     /// Its token on the wire.
@@ -124,7 +124,7 @@ pub enum ErrorCode {
 }
 
 impl ErrorCode {
-    /// Every code.
+    /// Every code, for [`ErrorCode::from_token`] and tests.
     pub const ALL: [ErrorCode; 14] = [
         Self::Syntax,
         Self::Overlong,
@@ -192,7 +192,7 @@ pub enum FaultCode {
 }
 
 impl FaultCode {
-    /// Every code.
+    /// Every code, for [`FaultCode::from_token`] and tests.
     pub const ALL: [FaultCode; 6] =
         [Self::ServoAlarm, Self::LimitSwitch, Self::Deadman, Self::TrackingError, Self::Watchdog, Self::Controller];
 
@@ -268,7 +268,7 @@ pub enum ClientMsg {
         id: RequestId,
         /// Number of `PT` lines that follow.
         n: u64,
-        /// Sample spacing (s).
+        /// Time between samples (s): > 0, and sample `k` must be at `k·dt_s` (`TIME_ORDER`).
         dt_s: f64,
         /// The fixed x of the wrist plane (m).
         x_m: f64,
@@ -283,9 +283,9 @@ pub enum ClientMsg {
         t_s: f64,
         /// Wrist side displacement (m).
         y_m: f64,
-        /// Wrist height (m).
+        /// Wrist height (m); outside the bridge's z range the upload is refused (`LIMIT`).
         z_m: f64,
-        /// Bottle tilt (rad).
+        /// Bottle tilt (rad); outside the bridge's tilt range the upload is refused (`LIMIT`).
         phi_rad: f64,
     },
     /// `JT <id> <k> <q1> … <q7>` (version 2): the joints (rad) of sample `k` of upload
@@ -323,7 +323,7 @@ pub enum ClientMsg {
         /// The request's id, which every reply to it echoes.
         id: RequestId,
     },
-    /// `HB <seq>`: heartbeat.
+    /// `HB <seq>`: heartbeat, about every 0.1 s and unanswered; it feeds the bridge's watchdog.
     Heartbeat {
         /// Sequence number (the sender's own count).
         seq: u64,
@@ -351,7 +351,7 @@ impl ClientMsg {
         }
     }
 
-    /// Its keyword (`"TRAJ"`).
+    /// The line's first word on the wire (`"TRAJ"` for a [`ClientMsg::Traj`]).
     pub fn keyword(&self) -> &'static str {
         match self {
             Self::Hello { .. } => "HELLO",
@@ -377,7 +377,7 @@ impl ClientMsg {
 pub enum BridgeMsg {
     /// `WELCOME <id> <version> [text]`: reply to `HELLO`; `text` describes the bridge.
     Welcome {
-        /// The `HELLO`'s id.
+        /// The id of the `HELLO` this answers.
         id: RequestId,
         /// Protocol version the bridge speaks (equal to the client's).
         version: u32,
@@ -395,61 +395,61 @@ pub enum BridgeMsg {
     },
     /// `STATE <id> <mode> <y_m> <z_m> <phi_rad>`: reply to `STATE`.
     State {
-        /// The request's id.
+        /// The id of the `STATE` request this answers.
         id: RequestId,
-        /// The bridge's mode.
+        /// The bridge's mode now (a bridge must not report `MOVING` to a new connection).
         mode: ArmMode,
         /// The arm's pose now.
         pose: Pose,
     },
     /// `ENABLED <id>`: reply to `ENABLE`.
     Enabled {
-        /// The request's id.
+        /// The id of the `ENABLE` this answers.
         id: RequestId,
     },
     /// `DISABLED <id>`: reply to `DISABLE`.
     Disabled {
-        /// The request's id.
+        /// The id of the `DISABLE` this answers.
         id: RequestId,
     },
     /// `ACCEPTED <id>`: the upload passed the bridge's checks.
     Accepted {
-        /// The upload's id.
+        /// The id of the upload (`TRAJ` … `END`) that passed.
         id: RequestId,
     },
     /// `REJECTED <id> <code> [text]`: the upload failed the bridge's checks.
     Rejected {
-        /// The upload's id.
+        /// The id of the refused upload (also of an unfinished one a new `TRAJ` replaced).
         id: RequestId,
-        /// Why.
+        /// The first problem found (`LIMIT`, `START_POSE`, …; `SYNTAX` for an interrupted upload).
         code: ErrorCode,
-        /// Details.
+        /// The bridge's explanation, printable ASCII; may be empty.
         text: String,
     },
     /// `STARTED <id>`: motion began.
     Started {
-        /// The start's id.
+        /// The id of the `START` whose motion began.
         id: RequestId,
     },
     /// `PROGRESS <id> <t_s> <y_m> <z_m> <phi_rad>`: where the arm is during a motion.
     Progress {
-        /// The start's id.
+        /// The id of the `START` whose motion this is.
         id: RequestId,
         /// Time into the trajectory (s).
         t_s: f64,
-        /// Pose now.
+        /// The arm's pose at `t_s`; the last one before a `FAULT` or `ESTOP` is where it holds.
         pose: Pose,
     },
     /// `DONE <id> <y_m> <z_m> <phi_rad>`: the trajectory ran to its end.
     Done {
-        /// The start's id.
+        /// The id of the `START` whose trajectory ran to its end.
         id: RequestId,
         /// Pose at the end.
         pose: Pose,
     },
     /// `STOPPED <id> <y_m> <z_m> <phi_rad>`: reply to `STOP`.
     Stopped {
-        /// The stop's id.
+        /// The id of the `STOP` this answers (answered also when the arm was idle).
         id: RequestId,
         /// Where the arm holds.
         pose: Pose,
@@ -462,7 +462,7 @@ pub enum BridgeMsg {
     },
     /// `RELEASED <id>`: reply to `RESET`; the client then asks `STATE`.
     Released {
-        /// The reset's id.
+        /// The id of the `RESET` this answers.
         id: RequestId,
     },
     /// `READY`: a fault has cleared; the arm may move again.
@@ -471,9 +471,9 @@ pub enum BridgeMsg {
     Fault {
         /// The request it belongs to (the running `START`), if any.
         id: Option<RequestId>,
-        /// Which fault.
+        /// Which fault; [`FaultCode::kind`] gives the session's fault kind.
         code: FaultCode,
-        /// Details.
+        /// The bridge's description, printable ASCII; may be empty.
         text: String,
     },
     /// `ERR <id|-> <code> [text]`: a request or a line was refused (`-`: the line's id
@@ -481,9 +481,9 @@ pub enum BridgeMsg {
     Err {
         /// The refused request, if its id could be read.
         id: Option<RequestId>,
-        /// Why.
+        /// Why the request or line was refused (`SYNTAX`, `STATE`, `BUSY`, `ESTOP`, …).
         code: ErrorCode,
-        /// Details.
+        /// The bridge's explanation, printable ASCII; may be empty.
         text: String,
     },
     /// `JOINTS <id|-> <q1> … <q7>` (version 2): the arm's joints (rad) now, right after
@@ -495,7 +495,7 @@ pub enum BridgeMsg {
         /// S1 … W2 (rad).
         joints_rad: Joints,
     },
-    /// `HB <seq>`: heartbeat.
+    /// `HB <seq>`: heartbeat, about every 0.1 s; a silent bridge trips the client's watchdog.
     Heartbeat {
         /// Sequence number (the bridge's own count).
         seq: u64,
@@ -536,7 +536,7 @@ impl BridgeMsg {
         match_request_id!(self, |id| required => Some(*id), optional => *id, none => None)
     }
 
-    /// Its keyword (`"DONE"`).
+    /// The line's first word on the wire (`"DONE"` for a [`BridgeMsg::Done`]).
     pub fn keyword(&self) -> &'static str {
         match self {
             Self::Welcome { .. } => "WELCOME",
@@ -584,7 +584,7 @@ pub enum ProtocolError {
     Overlong {
         /// Its length in bytes (at least this many when cut while streaming).
         len: usize,
-        /// The maximum.
+        /// The cap it broke (bytes): [`MAX_LINE_BYTES`], or a [`LineBuffer`]'s own.
         max: usize,
     },
     /// The line is empty.
@@ -595,7 +595,7 @@ pub enum ProtocolError {
     NotPrintable {
         /// Its position in the line (from 0).
         index: usize,
-        /// The byte.
+        /// The offending byte: a control character, or 0x7f and above.
         byte: u8,
     },
     /// The first word is no message of this direction.
@@ -607,9 +607,9 @@ pub enum ProtocolError {
     /// The wrong number of fields.
     #[error("`{message}` takes `{usage}`, got {got} field(s)")]
     Arity {
-        /// The message's keyword.
+        /// Keyword of the line whose field count is wrong (`"PT"`).
         message: &'static str,
-        /// Its fields.
+        /// The line's expected form, e.g. `PT <id> <k> <t_s> <y_m> <z_m> <phi_rad>`.
         usage: &'static str,
         /// How many fields followed the keyword.
         got: usize,
@@ -617,7 +617,7 @@ pub enum ProtocolError {
     /// Two spaces in a row, or a space at the start or end.
     #[error("`{message}`: empty field at byte {index} (fields are separated by single spaces)")]
     Spacing {
-        /// The message's keyword.
+        /// Keyword of the line with the empty field.
         message: &'static str,
         /// Byte position of the empty field.
         index: usize,
@@ -625,21 +625,21 @@ pub enum ProtocolError {
     /// A field that is not what it should be.
     #[error("`{message}` field `{field}` is `{token}`, not {expected}")]
     BadField {
-        /// The message's keyword.
+        /// Keyword of the line with the bad field.
         message: &'static str,
-        /// The field's name.
+        /// The field's name as in the usage (`"k"`, `"dt_s"`, `"code"`).
         field: &'static str,
         /// The token (cut if long).
         token: String,
-        /// What was expected.
+        /// What the field should hold, in words (`"an unsigned integer"`).
         expected: &'static str,
     },
     /// A number that is NaN or infinite (or overflows to infinity).
     #[error("`{message}` field `{field}` is `{token}`, not a finite number")]
     NonFinite {
-        /// The message's keyword.
+        /// Keyword of the line with the non-finite number.
         message: &'static str,
-        /// The field's name.
+        /// The field's name as in the usage (`"z_m"`).
         field: &'static str,
         /// The token (cut if long).
         token: String,
@@ -991,7 +991,7 @@ impl Fields<'_> {
     }
 }
 
-/// `-?digits(.digits)?([eE][+-]?digits)?`.
+/// True if `t` is a plain decimal, `-?digits(.digits)?([eE][+-]?digits)?`: no `+`, no `.5`.
 fn is_decimal(t: &str) -> bool {
     let b = t.as_bytes();
     let mut i = 0;
@@ -1216,7 +1216,7 @@ impl LineBuffer {
         Self { framer: LineFramer::new(framing), max: max_line_bytes }
     }
 
-    /// Adds received bytes.
+    /// Appends bytes as received, split anywhere; [`LineBuffer::next_line`] cuts the lines.
     pub fn push(&mut self, bytes: &[u8]) {
         self.framer.push(bytes);
     }

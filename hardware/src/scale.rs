@@ -179,9 +179,9 @@ impl Default for ScaleSettings {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("scale setting `{field}` = {value}: must be a number of seconds in [{min}, {max}]")]
 pub struct ScaleSettingsError {
-    /// The field.
+    /// The setting's name as in the config, e.g. `stable_timeout_s`.
     pub field: &'static str,
-    /// Its value.
+    /// The value given (s), which may be NaN or infinite.
     pub value: f64,
     /// The smallest value allowed (s).
     pub min: f64,
@@ -258,7 +258,7 @@ impl ScaleSettings {
 /// A weight read from the scale.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Weight {
-    /// Net weight (g).
+    /// Net weight (g), converted from the reply's g, kg or mg; may be negative.
     pub grams: f64,
     /// The scale reported it stable.
     pub stable: bool,
@@ -281,9 +281,9 @@ pub enum ScaleError {
     /// No reply in time. A late reply is discarded by the resynchronisation.
     #[error("no reply to `{command}` within {after_s} s")]
     Timeout {
-        /// The command.
+        /// The command's MT-SICS name (`@`, `I2`, `S`, `SI`, `T` or `Z`).
         command: String,
-        /// The timeout (s).
+        /// The timeout that ran out (s), the [`ScaleSettings`] one for that command.
         after_s: f64,
     },
     /// The resynchronisation marker before the command was not answered in time: the
@@ -295,19 +295,19 @@ pub enum ScaleError {
         /// The marker's timeout (s).
         after_s: f64,
     },
-    /// `<cmd> I`.
+    /// `<cmd> I`: the scale could not do it now (no stable weight in time, or busy).
     #[error("`{command} I`: no stable weight in time, or the scale is busy")]
     Busy {
         /// The reply's command token.
         command: String,
     },
-    /// `<cmd> +`.
+    /// `<cmd> +`: the load is over the scale's range; the session gets `OutOfRange`.
     #[error("`{command} +`: overload — the load is over the scale's range")]
     Overload {
         /// The reply's command token.
         command: String,
     },
-    /// `<cmd> -`.
+    /// `<cmd> -`: below the scale's range (pan missing?); the session gets `OutOfRange`.
     #[error("`{command} -`: underload — below the scale's range (is the pan in place?)")]
     Underload {
         /// The reply's command token.
@@ -316,11 +316,11 @@ pub enum ScaleError {
     /// `ES`, `ET`, `EL` or a hardware error (`S S Error 10b`).
     #[error("the scale answered `{reply}` to `{command}`: {meaning}")]
     Device {
-        /// The command.
+        /// The MT-SICS name of the command that got the reply (`S`, `T`, …).
         command: String,
-        /// The reply line.
+        /// The scale's reply line as received (`ES`, `S S Error 10b`, …).
         reply: String,
-        /// What it means.
+        /// What that reply means, in words for the operator.
         meaning: String,
     },
     /// A weight in a unit other than g, kg or mg (or none): refused.
@@ -331,7 +331,7 @@ pub enum ScaleError {
     Malformed {
         /// The line (non-printable bytes escaped).
         line: String,
-        /// What is wrong.
+        /// Why it cannot be read, in the line reader's or the reply parser's words.
         reason: String,
     },
     /// The scale restarted since the tare.
@@ -361,7 +361,7 @@ pub enum ScaleError {
     /// The link reached its end (the scale or the network closed it).
     #[error("the scale closed the connection")]
     Disconnected,
-    /// The link failed.
+    /// Reading or writing the link failed (the I/O error's text); the client reconnects.
     #[error("scale link error: {0}")]
     Io(String),
     /// The driver was told to stop while waiting.
@@ -375,9 +375,9 @@ pub enum ScaleError {
     TimeScale {
         /// What the scale declares.
         declared: f64,
-        /// The session's pace.
+        /// The time scale the session runs at ([`ScaleCore::expect_time_scale`]).
         expected: f64,
-        /// Its `I2` reply.
+        /// The text of the scale's `I2` reply (a simulator's says `time-scale=<x>`).
         model: String,
     },
     /// The driver's settings are invalid.
@@ -407,7 +407,7 @@ pub struct ScaleStats {
     pub last_discarded: Option<String>,
     /// Commands that ended in `Timeout` (their own, or their marker's).
     pub timeouts: usize,
-    /// Resynchronisation markers sent.
+    /// `I4` markers sent because the core was out of sync (see the module docs).
     pub resyncs: usize,
     /// Markers that were not answered in time.
     pub marker_timeouts: usize,
@@ -418,7 +418,7 @@ pub struct ScaleStats {
 /// What a command asks of the scale: the session's two commands and a zero.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ScaleOp {
-    /// `T`.
+    /// `T`: the session's tare; the reply `T S <w>` gives the tare weight.
     Tare,
     /// `Z` (a reference like a tare; the session has no zero command).
     Zero,
@@ -437,17 +437,17 @@ impl ScaleOp {
     }
 }
 
-/// A command's success.
+/// What a command gave when it succeeded (the `Ok` of [`ScaleOutcome::Done`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ScaleAnswer {
     /// `T S <w>`: the tare weight (g).
     Tared {
-        /// Grams.
+        /// The tare weight (g) the scale reported, which it now subtracts.
         grams: f64,
     },
-    /// `Z A`.
+    /// `Z A`: zero set; the session sees it as `Tared` with 0 g.
     Zeroed,
-    /// A net weight.
+    /// The net weight and its stability, from `S` or `SI`.
     Weight(Weight),
 }
 
@@ -457,19 +457,19 @@ pub enum ScaleAnswer {
 pub enum ScaleOutcome {
     /// Identified: `MT-SICS scale SN … (…)`.
     Connected {
-        /// The description.
+        /// What the scale is, e.g. `MT-SICS scale SN 0123456789 (XS205 220 g)`.
         device: String,
     },
     /// Identifying failed; the core asks to close the link (no event: `Connected` was
     /// never reported on it).
     NotIdentified(ScaleError),
-    /// A command ended.
+    /// A command (the session's, or a zero) ended, with its answer or its error.
     Done {
-        /// Its id.
+        /// The id the command was submitted with ([`ScaleCore::submit`]).
         id: RequestId,
-        /// What it asked.
+        /// What it asked of the scale: tare, zero or a read.
         op: ScaleOp,
-        /// How it ended.
+        /// The answer, or why it failed (refused, timed out, out of range, …).
         result: Result<ScaleAnswer, ScaleError>,
     },
     /// The connection that reported `Connected` is gone (why); it ends every pending
@@ -511,7 +511,7 @@ impl ScaleOutcome {
 /// Where the core's link is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ScaleLink {
-    /// No connection.
+    /// No link open; commands are refused at once (`scale not connected`).
     Down,
     /// Connected; `@` and `I2` under way.
     Identifying,
@@ -535,7 +535,7 @@ enum Awaiting {
     Type,
     /// The `I4` marker before the first queued command.
     Marker,
-    /// A command.
+    /// A session command (or a zero), sent after the marker if one was needed.
     Command(Pending),
 }
 
@@ -599,7 +599,7 @@ impl ScaleCore {
         })
     }
 
-    /// The settings.
+    /// The timeouts the core was made with (validated by [`ScaleCore::new`]).
     pub fn settings(&self) -> &ScaleSettings {
         &self.settings
     }
@@ -639,7 +639,7 @@ impl ScaleCore {
         self.tare
     }
 
-    /// The counters.
+    /// Discarded lines, timeouts, markers and restarts counted since the core was made.
     pub fn stats(&self) -> &ScaleStats {
         &self.stats
     }
@@ -1176,7 +1176,7 @@ impl<L: Read + Write> ScaleDriver<L> {
         self
     }
 
-    /// The settings.
+    /// The settings given to [`ScaleDriver::new`], even if they were invalid.
     pub fn settings(&self) -> &ScaleSettings {
         &self.settings
     }
@@ -1186,12 +1186,12 @@ impl<L: Read + Write> ScaleDriver<L> {
         &mut self.link
     }
 
-    /// The link back.
+    /// Ends the driver and hands back its link.
     pub fn into_inner(self) -> L {
         self.link
     }
 
-    /// The counters.
+    /// The core's counters; all zero when the settings were invalid.
     pub fn stats(&self) -> &ScaleStats {
         match &self.core {
             Ok(core) => core.stats(),

@@ -20,11 +20,11 @@ use super::safety::{Pose, SafeTrajectory};
 pub enum Flag {
     /// Below the zero threshold although the glass is on the scale.
     Zero,
-    /// Negative.
+    /// Below 0 g; such a value is flagged `Negative` rather than `Zero`.
     Negative,
     /// More than the fill plus tolerance.
     AboveFill,
-    /// Not reported stable.
+    /// The scale did not report it stable while `validation.require_stable` is set.
     Unstable,
     /// Differs from an earlier reading of the same trial by more than the tolerance.
     Inconsistent,
@@ -72,15 +72,15 @@ impl fmt::Display for PromptId {
 /// Everything that can happen to a session.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Event {
-    /// From the operator.
+    /// From the operator's UI: a control, or an answer to a [`Prompt`].
     Operator(OperatorEvent),
     /// From the robot bridge.
     Robot(RobotEvent),
-    /// From the scale.
+    /// From the scale driver: replies to [`ScaleCommand`]s and connection changes.
     Scale(ScaleEvent),
     /// From the shell (saving files).
     Shell(ShellEvent),
-    /// `poll_deadline()` has passed.
+    /// Sent by the shell once `poll_deadline()` has passed; refused when no timer is due yet.
     Deadline,
 }
 
@@ -107,7 +107,7 @@ pub enum OperatorEvent {
     ResetEStop,
     /// The answer to a prompt.
     Answer {
-        /// The prompt answered.
+        /// The id of the prompt in force; an answer naming any other is recorded and ignored.
         prompt: PromptId,
         /// What the operator chose.
         answer: Answer,
@@ -146,44 +146,46 @@ pub enum Answer {
 /// [`Session::actions`](crate::session::Session::actions), which UIs show as buttons and keys.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 pub enum Action {
-    /// [`OperatorEvent::Start`].
+    /// [`OperatorEvent::Start`]: begin a new session, or continue a resumed one.
     Start,
-    /// [`OperatorEvent::Pause`].
+    /// [`OperatorEvent::Pause`]: hold before the next trial (a running trial finishes).
     Pause,
-    /// [`OperatorEvent::Resume`].
+    /// [`OperatorEvent::Resume`]: go on after a pause or after an e-stop reset.
     Resume,
-    /// [`OperatorEvent::Stop`].
+    /// [`OperatorEvent::Stop`]: stop the trial's motion; only while an upload or motion runs.
     Stop,
-    /// [`OperatorEvent::Abort`].
+    /// [`OperatorEvent::Abort`]: end this run, resumable; allowed until the session has ended.
     Abort,
-    /// [`OperatorEvent::EStop`].
+    /// [`OperatorEvent::EStop`]: the software e-stop; always allowed.
     EStop,
-    /// [`OperatorEvent::ResetEStop`].
+    /// [`OperatorEvent::ResetEStop`]: allowed in an e-stop or a held fault, with no robot
+    /// request in flight.
     ResetEStop,
-    /// [`Answer::BottleRefilled`].
+    /// [`Answer::BottleRefilled`]: the answer to a `PrepareTrial` prompt.
     BottleRefilled,
-    /// [`Answer::AcceptReading`].
+    /// [`Answer::AcceptReading`]: to `DecideReading`, only when the last reading has a value.
     AcceptReading,
-    /// [`Answer::RejectReading`].
+    /// [`Answer::RejectReading`]: to `DecideReading` or `ConfirmReading`; the trial is a gap.
     RejectReading,
-    /// [`Answer::RetryReading`].
+    /// [`Answer::RetryReading`]: read the scale again (to `DecideReading` or `ConfirmReading`).
     RetryReading,
-    /// [`Answer::EnterReading`].
+    /// [`Answer::EnterReading`]: type a value; its grams are the `grams` of [`Action::event`].
     EnterReading,
-    /// [`Answer::ConfirmReading`].
+    /// [`Answer::ConfirmReading`]: keep a flagged typed value (to `ConfirmReading`).
     ConfirmReading,
-    /// [`Answer::SkipTrial`].
+    /// [`Answer::SkipTrial`]: to `PrepareTrial`, `DecideReading`, `ConfirmReading`, or a fault
+    /// during a trial other than `SaveFailed`.
     SkipTrial,
-    /// [`Answer::RetryTrial`].
+    /// [`Answer::RetryTrial`]: to a fault prompt, unless a save failed or an e-stop is active.
     RetryTrial,
-    /// [`Answer::RetrySave`].
+    /// [`Answer::RetrySave`]: to a fault prompt while the last save has failed and none is pending.
     RetrySave,
-    /// [`Answer::ContinueUnsaved`].
+    /// [`Answer::ContinueUnsaved`]: allowed when `RetrySave` is; the operator's call to go on.
     ContinueUnsaved,
 }
 
 impl Action {
-    /// Every action.
+    /// Every action, controls first, then answers: the order `Session::actions` lists them in.
     pub const ALL: [Action; 17] = [
         Self::Start,
         Self::Pause,
@@ -262,7 +264,7 @@ impl Action {
 }
 
 impl Answer {
-    /// Its action.
+    /// The [`Action`] that sends this answer (for `EnterReading`, without its grams).
     pub fn action(&self) -> Action {
         match self {
             Self::BottleRefilled => Action::BottleRefilled,
@@ -280,7 +282,7 @@ impl Answer {
 }
 
 impl OperatorEvent {
-    /// Its action.
+    /// The [`Action`] this event is; for an answer, the action of its [`Answer`].
     pub fn action(&self) -> Action {
         match self {
             Self::Start => Action::Start,
@@ -307,46 +309,46 @@ pub enum RobotEvent {
     Ready,
     /// The uploaded trajectory passed the bridge's own checks (reply to `Upload`).
     Accepted {
-        /// The upload's id.
+        /// The id of the `Upload` the bridge accepted (`ACCEPTED <id>`).
         id: RequestId,
     },
     /// The trajectory was refused (reply to `Upload`), by the bridge or by the client's own
     /// check before it reached the wire.
     Rejected {
-        /// The upload's id.
+        /// The id of the refused `Upload`.
         id: RequestId,
-        /// Its reason.
+        /// Why, in words: `bridge: <CODE> <text>`, or the client's own refusal (`client check …`).
         reason: String,
-        /// Who refused it.
+        /// Who refused it, which decides the fault kind; `Bridge` when a saved file lacks it.
         #[serde(default)]
         by: RefusedBy,
     },
     /// Motion began (reply to `Start`).
     Started {
-        /// The start's id.
+        /// The id of the `Start` whose motion began (`STARTED <id>`).
         id: RequestId,
     },
     /// Where the arm is during a motion (optional).
     Progress {
-        /// The start's id.
+        /// The id of the `Start` whose motion this is; any other id is recorded and ignored.
         id: RequestId,
         /// Time into the trajectory (s).
         t_s: f64,
-        /// Pose now.
+        /// The arm's pose at `t_s`; a non-finite one or one outside the workspace is a `BadReport`.
         pose: Pose,
     },
     /// The trajectory was executed to the end (reply to `Start`).
     Done {
-        /// The start's id.
+        /// The id of the `Start` whose motion ended; a `Done` before `Started` is a `BadReport`.
         id: RequestId,
         /// Pose at the end.
         pose: Pose,
     },
     /// The arm stopped (reply to `Stop`).
     Stopped {
-        /// The stop's id.
+        /// The id of the `Stop` this answers (`STOPPED <id>`).
         id: RequestId,
-        /// Where it stopped.
+        /// Where the arm holds; an implausible pose is logged and the arm's pose taken as unknown.
         pose: Pose,
     },
     /// A fault of the arm or the bridge (servo alarm, limit, tracking error, watchdog).
@@ -355,14 +357,14 @@ pub enum RobotEvent {
         id: Option<RequestId>,
         /// Which fault (robot kinds: `RobotFault`, `Watchdog`, …).
         kind: FaultKind,
-        /// Device text.
+        /// What went wrong in words: the bridge's `<CODE> <text>`, or the client's own account.
         message: String,
     },
     /// Emergency stop pressed (or the software e-stop took effect).
     EStop,
     /// The e-stop was released and reset.
     EStopReleased,
-    /// Connection lost.
+    /// The bridge link is lost: the request in flight is dropped and a running session faults.
     Disconnected {
         /// Why, as the client saw it.
         cause: LinkCause,
@@ -402,42 +404,42 @@ pub enum ScaleEvent {
     },
     /// Tare done (reply to `Tare`): the weight taken off.
     Tared {
-        /// The tare's id.
+        /// The id of the `Tare` this answers.
         id: RequestId,
-        /// Tare weight (g).
+        /// The weight the scale took off (g), from `T S <w>`; 0 after a zero (`Z A`).
         tare_g: f64,
     },
     /// A weight (reply to `Read`).
     Reading {
-        /// The read's id.
+        /// The id of the `Read` this answers.
         id: RequestId,
-        /// Grams.
+        /// Net weight (g), tare already subtracted by the scale; the driver converts kg and mg.
         grams: f64,
-        /// Reported stable.
+        /// The scale marked the value stable (`S S`); false for `S D` (only to an immediate read).
         stable: bool,
         /// Stable or immediate request.
         mode: ReadMode,
     },
     /// Overload (`S +`) or underload (`S -`) instead of a weight (reply to `Read` or `Tare`).
     OutOfRange {
-        /// The request's id.
+        /// The id of the `Read` or `Tare` this answers.
         id: RequestId,
         /// Overload (true) or underload (false).
         overload: bool,
     },
     /// The scale answered with an error (reply to `Read` or `Tare`).
     Error {
-        /// The request's id.
+        /// The id of the `Read` or `Tare` this answers.
         id: RequestId,
-        /// Device text.
+        /// The driver's error text: a refused read (not tared), a bad unit, an `ES`/`EL` reply, …
         message: String,
     },
     /// The driver gave up waiting for the reply.
     Timeout {
-        /// The request's id.
+        /// The id of the `Read` or `Tare` that got no reply in time.
         id: RequestId,
     },
-    /// Connection lost.
+    /// The scale link is lost: the request in flight is dropped and a running session faults.
     Disconnected {
         /// Why, as the driver saw it.
         cause: LinkCause,
@@ -449,14 +451,14 @@ pub enum ScaleEvent {
 pub enum ShellEvent {
     /// The file of `Notice::Save` was written.
     Saved {
-        /// The save's id.
+        /// The id of the [`Notice::Save`] this confirms.
         id: RequestId,
     },
     /// It could not be written.
     SaveFailed {
-        /// The save's id.
+        /// The id of the [`Notice::Save`] that failed.
         id: RequestId,
-        /// Why.
+        /// Why the file could not be written (the shell's words); shown in the `SaveFailed` fault.
         message: String,
     },
 }
@@ -465,11 +467,11 @@ pub enum ShellEvent {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Prompt {
-    /// Its id.
+    /// Never reused while the session runs; the answer must name it ([`OperatorEvent::Answer`]).
     pub id: PromptId,
     /// Session time it was asked (s).
     pub at_s: f64,
-    /// What is asked.
+    /// What is asked; it decides which answers `Session::actions` offers.
     pub kind: PromptKind,
 }
 
@@ -501,18 +503,18 @@ pub enum PromptKind {
     ConfirmReading {
         /// Index of the trial, from 0 (the operator sees it plus 1).
         trial: usize,
-        /// The typed value.
+        /// The value the operator typed (g).
         grams: f64,
-        /// Its flags.
+        /// Why the typed value was flagged (never empty: an unflagged value is taken at once).
         flags: Vec<Flag>,
     },
     /// A fault is active; no motion until the operator decides.
     Fault {
         /// Trial index, if a trial was running.
         trial: Option<usize>,
-        /// What happened.
+        /// The kind of fault; after a `SaveFailed` neither `RetryTrial` nor `SkipTrial` is offered.
         kind: FaultKind,
-        /// Device text.
+        /// What went wrong in words: a device's report or the session's own (a missed deadline).
         message: String,
     },
 }
@@ -527,7 +529,7 @@ pub enum RobotCommand {
         id: RequestId,
         /// What the motion is for.
         motion: Motion,
-        /// The gated trajectory.
+        /// The trajectory as the safety gate passed it; sent as `TRAJ`, `PT` … and `END`.
         trajectory: SafeTrajectory,
     },
     /// Execute the uploaded trajectory.
@@ -575,7 +577,7 @@ pub enum ScaleCommand {
     Read {
         /// The request's id, which every reply to it echoes.
         id: RequestId,
-        /// Stable or immediate.
+        /// `S` (wait for a stable value) or `SI` (the value now): the config's `scale.mode`.
         mode: ReadMode,
     },
 }
@@ -603,7 +605,7 @@ pub enum Notice {
     },
     /// The learners were updated at the end of an epoch.
     LearnersUpdated {
-        /// Epoch finished.
+        /// The epoch just finished, from 0 (as in its `EpochSnapshot`).
         epoch: usize,
         /// Its test cost (g).
         test_cost_g: Option<f64>,
@@ -623,11 +625,11 @@ pub enum Notice {
 pub enum Command {
     /// To the robot bridge.
     Robot(RobotCommand),
-    /// To the scale.
+    /// To the scale driver: a tare or a read, answered by a [`ScaleEvent`].
     Scale(ScaleCommand),
-    /// To the operator.
+    /// To the operator: a prompt to show; the answer names its id.
     Operator(Prompt),
-    /// To the shell.
+    /// To the shell itself: a save to carry out (answered by a [`ShellEvent`]) or news to show.
     Notice(Notice),
 }
 

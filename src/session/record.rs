@@ -39,7 +39,7 @@ impl ReadingSource {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RawReading {
-    /// Session time (s).
+    /// When the reading (or the failure to read) arrived, in session time (s).
     pub at_s: f64,
     /// Grams, if the scale gave a value.
     pub grams: Option<f64>,
@@ -47,7 +47,7 @@ pub struct RawReading {
     pub stable: bool,
     /// Error or timeout text, when there was no value.
     pub error: Option<String>,
-    /// Validation flags.
+    /// Validation flags or the scale's `Overload`/`Underload`; empty for a clean value or an error.
     pub flags: Vec<Flag>,
     /// Stable or immediate request, or typed by hand.
     pub source: ReadingSource,
@@ -59,10 +59,10 @@ impl Default for RawReading {
     }
 }
 
-/// Who decided.
+/// Who made a [`Decision`]: a person at a prompt, or the configured policy on its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DecidedBy {
-    /// The operator.
+    /// A person, by answering a prompt.
     Operator,
     /// The configured policy (headless).
     Policy,
@@ -75,11 +75,11 @@ pub enum Decision {
     Accept,
     /// The trial is excluded from learning (a gap).
     Reject,
-    /// Read again.
+    /// Read the scale again (the operator's answer, or the policy's retry of a flagged reading).
     Retry,
     /// The operator typed the value.
     Manual {
-        /// Grams entered.
+        /// The typed value (g) that went into learning: clean, or flagged and then confirmed.
         grams: f64,
     },
     /// The trial was skipped before or instead of execution.
@@ -88,7 +88,7 @@ pub enum Decision {
     RetryTrial,
     /// The operator typed a value that was flagged; it waits for confirmation.
     Entered {
-        /// Grams typed.
+        /// The typed value (g), flagged and waiting for `ConfirmReading` or another answer.
         grams: f64,
     },
     /// A failed save is tried again.
@@ -98,7 +98,7 @@ pub enum Decision {
 }
 
 impl DecidedBy {
-    /// `operator` or `policy`.
+    /// The author in one word for logs and tables: `operator` or `policy`.
     pub fn word(self) -> &'static str {
         match self {
             DecidedBy::Operator => "operator",
@@ -128,11 +128,11 @@ impl Decision {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DecisionRecord {
-    /// Session time (s).
+    /// When it was decided, in session time (s).
     pub at_s: f64,
-    /// The decision.
+    /// What was decided: accept, reject, read again, a typed value, skip, a retry, …
     pub decision: Decision,
-    /// Who made it.
+    /// A person at a prompt, or the headless policy without asking.
     pub by: DecidedBy,
     /// When the operator was asked (s): `at_s − prompted_at_s` is the think time.
     #[serde(default)]
@@ -143,18 +143,18 @@ pub struct DecisionRecord {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct FaultRecord {
-    /// Session time (s).
+    /// When the fault was raised, in session time (s).
     pub at_s: f64,
-    /// What happened.
+    /// The kind of fault; it decides whether the policy may retry the trial on its own.
     pub kind: FaultKind,
-    /// Device text.
+    /// What went wrong in words: a device's report or the session's own (a missed deadline).
     pub message: String,
     /// Why the link was lost, for a disconnect whose driver said why.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cause: Option<LinkCause>,
 }
 
-/// One tilt-check attempt.
+/// One draw of a trial's trajectory: its tilt check and the safety gate's verdict.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TiltAttempt {
@@ -213,7 +213,7 @@ impl TrialStatus {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 #[serde(deny_unknown_fields, default)]
 pub struct SessionTrial {
-    /// Global trial index.
+    /// Index of the trial in the whole session, from 0 (the operator sees it plus 1).
     pub index: usize,
     /// Epoch of the trial, from 0.
     pub epoch: usize,
@@ -223,17 +223,17 @@ pub struct SessionTrial {
     pub goal: [f64; DOFS],
     /// Tilt-check attempts; the last passed one is what ran (regenerates exactly).
     pub tilt_attempts: Vec<TiltAttempt>,
-    /// Every reading.
+    /// Every reading of the trial in arrival order, flagged and failed ones included.
     pub readings: Vec<RawReading>,
-    /// Every decision.
+    /// Every decision about the trial, by the operator or the policy, in order.
     pub decisions: Vec<DecisionRecord>,
-    /// Every fault.
+    /// Every fault raised during the trial, in order, whether retried or decided.
     pub faults: Vec<FaultRecord>,
     /// Grams in the glass that went into learning.
     pub accepted_g: Option<f64>,
     /// Cost (spilled grams, eq. 14) that went into learning.
     pub cost_g: Option<f64>,
-    /// How it ended.
+    /// How the trial ended; `InFlight` only in autosaves of an interrupted session.
     pub status: TrialStatus,
     /// Learner updates after this trial that were skipped, with the reason.
     pub learner_notes: Vec<String>,
@@ -264,7 +264,7 @@ pub struct EpochSnapshot {
     pub weights: [Vec<f64>; DOFS],
     /// VFA kernel weights θ (empty when goals are not learned).
     pub theta: Vec<f64>,
-    /// Best goal.
+    /// The best goal (y, z, φ) after the epoch: what a test trial then uses.
     pub goal: [f64; DOFS],
 }
 
@@ -273,7 +273,7 @@ pub struct EpochSnapshot {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct IgnoredEvent {
-    /// Session time (s).
+    /// When the event arrived, in session time (s).
     pub at_s: f64,
     /// The event as it arrived.
     pub event: Event,
@@ -284,9 +284,9 @@ pub struct IgnoredEvent {
 /// Which device a connection record is about.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DeviceKind {
-    /// The robot bridge.
+    /// The robot bridge: a record of `RobotEvent::Connected` or `Disconnected`.
     Robot,
-    /// The scale.
+    /// The scale: a record of `ScaleEvent::Connected` or `Disconnected`.
     Scale,
 }
 
@@ -294,9 +294,9 @@ pub enum DeviceKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ConnectionRecord {
-    /// Session time (s).
+    /// When the connection or its loss was reported, in session time (s).
     pub at_s: f64,
-    /// Which device.
+    /// The robot bridge or the scale.
     pub device: DeviceKind,
     /// True for a connect, false for a loss.
     pub connected: bool,

@@ -37,32 +37,32 @@ pub enum Phase {
     Paused,
     /// A trial is planned but the arm cannot move yet.
     WaitingForRobot {
-        /// Why, in words.
+        /// Why the arm cannot move yet, for the operator (not ready, e-stop, a stop unconfirmed).
         why: String,
     },
     /// Moving back to the start pose.
     Returning {
-        /// Since (s).
+        /// When the current step began (s): the upload, the `START` sent, or `STARTED` seen.
         since_s: f64,
-        /// Planned duration (s).
+        /// Length of the return trajectory (s); 0 while no motion request is in flight.
         duration_s: f64,
     },
     /// Waiting for the operator to refill the bottle and empty the glass.
     Preparing,
-    /// Taring the scale.
+    /// Waiting for the scale to answer the tare (empty glass on the scale).
     Taring,
     /// Uploading the trial's trajectory.
     Uploading,
     /// The trial's trajectory runs.
     Moving {
-        /// Since (s).
+        /// When the current step began (s): the `START` sent, then the bridge's `STARTED`.
         since_s: f64,
         /// Duration of the trajectory (s).
         duration_s: f64,
     },
     /// Waiting for drips to settle.
     Settling {
-        /// Until (s).
+        /// Session time the settle delay ends and the scale is read (s).
         until_s: f64,
     },
     /// Waiting for the scale.
@@ -74,32 +74,32 @@ pub enum Phase {
     Deciding {
         /// The reading, if any.
         grams: Option<f64>,
-        /// Its flags.
+        /// Why the last reading was flagged; empty for a clean value and for a timeout or error.
         flags: Vec<Flag>,
     },
     /// The operator confirms a flagged typed value.
     Confirming {
-        /// The typed value.
+        /// The value the operator typed (g).
         grams: f64,
-        /// Its flags.
+        /// Why the typed value was flagged (at least one flag).
         flags: Vec<Flag>,
     },
     /// Waiting for the shell to save.
     Saving,
     /// A fault is active.
     Faulted {
-        /// What happened.
+        /// The kind of the active fault (`Internal` if its record is missing).
         kind: FaultKind,
-        /// Device text.
+        /// What went wrong in words, as recorded with the fault.
         message: String,
     },
-    /// All epochs done.
+    /// Every epoch has run; the session is over.
     Finished,
     /// Aborted; the file resumes.
     Aborted,
     /// A saved session, shown after `trials_done` of its trials.
     Replay {
-        /// Trials shown.
+        /// How many of the file's completed trials the view includes (0 to `of`).
         trials_done: usize,
         /// Trials in the file.
         of: usize,
@@ -140,11 +140,11 @@ pub struct Progress {
     pub epochs: usize,
     /// Trial within the epoch (0-based).
     pub trial_in_epoch: usize,
-    /// Trials per epoch.
+    /// Trials in one epoch as the schedule lays it out (at least 1).
     pub trials_per_epoch: usize,
     /// Stage of the trial in flight (or next).
     pub stage: Option<Stage>,
-    /// Trials completed.
+    /// Trials completed in the whole session (accepted, rejected or skipped).
     pub trials_done: usize,
     /// Trials in the whole session (estimated from the current epoch layout).
     pub trials_total: usize,
@@ -165,9 +165,9 @@ pub struct CostPoint {
     pub epoch: usize,
     /// Cost (g); `None` for rejected or skipped trials (a gap).
     pub cost_g: Option<f64>,
-    /// Noise-free test trial.
+    /// True for a noise-free test trial (`Stage::Test`); false for exploration and probing.
     pub test: bool,
-    /// How it ended.
+    /// How the trial ended; only an `Accepted` one has a cost on the curve.
     pub status: TrialStatus,
     /// Faults recorded in it (each retried or decided before the trial ended).
     pub faults: usize,
@@ -187,14 +187,14 @@ pub struct EpochTest {
     pub cost_g: Option<f64>,
 }
 
-/// A goal tried.
+/// The goal one trial used (completed, or the one in flight): a point on the goal path.
 #[derive(Debug, Clone, PartialEq)]
 pub struct GoalPoint {
     /// Index of the trial, from 0 (the operator sees it plus 1).
     pub trial: usize,
     /// Goal (y, z, φ).
     pub goal: [f64; DOFS],
-    /// Noise-free test trial.
+    /// True for a noise-free test trial (`Stage::Test`); false for exploration and probing.
     pub test: bool,
 }
 
@@ -205,17 +205,17 @@ pub struct TrialView {
     pub index: usize,
     /// Epoch of the trial, from 0.
     pub epoch: usize,
-    /// Stage.
+    /// Explore, probe or test, as the schedule planned it; `None` only in a record without it.
     pub stage: Option<Stage>,
     /// Goal (y, z, φ).
     pub goal: [f64; DOFS],
-    /// Still running.
+    /// True for the trial in flight; false when this is the last completed one.
     pub in_flight: bool,
     /// How it ended (or `InFlight`).
     pub status: TrialStatus,
     /// Cost (g), when accepted.
     pub cost_g: Option<f64>,
-    /// Its gated trajectory.
+    /// The trajectory the safety gate passed for it; `None` until planned, or if it never ran.
     pub trajectory: Option<Arc<Trajectory>>,
     /// The pouring model's prediction along it.
     pub pour: Option<Arc<PourPrediction>>,
@@ -226,11 +226,11 @@ pub struct TrialView {
     pub motion_t_s: Option<f64>,
     /// Tilt-check and gate attempts.
     pub attempts: Vec<TiltAttempt>,
-    /// Every reading.
+    /// Every reading of the trial so far, in arrival order, flagged and failed ones included.
     pub readings: Vec<RawReading>,
-    /// Every decision.
+    /// Every decision about the trial so far, by the operator or the policy, in order.
     pub decisions: Vec<DecisionRecord>,
-    /// Every fault.
+    /// Every fault raised during the trial so far, in order.
     pub faults: Vec<FaultRecord>,
 }
 
@@ -273,11 +273,11 @@ pub struct ReferenceTrajectory {
     pub trial: usize,
     /// Its cost (g), for the best trial.
     pub cost_g: Option<f64>,
-    /// The trajectory.
+    /// That trial's trajectory, as the safety gate passed it.
     pub trajectory: Arc<Trajectory>,
 }
 
-/// The learners.
+/// The learners as of the view: weights, goals, exploration noise and the value field.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearnerView {
     /// Weights of every DOF.
@@ -295,11 +295,11 @@ pub struct LearnerView {
 /// The devices as the session knows them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DevicesView {
-    /// The arm.
+    /// The arm as the session mirrors it, with why its link was last lost.
     pub arm: ArmStatus,
     /// The robot request in flight.
     pub robot_request: Option<RequestId>,
-    /// The scale.
+    /// The scale as the session knows it: identity, link loss, last tare and last reading.
     pub scale: ScaleStatus,
     /// The scale request in flight.
     pub scale_request: Option<RequestId>,
@@ -318,7 +318,7 @@ pub struct DevicesView {
 /// Limits and set-up a UI draws against.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SetupView {
-    /// Session name.
+    /// The config's free-form `name`, shown in the UIs' title line.
     pub name: String,
     /// Liquid per trial (g).
     pub fill_g: f64,
@@ -343,11 +343,11 @@ pub struct SetupView {
 pub struct SessionView {
     /// Session time of the view (s).
     pub now_s: f64,
-    /// Coarse state.
+    /// The machine's [`State`]; `phase` adds the details a UI shows.
     pub state: State,
-    /// Phase with details.
+    /// What the machine is doing, with its times and values; `Replay` in a replay.
     pub phase: Phase,
-    /// Progress.
+    /// Epoch and trial counts, elapsed time, pace and the estimated time left.
     pub progress: Progress,
     /// A pause is requested.
     pub paused: bool,
@@ -365,13 +365,13 @@ pub struct SessionView {
     pub costs: Vec<CostPoint>,
     /// Test cost per finished epoch.
     pub epoch_tests: Vec<EpochTest>,
-    /// Goals tried.
+    /// The goal of every completed trial and of the one in flight, in order.
     pub goals: Vec<GoalPoint>,
-    /// The learners.
+    /// The learners' weights, goals, exploration noise and value field as of the view.
     pub learner: LearnerView,
-    /// The devices.
+    /// Arm and scale, requests in flight, the save, the next deadline and the ignored events.
     pub devices: DevicesView,
-    /// Limits and set-up.
+    /// Config values the UIs draw against: fill, tilt threshold, workspace, geometry, arm.
     pub setup: SetupView,
     /// Recent log lines, oldest first.
     pub log: Vec<LogEntry>,
