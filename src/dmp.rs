@@ -40,11 +40,11 @@ pub enum Order {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DmpParams {
-    /// Spring constant `K`.
+    /// Spring constant `K` pulling `y` towards the goal (> 0; Table 1: 36).
     pub k: f64,
     /// Damping `D`. Table 1's 3 with `K = 36` is under-damped (`2√K = 12` is critical).
     pub d: f64,
-    /// Phase decay `α`.
+    /// Phase decay `α` of `τ ẋ = −α x` (> 0; Table 1: 0.1); `α·dt/τ` must stay below 1.
     pub alpha: f64,
     /// Temporal scaling `τ` (s).
     pub tau_s: f64,
@@ -136,9 +136,9 @@ pub enum DmpError {
     /// A weight vector has the wrong length.
     #[error("{what} has {got} entries, expected {expected}")]
     Length {
-        /// Which vector.
+        /// What has the wrong size (e.g. `weights`, `noise`, `forcing buffer`, `DOF count`).
         what: &'static str,
-        /// Its length.
+        /// The size found (for `DOF index`, the index asked for).
         got: usize,
         /// The length it needs.
         expected: usize,
@@ -146,7 +146,7 @@ pub enum DmpError {
     /// A start state, goal or weight is NaN or infinite.
     #[error("{what} is not finite")]
     NonFinite {
-        /// Which value.
+        /// Name of the value (`start state`, `goal`, or a DOF's start, goal or weights).
         what: &'static str,
     },
 }
@@ -248,7 +248,7 @@ impl Basis {
         &self.phase
     }
 
-    /// Kernel centres `c_l`.
+    /// Kernel centres `c_l` in phase units, evenly spaced in time (see [`Basis::new`]).
     pub fn centres(&self) -> &[f64] {
         &self.centres
     }
@@ -460,7 +460,7 @@ impl Track {
         Self { position: vec![0.0; steps], velocity: vec![0.0; steps], acceleration: vec![0.0; steps] }
     }
 
-    /// Number of samples.
+    /// Number of samples `T`: the length of `position`.
     pub fn len(&self) -> usize {
         self.position.len()
     }
@@ -625,11 +625,11 @@ fn run_steps_interleaved<const THIRD: bool, const EXACT: bool>(
 /// One degree of freedom of a [`Rollout::run_dofs`] call.
 #[derive(Debug, Clone, Copy)]
 pub struct DofRun<'a> {
-    /// Start state.
+    /// State `(v, y, q)` the DOF starts from (finite; usually [`DmpState::at_rest`]).
     pub start: DmpState,
-    /// Goal.
+    /// Goal `g` the spring pulls the DOF towards (finite), in the DOF's own unit.
     pub goal: f64,
-    /// Weights (length `L`).
+    /// Forcing-term weights `ω`, one per kernel (length `L`, else [`DmpError::Length`]).
     pub weights: &'a [f64],
     /// Leading-kernel exploration noise (length `L`), see [`Basis::forcing_leading_noise_into`].
     pub noise: Option<&'a [f64]>,
@@ -668,9 +668,9 @@ impl DofRun<'_> {
 pub struct DofSpec {
     /// Name (`y`, `z`, `phi`, …), used in files and plots.
     pub name: String,
-    /// Start state.
+    /// State `(v, y, q)` the DOF starts from; must be finite ([`DmpSet::validate`]).
     pub start: DmpState,
-    /// Goal `g`.
+    /// Goal `g` the spring pulls the DOF towards; must be finite ([`DmpSet::validate`]).
     pub goal: f64,
     /// Weights `ω` (length `L`).
     pub weights: Vec<f64>,
@@ -680,7 +680,7 @@ pub struct DofSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DmpSet {
-    /// Shared parameters.
+    /// Parameters shared by every DOF: one phase, one basis, `kernels` weights per DOF.
     pub params: DmpParams,
     /// One entry per degree of freedom.
     pub dofs: Vec<DofSpec>,
@@ -848,9 +848,9 @@ impl Sequenced {
 pub struct Segment {
     /// Parameters of this segment.
     pub params: DmpParams,
-    /// Goal.
+    /// Goal `g` of this segment (the next segment starts from the state reached, not from it).
     pub goal: f64,
-    /// Weights (length `params.kernels`).
+    /// Forcing-term weights `ω` of this segment, on its own basis (length `params.kernels`).
     pub weights: Vec<f64>,
 }
 

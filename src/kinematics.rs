@@ -120,13 +120,13 @@ pub const PA10_DH: [DhRow; JOINTS] = [
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointLimit {
-    /// Lowest angle (°).
+    /// Lowest angle (°), in [−360, 360] and below `max_deg`; the gate keeps `margin_deg` above it.
     pub min_deg: f64,
-    /// Highest angle (°).
+    /// Highest angle (°), in [−360, 360]; the gate keeps joints `margin_deg` below it.
     pub max_deg: f64,
-    /// Largest `|dq/dt|` (°/s).
+    /// Largest finite-difference `|dq/dt|` the gate allows (°/s, > 0).
     pub max_speed_deg_s: f64,
-    /// Largest `|d²q/dt²|` (°/s²).
+    /// Largest finite-difference `|d²q/dt²|` the gate allows (°/s², > 0).
     pub max_accel_deg_s2: f64,
 }
 
@@ -202,7 +202,7 @@ impl Default for ArmModel {
 pub struct ArmModelError {
     /// Path of the field (`joints[1].max_deg`, `tool.xyz_m[2]`).
     pub field: String,
-    /// The rejected value.
+    /// The value the field holds, in the unit its name carries (`_deg`, `_m`, `_rad`).
     pub value: f64,
     /// What a valid value looks like.
     pub expected: String,
@@ -216,11 +216,11 @@ pub struct Frames {
     pub joints: [Isometry3<f64>; JOINTS],
     /// The flange (frame 7).
     pub flange: Isometry3<f64>,
-    /// The bottle's neck.
+    /// The bottle's neck: the flange frame composed with [`ArmModel::tool`].
     pub neck: Isometry3<f64>,
 }
 
-/// What [`ArmModel::solve`] found.
+/// The best joints [`ArmModel::solve`] found and their residuals; see [`ArmModel::reached`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IkSolution {
     /// The joints (rad), within the position limits.
@@ -229,18 +229,19 @@ pub struct IkSolution {
     pub residual_m: f64,
     /// Angle between their neck orientation and the target's (rad).
     pub residual_rad: f64,
-    /// Gauss–Newton steps taken.
+    /// Gauss–Newton steps taken, at most [`MAX_ITERATIONS`].
     pub iterations: usize,
 }
 
-/// A sample a trajectory's inverse kinematics could not reach.
+/// One sample of a joint path: the joints solved (or given) for it, how far their forward
+/// kinematics lies from the sample's pose, and the manipulability there.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PathSample {
     /// The joints (rad) of the sample (the best found when it is not reached).
     pub joints: Joints,
-    /// Position residual (m).
+    /// Distance of the neck from the sample's position (m).
     pub residual_m: f64,
-    /// Orientation residual (rad).
+    /// Angle between the neck's orientation and the sample's `Rx(−φ)` (rad).
     pub residual_rad: f64,
     /// Manipulability at these joints.
     pub manipulability: f64,
@@ -251,7 +252,7 @@ pub struct PathSample {
 /// shows.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct JointPath {
-    /// Sample spacing (s).
+    /// Sample spacing (s) of the trajectory the path belongs to.
     pub dt_s: f64,
     /// The joints of every sample (rad).
     pub joints_rad: Vec<Joints>,

@@ -21,14 +21,14 @@ pub const DOF_NAMES: [&str; DOFS] = ["y", "z", "phi"];
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Range {
-    /// Lower bound.
+    /// Lower bound, included; [`Range::clamp`] panics unless `min <= max` (and neither is NaN).
     pub min: f64,
-    /// Upper bound.
+    /// Upper bound, included: [`Range::contains`] is true at `max`.
     pub max: f64,
 }
 
 impl Range {
-    /// `[min, max]`.
+    /// The interval `[min, max]`, unchecked: nothing here tests `min <= max`.
     pub const fn new(min: f64, max: f64) -> Self {
         Self { min, max }
     }
@@ -101,7 +101,7 @@ impl Workspace {
 pub struct PourTask {
     /// DMP parameters shared by the three DOFs.
     pub dmp: DmpParams,
-    /// Pouring model geometry.
+    /// Glass, bottle and physics constants of the pouring model (SI units).
     pub geometry: PourGeometry,
     /// Workspace; goals are clamped into it.
     pub workspace: Workspace,
@@ -166,13 +166,13 @@ pub const SIM_INITIAL_GOAL: [f64; DOFS] = [-0.28, -0.05, 2.6];
 /// Errors of evaluating a trial.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum TaskError {
-    /// Invalid parameter.
+    /// A DMP or geometry parameter is out of range, or the start or a goal is not finite.
     #[error(transparent)]
     Param(#[from] ParamError),
-    /// DMP failure.
+    /// The rollout refused a DOF: wrong weight or noise length, or a non-finite start or goal.
     #[error(transparent)]
     Dmp(#[from] DmpError),
-    /// Pouring model failure.
+    /// The pouring model refused the rolled-out trajectory or its own geometry.
     #[error(transparent)]
     Pour(#[from] PourError),
 }
@@ -217,12 +217,12 @@ impl Evaluator {
         Ok(Self { task: task.clone(), basis, rollout, pour: PourTrace::default(), cost: CostTrace::default() })
     }
 
-    /// The task.
+    /// The task the evaluator was built with (validated, copied at construction).
     pub fn task(&self) -> &PourTask {
         &self.task
     }
 
-    /// The shared basis.
+    /// The basis the three DOFs share, built once from `task().dmp`.
     pub fn basis(&self) -> &Basis {
         &self.basis
     }

@@ -67,11 +67,11 @@ impl std::fmt::Display for LimitLayer {
 /// (the tightest; the session's when they are equal).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LimitRow {
-    /// The field (`max_speed.y`).
+    /// Path of the field in [`SafetyLimits`] (`max_speed.y`), from [`SafetyLimits::fields`].
     pub name: &'static str,
-    /// Its unit.
+    /// Its unit (`m/s`, `rad`, …); empty for the sample count `max_samples`.
     pub unit: &'static str,
-    /// The session's number.
+    /// The number in the session config's `safety`.
     pub session: f64,
     /// The hardware config's number.
     pub hardware: f64,
@@ -151,37 +151,37 @@ pub enum ConfigError {
     /// The file could not be read.
     #[error("reading the hardware config {path}: {source}")]
     Read {
-        /// The file.
+        /// The path, as given to [`HardwareConfig::load`].
         path: String,
-        /// Why.
+        /// The I/O error of reading it (missing, not readable, not UTF-8).
         source: std::io::Error,
     },
     /// It is not a valid hardware config.
     #[error("{path}:{line}:{column}: {message}")]
     Parse {
-        /// The file.
+        /// The name the caller gave the text ([`HardwareConfig::from_ron`]'s `path`).
         path: String,
-        /// 1-based line.
+        /// Line (1-based) where the RON parser stopped.
         line: usize,
-        /// 1-based column.
+        /// Column (1-based) where the RON parser stopped.
         column: usize,
-        /// What is wrong.
+        /// The parser's complaint; for an unknown field, the closest known name or all of them.
         message: String,
     },
     /// Its limits are unusable.
     #[error("{path}: limits: {source}")]
     Limits {
-        /// The file.
+        /// The config's name, as passed to [`HardwareConfig::validate`].
         path: String,
-        /// Why.
+        /// The first field of `limits` that [`SafetyLimits::validate`] refused.
         source: LimitsError,
     },
     /// Its scale settings are unusable.
     #[error("{path}: scale: {source}")]
     Scale {
-        /// The file.
+        /// The config's name, as passed to [`HardwareConfig::validate`].
         path: String,
-        /// Why.
+        /// The first field of `scale` that [`ScaleSettings::validate`] refused, with its range.
         source: ScaleSettingsError,
     },
     /// Its arm model's plane is not the plane the robot client sends.
@@ -190,7 +190,7 @@ pub enum ConfigError {
          another plane than the one the bridge is told"
     )]
     PlaneMismatch {
-        /// The file.
+        /// The config's name, as passed to [`HardwareConfig::validate`].
         path: String,
         /// The arm model's plane (m).
         arm_x_m: f64,
@@ -200,9 +200,9 @@ pub enum ConfigError {
     /// Its robot settings are unusable.
     #[error("{path}: robot: {source}")]
     Robot {
-        /// The file.
+        /// The config's name, as passed to [`HardwareConfig::validate`].
         path: String,
-        /// Why.
+        /// The first field of `robot` that [`RobotSettings::validate`] refused.
         source: RobotError,
     },
 }
@@ -225,7 +225,8 @@ impl HardwareConfig {
         Self::from_ron(&text, &p)
     }
 
-    /// Checks every section.
+    /// Checks `limits`, `scale` and `robot` in turn, then that `limits.arm` (if any) has the plane
+    /// `robot.x_m`; the first problem is returned, named with `path`.
     pub fn validate(&self, path: &str) -> Result<(), ConfigError> {
         self.limits.validate().map_err(|source| ConfigError::Limits { path: path.into(), source })?;
         self.scale.validate().map_err(|source| ConfigError::Scale { path: path.into(), source })?;

@@ -28,27 +28,27 @@ pub trait Link: Read + Write + Send {}
 
 impl<T: Read + Write + Send> Link for T {}
 
-/// Serial parity.
+/// Parity of a serial port: the `parity=` key of a `serial://` endpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Parity {
-    /// No parity bit.
+    /// No parity bit (`parity=none`, the default: the N of 8N1).
     #[default]
     None,
-    /// Even parity.
+    /// An even parity bit (`parity=even`).
     Even,
-    /// Odd parity.
+    /// An odd parity bit (`parity=odd`).
     Odd,
 }
 
-/// Serial flow control.
+/// Flow control of a serial port: the `flow=` key of a `serial://` endpoint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Flow {
-    /// No handshake.
+    /// No handshake (`flow=none`, the default).
     #[default]
     None,
-    /// Software handshake (XON/XOFF).
+    /// Software handshake with XON/XOFF characters (`flow=xonxoff`).
     XonXoff,
 }
 
@@ -78,11 +78,11 @@ impl Flow {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SerialSettings {
-    /// Bits per second.
+    /// Baud rate in bits per second (`baud=`; default 9600, must be > 0).
     pub baud: u32,
-    /// Parity bit.
+    /// Parity bit (`parity=`; default none).
     pub parity: Parity,
-    /// Flow control.
+    /// Flow control (`flow=`; default none).
     pub flow: Flow,
     /// Data bits per character: 7 or 8.
     pub data_bits: u8,
@@ -116,16 +116,16 @@ impl SerialSettings {
 /// Where a device is: a TCP address or a serial port.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Endpoint {
-    /// `tcp://HOST:PORT`.
+    /// A TCP connection, from `tcp://HOST:PORT` (no path or query allowed).
     Tcp {
-        /// `HOST:PORT`.
+        /// `HOST:PORT` as written in the URL (port in 1..=65535); resolved only on connecting.
         addr: String,
     },
-    /// `serial:///dev/ttyX?baud=…`.
+    /// A serial port, from `serial://PATH?KEY=VALUE&…` (keys baud, parity, flow, data, stop).
     Serial {
-        /// Device path.
+        /// Device path such as `/dev/ttyUSB0`: the URL after `serial://`, up to any `?`.
         path: String,
-        /// Port settings.
+        /// Settings from the query; keys left out keep the defaults (9600 8N1, no flow control).
         settings: SerialSettings,
     },
 }

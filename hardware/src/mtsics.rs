@@ -37,9 +37,9 @@ pub enum Request {
     Stable,
     /// `SI`: the weight now, stable or not.
     Immediate,
-    /// `Z`: set zero.
+    /// `Z`: set the zero point; answered by `Z A` ([`Reply::Zeroed`]) or a busy/range reply.
     Zero,
-    /// `T`: tare.
+    /// `T`: tare the load on the pan; answered by `T S <w> <unit>` ([`Reply::Tared`]).
     Tare,
 }
 
@@ -104,7 +104,7 @@ pub enum LineError {
     /// discarded.
     #[error("line longer than {limit} bytes (starts `{start}`); discarded up to its end")]
     TooLong {
-        /// The cap (bytes).
+        /// The cap, [`MAX_LINE_BYTES`] (bytes, without the line ending).
         limit: usize,
         /// Its first bytes, non-printable ones escaped (`\xff`).
         start: String,
@@ -162,7 +162,7 @@ impl Default for LineReader {
 }
 
 impl LineReader {
-    /// An empty reader.
+    /// A reader with nothing buffered, cutting lines by [`FRAMING`].
     pub fn new() -> Self {
         Self { framer: LineFramer::new(FRAMING) }
     }
@@ -200,17 +200,17 @@ pub enum Reply {
     /// `I4 A "<sn>"` or `@ A "<sn>"`: the serial number (reply to `@`, and the banner a
     /// scale sends when it powers up).
     Identity {
-        /// Serial number.
+        /// The serial number: the text between the line's first and last double quote.
         serial: String,
     },
     /// `I2 A "<type> <capacity> g"`.
     Type {
-        /// The quoted text.
+        /// Type and capacity as sent, between the first and last double quote (not parsed).
         text: String,
     },
     /// `S S <w> <unit>` (stable) or `S D <w> <unit>` (dynamic, from `SI`).
     Weight {
-        /// Reported stable.
+        /// True for status `S` (stable), false for `D` (dynamic: the weight was still moving).
         stable: bool,
         /// The weight converted to grams.
         grams: f64,
@@ -234,7 +234,7 @@ pub enum Reply {
     Zeroed,
     /// `T S <w> <unit>`: tared; the tare weight.
     Tared {
-        /// Tare weight (g).
+        /// The tare weight, converted to grams from `g`, `kg` or `mg`.
         grams: f64,
     },
     /// `ES`: the scale did not understand the command.
@@ -261,7 +261,7 @@ pub enum ReplyError {
         None => "no unit after the weight; the weight is refused".to_string(),
     })]
     Unit {
-        /// The line.
+        /// The whole reply line, without its ending.
         line: String,
         /// The unit as sent, if there was one.
         unit: Option<String>,
@@ -269,17 +269,17 @@ pub enum ReplyError {
     /// A number that does not parse, or is not finite.
     #[error("reply `{line}`: `{token}` is not a finite decimal number")]
     Number {
-        /// The line.
+        /// The whole reply line, without its ending.
         line: String,
-        /// The token.
+        /// The token as sent: not a plain decimal (sign, digits, a point), or infinite in grams.
         token: String,
     },
     /// Anything else that is not a known reply.
     #[error("reply `{line}`: {reason}")]
     Malformed {
-        /// The line.
+        /// The whole reply line, without its ending.
         line: String,
-        /// What is wrong.
+        /// What is wrong, in words (`no status after the command`, `no quoted text`, …).
         reason: String,
     },
 }

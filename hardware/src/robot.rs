@@ -132,9 +132,9 @@ pub enum RobotError {
     /// A setting is out of range.
     #[error("robot setting `{field}` = {value} is invalid: expected {expected}")]
     Setting {
-        /// The field (`"watchdog_s"`).
+        /// Name of the setting in the `robot` section (`"watchdog_s"`), as listed in `RANGES`.
         field: &'static str,
-        /// Its value.
+        /// The value found, in the setting's unit (s; m for `x_m`).
         value: f64,
         /// What a valid value looks like.
         expected: String,
@@ -216,7 +216,7 @@ pub enum ClientRefusal {
     /// The bridge's mode, as last reported, does not allow motion.
     #[error("client: {what} was not sent: the bridge last reported {} (motion needs READY)", mode.map(|m| m.token()).unwrap_or("no mode since its last fault, stop or reset"))]
     NotReady {
-        /// The command.
+        /// The command held back (`"TRAJ"` or `"START"`).
         what: &'static str,
         /// The mode the bridge last reported (`None`: unknown, a `STATE` is asked).
         mode: Option<ArmMode>,
@@ -229,7 +229,7 @@ pub enum ClientRefusal {
 /// Where the link to the bridge is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LinkState {
-    /// No connection.
+    /// No connection: received bytes are ignored and motion commands refused.
     Down,
     /// Connected, handshake (`HELLO`, `LIMITS`, `STATE`, `ENABLE`) under way.
     Handshake,
@@ -240,11 +240,11 @@ pub enum LinkState {
 /// Counters of what the core saw (for logs and the hardware panel).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ClientStats {
-    /// Connections made.
+    /// Connections the shell reported open, each starting a handshake.
     pub connections: u64,
-    /// Lines received.
+    /// Complete lines from the bridge, parsed or not (framing errors not counted).
     pub lines_in: u64,
-    /// Lines sent.
+    /// Lines taken for sending with [`ClientCore::poll_transmit`].
     pub lines_out: u64,
     /// Malformed, overlong or non-finite lines from the bridge (each broke the link).
     pub malformed: u64,
@@ -408,7 +408,7 @@ impl ClientCore {
         self.joints
     }
 
-    /// The settings.
+    /// The settings the core was made with (validated by [`ClientCore::new`]).
     pub fn settings(&self) -> &RobotSettings {
         &self.settings
     }
@@ -449,7 +449,7 @@ impl ClientCore {
         self.bridge_text.as_deref()
     }
 
-    /// The counters.
+    /// A copy of the counters, which run from the core's creation and are never reset.
     pub fn stats(&self) -> ClientStats {
         self.stats
     }
@@ -1234,7 +1234,7 @@ impl ClientCore {
 
 pub use crate::declared_time_scale;
 
-/// `bridge: CODE text`.
+/// A bridge error reply as text: `bridge: CODE text`, or `bridge: CODE` when it has no text.
 fn bridge_reason(code: ErrorCode, text: &str) -> String {
     if text.is_empty() { format!("bridge: {code}") } else { format!("bridge: {code} {text}") }
 }

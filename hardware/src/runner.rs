@@ -51,7 +51,7 @@ pub enum Control {
     Operator(OperatorEvent),
     /// A device event, as if the devices had sent it (tests, fault injection).
     Inject(Event),
-    /// Change the pace.
+    /// Change the pace from now on (a speed that is not finite and > 0 means [`Pace::REAL`]).
     SetPace(Pace),
     /// For a 3-D goal space: which φ slice of the value field to draw.
     FieldSlice(Option<f64>),
@@ -65,7 +65,7 @@ pub enum Control {
 /// What the runner adds to the session's view.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunnerStatus {
-    /// The pace.
+    /// The pace in force at this snapshot (after any [`Control::SetPace`]).
     pub pace: Pace,
     /// Wall time since the runner started (s).
     pub wall_elapsed_s: f64,
@@ -76,7 +76,7 @@ pub struct RunnerStatus {
     /// The safety limits of every layer (session, hardware config, bridge) and the one in
     /// force for each field; empty for the in-process simulators.
     pub limits: Vec<LimitRow>,
-    /// Saves that succeeded.
+    /// Saves that succeeded since the runner started: autosaves and [`Control::SaveNow`].
     pub saves: usize,
     /// The last save error, until a save succeeds.
     pub save_error: Option<String>,
@@ -116,7 +116,7 @@ impl ViewSlot {
         }
     }
 
-    /// The newest snapshot.
+    /// The newest snapshot, without waiting; `None` before the first one is published.
     pub fn latest(&self) -> Option<Arc<Snapshot>> {
         self.latest.lock().ok().and_then(|l| l.clone())
     }
@@ -139,7 +139,7 @@ impl ViewSlot {
 /// How a runner starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunnerOptions {
-    /// The pace.
+    /// The pace the clock starts with; [`Control::SetPace`] changes it later.
     pub pace: Pace,
     /// Send `Start` to the session at once.
     pub start: bool,
@@ -158,7 +158,7 @@ impl RunnerHandle {
         let _ = self.controls.send(Control::Operator(event));
     }
 
-    /// Sends any control.
+    /// Sends any [`Control`]; silently dropped once the runner has ended.
     pub fn control(&self, c: Control) {
         let _ = self.controls.send(c);
     }
@@ -168,12 +168,12 @@ impl RunnerHandle {
         self.controls.clone()
     }
 
-    /// The view slot.
+    /// The view slot, shared, for a front end that waits for snapshots on another thread.
     pub fn views(&self) -> Arc<ViewSlot> {
         self.views.clone()
     }
 
-    /// The newest snapshot.
+    /// The newest snapshot, without waiting ([`ViewSlot::latest`]).
     pub fn latest(&self) -> Option<Arc<Snapshot>> {
         self.views.latest()
     }
@@ -215,7 +215,7 @@ pub enum RunnerError {
     /// The worker thread panicked (a bug; the last autosave is on disk).
     #[error("the runner's worker thread panicked")]
     Panicked,
-    /// Already joined.
+    /// The worker thread's handle was already taken by an earlier join.
     #[error("the runner was already joined")]
     Gone,
 }
@@ -236,7 +236,7 @@ pub fn spawn(
     Ok(RunnerHandle { controls: tx, views, thread: Some(thread) })
 }
 
-/// The session clock.
+/// The session clock: wall time scaled by the pace from a base, or event to event.
 #[derive(Debug, Clone, Copy)]
 struct Clock {
     pace: Pace,
@@ -324,7 +324,7 @@ impl Worker {
         }
     }
 
-    /// The session.
+    /// The session as the worker last left it, for reading between steps.
     pub fn session(&self) -> &Session {
         &self.session
     }
@@ -429,7 +429,10 @@ impl Worker {
             Control::SaveNow => {
                 let file = self.session.to_file(self.now_s);
                 match self.storage.save(&file) {
-                    Ok(()) => self.status.saves += 1,
+                    Ok(()) => {
+                        self.status.saves += 1;
+                        self.status.save_error = None;
+                    }
                     Err(e) => self.status.save_error = Some(format!("saving to {}: {e}", self.storage.describe())),
                 }
             }

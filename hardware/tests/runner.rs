@@ -136,3 +136,32 @@ fn injected_device_events_and_shutdown() {
     assert_eq!(session.state(), State::Aborted);
     assert_eq!(storage.files.lock().unwrap().last().unwrap().status, SessionStatus::Aborted);
 }
+
+/// The runner's save error stands until a save succeeds — the operator's "save now" too:
+/// a panel must not go on showing a failure the next save has mended.
+#[test]
+fn a_successful_save_now_clears_the_save_error() {
+    let cfg = config(1);
+    let storage = MemoryStorage::default();
+    let devices = Box::new(SimDevices::new(&cfg));
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut w = runner::Worker::new(
+        Session::new(cfg).unwrap(),
+        devices,
+        Box::new(storage.clone()),
+        RunnerOptions { pace: Pace::AsFastAsPossible, start: false },
+        rx,
+        std::sync::Arc::default(),
+    );
+    *storage.fail_with.lock().unwrap() = Some("disk full".into());
+    tx.send(Control::SaveNow).unwrap();
+    w.step();
+    let error = w.status().save_error.clone();
+    assert!(error.as_deref().is_some_and(|e| e.contains("disk full")), "{error:?}");
+    assert_eq!(w.status().saves, 0);
+    *storage.fail_with.lock().unwrap() = None;
+    tx.send(Control::SaveNow).unwrap();
+    w.step();
+    assert_eq!((w.status().saves, w.status().save_error.clone()), (1, None));
+    assert_eq!(storage.files.lock().unwrap().len(), 1);
+}

@@ -30,7 +30,7 @@ use crate::pouring::CostTrace;
 use crate::rng;
 use crate::task::{DOFS, PourTask, TaskError, TrialShape};
 
-/// What is learned.
+/// Which DOFs have their goal and/or their shape learned, and in which epochs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum Mode {
     /// Goals of y, z (VFA, 2-D) and the shape of φ, in the same trials (RAS Fig. 4A).
@@ -49,13 +49,13 @@ pub enum Mode {
 /// The shape learner and its parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum ShapeConfig {
-    /// PI².
+    /// PI² (RAS Appendix): leading-kernel noise, per-step probabilities from the costs-to-go.
     Pi2(Pi2Config),
-    /// NAC.
+    /// Episodic natural actor-critic; its epochs end in learning-rate probes instead of a test.
     Nac(NacConfig),
-    /// PoWER.
+    /// PoWER (Kober & Peters 2009): updates from the best rollouts so far, importance-sampled.
     Power(PowerConfig),
-    /// PI^BB.
+    /// PI^BB: noise on the whole weight vector, constant over a trial, scored by total cost.
     PiBB(PiBBConfig),
     /// PI^BB with covariance adaptation and reuse (not a learner of the papers).
     PiBBCma(PiBBCmaConfig),
@@ -70,7 +70,7 @@ impl Default for ShapeConfig {
 }
 
 impl ShapeConfig {
-    /// The method.
+    /// Which [`Method`] this configuration selects, without building the learner.
     pub fn method(&self) -> Method {
         match self {
             ShapeConfig::Pi2(_) => Method::Pi2,
@@ -139,11 +139,11 @@ pub enum GoalLearning {
 pub struct ScheduleConfig {
     /// The task (DMPs, start, initial goals, workspace, geometry).
     pub task: PourTask,
-    /// What is learned.
+    /// Which goals and shapes are learned (default [`Mode::Combined`]).
     pub mode: Mode,
-    /// Shape learner.
+    /// Shape learner (default PI²); in [`Mode::Redundant`] σ is φ's, scaled by `redundant_sigma`.
     pub shape: ShapeConfig,
-    /// Number of epochs.
+    /// Epochs in the run (at least 1; default 9); the run is done after the last one.
     pub epochs: usize,
     /// Epochs with goal learning (Combined: 6; GoalThenShape: the goal-only epochs).
     pub goal_epochs: usize,
@@ -188,7 +188,7 @@ pub enum RestartFromBest {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BestTest {
-    /// Its cost.
+    /// Its total cost (per step + terminal); only a strictly lower test cost replaces it.
     pub cost: f64,
     /// The goal it ran at.
     pub goal: [f64; DOFS],
@@ -221,13 +221,13 @@ impl Default for ScheduleConfig {
 /// Errors of the schedule.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ScheduleError {
-    /// Invalid configuration.
+    /// A schedule, VFA or DMP basis parameter is invalid (e.g. `epochs` 0, wrong weight count).
     #[error(transparent)]
     Param(#[from] ParamError),
-    /// Invalid task.
+    /// The task (DMP parameters, geometry, start, initial goal) failed [`PourTask::validate`].
     #[error(transparent)]
     Task(#[from] TaskError),
-    /// Invalid learner configuration.
+    /// A shape learner or the goal search rejected its configuration or a weight vector.
     #[error(transparent)]
     Learn(#[from] LearnError),
     /// `report` without a planned trial, or after the last epoch.
@@ -242,7 +242,7 @@ pub enum Stage {
     Explore(usize),
     /// Learning-rate probing trial `d` (NAC).
     Probe(usize),
-    /// Noise-free test trial.
+    /// Noise-free trial at the best goal that ends the epoch (NAC epochs end in probes instead).
     Test,
 }
 
@@ -263,7 +263,7 @@ impl Stage {
 pub struct TrialPlan {
     /// Global trial index (0-based).
     pub index: usize,
-    /// Epoch (0-based).
+    /// Epoch of the trial, from 0 (the [`Schedule::epoch`] it was planned in).
     pub epoch: usize,
     /// Stage within the epoch.
     pub stage: Stage,
@@ -352,13 +352,13 @@ impl TrialOutcome {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrialRecord {
-    /// Global index.
+    /// Global trial index (0-based), copied from [`TrialPlan::index`].
     pub index: usize,
     /// Epoch of the trial, from 0.
     pub epoch: usize,
-    /// Stage.
+    /// Where the trial sat in its epoch, copied from [`TrialPlan::stage`].
     pub stage: Stage,
-    /// Goal used.
+    /// Goals (y, z, φ) the trial ran at, copied from [`TrialPlan::goal`].
     pub goal: [f64; DOFS],
     /// Total cost; `None` when the outcome was rejected.
     pub cost: Option<f64>,
@@ -369,17 +369,17 @@ pub struct TrialRecord {
 /// A learner of the schedule: one of the shape learners, behind [`ShapeLearner`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum AnyShapeLearner {
-    /// PI².
+    /// A [`Pi2`] learner, built from [`ShapeConfig::Pi2`].
     Pi2(Pi2),
-    /// NAC.
+    /// A [`Nac`] learner, built from [`ShapeConfig::Nac`]; its epochs end in probes, not a test.
     Nac(Nac),
-    /// PoWER.
+    /// A [`Power`] learner, built from [`ShapeConfig::Power`].
     Power(Power),
-    /// PI^BB.
+    /// A [`PiBB`] learner, built from [`ShapeConfig::PiBB`].
     PiBB(PiBB),
-    /// PI^BB-CMA.
+    /// A [`PiBBCma`] learner, built from [`ShapeConfig::PiBBCma`].
     PiBBCma(PiBBCma),
-    /// PI²-CMA.
+    /// A [`Pi2Cma`] learner, built from [`ShapeConfig::Pi2Cma`].
     Pi2Cma(Pi2Cma),
 }
 
@@ -478,7 +478,7 @@ pub struct Schedule {
     /// The black-box goal learner of y, z ([`GoalLearning::Cma`]), in place of the VFA.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     goal_search: Option<PiBBCma>,
-    /// `(dof, learner)` pairs.
+    /// A learner per shaped DOF (0 = y, 1 = z, 2 = φ): φ; y, z, φ in Redundant; none in GoalOnly.
     shape: Vec<(usize, AnyShapeLearner)>,
     /// Weights of DOFs without a shape learner.
     fixed_weights: [Vec<f64>; DOFS],
@@ -625,7 +625,7 @@ impl Schedule {
         })
     }
 
-    /// The configuration.
+    /// The configuration the run was created with; learning never changes it.
     pub fn config(&self) -> &ScheduleConfig {
         &self.cfg
     }
@@ -635,7 +635,7 @@ impl Schedule {
         self.epoch >= self.cfg.epochs
     }
 
-    /// Current epoch (0-based).
+    /// Epoch of the next trial, from 0; equals `config().epochs` once the run is done.
     pub fn epoch(&self) -> usize {
         self.epoch
     }

@@ -23,7 +23,7 @@ use super::record::{
     ConnectionRecord, DecisionRecord, EpochSnapshot, FaultRecord, IgnoredEvent, SessionRecord, SessionTrial,
 };
 
-/// Current format version.
+/// Version written into every file; older files are migrated on load, newer ones refused.
 pub const FORMAT_VERSION: u32 = 3;
 
 /// The latest time a session file may record (s): 10⁹ s, about 30 years.
@@ -35,7 +35,7 @@ pub enum SessionStatus {
     /// More trials to go (resumable).
     #[default]
     Running,
-    /// All epochs done.
+    /// Every epoch of the schedule is done: nothing is left to resume.
     Finished,
     /// Aborted by the operator before the end (resumable).
     Aborted,
@@ -52,13 +52,13 @@ impl SessionStatus {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(from = "FileForm", into = "FileForm")]
 pub struct SessionFile {
-    /// Format version.
+    /// Version the file was written in; [`FORMAT_VERSION`] once loaded (older ones migrated).
     pub format_version: u32,
     /// Session status at save time.
     pub status: SessionStatus,
     /// Session time of the save (s).
     pub saved_at_s: f64,
-    /// Full configuration.
+    /// The whole configuration, seed included: with the record it regenerates every trial.
     pub config: SessionConfig,
     /// Everything the session recorded.
     pub record: SessionRecord,
@@ -150,11 +150,11 @@ pub enum FileError {
     /// Not valid RON for a session (truncated, corrupt, wrong types).
     #[error("line {line}, column {column}: {message}")]
     Parse {
-        /// 1-based line.
+        /// Line (1-based) where the RON parser stopped.
         line: usize,
-        /// 1-based column.
+        /// Column (1-based) where the RON parser stopped.
         column: usize,
-        /// What is wrong.
+        /// The parser's complaint; for an unknown field, the closest known name or all of them.
         message: String,
     },
     /// Written by a newer pourlab.
@@ -166,7 +166,7 @@ pub enum FileError {
     /// Parsed, but does not replay.
     #[error(transparent)]
     Session(#[from] SessionError),
-    /// Serialisation failed.
+    /// [`SessionFile::to_ron`] failed; holds the RON serialiser's message.
     #[error("could not serialise the session: {0}")]
     Serialize(String),
     /// A recorded number out of its range.
@@ -174,7 +174,7 @@ pub enum FileError {
     Field {
         /// The field's path in the file (`trials[3].readings[1].at_s`).
         field: String,
-        /// Its value.
+        /// The recorded value, which is out of range (NaN and infinities included).
         value: f64,
         /// What a valid value looks like.
         expected: String,

@@ -59,7 +59,7 @@ pub enum Refused {
     /// A device reply whose id is not the request in flight.
     #[error("reply {id} is not the request in flight ({})", in_flight.map(|i| i.to_string()).unwrap_or("none".into()))]
     StaleReply {
-        /// Its id.
+        /// The id the reply carried.
         id: RequestId,
         /// The request in flight.
         in_flight: Option<RequestId>,
@@ -67,7 +67,7 @@ pub enum Refused {
     /// An answer to a prompt that is not in force.
     #[error("answer to {answered}, but {}", in_force.map(|p| format!("{p} is in force")).unwrap_or("no prompt is in force".into()))]
     StalePrompt {
-        /// The prompt answered.
+        /// The prompt id the answer named.
         answered: PromptId,
         /// The prompt in force.
         in_force: Option<PromptId>,
@@ -90,23 +90,23 @@ pub enum SessionError {
         event: String,
         /// The state it arrived in.
         state: State,
-        /// Why.
+        /// Why it was refused; the message shows it after the state.
         reason: Refused,
     },
     /// The core failed while handling an accepted event (a learner or trajectory error).
     /// The session is faulted (`FaultKind::Internal`) and can be saved and resumed.
     #[error("internal failure: {0}")]
     Internal(String),
-    /// Invalid configuration.
+    /// A bare [`ParamError`] (the parameter's name, its value and what was expected).
     #[error(transparent)]
     Param(#[from] ParamError),
-    /// Invalid session configuration.
+    /// [`SessionConfig::validate`] refused the configuration.
     #[error(transparent)]
     Config(#[from] super::config::ConfigError),
-    /// Learning failed.
+    /// [`Schedule::new`] refused the learning setup, or a recorded trial failed to replay.
     #[error(transparent)]
     Schedule(#[from] ScheduleError),
-    /// Trajectory generation failed.
+    /// [`Evaluator::new`] refused the task the trajectories are rolled out from.
     #[error(transparent)]
     Task(#[from] TaskError),
     /// A saved session does not replay to the state it claims.
@@ -137,7 +137,7 @@ pub enum ArmState {
     Disconnected,
     /// Connected, but the bridge has not said `READY` (since connecting or a reset).
     NotReady {
-        /// Last reported pose.
+        /// Last reported pose: the one `Connected` gave, `None` after a reset until a report.
         pose: Option<Pose>,
     },
     /// The bridge last said `READY`; nothing since took it back.
@@ -147,11 +147,11 @@ pub enum ArmState {
     },
     /// The bridge reported a fault and holds the arm.
     Faulted {
-        /// Which fault.
+        /// The reported fault; one that is not a robot kind is kept as [`FaultKind::RobotFault`].
         kind: FaultKind,
         /// When it was reported (session time, s).
         since_s: f64,
-        /// Last reported pose.
+        /// Last reported pose, kept from before the fault and updated by later reports.
         pose: Option<Pose>,
     },
     /// E-stop active: nothing moves until it is released and reset.
@@ -283,7 +283,7 @@ pub(super) enum AfterSave {
 pub struct ShownTrajectory {
     /// Index of the trial, from 0 (the operator sees it plus 1).
     pub trial: usize,
-    /// The gated trajectory.
+    /// Its samples: as the gate passed them, or on restore regenerated from the recorded plan.
     pub trajectory: Arc<Trajectory>,
     /// The pouring model's prediction along it.
     pub pour: Option<Arc<PourPrediction>>,
@@ -291,7 +291,7 @@ pub struct ShownTrajectory {
     pub joints: Option<Arc<JointPath>>,
 }
 
-/// The running session.
+/// The sans-IO session: events into [`Session::handle`], commands out of [`Session::poll_command`].
 #[derive(Debug, Clone)]
 pub struct Session {
     cfg: SessionConfig,
@@ -538,7 +538,7 @@ impl Session {
 
     // ---- accessors -----------------------------------------------------------------------
 
-    /// The configuration.
+    /// The configuration the session was created (or restored) with; it never changes.
     pub fn config(&self) -> &SessionConfig {
         &self.cfg
     }
@@ -548,7 +548,7 @@ impl Session {
         self.now_s
     }
 
-    /// Current state.
+    /// Where the session is in the trial cycle drawn in the module docs.
     pub fn state(&self) -> State {
         self.state
     }
@@ -596,7 +596,7 @@ impl Session {
         &self.record
     }
 
-    /// The completed trials.
+    /// Trials finished so far (accepted, rejected or skipped), in order; not the one in flight.
     pub fn trials(&self) -> &[SessionTrial] {
         &self.record.trials
     }
@@ -650,7 +650,7 @@ impl Session {
         self.prompt.as_ref()
     }
 
-    /// The active fault.
+    /// The fault in force: the last raised, until an answer, the next trial or an abort clears it.
     pub fn fault(&self) -> Option<&FaultRecord> {
         self.fault.as_ref()
     }

@@ -104,9 +104,9 @@ impl fmt::Display for Axis {
 pub struct Pose {
     /// Wrist side displacement (m).
     pub y_m: f64,
-    /// Wrist height (m).
+    /// Wrist height `z` in the task frame (m, z up): column 2 of a sample.
     pub z_m: f64,
-    /// Bottle tilt (rad).
+    /// Bottle tilt `φ` about the task frame's x axis (rad): 0 upright, π upside down.
     pub phi_rad: f64,
 }
 
@@ -145,7 +145,7 @@ impl Pose {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Trajectory {
-    /// Sample spacing (s).
+    /// Sample spacing (s): sample `i` must be at `i·dt_s`; [`check`] needs it finite and > 0.
     pub dt_s: f64,
     /// Samples `(t, y, z, φ)`.
     pub samples: Vec<[f64; 4]>,
@@ -267,7 +267,7 @@ pub struct LimitField {
     pub name: &'static str,
     /// Its unit (`m/s`; empty for a count).
     pub unit: &'static str,
-    /// The number.
+    /// Its value in these limits, in `unit` (`max_samples` converted to `f64`).
     pub value: f64,
     /// A lower bound (`y_m.min`): a smaller number allows more.
     pub lower_bound: bool,
@@ -447,7 +447,7 @@ fn non_negative_field(field: &str, value: f64) -> Result<(), LimitsError> {
 pub struct LimitsError {
     /// Path of the field (`"max_speed.phi"`, `"y_m.min"`, `"max_samples"`).
     pub field: String,
-    /// The rejected value.
+    /// The value the field holds (a count such as `max_samples` converted to `f64`).
     pub value: f64,
     /// What a valid value looks like (`"finite and > 0"`).
     pub expected: String,
@@ -476,9 +476,9 @@ pub enum ViolationKind {
     Empty,
     /// More samples than allowed.
     TooManySamples {
-        /// Number of samples.
+        /// Samples in the trajectory.
         count: usize,
-        /// Largest allowed number.
+        /// The limit it broke, [`SafetyLimits::max_samples`].
         max: usize,
     },
     /// A sample later than the longest allowed duration.
@@ -503,28 +503,28 @@ pub enum ViolationKind {
     },
     /// A value outside its range.
     OutOfWorkspace {
-        /// The axis.
+        /// The axis whose samples left the range (one violation per axis).
         axis: Axis,
         /// Its allowed range (m or rad).
         range: Range,
     },
     /// A finite-difference speed above the limit.
     TooFast {
-        /// The axis.
+        /// The axis whose speed is over the limit (one violation per axis).
         axis: Axis,
         /// Its speed limit (m/s or rad/s).
         max: f64,
     },
     /// A finite-difference acceleration above the limit.
     TooAbrupt {
-        /// The axis.
+        /// The axis whose acceleration is over the limit (one violation per axis).
         axis: Axis,
         /// Its acceleration limit (m/s² or rad/s²).
         max: f64,
     },
     /// The first sample differs from the current pose by more than the tolerance.
     StartPoseMismatch {
-        /// The axis.
+        /// The axis on which the first sample is off the current pose (one violation per axis).
         axis: Axis,
         /// Allowed difference (m or rad).
         tolerance: f64,
@@ -532,9 +532,9 @@ pub enum ViolationKind {
     /// A sample's neck pose is out of the arm's reach: its inverse kinematics leaves a
     /// residual above the model's tolerances.
     Unreachable {
-        /// Position tolerance (m).
+        /// The model's position tolerance, [`ArmModel::tolerance_m`] (m).
         tolerance_m: f64,
-        /// Orientation tolerance (rad).
+        /// The model's orientation tolerance, [`ArmModel::tolerance_rad`] (rad).
         tolerance_rad: f64,
     },
     /// A joint outside its position limits minus the model's margin.
@@ -560,15 +560,15 @@ pub enum ViolationKind {
     },
     /// The arm is (nearly) singular: manipulability below the model's floor.
     NearSingular {
-        /// The floor.
+        /// The model's floor on `√det(J Jᵀ)`, [`ArmModel::min_manipulability`].
         min: f64,
     },
     /// A joint path given with the trajectory has another number of rows than it has
     /// samples.
     JointCount {
-        /// Rows of joints.
+        /// Rows in the joint path given with the trajectory.
         joints: usize,
-        /// Samples.
+        /// Samples in the trajectory (the number of rows expected).
         samples: usize,
     },
 }
@@ -623,7 +623,7 @@ impl ViolationKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Violation {
-    /// What is broken.
+    /// Which check failed, with the limit it breaks where that is a number.
     pub kind: ViolationKind,
     /// First sample index where it occurs.
     pub first_index: usize,
@@ -805,7 +805,7 @@ pub struct SafeTrajectory {
 }
 
 impl SafeTrajectory {
-    /// The checked trajectory.
+    /// The trajectory exactly as it was checked: the gate never alters a sample.
     pub fn trajectory(&self) -> &Trajectory {
         &self.trajectory
     }
@@ -815,7 +815,7 @@ impl SafeTrajectory {
         &self.trajectory.samples
     }
 
-    /// Sample spacing (s).
+    /// Sample spacing (s), checked finite and > 0; sample `i` is at `i·dt_s`.
     pub fn dt_s(&self) -> f64 {
         self.trajectory.dt_s
     }

@@ -158,7 +158,7 @@ pub fn plural(n: usize, word: &str) -> String {
     if n == 1 { format!("1 {word}") } else { format!("{n} {word}s") }
 }
 
-/// Seconds as h:mm:ss.
+/// Seconds as `h:mm:ss`, truncated to whole seconds (negative as 0; hours not wrapped).
 pub fn hms(s: f64) -> String {
     let s = s.max(0.0) as u64;
     format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
@@ -168,7 +168,7 @@ pub fn hms(s: f64) -> String {
 /// hardware panels, `check-trajectory`) shows it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JointRow {
-    /// S1 … W2.
+    /// The joint's label from [`JOINT_NAMES`] (`S1` … `W2`).
     pub name: &'static str,
     /// Its lower limit (°).
     pub min_deg: f64,
@@ -264,17 +264,17 @@ pub fn speed_label(s: Option<f64>) -> String {
     }
 }
 
-/// A replayed session.
+/// A saved session played back trial by trial from its [`Timeline`].
 pub struct Replay {
-    /// The timeline.
+    /// The file, checked to replay; the view after any number of trials comes from it.
     pub timeline: Timeline,
-    /// The file's name.
+    /// The file's path as given: shown in the title, and the base name of exports.
     pub name: String,
     n: usize,
     view: SessionView,
-    /// Playing.
+    /// True while playback advances by itself ([`Front::play`]); it stops after the last trial.
     pub playing: bool,
-    /// Playback speed.
+    /// Playback speed in trials per second of UI time (2 at first).
     pub trials_per_s: f64,
     /// When the last step was played (UI time, s).
     pub since_s: f64,
@@ -298,7 +298,7 @@ impl Replay {
         }
     }
 
-    /// Trials shown.
+    /// Number of trials the shown view is after (0 to `timeline.len()`).
     pub fn position(&self) -> usize {
         self.n
     }
@@ -308,16 +308,16 @@ impl Replay {
 pub enum Source {
     /// A session running on the runner.
     Live {
-        /// The runner.
+        /// The runner; `None` once [`Front::close`] has shut it down.
         handle: Option<RunnerHandle>,
-        /// The latest snapshot.
+        /// The newest snapshot taken by [`Front::refresh`]; `None` before the first.
         latest: Option<Arc<Snapshot>>,
         /// Where the session is saved.
         out: Option<PathBuf>,
         /// The runner ended without finishing its last snapshot (a crash).
         crashed: Option<String>,
     },
-    /// A saved session.
+    /// A saved session played back from its file.
     Replay(Box<Replay>),
 }
 
@@ -415,7 +415,7 @@ impl Front {
         }
     }
 
-    /// The runner (live).
+    /// The live session's runner; `None` in replay or once closed.
     pub fn handle(&self) -> Option<&RunnerHandle> {
         match &self.source {
             Source::Live { handle, .. } => handle.as_ref(),

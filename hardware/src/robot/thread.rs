@@ -149,7 +149,7 @@ impl RobotClient {
         lock(&self.status).bridge_limits.clone()
     }
 
-    /// The bridge's address.
+    /// The bridge's address (`"host:port"`), as given to [`RobotClient::spawn`].
     pub fn addr(&self) -> &str {
         &self.addr
     }
@@ -219,11 +219,11 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 /// What the worker publishes for the client's owner.
 struct Shared {
-    /// [`RobotClient::phase`].
+    /// The link's phase, from the core at each publish; read by [`RobotClient::phase`].
     phase: LinkPhase,
-    /// [`RobotClient::describe`].
+    /// The status line for logs, rewritten at each publish; read by [`RobotClient::describe`].
     text: String,
-    /// [`RobotClient::bridge_limits`].
+    /// The bridge's `LIMITS` as the core last had them; read by [`RobotClient::bridge_limits`].
     bridge_limits: Option<SafetyLimits>,
 }
 
