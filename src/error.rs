@@ -8,7 +8,7 @@ use thiserror::Error;
 pub struct ParamError {
     /// Name of the parameter as it appears in configs (`k`, `tau`, `glass_radius_m`, …).
     pub name: &'static str,
-    /// The rejected value.
+    /// The value that failed the check, as given (possibly NaN or infinite).
     pub value: f64,
     /// What a valid value looks like (`"finite and > 0"`).
     pub expected: &'static str,

@@ -33,7 +33,7 @@ pub enum FitMethod {
     /// Recursive least squares (eq. 11–12) starting from `P₀ = p0 · I`, `ω₀ = 0`.
     /// Large `p0` makes the result equal to batch least squares.
     Recursive {
-        /// Initial inverse-covariance scale.
+        /// `P₀ = p0 · I`: the initial inverse-covariance scale, finite and > 0 (default 10⁸).
         p0: f64,
     },
     /// Locally weighted regression (eq. 9): `ω_j = Σ ψ_j x f* / Σ ψ_j x²`.
@@ -53,9 +53,9 @@ pub enum LfdError {
     /// Fewer samples than the differentiation and regression need.
     #[error("demonstration has {got} samples; at least {min} are needed")]
     TooShort {
-        /// Number of samples.
+        /// Samples given (when resampling: the fewer of the input's and the requested count).
         got: usize,
-        /// Minimum number.
+        /// The minimum, [`MIN_SAMPLES`] (5).
         min: usize,
     },
     /// A sample is NaN or infinite.
@@ -63,17 +63,17 @@ pub enum LfdError {
     NonFinite {
         /// Index of the sample.
         index: usize,
-        /// Its value.
+        /// The offending value (NaN or ±∞) of the positions or the target forcing.
         value: f64,
     },
     /// Two series that must have equal lengths do not.
     #[error("{what}: lengths differ ({a} vs {b})")]
     Mismatched {
-        /// Which series.
+        /// The two series, e.g. `"time vs values"` or `"params.steps vs demonstration samples"`.
         what: &'static str,
-        /// First length.
+        /// Length of the first series named in `what`.
         a: usize,
-        /// Second length.
+        /// Length of the second series named in `what`.
         b: usize,
     },
     /// A parameter is invalid.
@@ -420,7 +420,8 @@ pub struct FittedDof {
     pub spec: DofSpec,
     /// RMS error between the demonstrated and the reproduced positions.
     pub rms_error: f64,
-    /// The reproduced trajectory.
+    /// The fitted DMP rolled out noise-free from the demonstration's first state towards its last
+    /// position (the goal); `rms_error` compares its positions with the demonstration's.
     pub reproduction: Track,
 }
 

@@ -43,7 +43,7 @@ pub struct PourGeometry {
     pub neck_radius_m: f64,
     /// Volume of liquid in the bottle at the start (m³).
     pub fill_volume_m3: f64,
-    /// Gravitational acceleration (m/s²).
+    /// Gravitational acceleration `g` of the exit speed (eq. 3) and the stream's fall (m/s²), > 0.
     pub gravity_m_s2: f64,
     /// Side the stream leaves towards: −1 pours towards −y, +1 towards +y. The default
     /// +1 has the neck turn back towards the arm's side (+y): the wrist must travel past
@@ -188,19 +188,19 @@ pub enum PourError {
     /// The three coordinate series have different lengths.
     #[error("trajectory series differ in length: y {y}, z {z}, phi {phi}")]
     Mismatched {
-        /// Samples of y.
+        /// Length of the `y_m` series.
         y: usize,
-        /// Samples of z.
+        /// Length of the `z_m` series.
         z: usize,
-        /// Samples of φ.
+        /// Length of the `phi_rad` series.
         phi: usize,
     },
     /// A trajectory sample is NaN or infinite.
     #[error("trajectory sample {index} ({coordinate}) is not finite")]
     NonFinite {
-        /// Sample index.
+        /// Index of the first step with a non-finite coordinate (from 0).
         index: usize,
-        /// Which coordinate.
+        /// `"y"`, `"z"` or `"phi"`: the first non-finite coordinate at that step, in that order.
         coordinate: &'static str,
     },
 }
@@ -225,7 +225,7 @@ impl PourTrace {
         self.target.iter().sum()
     }
 
-    /// Total volume spilled.
+    /// Total volume spilled over all steps, as a fraction of the fill.
     pub fn total_spill(&self) -> f64 {
         self.spill.iter().sum()
     }
@@ -318,7 +318,8 @@ pub fn simulate(
 pub struct CostTrace {
     /// Immediate cost `q(t)` of each step.
     pub per_step: Vec<f64>,
-    /// Terminal cost `q_terminal`.
+    /// Terminal cost `q_terminal`, added once: in simulation the fill left in the bottle, on
+    /// the robot the spilled grams of eq. 14.
     pub terminal: f64,
 }
 

@@ -47,19 +47,19 @@ pub enum TwoPhaseError {
     /// The two phases disagree on a constant that the join needs to be shared.
     #[error("approach and pour must share {what} (approach {approach}, pour {pour})")]
     Mismatch {
-        /// Which constant.
+        /// The constant's name: `order`, `k`, `d`, `tau_s`, `dt_s` or `filter_h`.
         what: &'static str,
-        /// The approach's value.
+        /// The approach's value (for `order`: 2.0 or 3.0).
         approach: f64,
-        /// The pour's value.
+        /// The pour's value, coded the same way.
         pour: f64,
     },
     /// Inputs of different lengths.
     #[error("{what}: {got} entries, expected {expected}")]
     Length {
-        /// Which input.
+        /// What has the wrong length, e.g. `"start states"`, `"pour weights"` or `"work buffers"`.
         what: &'static str,
-        /// Its length.
+        /// The number of entries it has.
         got: usize,
         /// The length it needs.
         expected: usize,
@@ -236,7 +236,7 @@ impl TwoPhase {
         self.join_steps + self.pour.params.steps
     }
 
-    /// Join time (s).
+    /// Time of the join after the trial's start: `join_steps · dt_s` of the approach (s).
     pub fn join_s(&self) -> f64 {
         self.join_steps as f64 * self.approach.dt_s
     }

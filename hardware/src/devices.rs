@@ -41,11 +41,12 @@ impl std::fmt::Display for LinkPhase {
 /// words (endpoint, counters, last problem) for people.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DeviceReport {
-    /// `robot` or `scale`.
+    /// Which device: `"robot"` or `"scale"`, the key [`DevicesStatus::phase`] looks up.
     pub device: &'static str,
-    /// The link.
+    /// The link's phase as the driver last published it; [`LinkPhase::NotStarted`] before connect.
     pub phase: LinkPhase,
-    /// The driver's description.
+    /// The driver's `describe` text (endpoint, counters, last problem), or the endpoint with
+    /// "(not started)" before connect.
     pub text: String,
 }
 
@@ -148,20 +149,20 @@ pub struct HardwareDevices {
 /// A device URL that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DeviceUrlError {
-    /// The scale URL.
+    /// The scale URL does not parse as a `tcp://` or `serial://` endpoint.
     #[error("--scale {url}: {problem}")]
     Scale {
-        /// As given.
+        /// The scale URL exactly as passed to [`HardwareDevices::new`].
         url: String,
-        /// What is wrong.
+        /// The endpoint parser's error message.
         problem: String,
     },
-    /// The robot URL.
+    /// The robot URL does not parse as an endpoint, or names a serial port (the bridge is TCP).
     #[error("--robot {url}: {problem}")]
     Robot {
-        /// As given.
+        /// The robot URL exactly as passed to [`HardwareDevices::new`].
         url: String,
-        /// What is wrong.
+        /// The endpoint parser's error message, or that the bridge needs `tcp://HOST:PORT`.
         problem: String,
     },
 }

@@ -242,7 +242,7 @@ impl FaultPlan {
         Self { spec, seed, seen: BTreeMap::new(), fired: BTreeMap::new() }
     }
 
-    /// The spec.
+    /// The spec the plan was made from; firing faults does not change it.
     pub fn spec(&self) -> &FaultSpec {
         &self.spec
     }

@@ -49,11 +49,11 @@ pub enum FrameError {
     },
     /// The line holds a byte outside [`Framing::allowed`].
     Bad {
-        /// The whole line.
+        /// Every byte of the refused line, its ending not included.
         line: Vec<u8>,
         /// Position of the first such byte (from 0).
         index: usize,
-        /// That byte.
+        /// The first byte that [`Framing::allowed`] rejects or that is not ASCII.
         byte: u8,
     },
 }
@@ -75,12 +75,12 @@ pub struct LineFramer {
 }
 
 impl LineFramer {
-    /// An empty framer.
+    /// A framer cutting lines by `framing`, holding no bytes yet.
     pub fn new(framing: Framing) -> Self {
         Self { framing, line: Vec::new(), pending: VecDeque::new(), skipping: false, after_cr: false }
     }
 
-    /// Adds received bytes.
+    /// Queues received bytes; lines are cut only when [`LineFramer::next_line`] is called.
     pub fn push(&mut self, bytes: &[u8]) {
         self.pending.extend(bytes);
     }

@@ -170,11 +170,11 @@ pub struct BridgeSim {
 /// Counters of the simulator.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SimStats {
-    /// Client connections served.
+    /// Clients that have connected since the simulator was made, one at a time.
     pub connections: u64,
-    /// Uploads accepted.
+    /// Uploads that passed validation at their `END` and were answered `ACCEPTED`.
     pub accepted: u64,
-    /// Uploads rejected.
+    /// Uploads answered `REJECTED`: failed at their `END`, or cut short by a new `TRAJ`.
     pub rejected: u64,
     /// Trajectories run to the end.
     pub done: u64,
@@ -278,7 +278,7 @@ impl BridgeSim {
         self.pose
     }
 
-    /// The bridge's mode.
+    /// The arm's mode as the bridge reports it; `DISABLED` until a client sends `ENABLE`.
     pub fn mode(&self) -> ArmMode {
         self.mode
     }
@@ -288,7 +288,7 @@ impl BridgeSim {
         self.plan.fired()
     }
 
-    /// The counters.
+    /// Connection, upload, line, pour and watchdog counters since the simulator was made.
     pub fn stats(&self) -> &SimStats {
         &self.stats
     }
@@ -918,15 +918,15 @@ fn violation_code(kind: &ViolationKind) -> ErrorCode {
 /// What a running simulator looks like from outside (for tests and the hardware panel).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimStatus {
-    /// The bridge's mode.
+    /// The arm's mode as the bridge reports it (`DISABLED` until a client's `ENABLE`).
     pub mode: ArmMode,
-    /// The arm's pose.
+    /// Where the arm is, or was when its motion last moved a sample.
     pub pose: Pose,
     /// True while a client is connected.
     pub client_connected: bool,
     /// How often each fault fired.
     pub fired: BTreeMap<String, u64>,
-    /// The counters.
+    /// The simulator's [`SimStats`] counters when this status was taken.
     pub stats: SimStats,
 }
 

@@ -92,7 +92,7 @@ pub fn scale_default_faults() -> FaultSpec {
 /// Something the server does with the link, in order.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Output {
-    /// Write these bytes.
+    /// Send these bytes as they are: a reply with its line ending, or half of a `split` one.
     Write(Vec<u8>),
     /// Wait this long before the next output.
     Pause(Duration),

@@ -16,7 +16,8 @@ use crate::sim_scale::{
     SCALE_FAULTS, ScaleSim, ScaleSimServer, scale_default_faults, serve_scale_pty, serve_scale_tcp,
 };
 
-/// What to start.
+/// Which simulators [`Lab::start`] starts, where they listen, and the faults, seed, pace and
+/// set-up they share.
 #[derive(Debug, Clone)]
 pub struct LabOptions {
     /// Address for the scale on TCP (`127.0.0.1:0` picks a free port), if any.
@@ -57,7 +58,7 @@ impl LabOptions {
 /// The lab could not be started.
 #[derive(Debug, thiserror::Error)]
 pub enum LabError {
-    /// The `--faults` spec.
+    /// An item of the `--faults` spec cannot be read, or names a fault or setting no device knows.
     #[error(transparent)]
     Faults(#[from] FaultSpecError),
     /// A simulator refused its settings.
@@ -66,12 +67,12 @@ pub enum LabError {
     /// A server could not be started.
     #[error("starting the {what}: {source}")]
     Io {
-        /// Which server.
+        /// The server that failed, as the message names it (e.g. `"scale simulator on TCP"`).
         what: &'static str,
-        /// Why.
+        /// The I/O error: the address could not be bound, the pseudo-terminal not opened, etc.
         source: std::io::Error,
     },
-    /// Nothing to start.
+    /// The options ask for no scale (TCP or pty) and no bridge.
     #[error("nothing to simulate: give --scale-tcp, --scale-pty or --robot-tcp")]
     Nothing,
 }
@@ -159,7 +160,7 @@ impl Lab {
         (&self.faults.0, &self.faults.1)
     }
 
-    /// Stops every simulator.
+    /// Stops the scale and bridge servers that were started and joins their threads.
     pub fn stop(self) {
         if let Some(s) = self.scale_tcp {
             s.stop();

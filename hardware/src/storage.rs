@@ -22,13 +22,13 @@ pub enum StorageError {
         path: PathBuf,
         /// The system's kind of error (a full disk, a missing directory, no permission).
         kind: std::io::ErrorKind,
-        /// The system's words.
+        /// The I/O error's message, as its `Display` gives it.
         error: String,
     },
     /// The path names no file.
     #[error("{} has no file name", path.display())]
     NoFileName {
-        /// As given.
+        /// The path as passed, which has no final component (empty, a root, or ending in `..`).
         path: PathBuf,
     },
     /// The storage refuses (a test double told to fail, a poisoned lock).
@@ -77,12 +77,12 @@ pub struct FileStorage {
 }
 
 impl FileStorage {
-    /// Saves to `path`.
+    /// A storage writing to `path` at each save; nothing is opened or created before then.
     pub fn new(path: impl Into<PathBuf>) -> Self {
         Self { path: path.into() }
     }
 
-    /// The file.
+    /// The file every save replaces atomically, as given to [`FileStorage::new`].
     pub fn path(&self) -> &Path {
         &self.path
     }

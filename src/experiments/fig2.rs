@@ -16,7 +16,7 @@ pub struct Fig2Config {
     pub first_steps: usize,
     /// Samples of the second primitive.
     pub second_steps: usize,
-    /// Start position.
+    /// Position the first primitive starts from, at rest (default 0).
     pub start: f64,
     /// Goal of the first primitive.
     pub first_goal: f64,
@@ -43,7 +43,7 @@ impl Default for Fig2Config {
 pub struct Fig2Run {
     /// Order of both primitives.
     pub order: Order,
-    /// The joined output.
+    /// Both primitives' samples back to back, and the index where the second takes over.
     pub sequenced: Sequenced,
     /// Time of each sample (s).
     pub time_s: Vec<f64>,

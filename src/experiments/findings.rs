@@ -19,13 +19,13 @@ use super::summary::quartiles;
 /// One combination of the open readings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Readings {
-    /// PI² step 5.
+    /// How PI² step 5 averages the per-time-step updates: RAS as printed or Theodorou 2010.
     pub average: Pi2Average,
     /// σ_P as standard deviation or variance.
     pub sigma_reading: NoiseReading,
     /// σ_P of the y and z weights in the redundant set-up (φ keeps 30).
     pub redundant_yz_sigma: f64,
-    /// NAC's immediate reward.
+    /// NAC's immediate reward `r_t`: the volume poured per step or the negative cost.
     pub nac_reward: NacReward,
 }
 
@@ -143,11 +143,12 @@ pub struct Finding {
     pub claim: &'static str,
     /// The sentence of RAS it tests (section and words); empty for our comparisons.
     pub quote: &'static str,
-    /// The checkable criterion.
+    /// The test in words, over the set-ups' epoch test costs, e.g. "row 10 (γ 15) is unstable
+    /// against row 5 (γ 10)".
     pub criterion: &'static str,
     /// The numbers behind the verdict.
     pub numbers: String,
-    /// The verdict.
+    /// The outcome under the rule of [`evaluate`]; only [`Verdict::Reproduces`] counts as holding.
     pub verdict: Verdict,
     /// The set-ups the verdict reads (for counting distinct configurations).
     pub setups: &'static [&'static str],

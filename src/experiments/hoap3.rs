@@ -46,7 +46,7 @@ pub enum Hoap3Error {
 /// A demonstration sampled uniformly (the binary reads and resamples the CSV).
 #[derive(Debug, Clone, PartialEq)]
 pub struct UniformDemo {
-    /// Sample spacing (s).
+    /// Time between samples (s); both phases' DMPs integrate with it ([`phase_params`]).
     pub dt_s: f64,
     /// Columns by name (`y`, `z`, `phi`), each with the same number of samples.
     pub columns: Vec<(String, Vec<f64>)>,
@@ -82,13 +82,13 @@ pub enum Plane {
 /// One plane's learning set-up.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlaneConfig {
-    /// Which plane.
+    /// HOAP-3 `(x, y)` or PA-10 `(y, z)`: what a state means and which random stream is used.
     pub plane: Plane,
     /// Exploratory paths ("trials" in Humanoids).
     pub trials: usize,
     /// Pouring attempts per path.
     pub attempts: usize,
-    /// VFA parameters.
+    /// Goal-learner parameters (kernels `N`, width σ_V, step, rates); the box is set by the ranges.
     pub vfa: VfaConfig,
     /// The learner's first goal (state coordinates, m).
     pub first_goal: [f64; 2],
@@ -202,7 +202,7 @@ impl PlaneTask {
         })
     }
 
-    /// The set-up.
+    /// The approach parameters, the join and the fitted pour every trial of this task runs.
     pub fn two_phase(&self) -> &TwoPhase {
         &self.two_phase
     }
@@ -244,7 +244,7 @@ impl PlaneTask {
 /// One learning run on a plane.
 #[derive(Debug, Clone)]
 pub struct PlaneRun {
-    /// Rewards `[path][attempt]`.
+    /// Fraction of the fill that reached the glass, `[path][attempt]` (`trials` × `attempts`).
     pub rewards: Vec<Vec<f64>>,
     /// The goal learner at the end (value function, goals tried).
     pub vfa: Vfa,
@@ -258,7 +258,7 @@ pub struct PlaneRun {
 pub struct JoinJump {
     /// Over x, y and z (m/s²).
     pub wrist_m_s2: f64,
-    /// Of φ (rad/s²).
+    /// The largest |jump| of the tilt φ (rad/s²).
     pub tilt_rad_s2: f64,
 }
 

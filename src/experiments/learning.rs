@@ -30,9 +30,9 @@ pub struct RunResult {
     pub before: Vec<Track>,
     /// Noise-free trajectories after learning (best goal, final weights).
     pub after: Vec<Track>,
-    /// Final goal.
+    /// The goal `(y, z, φ)` the schedule held best at the end (m, m, rad); `after` is run to it.
     pub final_goal: [f64; DOFS],
-    /// Final weights.
+    /// Noise-free kernel weights of each DOF at the end (the fixed ones for DOFs not learned).
     pub final_weights: [Vec<f64>; DOFS],
     /// The goal learner at the end (value function, path of goals), if goals were learned.
     pub vfa: Option<crate::learn::vfa::Vfa>,
@@ -85,11 +85,11 @@ pub fn pi2_combined(sigma: f64, gamma: f64) -> ScheduleConfig {
 /// One row of RAS Fig. 5 (rows 1–8 as in the paper, 9 = σ_P 10, 10 = γ_P 15).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fig5Row {
-    /// Row number.
+    /// Row number 1–10 (1–8 as in the paper); the findings call the set-up `row<N>`.
     pub row: usize,
     /// Label naming the parameters.
     pub label: String,
-    /// Configuration.
+    /// The schedule this row runs: learner, σ_P and γ_P, mode and epochs.
     pub config: ScheduleConfig,
     /// Epochs after which the histograms are taken.
     pub snapshots: [usize; 3],

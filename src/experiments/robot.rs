@@ -16,9 +16,9 @@ use crate::task::DOFS;
 /// One panel of a robot figure.
 #[derive(Debug, Clone)]
 pub struct RobotPanel {
-    /// Panel letter.
+    /// The panel's letter in the figure (`"A"`, `"B"`, …); error messages name the panel by it.
     pub panel: &'static str,
-    /// What it shows.
+    /// The set-up in words for captions and legends, e.g. `"combined, σ 30, γ 5"`.
     pub label: String,
     /// Sessions run one after the other, each starting from the previous one's final
     /// weights and goal when `chain` is set (relearning after a bottle change).

@@ -95,12 +95,12 @@ pub enum LearnError {
     Protocol(&'static str),
 }
 
-/// The shape-learning method.
+/// Which algorithm learns a DMP's shape weights; [`Method::name`] is its name in files.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Method {
     /// Policy improvement with path integrals.
     Pi2,
-    /// Natural actor-critic.
+    /// Natural actor-critic (Peters & Schaal 2008) with RAS's learning-rate probing.
     Nac,
     /// Policy learning by weighting exploration with the returns.
     Power,
@@ -129,7 +129,7 @@ impl Method {
 /// How an exploration trial perturbs a DMP.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Perturbation {
-    /// No noise.
+    /// The DMP runs its noise-free weights (test and probing trials, DOFs not explored).
     None,
     /// Noise on the leading kernel only, one value per kernel, held while it leads
     /// (PI², PoWER).
@@ -143,7 +143,7 @@ pub enum Perturbation {
 /// Trials of one epoch for a shape learner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct EpochLayout {
-    /// Exploration trials `K`.
+    /// Exploration trials `K` per epoch, each perturbed by [`ShapeLearner::explore`].
     pub explore: usize,
     /// Learning-rate probing trials `D` (NAC); 0 otherwise.
     pub probe: usize,

@@ -82,7 +82,7 @@ pub enum NacFisher {
 }
 
 impl NacFisher {
-    /// Every reading.
+    /// The three readings, the default first; the tests run each of them.
     pub const ALL: [NacFisher; 3] = [Self::BaselineRegression, Self::Printed, Self::EpisodicRegression];
 
     /// A short name for tables.
@@ -99,13 +99,13 @@ impl NacFisher {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NacConfig {
-    /// Initial σ_N.
+    /// Initial σ_N, the standard deviation of the acceleration noise; > 0, default 10.
     pub sigma: f64,
     /// Factor applied to σ_N after each gradient.
     pub sigma_decay: f64,
-    /// Exploration trials K.
+    /// Exploration trials K per epoch, each with fresh acceleration noise; ≥ 1, default 7.
     pub trials: usize,
-    /// Probing trials D.
+    /// Probing trials D per epoch, learning rates evenly over `[gamma_min, gamma_max]`; default 10.
     pub probes: usize,
     /// Smallest probed learning rate.
     pub gamma_min: f64,
@@ -138,7 +138,8 @@ impl Default for NacConfig {
 }
 
 impl NacConfig {
-    /// Checks every value.
+    /// Checks `trials`, `probes` ≥ 1 and `sigma`, `sigma_decay`, `gamma_min`, `gamma_max`,
+    /// `pinv_eps` finite and > 0; returns the first failure.
     pub fn validate(&self) -> Result<(), LearnError> {
         error::positive("sigma", self.sigma)?;
         error::positive("sigma_decay", self.sigma_decay)?;
@@ -190,7 +191,7 @@ impl Nac {
         })
     }
 
-    /// The configuration.
+    /// The parameters the learner was built with; σ_N now is [`ShapeLearner::noise_level`].
     pub fn config(&self) -> &NacConfig {
         &self.cfg
     }

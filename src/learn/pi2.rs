@@ -80,7 +80,7 @@ impl NoiseReading {
 pub struct Pi2Config {
     /// Standard deviation of the exploration noise σ_P.
     pub sigma: f64,
-    /// Learning rate γ_P.
+    /// Initial learning rate γ_P of `ω ← ω + γ_P δω`, in [0, 1e6]; × `gamma_decay` each epoch.
     pub gamma: f64,
     /// Diagonal element of the control penalty R.
     pub control_penalty: f64,
@@ -117,7 +117,8 @@ impl Default for Pi2Config {
 }
 
 impl Pi2Config {
-    /// Checks every value.
+    /// Checks `sigma`, `gamma` and `control_penalty` in [0, 1e6], `c` in (0, 700], `trials` ≥ 1
+    /// and both decays finite and > 0; returns the first failure.
     pub fn validate(&self) -> Result<(), LearnError> {
         error::in_range("sigma", self.sigma, 0.0, 1e6, "in [0, 1e6]")?;
         error::in_range("gamma", self.gamma, 0.0, 1e6, "in [0, 1e6]")?;
@@ -139,7 +140,7 @@ impl Pi2Config {
 pub struct Pi2Trial {
     /// Noise per kernel `ε_k`.
     pub noise: Vec<f64>,
-    /// Its cost.
+    /// The trial's per-step and terminal cost, from which its costs-to-go `S` are summed.
     pub cost: CostTrace,
 }
 

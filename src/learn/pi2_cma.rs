@@ -51,7 +51,8 @@ use crate::error;
 use crate::pouring::CostTrace;
 use crate::rng::Rng;
 
-/// PI²-CMA parameters.
+/// PI²-CMA parameters, each checked by [`Pi2CmaConfig::validate`] against the range it
+/// states; the defaults were tuned on the combined task, not taken from a paper.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Pi2CmaConfig {
@@ -118,7 +119,7 @@ pub struct Rollout {
     pub noise: Vec<f64>,
     /// The σ per kernel it was drawn with.
     pub sigma: Vec<f64>,
-    /// Its cost.
+    /// Its per-step and terminal cost: the total ranks it for reuse, its costs-to-go set `P_{k,t}`.
     pub cost: CostTrace,
 }
 

@@ -12,7 +12,7 @@ use crate::error;
 use crate::pouring::CostTrace;
 use crate::rng::Rng;
 
-/// PI^BB parameters.
+/// PI^BB parameters, checked by [`PiBB::new`]; defaults σ 20, 7 trials, `h` 10, decay 0.9.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PiBBConfig {
@@ -20,7 +20,7 @@ pub struct PiBBConfig {
     pub sigma: f64,
     /// Exploration trials per epoch.
     pub trials: usize,
-    /// Exponent constant `h`.
+    /// Exponent constant `h` of `P_k = exp(−h (J_k − min J)/(max J − min J))`; finite and > 0.
     pub h: f64,
     /// Factor applied to σ after every epoch.
     pub sigma_decay: f64,

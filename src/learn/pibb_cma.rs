@@ -77,7 +77,8 @@ pub enum Exploration {
     LeadingKernel,
 }
 
-/// PI^BB-CMA parameters.
+/// PI^BB-CMA parameters, each checked by [`PiBBCmaConfig::validate`] against the range it
+/// states; the defaults are the best of a small grid on the combined task.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PiBBCmaConfig {
@@ -168,7 +169,7 @@ pub struct PiBBCma {
 /// The outcome of one update, for tests and displays.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Update {
-    /// New mean θ.
+    /// New mean θ (`θ + γ Σ_k P_k (x_k − θ)`), which becomes the learner's weights.
     pub mean: Vec<f64>,
     /// New covariance Σ, row-major.
     pub covariance: Vec<f64>,
@@ -197,7 +198,7 @@ impl PiBBCma {
         })
     }
 
-    /// The configuration.
+    /// The parameters the learner was built with; Σ as adapted is [`PiBBCma::covariance`].
     pub fn config(&self) -> &PiBBCmaConfig {
         &self.cfg
     }

@@ -24,7 +24,7 @@ use crate::error;
 use crate::pouring::CostTrace;
 use crate::rng::Rng;
 
-/// PoWER parameters.
+/// PoWER parameters, checked by [`Power::new`]; defaults σ 30, 7 trials, 10 kept, `c` 10.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PowerConfig {
@@ -48,7 +48,7 @@ impl Default for PowerConfig {
     }
 }
 
-/// One remembered rollout.
+/// One exploration rollout: the weights it ran from, its leading-kernel noise, its cost.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 struct Rollout {
     base: Vec<f64>,

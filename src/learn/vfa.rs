@@ -31,9 +31,9 @@ pub struct VfaConfig {
     pub kernels: usize,
     /// Kernel width σ_V (m).
     pub sigma_m: f64,
-    /// Learning rate μ.
+    /// Learning rate μ of the averaging update (eq. 11–12), ≥ 0; default 0.7.
     pub mu: f64,
-    /// Discount γ_V.
+    /// Discount γ_V on `V(s')` in the update (eq. 11), ≥ 0; default 0.7.
     pub gamma: f64,
     /// Initial smoothing `c` of eq. 10.
     pub smoothing: f64,
@@ -43,7 +43,8 @@ pub struct VfaConfig {
     pub random_p: f64,
     /// Decrease of `p` per epoch.
     pub random_p_decrease: f64,
-    /// Step length (m).
+    /// First length of a goal step in scaled units (m), > 0; × `step_decay` per epoch from
+    /// `step_decay_after` on.
     pub step_m: f64,
     /// Factor applied to the step after each epoch, from `step_decay_after` on.
     pub step_decay: f64,
@@ -75,7 +76,8 @@ impl VfaConfig {
         Self { kernels: 2000, ..Self::default() }
     }
 
-    /// Checks every value.
+    /// Checks `kernels` ≥ 1; `sigma_m`, `step_m`, `step_decay` finite and > 0; `mu`, `gamma`,
+    /// `random_p` and both decreases finite and ≥ 0; `smoothing` finite. Returns the first failure.
     pub fn validate(&self) -> Result<(), ParamError> {
         error::count_at_least("kernels", self.kernels, 1)?;
         error::positive("sigma_m", self.sigma_m)?;
@@ -175,7 +177,7 @@ impl Vfa {
         })
     }
 
-    /// Goal-space dimensions.
+    /// The goal dimensions as given to [`Vfa::new`]: each one's range and metres per unit.
     pub fn dims(&self) -> &[GoalDim] {
         &self.dims
     }
@@ -185,7 +187,7 @@ impl Vfa {
         self.theta.len()
     }
 
-    /// Kernel weights θ.
+    /// Kernel weights θ_k of eq. 7, one per placed kernel ([`Vfa::kernel_count`]); all 0 at first.
     pub fn theta(&self) -> &[f64] {
         &self.theta
     }

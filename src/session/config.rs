@@ -91,10 +91,10 @@ impl SessionConfig {
 /// A configuration value that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
-    /// A parameter.
+    /// A session value out of its range; the error names it (e.g. `timeouts.tare_s`).
     #[error(transparent)]
     Param(#[from] ParamError),
-    /// A safety limit.
+    /// The safety gate's limits (`safety`) fail their own validation.
     #[error(transparent)]
     Limits(#[from] LimitsError),
 }
@@ -134,11 +134,12 @@ pub enum FlaggedPolicy {
     Ask,
     /// Re-read up to `Policy::max_reading_retries` times, then reject (a gap).
     RetryThenReject,
-    /// Reject at once.
+    /// Reject the reading at once, without re-reading: the trial becomes a gap.
     Reject,
 }
 
-/// Headless behaviour.
+/// What the session decides itself instead of asking a person (accepting, re-reading,
+/// preparing, retrying); the default asks about everything.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Policy {
@@ -228,17 +229,18 @@ impl TiltCheck {
     }
 }
 
-/// Deadlines (s).
+/// Deadlines of the session's waits on the devices, in session seconds: each in
+/// [0.01, 600] s, `arm_ready_s` in [0.1, 3600] s.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Timeouts {
-    /// Taring the scale.
+    /// From the tare command to the scale's answer; a miss raises `FaultKind::TareTimeout`.
     pub tare_s: f64,
     /// The bridge validating an uploaded trajectory.
     pub upload_s: f64,
     /// Extra time after the trajectory's duration before motion counts as hung.
     pub motion_margin_s: f64,
-    /// A stable reading.
+    /// From a reading request to the scale's answer; a miss is a reading without a weight.
     pub reading_s: f64,
     /// The bridge confirming a stop.
     pub stop_s: f64,
@@ -283,7 +285,8 @@ impl Default for ScaleSettings {
     }
 }
 
-/// Simulated devices.
+/// The in-process simulated devices' reading noise, false zeros and injected faults
+/// (`SimDevices`; ignored by real devices and the hardware simulators).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimConfig {

@@ -10,7 +10,8 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
-/// What went wrong.
+/// What went wrong, from a closed set: each kind has a stable code for session files
+/// ([`FaultKind::code`]) and an answer to whether it may be retried ([`FaultKind::is_retryable`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub enum FaultKind {
@@ -207,12 +208,12 @@ pub enum LinkCause {
     OverlongLine {
         /// Its length in bytes (at least this many when cut while streaming).
         len_bytes: usize,
-        /// The protocol's maximum.
+        /// The protocol's limit in bytes (for the bridge, its `MAX_LINE_BYTES`).
         max_bytes: usize,
     },
     /// The device sent a byte that is not text (not UTF-8, not printable ASCII).
     NotText {
-        /// The byte.
+        /// The first offending byte; the message shows it in hex (`0xff`).
         byte: u8,
     },
     /// A `FAULT` line with a code the protocol does not define.
@@ -234,19 +235,19 @@ pub enum LinkCause {
     NoAnswer {
         /// The request (`HELLO`, `STATE`, `I4` …).
         request: String,
-        /// Its timeout (s).
+        /// How long the driver waited for the answer (s): its reply timeout.
         timeout_s: f64,
     },
     /// The device closed the connection (end of file).
     Closed,
     /// The connection was reset or aborted by the other end or the network.
     Reset {
-        /// The system's words.
+        /// The I/O error's message as the driver worded it, e.g. `cannot read: …`.
         error: String,
     },
     /// The connection failed (reset, refused, a write that failed).
     Io {
-        /// The system's words.
+        /// The I/O error's message as the driver worded it, e.g. `cannot write: …`.
         error: String,
     },
     /// The driver refused the device: another protocol version or time scale, limits
@@ -257,7 +258,7 @@ pub enum LinkCause {
     },
     /// The driver's own thread failed; the device is not used again in this run.
     DriverFailed {
-        /// The panic's message.
+        /// The panic's payload as text, or `a panic without a message` when it was not a string.
         message: String,
     },
     /// A new connection replaced this one.

@@ -11,9 +11,9 @@ use crate::learn::vfa::Vfa;
 /// The value function over two goal dimensions, ready to draw.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FieldView {
-    /// Axis labels.
+    /// Label of the horizontal axis, with its unit: always `"goal y [m]"`.
     pub x_label: &'static str,
-    /// Axis labels.
+    /// Label of the vertical axis, with its unit: always `"goal z [m]"`.
     pub y_label: &'static str,
     /// Grid coordinates along x (m).
     pub xs: Vec<f64>,
@@ -21,9 +21,9 @@ pub struct FieldView {
     pub ys: Vec<f64>,
     /// `V` at `(xs[i], ys[j])`, row-major by `j`.
     pub values: Vec<f64>,
-    /// Smallest value.
+    /// Smallest of `values` (NaNs ignored); 0 when that is not finite.
     pub v_min: f64,
-    /// Largest value.
+    /// Largest of `values` (NaNs ignored); 0 when that is not finite.
     pub v_max: f64,
     /// Spacing of one grid cell (m) along x and y.
     pub cell: [f64; 2],

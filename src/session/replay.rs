@@ -29,7 +29,7 @@ impl Timeline {
         self.file.record.trials.is_empty()
     }
 
-    /// The file.
+    /// The saved session as given to [`Timeline::new`]: its config and every trial's record.
     pub fn file(&self) -> &SessionFile {
         &self.file
     }
@@ -40,7 +40,8 @@ impl Timeline {
         self.view_with(n, &ViewOptions::default())
     }
 
-    /// [`Timeline::view`] with options.
+    /// [`Timeline::view`] with `opts` (the value field's φ slice, the time to draw at); the view's
+    /// phase is `Replay` and it offers no actions.
     pub fn view_with(&self, n: usize, opts: &ViewOptions) -> Result<SessionView, FileError> {
         let n = n.min(self.len());
         let trials = self.file.record.trials[..n].to_vec();

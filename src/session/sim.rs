@@ -326,11 +326,11 @@ pub enum Logged {
 
 /// A session connected to simulated devices and a scripted operator, in virtual time.
 pub struct Harness<'a> {
-    /// The session.
+    /// The session under test; every event is fed to it at `now_s`.
     pub session: Session,
-    /// The devices.
+    /// The simulated robot and scale, built from the session's config; they carry out its commands.
     pub devices: SimDevices,
-    /// Virtual time (s).
+    /// Virtual session time (s); [`Harness::run`] moves it to the next event or deadline, not back.
     pub now_s: f64,
     /// Everything that happened, in order.
     pub log: Vec<Logged>,

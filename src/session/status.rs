@@ -37,7 +37,7 @@ pub enum State {
     Saving,
     /// A fault is active; no motion until the operator decides.
     Faulted,
-    /// All epochs done.
+    /// The schedule has run every epoch (live, or already in a restored file); nothing more moves.
     Finished,
     /// Aborted by the operator; the saved file resumes.
     Aborted,
@@ -86,7 +86,7 @@ pub struct ScaleStatus {
     pub device: Option<String>,
     /// Lost its connection (until it reports again), and why, as the driver saw it.
     pub lost: Option<LinkCause>,
-    /// Last tare (g).
+    /// The weight the last tare took off (g), 0 after a zero; `None` before the first tare.
     pub tare_g: Option<f64>,
     /// Last reading, with its flags.
     pub last: Option<RawReading>,
@@ -106,11 +106,11 @@ impl ScaleStatus {
 /// One line of the session's log (the newest [`LOG_LEN`] are kept).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogEntry {
-    /// Session time (s).
+    /// Session time of the entry (s): when it was noted, or its recorded time after a restore.
     pub at_s: f64,
     /// A warning or a fault (shown highlighted).
     pub warn: bool,
-    /// What happened.
+    /// The entry in words, e.g. `trial 3: …` or `session finished: 12 trials`.
     pub text: String,
 }
 

@@ -53,12 +53,12 @@ impl TimerTable {
         self.at_s[timer.slot()] = Some(at_s);
     }
 
-    /// Stops `timer`.
+    /// Unsets `timer`, so it never expires; stopping one that is not set does nothing.
     pub fn stop(&mut self, timer: Timer) {
         self.at_s[timer.slot()] = None;
     }
 
-    /// Stops every timer.
+    /// Unsets all seven timers; [`TimerTable::next`] is then `None`.
     pub fn clear(&mut self) {
         self.at_s = [None; 7];
     }

@@ -27,7 +27,7 @@ pub fn trajectory_of(evaluator: &mut Evaluator, plan: &TrialPlan, phi_limit: Ran
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PourPrediction {
-    /// Sample spacing (s).
+    /// Time between steps (s), copied from the trajectory's `dt_s`.
     pub dt_s: f64,
     /// Liquid left in the bottle after each step.
     pub bottle: Vec<f64>,

@@ -79,7 +79,8 @@ pub fn read_demo(path: &Path) -> Result<Demo> {
 
 /// Result of fitting: the DMP set and one RMS error per DOF.
 pub struct FitReport {
-    /// Fitted primitives.
+    /// One DMP per demonstration column on shared parameters: `dt_s` the mean sample spacing,
+    /// `steps` the number of samples, the rest from [`FitOptions`] and the simulation defaults.
     pub set: DmpSet,
     /// RMS reproduction error per DOF.
     pub rms: Vec<(String, f64)>,
@@ -89,13 +90,14 @@ pub struct FitReport {
     pub least_squares: Option<(lfd::LsSolver, f64)>,
 }
 
-/// Options of `fit-demo`.
+/// Options of `fit-demo`, from its command line; `dt_s` and `steps` come from the data, every
+/// other DMP parameter from `DmpParams::simulation`.
 pub struct FitOptions {
-    /// 2 or 3.
+    /// DMP order: second (RAS eq. 1) or third (Humanoids eq. 4, filtered output).
     pub order: Order,
-    /// Number of kernels.
+    /// Kernels per DOF (the weights each DMP gets); with `sigma_d` unset it also sets their width.
     pub kernels: usize,
-    /// Regression method.
+    /// How the weights are regressed: least squares, recursive least squares or locally weighted.
     pub method: FitMethod,
     /// Temporal scaling τ (s).
     pub tau_s: f64,

@@ -10,7 +10,8 @@ use crate::plot::{COLORS, Mark, Panel, Series, experiment_caption, panels_png};
 
 /// Largest acceleration jump at the join, per order, as printed by the command.
 pub struct Fig2Summary {
-    /// (order, jump) pairs.
+    /// `(order, |a(join) − a(join − 1)|)` for order 2, then 3 (1/s²; the jump includes one
+    /// step of ordinary change).
     pub jumps: Vec<(u8, f64)>,
 }
 

@@ -27,12 +27,12 @@ pub fn demo_config() -> SessionConfig {
     cfg
 }
 
-/// Which operator UI.
+/// Which operator UI a command opens: the egui window or the ratatui terminal UI.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Ui {
-    /// The window.
+    /// The egui window ([`GuiApp`]); plain `pourlab` picks it when a display is available.
     Gui,
-    /// The terminal.
+    /// The terminal UI ([`TuiApp`]); plain `pourlab` picks it without a display, on a terminal.
     Tui,
 }
 

@@ -35,17 +35,17 @@ pub enum Mark {
     /// A dashed line: the other variant of a quantity drawn solid (before / after,
     /// second / third order).
     Dashed,
-    /// Dots only.
+    /// A dot of radius 3 px per finite point and no line; NaN points are left out.
     Dots,
 }
 
 /// One series of a line panel.
 pub struct Series<'a> {
-    /// Legend label.
+    /// The series' text in the legend column, whose width follows the longest label.
     pub label: String,
     /// Points; a NaN y breaks the line (a gap).
     pub points: &'a [(f64, f64)],
-    /// Colour.
+    /// Colour of the line or dots and of the legend mark, usually one of [`COLORS`].
     pub color: RGBColor,
     /// Line, dashed line or dots.
     pub mark: Mark,
@@ -55,9 +55,9 @@ pub struct Series<'a> {
 pub struct Panel<'a> {
     /// Title above the panel.
     pub title: String,
-    /// x-axis label.
+    /// Text under the x axis, with its unit, e.g. `"t [s]"`.
     pub x_label: String,
-    /// y-axis label.
+    /// Text beside the y axis, with its unit, e.g. `"velocity [1/s]"`.
     pub y_label: String,
     /// Series drawn in the panel.
     pub series: Vec<Series<'a>>,
@@ -307,9 +307,9 @@ fn legend_width(labels: &[&str]) -> u32 {
 
 /// One legend entry: its label, colour and mark.
 pub struct LegendEntry<'a> {
-    /// Text.
+    /// The text drawn right of the mark, in black 13 px sans-serif.
     pub label: &'a str,
-    /// Colour.
+    /// Colour of the mark (line, dashes or dot) before the text.
     pub color: RGBColor,
     /// Mark drawn before the text.
     pub mark: Mark,

@@ -124,7 +124,7 @@ pub struct RunOptions {
     pub resume: Option<PathBuf>,
     /// Where to save (default: the resumed file).
     pub out: Option<PathBuf>,
-    /// The devices.
+    /// Which devices the session runs on: `--sim`, or the scale and robot URLs ([`open_devices`]).
     pub devices: DeviceArgs,
     /// Accept valid readings without asking; flagged ones are retried, then rejected.
     pub auto_accept: bool,
@@ -139,7 +139,8 @@ pub struct RunOptions {
     pub verbose: bool,
 }
 
-/// `pourlab run`.
+/// `pourlab run`: a new session (`--config`) or a resumed one, run to its end and saved; an
+/// error when it had to stop for a person or was interrupted ([`Interrupted`]).
 pub fn run(opts: RunOptions) -> Result<()> {
     let (session, out) = match (&opts.resume, &opts.config) {
         (Some(file), _) => {
@@ -268,13 +269,14 @@ impl std::error::Error for Interrupted {}
 /// Which devices a session runs on (the flags of `run`, `gui` and `tui`).
 #[derive(Debug, Clone, Default)]
 pub struct DeviceArgs {
-    /// The in-process simulators.
+    /// `--sim`: the in-process simulated devices; the URLs and the hardware config are ignored.
     pub sim: bool,
-    /// Scale URL.
+    /// `--scale`: `tcp://HOST:PORT` or `serial:///dev/ttyX?baud=9600`; `None` falls back to the
+    /// session config's `hardware.scale`.
     pub scale: Option<String>,
-    /// Robot bridge URL.
+    /// `--robot`: the bridge's `tcp://HOST:PORT`; `None` falls back to `hardware.robot`.
     pub robot: Option<String>,
-    /// Hardware config.
+    /// `--hardware`: a hardware config file (limits, driver settings); `None` uses the defaults.
     pub hardware: Option<PathBuf>,
 }
 
@@ -731,13 +733,13 @@ fn connectable(a: std::net::SocketAddr) -> std::net::SocketAddr {
 
 /// Options of `pourlab sim-hardware`.
 pub struct SimHardwareOptions {
-    /// Scale on TCP.
+    /// Address of the scale simulator on TCP; `127.0.0.1:4001` when no device is given at all.
     pub scale_tcp: Option<String>,
     /// Scale on a pseudo-terminal.
     pub scale_pty: bool,
-    /// Bridge on TCP.
+    /// Address of the bridge simulator on TCP; `127.0.0.1:4002` when no device is given at all.
     pub robot_tcp: Option<String>,
-    /// `--faults` spec.
+    /// The `--faults` spec for both simulators (`scale.`/`robot.` prefixes pick one).
     pub faults: String,
     /// Seed of faults and noise.
     pub seed: u64,

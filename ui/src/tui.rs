@@ -46,7 +46,7 @@ pub const KEYS: [(&str, &str, Option<Action>); 17] = [
     ("← → Home End", "replay timeline", None),
 ];
 
-/// The terminal app.
+/// The ratatui operator UI over a [`Front`], drawn in a loop by [`run`] until `quit` is set.
 pub struct TuiApp {
     /// The view source and the actions (shared with the GUI).
     pub front: Front,

@@ -52,7 +52,7 @@ pub struct UiState {
     pub anim_step: usize,
 }
 
-/// The app.
+/// The eframe app that [`run`] opens: the shared [`Front`] plus the GUI's own [`UiState`].
 pub struct GuiApp {
     /// The view source and the actions (shared with the TUI).
     pub front: Front,

@@ -7,15 +7,15 @@ use pourlab::session::view::{CostPoint, FieldView, SessionView};
 
 use crate::front;
 
-/// Exploration line colour.
+/// Exploration trials, the current trajectory, and joint-range bars that are not the worst.
 pub const BLUE: Color32 = Color32::from_rgb(40, 110, 200);
 /// Test trials (the paper's red dots).
 pub const RED: Color32 = Color32::from_rgb(220, 40, 40);
 /// Gaps (rejected readings, skipped trials).
 pub const GREY: Color32 = Color32::from_rgb(140, 140, 140);
-/// The initial trial.
+/// The initial trial, the compared session's cost curve and the path of goals tried.
 pub const ORANGE: Color32 = Color32::from_rgb(230, 140, 30);
-/// The best trial.
+/// The best trial and the best goal.
 pub const GREEN: Color32 = Color32::from_rgb(40, 160, 80);
 
 /// A legend as a row of coloured labels above a plot (a legend inside a plot covers its
