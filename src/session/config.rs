@@ -73,7 +73,8 @@ pub fn robot_schedule() -> ScheduleConfig {
 }
 
 impl SessionConfig {
-    /// Checks every value, naming the first bad one.
+    /// Checks every value of the session's own settings, naming the first bad one; the
+    /// learners' schedule is checked where it is built (`Schedule::new`, in `Session::new`).
     pub fn validate(&self) -> Result<(), ConfigError> {
         error::positive("fill_g", self.fill_g)?;
         error::in_range("fill_g", self.fill_g, 0.0, 10_000.0, "in (0, 10000] g")?;

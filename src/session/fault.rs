@@ -245,7 +245,8 @@ pub enum LinkCause {
         /// The I/O error's message as the driver worded it, e.g. `cannot read: …`.
         error: String,
     },
-    /// The connection failed (reset, refused, a write that failed).
+    /// The connection failed some other way (refused, timed out, a failed write, or a
+    /// driver error with only its text); resets, aborts and broken pipes are `Reset`.
     Io {
         /// The I/O error's message as the driver worded it, e.g. `cannot write: …`.
         error: String,

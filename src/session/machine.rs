@@ -480,14 +480,13 @@ impl Session {
         for (t, cut_short) in self.record.trials.iter().map(|t| (t, false)).chain(interrupted) {
             let n = t.index + 1;
             for r in &t.readings {
-                let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
                 let what = match (r.grams, &r.error) {
                     (Some(g), _) => format!("reading {g:.1} g"),
                     (None, Some(e)) => format!("no reading: {e}"),
                     (None, None) => "no reading".into(),
                 };
-                let flagged = if flags.is_empty() { String::new() } else { format!(" [{}]", flags.join(", ")) };
-                let warn = !flags.is_empty() || r.grams.is_none();
+                let flagged = Flag::suffix(&r.flags);
+                let warn = !r.flags.is_empty() || r.grams.is_none();
                 entries.push(LogEntry { at_s: r.at_s, warn, text: format!("trial {n}: {what}{flagged}") });
             }
             entries.extend(t.faults.iter().map(fault));
@@ -1733,11 +1732,7 @@ impl Session {
                 "trial {}: reading {}{}",
                 trial + 1,
                 grams.map(|g| format!("{g:.1} g")).unwrap_or_else(|| error.unwrap_or("missing".into())),
-                if flags.is_empty() {
-                    String::new()
-                } else {
-                    format!(" [{}]", flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", "))
-                }
+                Flag::suffix(&flags)
             ),
         );
         let policy = self.cfg.policy.clone();
@@ -1788,10 +1783,7 @@ impl Session {
         let trial = self.current_index();
         self.note(
             true,
-            format!(
-                "typed {grams:.1} g is flagged [{}]: confirm it or choose otherwise",
-                flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", ")
-            ),
+            format!("typed {grams:.1} g is flagged [{}]: confirm it or choose otherwise", Flag::words(&flags)),
         );
         self.ask(PromptKind::ConfirmReading { trial, grams, flags });
         Ok(())

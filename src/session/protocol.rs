@@ -47,6 +47,17 @@ impl Flag {
             Flag::Underload => "underload",
         }
     }
+
+    /// The flags in words, comma-separated (`"zero, unstable"`); empty for none: what
+    /// every log line, prompt and panel shows.
+    pub fn words(flags: &[Flag]) -> String {
+        flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", ")
+    }
+
+    /// ` [zero, unstable]` to follow a value, or nothing when there are no flags.
+    pub fn suffix(flags: &[Flag]) -> String {
+        if flags.is_empty() { String::new() } else { format!(" [{}]", Self::words(flags)) }
+    }
 }
 
 /// Id of a device or shell request; its reply carries the same id.

@@ -59,6 +59,18 @@ impl Default for RawReading {
     }
 }
 
+impl RawReading {
+    /// The value in words: `"80.5 g"`, else the error's text, else `"missing"` (flags not
+    /// included: [`Flag::suffix`] adds them).
+    pub fn value_text(&self) -> String {
+        match (self.grams, &self.error) {
+            (Some(g), _) => format!("{g:.1} g"),
+            (None, Some(e)) => e.clone(),
+            (None, None) => "missing".into(),
+        }
+    }
+}
+
 /// Who made a [`Decision`]: a person at a prompt, or the configured policy on its own.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum DecidedBy {
@@ -360,4 +372,19 @@ pub struct TrialCounts {
     pub readings: usize,
     /// Faults in completed and interrupted trials and outside any trial.
     pub faults: usize,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_reading_and_its_flags_in_words() {
+        let r = RawReading { grams: Some(80.46), flags: vec![Flag::Zero, Flag::Unstable], ..RawReading::default() };
+        assert_eq!(format!("{}{}", r.value_text(), Flag::suffix(&r.flags)), "80.5 g [zero, unstable]");
+        let timeout = RawReading { error: Some("no answer within 5 s".into()), ..RawReading::default() };
+        assert_eq!(format!("{}{}", timeout.value_text(), Flag::suffix(&timeout.flags)), "no answer within 5 s");
+        assert_eq!(RawReading::default().value_text(), "missing");
+        assert_eq!(Flag::words(&[Flag::AboveFill]), "above fill");
+    }
 }

@@ -8,7 +8,7 @@ use pourlab::experiments::fig2;
 
 use crate::plot::{COLORS, Mark, Panel, Series, experiment_caption, panels_png};
 
-/// Largest acceleration jump at the join, per order, as printed by the command.
+/// The acceleration jump at the join, per order, as printed by the command.
 pub struct Fig2Summary {
     /// `(order, |a(join) − a(join − 1)|)` for order 2, then 3 (1/s²; the jump includes one
     /// step of ordinary change).

@@ -58,13 +58,7 @@ pub fn trial_line(t: &SessionTrial) -> String {
 
 /// The question for a prompt, with the keys that answer it.
 fn question(p: &Prompt) -> String {
-    let flags = |f: &[pourlab::session::record::Flag]| {
-        if f.is_empty() {
-            String::new()
-        } else {
-            format!(" [{}]", f.iter().map(|x| x.word()).collect::<Vec<_>>().join(", "))
-        }
-    };
+    let flags = pourlab::session::record::Flag::suffix;
     match &p.kind {
         PromptKind::PrepareTrial { trial } => {
             format!("trial {}: refill the bottle, empty the glass, press Enter (k = skip, q = abort) ", trial + 1)
@@ -281,10 +275,13 @@ pub struct DeviceArgs {
 }
 
 impl DeviceArgs {
-    /// True when the session runs on the real drivers (URLs given by flags or by the
-    /// session config's `hardware` section) rather than the in-process simulators.
+    /// True when the session runs on the real drivers (a URL given by a flag or by the
+    /// session config's `hardware` section, for either device) rather than the in-process
+    /// simulators. With one device named and not the other, opening them then fails, naming
+    /// what is missing: a session meant for the robot never falls back to a simulator.
     pub fn real(&self, cfg: &SessionConfig) -> bool {
-        !self.sim && (self.scale.is_some() || self.robot.is_some() || cfg.hardware.scale.is_some())
+        let named = |flag: &Option<String>, config: &Option<String>| flag.is_some() || config.is_some();
+        !self.sim && (named(&self.scale, &cfg.hardware.scale) || named(&self.robot, &cfg.hardware.robot))
     }
 }
 
@@ -827,4 +824,21 @@ pub fn sim_hardware(o: SimHardwareOptions) -> Result<()> {
     lab.stop();
     println!("stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_config_that_names_only_the_robot_is_a_real_session_and_opening_it_names_the_scale() {
+        let mut cfg = SessionConfig::default();
+        let args = DeviceArgs::default();
+        assert!(!args.real(&cfg), "nothing named: the simulators");
+        cfg.hardware.robot = Some("tcp://127.0.0.1:1".into());
+        assert!(args.real(&cfg), "the robot named in the config: never a simulator");
+        let Err(e) = open_devices(&args, &cfg, 1.0) else { panic!("the scale is missing") };
+        assert!(e.to_string().contains("--scale URL"), "{e}");
+        assert!(!DeviceArgs { sim: true, ..args }.real(&cfg), "--sim wins");
+    }
 }

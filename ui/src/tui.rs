@@ -19,7 +19,7 @@ use ratatui::widgets::{Axis, Block, Borders, Chart, Clear, Dataset, GraphType, P
 
 use crate::front::{Front, SPEEDS, Source, speed_label};
 use crate::front::{cost_runs, phase_text};
-use pourlab::session::protocol::{Action, PromptKind};
+use pourlab::session::protocol::{Action, Flag, PromptKind};
 use pourlab::session::view::{Phase, SessionView};
 use pourlab_hardware::runner::Control;
 
@@ -581,13 +581,8 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
         Line::from(format!("scale {}", d.scale.link_text())),
     ]);
     if let Some(r) = &d.scale.last {
-        let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
-        let text = format!(
-            "last {}{}",
-            r.grams.map(|g| format!("{g:.1} g")).unwrap_or_else(|| r.error.clone().unwrap_or("missing".into())),
-            if flags.is_empty() { String::new() } else { format!(" [{}]", flags.join(", ")) }
-        );
-        lines.push(Line::styled(text, if flags.is_empty() { Style::new() } else { red }));
+        let text = format!("last {}{}", r.value_text(), Flag::suffix(&r.flags));
+        lines.push(Line::styled(text, if r.flags.is_empty() { Style::new() } else { red }));
     }
     if let Some(t) = &view.trial {
         let (tilt, gate) = pourlab::session::record::attempt_counts(&t.attempts);
@@ -607,11 +602,7 @@ fn hardware_panel<'a>(view: &'a SessionView, app: &TuiApp) -> Paragraph<'a> {
                 PromptKind::DecideReading { grams, flags, .. } => format!(
                     "PROMPT reading {}{} (a/r/t/m)",
                     grams.map(|g| format!("{g:.1} g")).unwrap_or("missing".into()),
-                    if flags.is_empty() {
-                        String::new()
-                    } else {
-                        format!(" [{}]", flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", "))
-                    }
+                    Flag::suffix(flags)
                 ),
                 PromptKind::ConfirmReading { grams, .. } => format!("PROMPT typed {grams:.1} g is flagged (c/r/t/m)"),
                 PromptKind::Fault { kind, .. } => format!("PROMPT fault {kind} (y/k)"),

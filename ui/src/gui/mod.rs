@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use eframe::egui::{self, Color32, Key, RichText, Ui};
-use pourlab::session::protocol::{Action, PromptKind};
+use pourlab::session::protocol::{Action, Flag, PromptKind};
 use pourlab::session::view::{CostPoint, Phase, SessionView};
 use pourlab_hardware::runner::{Control, RunnerHandle};
 
@@ -344,14 +344,13 @@ impl GuiApp {
         ui.label(d.scale.link_text());
         match &d.scale.last {
             Some(r) => {
-                let flags: Vec<&str> = r.flags.iter().map(|f| f.word()).collect();
                 let text = format!(
                     "measured: last reading {} ({}){}",
-                    r.grams.map(|g| format!("{g:.1} g")).unwrap_or_else(|| r.error.clone().unwrap_or("missing".into())),
+                    r.value_text(),
                     r.source.word(),
-                    if flags.is_empty() { String::new() } else { format!(" — flagged: {}", flags.join(", ")) }
+                    if r.flags.is_empty() { String::new() } else { format!(" — flagged: {}", Flag::words(&r.flags)) }
                 );
-                ui.label(RichText::new(text).color(if flags.is_empty() {
+                ui.label(RichText::new(text).color(if r.flags.is_empty() {
                     ui.visuals().text_color()
                 } else {
                     Color32::RED
@@ -375,16 +374,12 @@ impl GuiApp {
                         "Trial {}: reading {}{} — accept, reject, read again or enter the value.",
                         trial + 1,
                         grams.map(|g| format!("{g:.1} g")).unwrap_or("missing".into()),
-                        if flags.is_empty() {
-                            String::new()
-                        } else {
-                            format!(" [{}]", flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", "))
-                        }
+                        Flag::suffix(flags)
                     ),
                     PromptKind::ConfirmReading { trial, grams, flags } => format!(
                         "Trial {}: the typed {grams:.1} g is flagged [{}]. Confirm it, or choose otherwise.",
                         trial + 1,
-                        flags.iter().map(|f| f.word()).collect::<Vec<_>>().join(", ")
+                        Flag::words(flags)
                     ),
                     PromptKind::Fault { kind, message, .. } => format!("FAULT {kind}: {message}"),
                 };
