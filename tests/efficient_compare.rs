@@ -43,7 +43,7 @@ fn the_ablations_are_what_the_readme_says() {
         ("pi2-cma, the papers' goal learning", "0.029", Some(32.0), 15),
         ("pi2 with pi2-cma's goal learning and restart", "0.043", Some(32.0), 19),
         ("pibb-cma", "0.039", Some(40.0), 15),
-        ("pi2-cma, goal by cma", "0.026", Some(36.0), 13),
+        ("pi2-cma, goal by cma", "0.029", Some(36.0), 13),
     ];
     for (name, final_cost, reach, runs) in rows {
         let (f, m, n) = figures(&method(name));
@@ -147,6 +147,8 @@ fn the_twenty_seed_study_is_what_the_readme_says() {
         ("pi2-cma, no restart", 366, "30.6", "0.044"),
         ("pi2-cma, the papers' goal learning", 323, "35.6", "0.029"),
         ("pi2 with pi2-cma's goal learning and restart", 333, "37.8", "0.062"),
+        ("pibb-cma", 275, "53.8", "0.041"),
+        ("pi2-cma, goal by cma", 299, "40.6", "0.030"),
     ];
     for (name, reached, trials, finals) in rows {
         assert_eq!(pooled(name), (reached, trials.to_string(), finals.to_string()), "{name}");

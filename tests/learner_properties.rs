@@ -136,13 +136,14 @@ proptest! {
 
     /// With restart on, after every epoch whose test was read the weights are the best
     /// test's, its cost is the lowest test so far, and once goal learning has ended the
-    /// goal is the best test's: whatever the outcomes (rejected, NaN, ties), the mode and
-    /// the learner.
+    /// goal is the best test's: whatever the outcomes (rejected, NaN, ties), the mode, the
+    /// shape learner and the goal learner (VFA or CMA).
     #[test]
     fn restart_always_leaves_the_best_tests_weights(
         outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..80),
         method in 0usize..3,
         mode in 0usize..5,
+        goal_by_cma in any::<bool>(),
     ) {
         let shape = match method {
             0 => ShapeConfig::Pi2(Pi2Config::default()),
@@ -150,8 +151,14 @@ proptest! {
             _ => ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
         };
         let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
+        let two_d = matches!(mode, Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly);
+        let goal_learning = if goal_by_cma && two_d {
+            GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials: 7, ..PiBBCmaConfig::default() })
+        } else {
+            GoalLearning::Vfa
+        };
         let cfg = ScheduleConfig {
-            shape, mode, epochs: 6, goal_epochs: 3, restart: RestartFromBest::WeightsAndFinalGoal, ..ScheduleConfig::default()
+            shape, mode, epochs: 6, goal_epochs: 3, goal_learning, restart: RestartFromBest::WeightsAndFinalGoal, ..ScheduleConfig::default()
         };
         let mut s = Schedule::new(cfg, 2, 0).unwrap();
         let steps = s.config().task.dmp.steps;

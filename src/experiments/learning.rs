@@ -164,8 +164,8 @@ pub fn efficient_vfa() -> VfaConfig {
 /// its default parameters, goals by the VFA of [`efficient_vfa`] for 7 epochs instead of
 /// 6, and [`RestartFromBest::WeightsAndFinalGoal`]. The parameters were chosen by a random
 /// search on seeds 1 and 11–19 (20 runs each), the pick checked on seeds 21–30; seeds 2–5
-/// are held out (`examples/learner_seeds.rs`). The task, the epochs and the trials per
-/// epoch stay `base`'s.
+/// are held out (`examples/learner_seeds.rs`). The task and the epochs stay `base`'s; the
+/// trials per epoch become PI²-CMA's (7).
 pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
     ScheduleConfig {
         shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),

@@ -174,13 +174,21 @@ pub struct ScheduleConfig {
 /// (1+λ)-ES; Beyer & Schwefel 2002, "Evolution strategies — A comprehensive
 /// introduction", §4.1.1). Only test trials count: a test is a pour the operator runs
 /// anyway, and it measures the noise-free weights with the goal the run would end with.
+///
+/// What it does not do: a test whose reading was rejected leaves the epoch's own (untested)
+/// update in place; with `goal_epochs ≥ epochs` goal learning never ends, so no goal is
+/// handed back; and on noisy readings (the robot's scale, ±10 g) the best test is the
+/// lowest reading, which favours a lucky one — later, better updates that read higher are
+/// then thrown back to it. A margin of the scale's noise, or testing the best again, would
+/// guard against that; neither is done. The "final test cost" of a run stays the last
+/// epoch's test, not the cost of the weights it ends with.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum RestartFromBest {
     /// Every epoch goes on from its own update (the papers).
     #[default]
     Off,
     /// The weights of the best test when an epoch's test is worse; the goal of the best
-    /// test once goal learning has ended.
+    /// test once goal learning has ended (for [`GoalLearning::Cma`], its search's mean).
     WeightsAndFinalGoal,
 }
 
@@ -901,6 +909,10 @@ impl Schedule {
                     && !self.goal_active()
                 {
                     self.fixed_goal = best.goal;
+                    // the goal by CMA is its search's mean: put it at the best test's goal
+                    if let Some(search) = &mut self.goal_search {
+                        search.set_weights(&best.goal[..2])?;
+                    }
                 }
             }
         }

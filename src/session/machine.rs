@@ -448,8 +448,9 @@ impl Session {
         for t in &interrupted {
             s.now_s = s.now_s.max(t.finished_s);
         }
-        for f in &session_faults {
-            s.now_s = s.now_s.max(f.at_s);
+        let times = session_faults.iter().map(|f| f.at_s).chain(session_decisions.iter().map(|d| d.at_s));
+        for at_s in times.chain(ignored.iter().map(|e| e.at_s)).chain(connections.iter().map(|c| c.at_s)) {
+            s.now_s = s.now_s.max(at_s);
         }
         s.record.interrupted = interrupted;
         s.record.session_faults = session_faults;

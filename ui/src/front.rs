@@ -24,10 +24,11 @@ pub const SPEEDS: [Option<f64>; 9] =
     [Some(0.1), Some(0.5), Some(1.0), Some(2.0), Some(5.0), Some(DEMO_SPEED), Some(50.0), Some(200.0), None];
 
 /// How the completed trials ended, in words: "10 accepted, 1 rejected" (the categories
-/// that are not zero, accepted always).
+/// that are not zero, accepted always). Interrupted attempts are not completed trials (they
+/// are run again) and are not counted here.
 pub fn outcome_text(c: &TrialCounts) -> String {
     let mut parts = vec![format!("{} accepted", c.accepted)];
-    for (n, word) in [(c.rejected, "rejected"), (c.skipped, "skipped"), (c.interrupted, "interrupted")] {
+    for (n, word) in [(c.rejected, "rejected"), (c.skipped, "skipped")] {
         if n > 0 {
             parts.push(format!("{n} {word}"));
         }
@@ -605,6 +606,8 @@ mod tests {
         let none = TrialCounts::default();
         assert_eq!(outcome_text(&none), "0 accepted");
         let c = TrialCounts { accepted: 10, rejected: 1, skipped: 0, interrupted: 2, readings: 14, faults: 1 };
-        assert_eq!(outcome_text(&c), "10 accepted, 1 rejected, 2 interrupted");
+        assert_eq!(outcome_text(&c), "10 accepted, 1 rejected", "interrupted attempts are not done trials");
+        let skipped = TrialCounts { skipped: 3, ..c };
+        assert_eq!(outcome_text(&skipped), "10 accepted, 1 rejected, 3 skipped");
     }
 }

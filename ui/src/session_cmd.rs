@@ -299,10 +299,17 @@ pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig, speed: f64) -> Resul
     }
     let scale = args.scale.clone().or_else(|| cfg.hardware.scale.clone());
     let robot = args.robot.clone().or_else(|| cfg.hardware.robot.clone());
-    let (Some(scale), Some(robot)) = (scale, robot) else {
-        bail!(
+    let (scale, robot) = match (scale, robot) {
+        (Some(scale), Some(robot)) => (scale, robot),
+        (None, None) => bail!(
             "no devices: give --sim for the simulated ones, or --scale URL and --robot URL (or `hardware: (scale: Some(\"…\"), robot: Some(\"…\"))` in the session config); `pourlab sim-hardware` starts simulators that speak the real protocols"
-        );
+        ),
+        (None, Some(robot)) => bail!(
+            "the robot is named ({robot}) but no scale: give --scale URL (or `hardware: (scale: Some(\"…\"))` in the session config); a session on the real arm does not fall back to a simulated scale"
+        ),
+        (Some(scale), None) => bail!(
+            "the scale is named ({scale}) but no robot: give --robot URL (or `hardware: (robot: Some(\"…\"))` in the session config); a session on the real scale does not fall back to a simulated arm"
+        ),
     };
     let hw = match &args.hardware {
         Some(p) => read_hardware(p)?,
@@ -838,7 +845,7 @@ mod tests {
         cfg.hardware.robot = Some("tcp://127.0.0.1:1".into());
         assert!(args.real(&cfg), "the robot named in the config: never a simulator");
         let Err(e) = open_devices(&args, &cfg, 1.0) else { panic!("the scale is missing") };
-        assert!(e.to_string().contains("--scale URL"), "{e}");
+        assert!(e.to_string().contains("the robot is named (tcp://127.0.0.1:1) but no scale"), "{e}");
         assert!(!DeviceArgs { sim: true, ..args }.real(&cfg), "--sim wins");
     }
 }
