@@ -36,7 +36,7 @@ struct Cli {
 enum Command {
     /// Run one of the papers' experiments and write its CSV and PNG.
     Experiment {
-        /// Experiment name.
+        /// Which experiment (RAS fig. 2–8, the Humanoids planes, the comparisons).
         name: ExperimentName,
         /// Number of independent runs (experiments with runs), 1 or more.
         #[arg(long, allow_negative_numbers = true, value_parser = count)]
@@ -53,15 +53,16 @@ enum Command {
     },
     /// Fit one DMP per column of a demonstration CSV (columns t,y,z,phi).
     FitDemo {
-        /// Demonstration CSV.
+        /// The demonstration: a CSV with a header `t,y,z,phi`, one row per sample (s, m, rad).
         demo: PathBuf,
-        /// DMP order.
+        /// DMP order: 2 (RAS eq. 1–2) or 3 (Humanoids eq. 4: acceleration continuous when
+        /// sequenced).
         #[arg(long, default_value = "2", value_parser = ["2", "3"])]
         order: String,
         /// Number of kernels L, 1 or more.
         #[arg(long, default_value_t = 15, allow_negative_numbers = true, value_parser = count)]
         kernels: usize,
-        /// Regression method.
+        /// How the weights are fitted to the target forcing.
         #[arg(long, value_enum, default_value_t = Method::Ls)]
         method: Method,
         /// Temporal scaling τ in seconds (> 0).
@@ -127,7 +128,7 @@ enum Command {
     Tui(LiveArgs),
     /// Replay a saved session: timeline, the same views as live.
     Replay {
-        /// Session file.
+        /// The session file to replay (`run --out`, a GUI or TUI session's save).
         file: PathBuf,
         /// In the GUI (the default).
         #[arg(long)]
@@ -141,7 +142,7 @@ enum Command {
     },
     /// Validate a session file and print a summary (and a stable digest of the learners).
     CheckSession {
-        /// Session file.
+        /// The session file to check (any format version; older ones are migrated in memory).
         file: PathBuf,
         /// Print the digest of the final learner state.
         #[arg(long)]
@@ -192,7 +193,7 @@ enum Command {
     /// joints: per-joint ranges, margins, peak speeds and manipulability; exits 1 with the
     /// reasons when the arm cannot execute it.
     CheckTrajectory {
-        /// Trajectory CSV.
+        /// The trajectory: a CSV with a header `t,y,z,phi` on a uniform time grid.
         file: PathBuf,
         /// Hardware config whose limits and arm model to use (default: the shipped limits
         /// with the PA-10 model of hardware/pa10-lab-joints.ron).
@@ -276,9 +277,9 @@ enum ExperimentName {
 enum Method {
     /// Global least squares (normal equations by Cholesky; SVD when they are ill-conditioned).
     Ls,
-    /// Recursive least squares.
+    /// Recursive least squares (Humanoids eq. 11–12), sample by sample from `P₀ = 10⁸ I`.
     Rls,
-    /// Locally weighted regression.
+    /// Locally weighted regression (Humanoids eq. 9): each kernel's weight on its own.
     Lwr,
 }
 
