@@ -23,6 +23,12 @@ pub const DEMO_SPEED: f64 = 20.0;
 pub const SPEEDS: [Option<f64>; 9] =
     [Some(0.1), Some(0.5), Some(1.0), Some(2.0), Some(5.0), Some(DEMO_SPEED), Some(50.0), Some(200.0), None];
 
+/// One column of a trajectory against time: `(t, y)`, `(t, z)` or `(t, φ)` for `axis`
+/// 1, 2, 3 — what both UIs' trajectory plots draw.
+pub fn column(t: &pourlab::session::safety::Trajectory, axis: usize) -> impl Iterator<Item = (f64, f64)> + '_ {
+    t.samples.iter().map(move |s| (s[0], s[axis]))
+}
+
 /// How the completed trials ended, in words: "10 accepted, 1 rejected" (the categories
 /// that are not zero, accepted always). Interrupted attempts are not completed trials (they
 /// are run again) and are not counted here.

@@ -332,7 +332,7 @@ fn cost_chart(f: &mut Frame, view: &SessionView, area: Rect) {
 fn trajectory_charts(f: &mut Frame, view: &SessionView, yz: Rect, phi: Rect) {
     let cur = view.trial.as_ref().and_then(|t| t.trajectory.clone());
     let col = |t: &pourlab::session::safety::Trajectory, i: usize| -> Vec<(f64, f64)> {
-        t.samples.iter().map(|s| (s[0], s[i])).collect()
+        crate::front::column(t, i).collect()
     };
     let d = cur.as_ref().map(|t| t.duration_s()).unwrap_or(5.0).max(0.1);
     let xb = [0.0, d];

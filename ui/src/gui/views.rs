@@ -136,7 +136,7 @@ pub fn cost_plot(ui: &mut Ui, view: &SessionView, compare: Option<&(String, Vec<
 pub fn trajectory_plots(ui: &mut Ui, view: &SessionView, height: f32) {
     let cur = view.trial.as_ref().and_then(|t| t.trajectory.clone());
     let col = |t: &pourlab::session::safety::Trajectory, i: usize| -> Vec<[f64; 2]> {
-        t.samples.iter().map(|s| [s[0], s[i]]).collect()
+        crate::front::column(t, i).map(|(x, y)| [x, y]).collect()
     };
     // one legend for the three plots, above them
     let purple = Color32::from_rgb(160, 90, 200);
