@@ -378,18 +378,9 @@ impl Worker {
                     self.devices.execute(&cmd, self.now_s);
                 }
                 Command::Notice(Notice::Save { id }) => {
-                    let file = self.session.to_file(self.now_s);
-                    let reply = match self.storage.save(&file) {
-                        Ok(()) => {
-                            self.status.saves += 1;
-                            self.status.save_error = None;
-                            ShellEvent::Saved { id: *id }
-                        }
-                        Err(message) => {
-                            let message = format!("saving to {}: {message}", self.storage.describe());
-                            self.status.save_error = Some(message.clone());
-                            ShellEvent::SaveFailed { id: *id, message }
-                        }
+                    let reply = match self.save() {
+                        Ok(()) => ShellEvent::Saved { id: *id },
+                        Err(message) => ShellEvent::SaveFailed { id: *id, message },
                     };
                     let _ = self.session.handle(Event::Shell(reply), self.now_s);
                 }
@@ -414,6 +405,24 @@ impl Worker {
         });
     }
 
+    /// Saves the session as it is now and keeps the count and the last error in the
+    /// status (a success clears the error): the autosave and the operator's "save now".
+    fn save(&mut self) -> Result<(), String> {
+        let file = self.session.to_file(self.now_s);
+        match self.storage.save(&file) {
+            Ok(()) => {
+                self.status.saves += 1;
+                self.status.save_error = None;
+                Ok(())
+            }
+            Err(e) => {
+                let message = format!("saving to {}: {e}", self.storage.describe());
+                self.status.save_error = Some(message.clone());
+                Err(message)
+            }
+        }
+    }
+
     fn control(&mut self, c: Control) {
         match c {
             Control::Operator(e) => self.feed(Event::Operator(e)),
@@ -427,14 +436,8 @@ impl Worker {
             }
             Control::FieldSlice(s) => self.field_slice = s,
             Control::SaveNow => {
-                let file = self.session.to_file(self.now_s);
-                match self.storage.save(&file) {
-                    Ok(()) => {
-                        self.status.saves += 1;
-                        self.status.save_error = None;
-                    }
-                    Err(e) => self.status.save_error = Some(format!("saving to {}: {e}", self.storage.describe())),
-                }
+                // the session asked for nothing: the outcome is the runner's status alone
+                let _ = self.save();
             }
             Control::Shutdown => {
                 self.shutting_down = true;

@@ -903,15 +903,15 @@ impl Schedule {
             }
             Stage::Test => {
                 let test = outcome.map(|o| o.cost.total());
-                let restart = self.keep_best(&plan, test)?;
+                let best_goal = self.keep_best(&plan, test)?;
                 self.finish_epoch(test, &mut rep);
-                if let Some(best) = restart
+                if let Some(goal) = best_goal
                     && !self.goal_active()
                 {
-                    self.fixed_goal = best.goal;
+                    self.fixed_goal = goal;
                     // the goal by CMA is its search's mean: put it at the best test's goal
                     if let Some(search) = &mut self.goal_search {
-                        search.set_weights(&best.goal[..2])?;
+                        search.set_weights(&goal[..2])?;
                     }
                 }
             }
@@ -920,12 +920,12 @@ impl Schedule {
     }
 
     /// With [`RestartFromBest`] on: records a test that beats the best so far, or puts the
-    /// best test's weights back after one that does not, and returns the best test then.
-    fn keep_best(&mut self, plan: &TrialPlan, test: Option<f64>) -> Result<Option<BestTest>, ScheduleError> {
+    /// best test's weights back after one that does not, and returns the best test's goal.
+    fn keep_best(&mut self, plan: &TrialPlan, test: Option<f64>) -> Result<Option<[f64; DOFS]>, ScheduleError> {
         if self.cfg.restart == RestartFromBest::Off {
             return Ok(None);
         }
-        let Some(cost) = test else { return Ok(self.best_test.clone()) };
+        let Some(cost) = test else { return Ok(self.best_test.as_ref().map(|b| b.goal)) };
         match &self.best_test {
             Some(best) if best.cost <= cost => {
                 for (dof, l) in &mut self.shape {
@@ -934,7 +934,7 @@ impl Schedule {
             }
             _ => self.best_test = Some(BestTest { cost, goal: plan.goal, weights: plan.weights.clone() }),
         }
-        Ok(self.best_test.clone())
+        Ok(self.best_test.as_ref().map(|b| b.goal))
     }
 
     fn finish_epoch(&mut self, test: Option<f64>, rep: &mut Reported) {

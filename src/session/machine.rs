@@ -1719,23 +1719,15 @@ impl Session {
         if let Some(g) = grams {
             flags.extend(self.flags(g, stable));
         }
-        let reading =
-            RawReading { at_s: self.now_s, grams, stable, error: error.clone(), flags: flags.clone(), source };
+        let reading = RawReading { at_s: self.now_s, grams, stable, error, flags: flags.clone(), source };
+        let trial = self.current_index();
+        let line = format!("trial {}: reading {}{}", trial + 1, reading.value_text(), Flag::suffix(&flags));
         self.scale.last = Some(reading.clone());
         if let Some(c) = &mut self.current {
             c.readings.push(reading);
         }
-        let trial = self.current_index();
         let good = grams.is_some() && flags.is_empty();
-        self.note(
-            !good,
-            format!(
-                "trial {}: reading {}{}",
-                trial + 1,
-                grams.map(|g| format!("{g:.1} g")).unwrap_or_else(|| error.unwrap_or("missing".into())),
-                Flag::suffix(&flags)
-            ),
-        );
+        self.note(!good, line);
         let policy = self.cfg.policy.clone();
         if good && policy.auto_accept {
             self.decide(Decision::Accept, DecidedBy::Policy, None);

@@ -280,8 +280,16 @@ impl DeviceArgs {
     /// simulators. With one device named and not the other, opening them then fails, naming
     /// what is missing: a session meant for the robot never falls back to a simulator.
     pub fn real(&self, cfg: &SessionConfig) -> bool {
-        let named = |flag: &Option<String>, config: &Option<String>| flag.is_some() || config.is_some();
-        !self.sim && (named(&self.scale, &cfg.hardware.scale) || named(&self.robot, &cfg.hardware.robot))
+        let (scale, robot) = self.endpoints(cfg);
+        !self.sim && (scale.is_some() || robot.is_some())
+    }
+
+    /// The scale's and the bridge's URLs: a flag's, else the session config's `hardware`.
+    fn endpoints(&self, cfg: &SessionConfig) -> (Option<String>, Option<String>) {
+        (
+            self.scale.clone().or_else(|| cfg.hardware.scale.clone()),
+            self.robot.clone().or_else(|| cfg.hardware.robot.clone()),
+        )
     }
 }
 
@@ -297,9 +305,7 @@ pub fn open_devices(args: &DeviceArgs, cfg: &SessionConfig, speed: f64) -> Resul
     if args.sim {
         return Ok((Box::new(SimDevices::new(cfg)), "--sim".into()));
     }
-    let scale = args.scale.clone().or_else(|| cfg.hardware.scale.clone());
-    let robot = args.robot.clone().or_else(|| cfg.hardware.robot.clone());
-    let (scale, robot) = match (scale, robot) {
+    let (scale, robot) = match args.endpoints(cfg) {
         (Some(scale), Some(robot)) => (scale, robot),
         (None, None) => bail!(
             "no devices: give --sim for the simulated ones, or --scale URL and --robot URL (or `hardware: (scale: Some(\"…\"), robot: Some(\"…\"))` in the session config); `pourlab sim-hardware` starts simulators that speak the real protocols"
