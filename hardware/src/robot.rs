@@ -1171,24 +1171,31 @@ impl ClientCore {
     ///
     /// An outage (the link down or its handshake unfinished) that lasts
     /// `connect_deadline_s` is reported once, as `Fault { id: None, RobotDisconnected }`
-    /// with the last cause (connection refused, no `WELCOME`, a link that keeps dropping):
-    /// a session waiting for the arm is told instead of waiting in silence.
+    /// with the last cause (connection refused, no `WELCOME`, a link that keeps dropping —
+    /// also when the deadline falls just after a reconnect whose handshake is still within
+    /// its time): a session waiting for the arm is told instead of waiting in silence.
     pub fn handle_timeout(&mut self, now_s: f64) {
         if self.link != LinkState::Up {
             let since = *self.down_since_s.get_or_insert(now_s);
             if !self.outage_reported && now_s >= since + self.settings.connect_deadline_s {
                 self.outage_reported = true;
-                let cause = match self.link {
+                let waiting_s = now_s - self.last_connect_s;
+                let cause = match (&self.link, &self.last_problem) {
+                    // connected again a moment ago, the handshake still within its time: the
+                    // outage is what broke the links before (a storm, a HELLO that timed out)
+                    (LinkState::Handshake, Some(problem)) if waiting_s < self.settings.reply_timeout_s => {
+                        format!("{problem} (connected again {waiting_s:.1} s ago, the handshake not answered yet)")
+                    }
                     // connected, but the handshake is stuck: say on what
-                    LinkState::Handshake => {
+                    (LinkState::Handshake, _) => {
                         let pending: Vec<&str> = self.internal.iter().map(|(_, w, _)| w.keyword()).collect();
                         format!(
                             "connected, but the bridge has not answered {} (sent {:.1} s ago)",
                             if pending.is_empty() { "the handshake".to_string() } else { pending.join(", ") },
-                            now_s - self.last_connect_s
+                            waiting_s
                         )
                     }
-                    _ => self.last_problem.clone().unwrap_or_else(|| "no connection attempt finished".into()),
+                    (_, problem) => problem.clone().unwrap_or_else(|| "no connection attempt finished".into()),
                 };
                 let message = format!(
                     "the robot bridge has not been reachable for {:.1} s (connect_deadline_s {} s, {} \

@@ -427,6 +427,47 @@ fn an_unanswered_handshake_drops_the_link_without_events() {
     assert!(c.poll_close().is_some_and(|why| why.contains("version 2")));
 }
 
+/// A link that keeps dropping: when the connect deadline falls just after the latest
+/// reconnect, while its handshake is still within its time, the outage report names what
+/// broke the links (not a handshake that has had no chance yet) — in virtual time, the
+/// race a reconnect storm runs on a busy machine.
+#[test]
+fn an_outage_right_after_a_reconnect_names_what_broke_the_links() {
+    let settings = RobotSettings::default();
+    let deadline = settings.connect_deadline_s;
+    let mut c = ClientCore::new(SafetyLimits::default(), settings.clone()).unwrap();
+    c.handle_timeout(0.0); // the outage's clock starts
+    let mut t = 0.0;
+    while t + 0.2 < deadline {
+        c.connected(t);
+        lines_out(&mut c);
+        c.connection_lost(LinkCause::Closed);
+        t += 0.2;
+    }
+    // the last reconnect, 0.01 s before the deadline: its HELLO is still within its time
+    c.connected(deadline - 0.01);
+    lines_out(&mut c);
+    c.handle_timeout(deadline);
+    let ev = events(&mut c);
+    let Some(RobotEvent::Fault { kind: FaultKind::RobotDisconnected, message, .. }) = ev.last() else {
+        panic!("the outage is reported: {ev:?}")
+    };
+    assert!(message.contains("connection lost") && message.contains("connected again"), "{message}");
+    // a first connection whose HELLO is still pending is the handshake's to name
+    let mut fresh = ClientCore::new(
+        SafetyLimits::default(),
+        RobotSettings { connect_timeout_s: 1.0, connect_deadline_s: 1.5, reply_timeout_s: 2.0, ..settings },
+    )
+    .unwrap();
+    fresh.handle_timeout(0.0);
+    fresh.connected(1.0);
+    lines_out(&mut fresh);
+    fresh.handle_timeout(1.5);
+    let ev = events(&mut fresh);
+    let Some(RobotEvent::Fault { message, .. }) = ev.last() else { panic!("reported: {ev:?}") };
+    assert!(message.contains("has not answered HELLO"), "{message}");
+}
+
 #[test]
 fn commands_while_down_are_refused_and_an_estop_is_latched_for_the_next_link() {
     let mut c = ClientCore::new(SafetyLimits::default(), RobotSettings::default()).unwrap();
