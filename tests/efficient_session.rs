@@ -18,7 +18,7 @@ fn config() -> SessionConfig {
     let mut cfg: SessionConfig = ron::from_str(SHIPPED).unwrap();
     cfg.policy = Policy::headless();
     cfg.schedule.epochs = 2;
-    cfg.seed = 11;
+    cfg.seed = 15;
     cfg.sim.false_zero_one_in = 5; // flagged readings and re-reads
     cfg.sim.robot_fault_trials = vec![5];
     cfg.sim.scale_timeout_trials = vec![9];

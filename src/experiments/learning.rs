@@ -161,14 +161,19 @@ pub fn efficient_vfa() -> VfaConfig {
 }
 
 /// `base` made the sample-efficient learner: PI²-CMA (see [`crate::learn::pi2_cma`]) with
-/// its default parameters, goals by the VFA of [`efficient_vfa`] for 7 epochs instead of
-/// 6, and [`RestartFromBest::WeightsAndFinalGoal`]. The parameters were chosen by a random
-/// search on seeds 1 and 11–19 (20 runs each), the pick checked on seeds 21–30; seeds 2–5
-/// are held out (`examples/learner_seeds.rs`). The task and the epochs stay `base`'s; the
-/// trials per epoch become PI²-CMA's (7).
+/// its default parameters (6 mirrored exploration trials per epoch), goals by the VFA of
+/// [`efficient_vfa`] for 7 epochs instead of 6, and [`RestartFromBest::WeightsAndFinalGoal`].
+/// The trial budget stays `base`'s: the epochs become the most whose trials fit in `base`'s
+/// (the papers' 9 epochs of 8 trials = 72 become 10 of 7 = 70). The VFA and σ parameters
+/// were chosen by a random search on seeds 1 and 11–19 (20 runs each), the pick checked on
+/// seeds 21–30; mirroring and 6 trials were then chosen on the same tuning seeds; seeds
+/// 2–5 are held out (`examples/learner_seeds.rs`). The task stays `base`'s.
 pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
+    let shape = ShapeConfig::Pi2Cma(Pi2CmaConfig::default());
+    let budget = base.epochs * base.shape.trials_per_epoch();
     ScheduleConfig {
-        shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+        epochs: (budget / shape.trials_per_epoch()).max(1),
+        shape,
         goal_epochs: 7,
         vfa: efficient_vfa(),
         restart: RestartFromBest::WeightsAndFinalGoal,
@@ -182,21 +187,29 @@ pub fn efficient_combined() -> ScheduleConfig {
 }
 
 /// `compare`'s learners: the four of [`compare_methods`], then PI²-CMA and its ablations
-/// (noise adaptation off, reuse off, restart off, the papers' goal learning instead of its
-/// own), the paper's PI² with PI²-CMA's goal learning and restart, PI^BB-CMA (the
-/// black-box learner with a full covariance) and PI²-CMA with the goal learned by CMA
-/// instead of VFA; same seeds.
+/// (mirroring off, noise adaptation off, reuse off, restart off, the papers' goal learning
+/// instead of its own), the paper's PI² with PI²-CMA's goal learning and restart, PI^BB-CMA
+/// (the black-box learner with a full covariance) and PI²-CMA with the goal learned by CMA
+/// instead of VFA; same seeds, every row within the papers' 72 trials.
 pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     let pi2_cma = |f: fn(&mut Pi2CmaConfig)| {
         let mut c = Pi2CmaConfig::default();
         f(&mut c);
         ScheduleConfig { shape: ShapeConfig::Pi2Cma(c), ..efficient_combined() }
     };
+    // another shape learner with the efficient learner's goal learning and restart, its
+    // epochs set to the papers' budget of trials
+    let with_shape = |shape: ShapeConfig| {
+        let budget = ScheduleConfig::default().epochs * ScheduleConfig::default().shape.trials_per_epoch();
+        ScheduleConfig { epochs: budget / shape.trials_per_epoch(), shape, ..efficient_combined() }
+    };
+    let trials = Pi2CmaConfig::default().trials;
     let goal_cma =
-        PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, reuse: 0, ..PiBBCmaConfig::default() };
+        PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, reuse: 0, trials, ..PiBBCmaConfig::default() };
     let papers = ScheduleConfig::default();
     let mut methods = compare_methods();
     methods.push((EFFICIENT, efficient_combined()));
+    methods.push(("pi2-cma, no mirroring", pi2_cma(|c| c.mirrored = false)));
     methods.push(("pi2-cma, no adaptation", pi2_cma(|c| c.adapt = false)));
     methods.push(("pi2-cma, no reuse", pi2_cma(|c| c.reuse = 0)));
     methods.push(("pi2-cma, no restart", ScheduleConfig { restart: RestartFromBest::Off, ..efficient_combined() }));
@@ -204,14 +217,8 @@ pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
         "pi2-cma, the papers' goal learning",
         ScheduleConfig { vfa: papers.vfa.clone(), goal_epochs: papers.goal_epochs, ..efficient_combined() },
     ));
-    methods.push((
-        "pi2 with pi2-cma's goal learning and restart",
-        ScheduleConfig { shape: pi2_combined(30.0, 10.0).shape, ..efficient_combined() },
-    ));
-    methods.push((
-        "pibb-cma",
-        ScheduleConfig { shape: ShapeConfig::PiBBCma(PiBBCmaConfig::default()), ..efficient_combined() },
-    ));
+    methods.push(("pi2 with pi2-cma's goal learning and restart", with_shape(pi2_combined(30.0, 10.0).shape)));
+    methods.push(("pibb-cma", with_shape(ShapeConfig::PiBBCma(PiBBCmaConfig::default()))));
     methods.push((
         "pi2-cma, goal by cma",
         ScheduleConfig { goal_learning: GoalLearning::Cma(goal_cma), ..efficient_combined() },

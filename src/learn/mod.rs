@@ -169,6 +169,13 @@ pub trait ShapeLearner: Send {
     fn layout(&self) -> EpochLayout;
     /// Draws the perturbation of the next exploration trial of a `steps`-sample movement.
     fn explore(&mut self, rng: &mut Rng, steps: usize) -> Perturbation;
+    /// Draws the perturbation of an exploration trial planned again because its first
+    /// draw was refused (a safety check, [`Schedule::plan_attempt`](schedule::Schedule::plan_attempt)):
+    /// the same as `explore` unless a learner's draw depends on the trials before it
+    /// (mirrored sampling), which must then draw afresh.
+    fn explore_again(&mut self, rng: &mut Rng, steps: usize) -> Perturbation {
+        self.explore(rng, steps)
+    }
     /// Reports the outcome of the last exploration trial (`None`: no valid reading).
     fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>);
     /// Ends the exploration stage: updates the weights (PI²-like) or computes the

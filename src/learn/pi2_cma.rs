@@ -27,6 +27,14 @@
 //!   `w_{k,l} = min(1, N(x_{k,l}; θ_l, σ_l²) / N(x_{k,l}; θ_{k,l}, σ_{k,l}²))` with
 //!   `x_k = θ_k + ε_k` (Ionides 2008, truncated importance sampling); new rollouts have
 //!   `w = 1`.
+//! * **Mirrored sampling** (Brockhoff, Auger, Hansen, Arnold & Hohm 2010, "Mirrored
+//!   sampling and sequential selection for evolution strategies", PPSN XI; the symmetric
+//!   sampling of PGPE, Sehnke et al. 2010, "Parameter-exploring policy gradients", Neural
+//!   Networks 23(4)): the new rollouts come in pairs `θ + ε`, `θ − ε`, so that every pair
+//!   compares the two sides of the same direction, kernel by kernel, in the costs-to-go.
+//!   The update is PI²-CMA's unchanged: both members of a pair are new rollouts with
+//!   `w = 1`. A pair is opened by an observed rollout, so a rejected reading starts the next
+//!   pair afresh, and a trial drawn again after a safety check refused it draws new noise.
 //!
 //! The update, at every step `t` with leading kernel `l = l(t)` and activation row `ψ_t`:
 //!
@@ -74,6 +82,11 @@ pub struct Pi2CmaConfig {
     pub sigma_max: f64,
     /// Best earlier rollouts reused in every update, in [0, 1000] (0 = none).
     pub reuse: usize,
+    /// Mirrored sampling: an exploration that follows an observed one of the same epoch
+    /// runs its noise negated, `−ε` (module docs). A file without the field reads as off,
+    /// as it ran before mirroring existed; [`Pi2CmaConfig::default`] has it on.
+    #[serde(default)]
+    pub mirrored: bool,
 }
 
 impl Default for Pi2CmaConfig {
@@ -84,12 +97,13 @@ impl Default for Pi2CmaConfig {
             sigma: 52.0,
             gamma: 1.2,
             c: 10.0,
-            trials: 7,
+            trials: 6,
             adapt: true,
             adapt_rate: 0.6,
             sigma_min: 40.0,
             sigma_max: 53.0,
             reuse: 1,
+            mirrored: true,
         }
     }
 }
@@ -275,7 +289,22 @@ impl Pi2Cma {
 impl ShapeLearner for Pi2Cma {
     shape_learner_basics!(Method::Pi2Cma, pi2_like);
 
-    fn explore(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
+    /// With mirroring, the negated noise of the last observed rollout when the epoch has
+    /// an odd number of them (its pair is open); otherwise, and without mirroring, a new
+    /// draw `ε_l ~ N(0, σ_l²)`.
+    fn explore(&mut self, rng: &mut Rng, steps: usize) -> Perturbation {
+        if self.cfg.mirrored
+            && self.fresh.len() % 2 == 1
+            && let Some(last) = self.fresh.last()
+        {
+            return Perturbation::LeadingKernel(last.noise.iter().map(|e| -e).collect());
+        }
+        self.explore_again(rng, steps)
+    }
+
+    /// Always a new draw: a mirrored trial that a safety check refused is replaced by new
+    /// noise, not by the same mirror again.
+    fn explore_again(&mut self, rng: &mut Rng, _steps: usize) -> Perturbation {
         Perturbation::LeadingKernel(self.sigma.iter().map(|s| crate::rng::normal(rng, *s)).collect())
     }
 
@@ -477,8 +506,62 @@ mod tests {
         }
     }
 
+    /// Mirrored sampling by hand: a, −a, then a new draw; a rejected reading opens no pair;
+    /// a trial drawn again after a refusal is a new draw, not the mirror.
+    #[test]
+    fn mirrored_explorations_come_in_pairs_opened_by_observed_rollouts() {
+        let mut l = Pi2Cma::new(cfg(), vec![0.0; 3]).unwrap();
+        let mut rng = crate::rng::seeded(3);
+        let cost = CostTrace { per_step: vec![0.0; 4], terminal: 1.0 };
+        let mut draw = |l: &mut Pi2Cma, again: bool| {
+            let p = if again { l.explore_again(&mut rng, 4) } else { l.explore(&mut rng, 4) };
+            let Perturbation::LeadingKernel(e) = p else { unreachable!("leading-kernel noise") };
+            e
+        };
+        let neg = |v: &[f64]| v.iter().map(|x| -x).collect::<Vec<f64>>();
+        let a = draw(&mut l, false);
+        l.observe_explore(&Perturbation::LeadingKernel(a.clone()), Some(&cost));
+        assert_eq!(draw(&mut l, false), neg(&a), "the second of a pair is the first negated");
+        // a refused mirror is replaced by a new draw
+        let again = draw(&mut l, true);
+        assert_ne!(again, neg(&a));
+        assert!(again.iter().all(|x| x.abs() > 0.0));
+        l.observe_explore(&Perturbation::LeadingKernel(again.clone()), Some(&cost));
+        let c = draw(&mut l, false);
+        assert!(c != neg(&again) && c != a, "two observed: a new pair starts");
+        l.observe_explore(&Perturbation::LeadingKernel(c.clone()), None);
+        let d = draw(&mut l, false);
+        assert_ne!(d, neg(&c), "a rejected reading opens no pair");
+        l.observe_explore(&Perturbation::LeadingKernel(d.clone()), Some(&cost));
+        assert_eq!(draw(&mut l, false), neg(&d));
+        // without mirroring every draw is new
+        let mut plain = Pi2Cma::new(Pi2CmaConfig { mirrored: false, ..cfg() }, vec![0.0; 3]).unwrap();
+        let a = draw(&mut plain, false);
+        plain.observe_explore(&Perturbation::LeadingKernel(a.clone()), Some(&cost));
+        assert_ne!(draw(&mut plain, false), neg(&a));
+    }
+
+    /// A mirrored pair around θ moves θ towards the cheaper side: with the pair the only
+    /// rollouts and one-hot rows, `δθ_l = (P_+ − P_−) ε_l` with `P_+ = 1/(1+e^{−10})`.
+    #[test]
+    fn a_mirrored_pair_steps_towards_its_cheaper_side() {
+        let b = tiny_basis();
+        let eps = [0.5, -1.0, 2.0];
+        let plus = rollout([0.0; 3], eps, 1.0, [0.0; 4], 0.0);
+        let minus = rollout([0.0; 3], eps.map(|e| -e), 1.0, [1.0; 4], 0.0);
+        let u = Pi2Cma::update(&cfg(), &b, &[0.0; 3], &[1.0; 3], &[plus, minus], &[]).unwrap().unwrap();
+        let e = (-10.0f64).exp();
+        let p_plus = 1.0 / (1.0 + e);
+        for (l, want) in eps.iter().map(|x| (2.0 * p_plus - 1.0) * x).enumerate() {
+            assert!((u.delta[l] - want).abs() < 1e-9, "kernel {l}: {:?}", u.delta);
+        }
+    }
+
     #[test]
     fn config_is_strict_and_ranged() {
+        // a file written before mirroring existed reads with it off, as it ran
+        let old: Pi2CmaConfig = ron::from_str("(sigma: 52, trials: 7)").unwrap();
+        assert!(!old.mirrored && Pi2CmaConfig::default().mirrored);
         assert!(ron::from_str::<Pi2CmaConfig>("(sigma: 20, reuse: 0, adapt: false)").is_ok());
         assert!(ron::from_str::<Pi2CmaConfig>("(h: 3)").is_err());
         for bad in [

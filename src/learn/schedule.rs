@@ -82,6 +82,19 @@ impl ShapeConfig {
         }
     }
 
+    /// Trials of one of its epochs: the exploration trials and the test, or for NAC the
+    /// exploration trials and the probes.
+    pub fn trials_per_epoch(&self) -> usize {
+        match self {
+            ShapeConfig::Pi2(c) => c.trials + 1,
+            ShapeConfig::Nac(c) => c.trials + c.probes,
+            ShapeConfig::Power(c) => c.trials + 1,
+            ShapeConfig::PiBB(c) => c.trials + 1,
+            ShapeConfig::PiBBCma(c) => c.trials + 1,
+            ShapeConfig::Pi2Cma(c) => c.trials + 1,
+        }
+    }
+
     fn with_sigma(&self, sigma: f64) -> ShapeConfig {
         match self {
             ShapeConfig::Pi2(c) => ShapeConfig::Pi2(Pi2Config { sigma, ..c.clone() }),
@@ -442,6 +455,9 @@ impl ShapeLearner for AnyShapeLearner {
     fn explore(&mut self, rng: &mut rng::Rng, steps: usize) -> Perturbation {
         self.inner_mut().explore(rng, steps)
     }
+    fn explore_again(&mut self, rng: &mut rng::Rng, steps: usize) -> Perturbation {
+        self.inner_mut().explore_again(rng, steps)
+    }
     fn observe_explore(&mut self, perturbation: &Perturbation, cost: Option<&CostTrace>) {
         self.inner_mut().observe_explore(perturbation, cost)
     }
@@ -800,7 +816,7 @@ impl Schedule {
         match stage {
             Stage::Explore(_) if self.shape_active() => {
                 for (dof, l) in &mut self.shape {
-                    let p = l.explore(&mut rng, steps);
+                    let p = if attempt == 0 { l.explore(&mut rng, steps) } else { l.explore_again(&mut rng, steps) };
                     if let Perturbation::Weights(eps) = &p {
                         for (w, e) in weights[*dof].iter_mut().zip(eps) {
                             *w += e;
@@ -977,6 +993,50 @@ mod tests {
             s.report(Some(&outcome)).unwrap();
         }
         s
+    }
+
+    /// PI²-CMA's mirrored pairs through the schedule: the second exploration of an epoch
+    /// runs the first one's noise negated, a regenerated attempt of it draws new noise (a
+    /// safety check refused the mirror), and the pairs start again in the next epoch.
+    #[test]
+    fn mirrored_pairs_reach_the_plans_and_a_regenerated_mirror_is_new() {
+        let cfg = ScheduleConfig {
+            epochs: 2,
+            shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+            ..ScheduleConfig::default()
+        };
+        let mut s = Schedule::new(cfg, 4, 0).unwrap();
+        let mut ev = Evaluator::new(&s.config().task).unwrap();
+        let noise = |p: &TrialPlan| match &p.perturbation[2] {
+            Perturbation::LeadingKernel(e) => e.clone(),
+            other => panic!("leading-kernel noise, not {other:?}"),
+        };
+        let neg = |v: &[f64]| v.iter().map(|x| -x).collect::<Vec<f64>>();
+        let mut per_epoch: Vec<Vec<Vec<f64>>> = vec![Vec::new(), Vec::new()];
+        while let Some(plan) = s.plan() {
+            let mut plan = plan.clone();
+            if plan.stage == Stage::Explore(1) && plan.epoch == 0 {
+                let again = s.plan_attempt(1).unwrap().clone();
+                assert_ne!(noise(&again), neg(&per_epoch[0][0]), "a regenerated mirror is a new draw");
+                assert_eq!(s.plan_attempt(0).unwrap(), &plan, "attempt 0 is the mirror again");
+                plan = s.plan().unwrap().clone();
+            }
+            if let Stage::Explore(_) = plan.stage {
+                per_epoch[plan.epoch].push(noise(&plan));
+            }
+            ev.evaluate(&plan.shape()).unwrap();
+            let outcome =
+                TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target(), poured_per_step: None };
+            s.report(Some(&outcome)).unwrap();
+        }
+        for e in &per_epoch {
+            assert_eq!(e.len(), 6);
+            for pair in e.chunks(2) {
+                assert_eq!(pair[1], neg(&pair[0]));
+            }
+            assert_ne!(e[2], neg(&e[1]), "a pair does not straddle two pairs");
+        }
+        assert_ne!(per_epoch[1][0], neg(&per_epoch[0][5]));
     }
 
     #[test]
