@@ -70,6 +70,20 @@ fn pi2_update(c: &mut Criterion) {
         b.iter(|| black_box(Pi2Cma::update(&cma, &basis, &w, &sigma, &fresh, &reused).unwrap()))
     });
 
+    // the efficient learner's pool: 3 mirrored pairs (θ ± ε) and one reused rollout
+    let mirrored: Vec<Rollout> = trials[..3]
+        .iter()
+        .flat_map(|t| {
+            let mut minus = rollout(t, 0.0, 40.0);
+            minus.noise.iter_mut().for_each(|e| *e = -*e);
+            minus.cost = trials[(t.noise.len() + 3) % trials.len()].cost.clone();
+            [rollout(t, 0.0, 40.0), minus]
+        })
+        .collect();
+    c.bench_function("pi2_cma_update_K6_mirrored_reuse1_T300_L15", |b| {
+        b.iter(|| black_box(Pi2Cma::update(&cma, &basis, &w, &sigma, &mirrored, &reused).unwrap()))
+    });
+
     // PI^BB-CMA: 7 new and 7 reused samples of 15 weights, full covariance (eigen-clamped)
     use pourlab::learn::pibb_cma::{PiBBCma, PiBBCmaConfig, Sample};
     let cov = nalgebra::DMatrix::<f64>::from_diagonal_element(15, 15, 1600.0);

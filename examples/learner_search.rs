@@ -2,7 +2,7 @@
 //! (`experiments::learning::efficient`): reads one `ScheduleConfig` in RON per line from
 //! standard input, runs each on the combined task, 20 runs per seed, and prints a
 //! tab-separated line: runs that reach a test cost ≤ 0.1 within the run (of 20 × seeds),
-//! the mean over seeds of the median trials to get there (never = 99), the mean of the
+//! runs that reach it within 24 trials (the goal's median), the mean over seeds of the median trials to get there (never = 99), the mean of the
 //! median final test cost, the configuration, and per seed `final median/q3, trials, runs`.
 //!
 //! The candidates came from `examples/learner_search_configs.py` (Python's seeded
@@ -15,7 +15,12 @@
 //! python3 examples/learner_search_configs.py focused 2 600 > c2.txt
 //! cat c1.txt c2.txt | cargo run --release --example learner_search > tuning.txt   # ≈ 4 min
 //! sort -t$'\t' -k1,1nr -k2,2n tuning.txt | head
+//! python3 examples/learner_search_configs.py mirrored 5 150 | cargo run --release --example learner_search > mirrored.txt   # ≈ 1 min
 //! ```
+//!
+//! The second search chose mirrored sampling with 6 explorations per epoch (the third of
+//! its hand-made lines: 193 of 200 runs reach 0.1, in 25.9 trials; the one candidate with
+//! more runs, 194, needs 31.5).
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
@@ -41,6 +46,7 @@ fn main() -> Result<(), String> {
         };
         let mut line = String::new();
         let mut tot = 0;
+        let mut fast = 0;
         let mut meds = vec![];
         let mut finals = vec![];
         for &seed in &seeds {
@@ -52,13 +58,17 @@ fn main() -> Result<(), String> {
             let (_q1, med, q3) = summary::quartiles(&last);
             let (reach, reached) = summary::reach_over_runs(&rs, 0.1);
             tot += reached;
+            fast += rs.iter().filter(|r| summary::trials_to_reach(r, 0.1).is_some_and(|t| t <= 24)).count();
             meds.push(reach.unwrap_or(99.0));
             finals.push(med);
-            line +=
-                &format!(" s{seed}:{med:.3}/{q3:.3},{},{reached}", reach.map_or("nv".into(), |m| format!("{m:.0}")));
+            line += &format!(" s{seed}:{med:.3}/{q3:.3},{},{reached}", reach.map_or("nv".into(), |m| format!("{m}")));
         }
         let n = seeds.len() as f64;
-        println!("{tot}\t{:.1}\t{:.4}\t{a}\t{line}", meds.iter().sum::<f64>() / n, finals.iter().sum::<f64>() / n);
+        println!(
+            "{tot}\t{fast}\t{:.1}\t{:.4}\t{a}\t{line}",
+            meds.iter().sum::<f64>() / n,
+            finals.iter().sum::<f64>() / n
+        );
     }
     Ok(())
 }

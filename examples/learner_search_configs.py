@@ -1,13 +1,18 @@
 #!/usr/bin/env python3
 """Random candidates for examples/learner_search.rs: one ScheduleConfig in RON per line.
 
-    python3 examples/learner_search_configs.py broad|focused SEED COUNT
+    python3 examples/learner_search_configs.py broad|focused|mirrored|five SEED COUNT
 
 broad: PI²-CMA with 5, 7, 8 or 11 trials per epoch (72 trials in all), σ 20-90, its
 range, γ, c, adaptation, reuse; the VFA's step, random-step probability, μ, smoothing and
 decay; the goal epochs; restart from the best test on or off. focused: 7 trials per
-epoch and narrower ranges around what the broad search found. Python's `random` with a
-seed gives the same candidates on every machine (uniform and choice are stable).
+epoch and narrower ranges around what the broad search found. mirrored: PI²-CMA with
+mirrored sampling — five by hand around the broad/focused pick (7 trials unmirrored and
+mirrored, 6, 8, and 4 with 3 reused; 72 trials or fewer in all), then COUNT random ones
+with 4, 6, 7 or 8 trials per epoch (`mirrored 5 150` made the README's). five: mirrored,
+5 trials per epoch and 12 epochs, ranges around the mirrored pick (`five 6 240`, the
+alternative the README describes and does not keep). Python's `random` with a seed gives
+the same candidates on every machine (uniform and choice are stable).
 """
 import random
 import sys
@@ -47,9 +52,53 @@ def focused():
     return f"(shape:{shape},epochs:{ep},goal_epochs:{ge},vfa:{vfa},restart:{rs})"
 
 
+def mirrored_cfg(sig, g, c, tr, ad, ar, smin, smax, re, mir, ge, ep, step, rp, mu, sm, sd):
+    return (f"(shape:Pi2Cma((sigma:{sig:.1f},gamma:{g:.2f},c:{c}.0,trials:{tr},adapt:{ad},adapt_rate:{ar:.2f},"
+            f"sigma_min:{smin:.1f},sigma_max:{smax:.1f},reuse:{re},mirrored:{mir})),"
+            f"epochs:{ep},goal_epochs:{ge},vfa:(step_m:{step:.4f},random_p:{rp:.2f},mu:{mu:.2f},smoothing:{sm:.2f},"
+            f"step_decay:{sd:.3f}),restart:WeightsAndFinalGoal)")
+
+
+def mirrored_by_hand():
+    pick = (52, 1.2, 10)
+    rest = ('true', 0.6, 40, 53)
+    vfa = (0.011, 0.27, 0.68, 1.0, 0.94)
+    return [
+        mirrored_cfg(*pick, 7, *rest, 1, 'false', 7, 9, *vfa),
+        mirrored_cfg(*pick, 7, *rest, 1, 'true', 7, 9, *vfa),
+        mirrored_cfg(*pick, 6, *rest, 1, 'true', 7, 10, *vfa),
+        mirrored_cfg(*pick, 8, *rest, 1, 'true', 6, 8, *vfa),
+        mirrored_cfg(52, 1.2, 10, 4, *rest, 3, 'true', 11, 14, 0.011, 0.27, 0.68, 1.0, 0.96),
+    ]
+
+
+def mirrored():
+    tr = random.choice([4, 6, 6, 8, 7])
+    ep = 72 // (tr + 1)
+    sig = random.uniform(35, 80)
+    return mirrored_cfg(sig, random.uniform(0.8, 2.0), random.choice([5, 10, 10, 15, 20]), tr,
+                        random.choice(['true', 'false']), random.uniform(0.2, 0.9), sig * random.uniform(0.4, 1),
+                        sig * random.uniform(1, 2), random.choice([0, 1, 2, 3, 4]), 'true',
+                        max(1, round(ep * random.uniform(0.5, 1))), ep, random.uniform(0.008, 0.02),
+                        random.uniform(0.15, 0.5), random.uniform(0.5, 0.9), random.uniform(0.8, 1.6),
+                        random.uniform(0.85, 0.99) ** ((tr + 1) / 8))
+
+
+def five():
+    sig = random.uniform(45, 60)
+    return mirrored_cfg(sig, random.uniform(1.0, 1.4), random.choice([8, 10, 12]), 5, 'true',
+                        random.uniform(0.4, 0.8), sig * random.uniform(0.7, 0.85), sig * random.uniform(1.0, 1.2),
+                        random.choice([1, 1, 2]), 'true', random.choice([7, 8, 9, 10]), 12, random.uniform(0.009, 0.014),
+                        random.uniform(0.2, 0.35), random.uniform(0.6, 0.75), random.uniform(0.9, 1.2),
+                        random.uniform(0.93, 0.975))
+
+
 if __name__ == "__main__":
     kind, seed, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     random.seed(seed)
-    make = {"broad": broad, "focused": focused}[kind]
+    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five}[kind]
+    if kind == "mirrored":
+        for line in mirrored_by_hand():
+            print(line)
     for _ in range(count):
         print(make())

@@ -88,7 +88,7 @@ fn main() -> Result<(), String> {
             let last: Vec<f64> = rs.iter().filter_map(|r| r.epoch_tests.last().copied().flatten()).collect();
             let (q1, med, q3) = summary::quartiles(&last);
             let (reach, reached) = summary::reach_over_runs(&rs, REACH);
-            let reach = reach.map_or_else(|| "never".to_string(), |m| format!("{m:.0}"));
+            let reach = reach.map_or_else(|| "never".to_string(), |m| format!("{m}"));
             println!("| {name} | {seed} | {med:.3} [{q1:.3}, {q3:.3}] | {reach} | {reached}/{RUNS} |");
         }
     }

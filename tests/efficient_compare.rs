@@ -1,7 +1,9 @@
 //! The README's "Fewer pours" figures, pinned: `pourlab experiment compare --runs 20
-//! --seed 1` for the paper's PI² and for the sample-efficient learner (PI²-CMA with its
-//! goal learning and restart) — final median test cost, trials to a test cost ≤ 0.1 and
-//! runs reaching it — against the goal (median ≤ 24, 20 of 20 runs), which both miss.
+//! --seed 1` for the paper's PI² and for the sample-efficient learner (PI²-CMA with
+//! mirrored sampling, its goal learning and restart) — final median test cost, trials to a
+//! test cost ≤ 0.1 and runs reaching it — against the goal (median ≤ 24, 20 of 20 runs):
+//! on seed 1 the efficient learner reaches it in 20 of 20 runs but its median is 24.5, half
+//! a trial over.
 
 use pourlab::experiments::learning::{self, RunResult};
 use pourlab::experiments::summary;
@@ -25,25 +27,33 @@ fn figures(runs: &[RunResult]) -> (f64, Option<f64>, usize) {
 }
 
 #[test]
-fn pi2_cma_reaches_a_third_of_the_final_cost_sooner_in_more_runs_and_misses_the_goal() {
+fn pi2_cma_reaches_the_cost_in_every_run_and_misses_the_median_by_half_a_trial() {
     let (paper_final, paper_reach, paper_runs) = figures(&method("pi2"));
-    let (final_cost, reach, runs) = figures(&method(learning::EFFICIENT));
+    let efficient = method(learning::EFFICIENT);
+    let (final_cost, reach, runs) = figures(&efficient);
     assert_eq!((format!("{paper_final:.3}"), paper_reach, paper_runs), ("0.086".into(), Some(36.0), 15));
-    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.024".into(), Some(32.0), 18));
-    // the goal (median ≤ 24, 20 of 20) is missed on both counts
-    assert!(reach.is_some_and(|m| m > 24.0) && runs < 20);
+    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.018".into(), Some(24.5), 20));
+    // the goal's 20 of 20 is met; its median of at most 24 is not: 10 runs get there in 21
+    // trials (3 epochs of 7), the 11th in 28
+    assert_eq!(runs, 20);
+    assert!(reach.is_some_and(|m| m > 24.0));
+    let by_24 = efficient.iter().filter(|r| summary::trials_to_reach(r, 0.1).is_some_and(|t| t <= 24)).count();
+    assert_eq!(by_24, 10);
+    // within the papers' budget of 72 trials
+    assert!(efficient.iter().all(|r| r.trials.len() == 70));
 }
 
 #[test]
 fn the_ablations_are_what_the_readme_says() {
     let rows = [
-        ("pi2-cma, no adaptation", "0.042", Some(32.0), 16),
-        ("pi2-cma, no reuse", "0.045", Some(32.0), 19),
-        ("pi2-cma, no restart", "0.049", Some(32.0), 18),
-        ("pi2-cma, the papers' goal learning", "0.029", Some(32.0), 15),
+        ("pi2-cma, no mirroring", "0.040", Some(24.5), 16),
+        ("pi2-cma, no adaptation", "0.027", Some(28.0), 19),
+        ("pi2-cma, no reuse", "0.035", Some(28.0), 20),
+        ("pi2-cma, no restart", "0.033", Some(28.0), 19),
+        ("pi2-cma, the papers' goal learning", "0.017", Some(21.0), 15),
         ("pi2 with pi2-cma's goal learning and restart", "0.043", Some(32.0), 19),
         ("pibb-cma", "0.039", Some(40.0), 15),
-        ("pi2-cma, goal by cma", "0.029", Some(36.0), 13),
+        ("pi2-cma, goal by cma", "0.030", Some(42.0), 13),
     ];
     for (name, final_cost, reach, runs) in rows {
         let (f, m, n) = figures(&method(name));
@@ -56,8 +66,9 @@ fn the_ablations_are_what_the_readme_says() {
 type SeedFigures = ((f64, f64, f64), (Option<f64>, usize));
 
 /// The README's held-out table (`cargo run --release --example learner_seeds`): on seeds
-/// 2–5 the efficient learner needs no more trials to 0.1 than PI², gets there in more
-/// runs, and ends lower (median and q3) on every seed.
+/// 2–5 the efficient learner needs fewer trials to 0.1 than PI², gets there in all 20 runs
+/// (PI²: 15 or 16), and ends lower (median and q3) on every seed; its median trials (28,
+/// 28, 31.5, 28) miss the goal's 24.
 #[test]
 fn held_out_seeds_are_what_the_readme_says() {
     // every learner and seed run once: the final quartiles and the trials to 0.1 of each
@@ -73,18 +84,19 @@ fn held_out_seeds_are_what_the_readme_says() {
     };
     let (cma, paper) = (per_seed(learning::EFFICIENT), per_seed("pi2"));
     let reach = |v: &[SeedFigures]| v.iter().map(|x| x.1).collect::<Vec<_>>();
-    assert_eq!(reach(&cma), [(Some(28.0), 20), (Some(28.0), 18), (Some(32.0), 19), (Some(24.0), 17)]);
+    assert_eq!(reach(&cma), [(Some(28.0), 20), (Some(28.0), 20), (Some(31.5), 20), (Some(28.0), 20)]);
     assert_eq!(reach(&paper), [(Some(36.0), 15), (Some(32.0), 16), (Some(36.0), 15), (Some(48.0), 15)]);
     for (i, ((c, (cm, cn)), (p, (pm, pn)))) in cma.iter().zip(&paper).enumerate() {
         assert!(c.1 < p.1 && c.2 < p.2, "seed {}: PI²-CMA {c:?} vs PI² {p:?}", i + 2);
-        assert!(cm <= pm && cn > pn, "seed {}: trials {cm:?} vs {pm:?}, runs {cn} vs {pn}", i + 2);
+        assert!(cm < pm && cn > pn, "seed {}: trials {cm:?} vs {pm:?}, runs {cn} vs {pn}", i + 2);
     }
 }
 
-/// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): after
-/// 24 trials the efficient learner's median test is within the scale's ±10 g of the
-/// paper's final one, but its runs are spread three times as far (mean |cost| 15 g against
-/// 5 g) — the goal of a third of the trials is not met.
+/// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): the
+/// efficient learner's last test within a third of the paper's 72 trials is after 21 trials
+/// (epoch 3 of 7 trials); its median there is within the scale's ±10 g of the paper's
+/// final one, but its runs are spread three times as far (mean |cost| 15 g against 5 g) —
+/// the goal of a third of the trials is not met. After 28 trials the spread is 6 g.
 #[test]
 fn the_robot_goal_is_missed_as_the_readme_says() {
     use pourlab::experiments::robot::{self, is_gap};
@@ -111,12 +123,15 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
             .collect()
     };
     let panels = robot::fig7_efficient();
+    let b = &panels[1].stages[0].schedule;
+    assert_eq!((b.epochs, b.shape.trials_per_epoch()), (10, 7), "B: 10 epochs of 7 trials");
     let (paper, cma) = (per_epoch(&panels[0]), per_epoch(&panels[1]));
     let r = |v: f64| v.round();
     assert_eq!((r(paper[8].0), r(paper[8].1)), (-2.0, 5.0), "the paper's learner at the end");
-    assert_eq!((r(cma[2].0), r(cma[2].1)), (4.0, 15.0), "PI²-CMA after 24 trials");
-    assert_eq!((r(cma[1].0), r(cma[1].1)), (4.0, 10.0), "PI²-CMA after 16 trials");
-    assert_eq!((r(cma[8].0), r(cma[8].1)), (-1.0, 5.0), "PI²-CMA at the end");
+    assert_eq!((r(cma[1].0), r(cma[1].1)), (6.0, 24.0), "PI²-CMA after 14 trials");
+    assert_eq!((r(cma[2].0), r(cma[2].1)), (-1.0, 15.0), "PI²-CMA after 21 trials");
+    assert_eq!((r(cma[3].0), r(cma[3].1)), (5.0, 6.0), "PI²-CMA after 28 trials");
+    assert_eq!((r(cma[9].0), r(cma[9].1)), (1.0, 4.0), "PI²-CMA at the end (70 trials)");
     assert!((cma[2].0 - paper[8].0).abs() <= 10.0, "medians within the scale's noise");
     assert!(cma[2].1 > 2.0 * paper[8].1, "but the runs are spread far wider");
 }
@@ -141,14 +156,15 @@ fn the_twenty_seed_study_is_what_the_readme_says() {
     };
     let rows = [
         ("pi2", 302, "42.0", "0.079"),
-        (learning::EFFICIENT, 370, "30.6", "0.024"),
-        ("pi2-cma, no adaptation", 368, "30.4", "0.031"),
-        ("pi2-cma, no reuse", 374, "28.4", "0.038"),
-        ("pi2-cma, no restart", 366, "30.6", "0.044"),
-        ("pi2-cma, the papers' goal learning", 323, "35.6", "0.029"),
+        (learning::EFFICIENT, 382, "26.1", "0.023"),
+        ("pi2-cma, no mirroring", 361, "30.1", "0.027"),
+        ("pi2-cma, no adaptation", 378, "25.6", "0.032"),
+        ("pi2-cma, no reuse", 382, "27.1", "0.046"),
+        ("pi2-cma, no restart", 364, "26.6", "0.038"),
+        ("pi2-cma, the papers' goal learning", 334, "30.8", "0.024"),
         ("pi2 with pi2-cma's goal learning and restart", 333, "37.8", "0.062"),
         ("pibb-cma", 275, "53.8", "0.041"),
-        ("pi2-cma, goal by cma", 299, "40.6", "0.030"),
+        ("pi2-cma, goal by cma", 315, "35.2", "0.024"),
     ];
     for (name, reached, trials, finals) in rows {
         assert_eq!(pooled(name), (reached, trials.to_string(), finals.to_string()), "{name}");

@@ -216,12 +216,8 @@ pub fn fig5(out: &Path, runs: usize, seed: u64) -> Result<String> {
         let ok = rs.iter().filter(|r| r.epoch_tests.get(last - 1).copied().flatten().is_some_and(|c| c <= 0.5)).count();
         let reach: Vec<f64> = rs.iter().filter_map(|r| summary::trials_to_reach(r, 0.1).map(|t| t as f64)).collect();
         let reach_text = if reach.len() * 2 > rs.len() {
-            format!(
-                "{:.0} ({} of {} runs reach it)",
-                summary::quartiles_padded(&reach, rs.len()).1,
-                reach.len(),
-                rs.len()
-            )
+            // a median of whole trials is whole or half: shown as it is, never rounded
+            format!("{} ({} of {} runs reach it)", summary::quartiles_padded(&reach, rs.len()).1, reach.len(), rs.len())
         } else {
             format!("— ({} of {} runs reach it)", reach.len(), rs.len())
         };
@@ -739,7 +735,8 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
             by_epoch.last().map(|(t, c)| (*t, summary::quartiles(c))).unwrap_or((0.0, (f64::NAN, f64::NAN, f64::NAN)));
         let (reach_median, reached) = summary::reach_over_runs(rs, REACH_COST);
         let reach_text = match reach_median {
-            Some(m) => format!("{m:.0}"),
+            // a median of whole trials is whole or half (24.5 is not 24): never rounded
+            Some(m) => format!("{m}"),
             None => "never (median)".into(),
         };
         writeln!(
