@@ -71,12 +71,14 @@ fn pi2_update(c: &mut Criterion) {
     });
 
     // the efficient learner's pool: 3 mirrored pairs (θ ± ε) and one reused rollout
+    // (the mirror of trial k gets trial k + 3's costs: a pair whose sides differ)
     let mirrored: Vec<Rollout> = trials[..3]
         .iter()
-        .flat_map(|t| {
+        .enumerate()
+        .flat_map(|(k, t)| {
             let mut minus = rollout(t, 0.0, 40.0);
             minus.noise.iter_mut().for_each(|e| *e = -*e);
-            minus.cost = trials[(t.noise.len() + 3) % trials.len()].cost.clone();
+            minus.cost = trials[k + 3].cost.clone();
             [rollout(t, 0.0, 40.0), minus]
         })
         .collect();

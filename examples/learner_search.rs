@@ -2,8 +2,9 @@
 //! (`experiments::learning::efficient`): reads one `ScheduleConfig` in RON per line from
 //! standard input, runs each on the combined task, 20 runs per seed, and prints a
 //! tab-separated line: runs that reach a test cost ≤ 0.1 within the run (of 20 × seeds),
-//! runs that reach it within 24 trials (the goal's median), the mean over seeds of the median trials to get there (never = 99), the mean of the
-//! median final test cost, the configuration, and per seed `final median/q3, trials, runs`.
+//! runs that reach it within 24 trials (the goal's median), the mean over seeds of the
+//! median trials to get there (never = 99), the mean of the median final test cost, the
+//! configuration, and per seed `final median/q3, trials, runs` (the median unrounded).
 //!
 //! The candidates came from `examples/learner_search_configs.py` (Python's seeded
 //! `random`, ranges in the script), the seeds are the tuning seeds 1 and 11–19 unless
@@ -14,8 +15,9 @@
 //! python3 examples/learner_search_configs.py broad 1 600 > c1.txt
 //! python3 examples/learner_search_configs.py focused 2 600 > c2.txt
 //! cat c1.txt c2.txt | cargo run --release --example learner_search > tuning.txt   # ≈ 4 min
-//! sort -t$'\t' -k1,1nr -k2,2n tuning.txt | head
-//! python3 examples/learner_search_configs.py mirrored 5 150 | cargo run --release --example learner_search > mirrored.txt   # ≈ 1 min
+//! sort -t$'\t' -k1,1nr -k3,3n tuning.txt | head
+//! python3 examples/learner_search_configs.py mirrored 5 150 \
+//!     | cargo run --release --example learner_search > mirrored.txt   # ≈ 1 min
 //! ```
 //!
 //! The second search chose mirrored sampling with 6 explorations per epoch (the third of

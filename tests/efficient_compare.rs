@@ -33,10 +33,8 @@ fn pi2_cma_reaches_the_cost_in_every_run_and_misses_the_median_by_half_a_trial()
     let (final_cost, reach, runs) = figures(&efficient);
     assert_eq!((format!("{paper_final:.3}"), paper_reach, paper_runs), ("0.086".into(), Some(36.0), 15));
     assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.018".into(), Some(24.5), 20));
-    // the goal's 20 of 20 is met; its median of at most 24 is not: 10 runs get there in 21
-    // trials (3 epochs of 7), the 11th in 28
-    assert_eq!(runs, 20);
-    assert!(reach.is_some_and(|m| m > 24.0));
+    // the goal's 20 of 20 is met; its median of at most 24 is not: 10 runs get there
+    // within 21 trials (3 epochs of 7), the 11th within 28
     let by_24 = efficient.iter().filter(|r| summary::trials_to_reach(r, 0.1).is_some_and(|t| t <= 24)).count();
     assert_eq!(by_24, 10);
     // within the papers' budget of 72 trials

@@ -4,7 +4,7 @@
 
 use pourlab::experiments::learning;
 use pourlab::learn::pi2_cma::Pi2CmaConfig;
-use pourlab::learn::schedule::{AnyShapeLearner, RestartFromBest, ShapeConfig};
+use pourlab::learn::schedule::{AnyShapeLearner, RestartFromBest, ShapeConfig, Stage};
 use pourlab::session::config::{Policy, SessionConfig};
 use pourlab::session::file::SessionFile;
 use pourlab::session::machine::{Session, State};
@@ -35,7 +35,7 @@ fn run_to_end(session: Session) -> Harness<'static> {
 fn the_shipped_configuration_is_the_robot_one_with_pi2_cma() {
     let efficient: SessionConfig = ron::from_str(SHIPPED).unwrap();
     let mut paper: SessionConfig = ron::from_str(PAPER).unwrap();
-    assert_eq!(efficient.schedule.shape, ShapeConfig::Pi2Cma(Pi2CmaConfig::default()));
+    assert_eq!(efficient.schedule.shape, ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs()));
     assert_eq!(efficient.schedule.restart, RestartFromBest::WeightsAndFinalGoal);
     paper.schedule = learning::efficient(paper.schedule);
     paper.name = efficient.name.clone();
@@ -67,6 +67,12 @@ fn a_pi2_cma_session_learns_with_pi2_cma_and_resumes_bit_exactly() {
     assert_eq!(l.memory().len(), 1, "the best rollout is kept for reuse");
     assert!(full.session.trials().iter().any(|t| t.readings.len() > 1), "re-reads happened");
     assert!(full.session.trials().iter().any(|t| !t.faults.is_empty()), "a fault happened");
+    // the tilt check refused a mirror (the second of a pair) and it was drawn again: the
+    // resumes and the replay below regenerate it exactly
+    let refused_mirror = |t: &&pourlab::session::record::SessionTrial| {
+        matches!(t.stage, Some(Stage::Explore(k)) if k % 2 == 1) && t.tilt_attempts.len() > 1
+    };
+    assert!(full.session.trials().iter().any(|t| refused_mirror(&t)), "a refused mirror was drawn again");
     // another learner, the same seed: another session
     let mut paper = config();
     paper.schedule.shape = ron::from_str::<SessionConfig>(PAPER).unwrap().schedule.shape;
@@ -88,4 +94,41 @@ fn a_pi2_cma_session_learns_with_pi2_cma_and_resumes_bit_exactly() {
     let last = tl.view(usize::MAX).unwrap();
     assert_eq!(last.costs.len(), full.session.trials().iter().filter(|t| t.stage.is_some()).count());
     assert_eq!(last.learner.weights, full.session.schedule().weights());
+}
+
+/// A configuration written before mirroring existed (`trials: 7`, no `mirrored` field)
+/// explores as it did then: every exploration is a new draw, none the negation of the one
+/// before; the shipped file's pairs are mirrored.
+#[test]
+fn a_file_without_mirrored_explores_unmirrored_and_the_shipped_one_in_pairs() {
+    use pourlab::learn::Perturbation;
+    use pourlab::learn::schedule::{Schedule, TrialOutcome};
+    use pourlab::task::Evaluator;
+    let old_text = SHIPPED.replace("   mirrored: true,\n", "").replace("   trials: 6,\n", "   trials: 7,\n");
+    assert_ne!(old_text, SHIPPED, "the shipped file spells both fields");
+    let explorations = |text: &str| -> Vec<Vec<f64>> {
+        let cfg: SessionConfig = ron::from_str(text).unwrap();
+        let mut s = Schedule::new(cfg.schedule, 3, 0).unwrap();
+        let mut ev = Evaluator::new(&s.config().task).unwrap();
+        let mut noise = Vec::new();
+        while let Some(plan) = s.plan() {
+            let plan = plan.clone();
+            if plan.epoch > 0 {
+                break;
+            }
+            if let (Stage::Explore(_), Perturbation::LeadingKernel(e)) = (plan.stage, &plan.perturbation[2]) {
+                noise.push(e.clone());
+            }
+            ev.evaluate(&plan.shape()).unwrap();
+            s.report(Some(&TrialOutcome::new(ev.cost().clone(), ev.pour().total_target()))).unwrap();
+        }
+        noise
+    };
+    let negated = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| *x == -*y);
+    let old = explorations(&old_text);
+    assert_eq!(old.len(), 7);
+    assert!(old.windows(2).all(|w| !negated(&w[0], &w[1])), "no exploration mirrors the one before");
+    let shipped = explorations(SHIPPED);
+    assert_eq!(shipped.len(), 6);
+    assert!(shipped.chunks(2).all(|p| negated(&p[0], &p[1])), "the shipped learner explores in pairs");
 }

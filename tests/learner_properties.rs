@@ -41,7 +41,8 @@ fn learners() -> Vec<Box<dyn ShapeLearner>> {
         Box::new(Power::new(PowerConfig::default(), w.clone()).unwrap()),
         Box::new(PiBB::new(PiBBConfig::default(), w.clone()).unwrap()),
         Box::new(PiBBCma::new(PiBBCmaConfig::default(), w.clone()).unwrap()),
-        Box::new(Pi2Cma::new(Pi2CmaConfig::default(), w).unwrap()),
+        Box::new(Pi2Cma::new(Pi2CmaConfig::default(), w.clone()).unwrap()),
+        Box::new(Pi2Cma::new(Pi2CmaConfig::mirrored_pairs(), w).unwrap()),
     ]
 }
 
@@ -99,7 +100,7 @@ proptest! {
     #[test]
     fn schedule_survives_any_outcome_sequence(
         outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..60),
-        method in 0usize..6,
+        method in 0usize..7,
         mode in 0usize..5,
         goal_by_cma in any::<bool>(),
     ) {
@@ -109,18 +110,22 @@ proptest! {
             2 => ShapeConfig::Power(PowerConfig::default()),
             3 => ShapeConfig::PiBB(PiBBConfig::default()),
             4 => ShapeConfig::PiBBCma(PiBBCmaConfig::default()),
-            _ => ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+            5 => ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+            _ => ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs()),
         };
         let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
         // the 2-D goal by CMA instead of the VFA where the mode has one
         let two_d = matches!(mode, Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly);
+        // every epoch explores as many trials as the shape learner does (goal-only ones too),
+        // so that the goal by CMA can learn from all of them
+        let explore_trials = match &shape { ShapeConfig::Nac(n) => n.trials, s => s.trials_per_epoch() - 1 };
         let goal_learning = if goal_by_cma && two_d {
-            let trials = if mode == Mode::GoalOnly { 7 } else { match &shape { ShapeConfig::Nac(n) => n.trials, _ => 7 } };
-            GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials, ..PiBBCmaConfig::default() })
+            GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials: explore_trials, ..PiBBCmaConfig::default() })
         } else {
             GoalLearning::Vfa
         };
-        let mut s = Schedule::new(ScheduleConfig { shape, mode, epochs: 3, goal_learning, ..ScheduleConfig::default() }, 1, 0).unwrap();
+        let cfg = ScheduleConfig { shape, mode, epochs: 3, explore_trials, goal_learning, ..ScheduleConfig::default() };
+        let mut s = Schedule::new(cfg, 1, 0).unwrap();
         let steps = s.config().task.dmp.steps;
         for o in &outcomes {
             if s.plan().is_none() {

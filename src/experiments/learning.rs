@@ -161,15 +161,17 @@ pub fn efficient_vfa() -> VfaConfig {
 }
 
 /// `base` made the sample-efficient learner: PI²-CMA (see [`crate::learn::pi2_cma`]) with
-/// its default parameters (6 mirrored exploration trials per epoch), goals by the VFA of
-/// [`efficient_vfa`] for 7 epochs instead of 6, and [`RestartFromBest::WeightsAndFinalGoal`].
-/// The trial budget stays `base`'s: the epochs become the most whose trials fit in `base`'s
+/// [`Pi2CmaConfig::mirrored_pairs`] (6 mirrored explorations per epoch), goals by the VFA
+/// of [`efficient_vfa`] for 7 epochs instead of 6, and
+/// [`RestartFromBest::WeightsAndFinalGoal`]. The trial budget stays `base`'s when every
+/// epoch of `base` learns a shape (Combined, ShapeOnly, Redundant: the modes without
+/// goal-only epochs): the epochs become the most whose trials fit in `base`'s, at least 1
 /// (the papers' 9 epochs of 8 trials = 72 become 10 of 7 = 70). The VFA and σ parameters
 /// were chosen by a random search on seeds 1 and 11–19 (20 runs each), the pick checked on
 /// seeds 21–30; mirroring and 6 trials were then chosen on the same tuning seeds; seeds
 /// 2–5 are held out (`examples/learner_seeds.rs`). The task stays `base`'s.
 pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
-    let shape = ShapeConfig::Pi2Cma(Pi2CmaConfig::default());
+    let shape = ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs());
     let budget = base.epochs * base.shape.trials_per_epoch();
     ScheduleConfig {
         epochs: (budget / shape.trials_per_epoch()).max(1),
@@ -190,10 +192,11 @@ pub fn efficient_combined() -> ScheduleConfig {
 /// (mirroring off, noise adaptation off, reuse off, restart off, the papers' goal learning
 /// instead of its own), the paper's PI² with PI²-CMA's goal learning and restart, PI^BB-CMA
 /// (the black-box learner with a full covariance) and PI²-CMA with the goal learned by CMA
-/// instead of VFA; same seeds, every row within the papers' 72 trials.
+/// instead of VFA; same seeds, every row but NAC's (6 epochs of 7 explorations and 10
+/// probes, 102 trials) within the papers' 72 trials.
 pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     let pi2_cma = |f: fn(&mut Pi2CmaConfig)| {
-        let mut c = Pi2CmaConfig::default();
+        let mut c = Pi2CmaConfig::mirrored_pairs();
         f(&mut c);
         ScheduleConfig { shape: ShapeConfig::Pi2Cma(c), ..efficient_combined() }
     };
@@ -201,9 +204,9 @@ pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     // epochs set to the papers' budget of trials
     let with_shape = |shape: ShapeConfig| {
         let budget = ScheduleConfig::default().epochs * ScheduleConfig::default().shape.trials_per_epoch();
-        ScheduleConfig { epochs: budget / shape.trials_per_epoch(), shape, ..efficient_combined() }
+        ScheduleConfig { epochs: (budget / shape.trials_per_epoch()).max(1), shape, ..efficient_combined() }
     };
-    let trials = Pi2CmaConfig::default().trials;
+    let trials = Pi2CmaConfig::mirrored_pairs().trials;
     let goal_cma =
         PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, reuse: 0, trials, ..PiBBCmaConfig::default() };
     let papers = ScheduleConfig::default();

@@ -30,11 +30,15 @@
 //! * **Mirrored sampling** (Brockhoff, Auger, Hansen, Arnold & Hohm 2010, "Mirrored
 //!   sampling and sequential selection for evolution strategies", PPSN XI; the symmetric
 //!   sampling of PGPE, Sehnke et al. 2010, "Parameter-exploring policy gradients", Neural
-//!   Networks 23(4)): the new rollouts come in pairs `θ + ε`, `θ − ε`, so that every pair
-//!   compares the two sides of the same direction, kernel by kernel, in the costs-to-go.
-//!   The update is PI²-CMA's unchanged: both members of a pair are new rollouts with
-//!   `w = 1`. A pair is opened by an observed rollout, so a rejected reading starts the next
-//!   pair afresh, and a trial drawn again after a safety check refused it draws new noise.
+//!   Networks 23(4)): the new rollouts come in pairs `θ + ε`, `θ − ε`, so that a pair
+//!   explores both sides of one direction, kernel by kernel, in the costs-to-go (in the
+//!   combined task the goal learner moves the goal between the two, so their difference
+//!   is not the shape's alone). The update is PI²-CMA's unchanged: both members of a pair
+//!   are new rollouts with `w = 1`. A pair is opened by an observed rollout and closed by
+//!   the next observed one: when the first's reading is rejected the next trial draws
+//!   anew, when the mirror's is the next trial runs the mirror again, and a trial drawn
+//!   again after a safety check refused it draws new noise. With an odd number of
+//!   explorations per epoch the last one is unpaired; pairs never span two epochs.
 //!
 //! The update, at every step `t` with leading kernel `l = l(t)` and activation row `ψ_t`:
 //!
@@ -60,7 +64,8 @@ use crate::pouring::CostTrace;
 use crate::rng::Rng;
 
 /// PI²-CMA parameters, each checked by [`Pi2CmaConfig::validate`] against the range it
-/// states; the defaults were tuned on the combined task, not taken from a paper.
+/// states; the defaults were tuned on the combined task, not taken from a paper, without
+/// mirroring; [`Pi2CmaConfig::mirrored_pairs`] is the sample-efficient learner's setting.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Pi2CmaConfig {
@@ -82,10 +87,9 @@ pub struct Pi2CmaConfig {
     pub sigma_max: f64,
     /// Best earlier rollouts reused in every update, in [0, 1000] (0 = none).
     pub reuse: usize,
-    /// Mirrored sampling: an exploration that follows an observed one of the same epoch
-    /// runs its noise negated, `−ε` (module docs). A file without the field reads as off,
-    /// as it ran before mirroring existed; [`Pi2CmaConfig::default`] has it on.
-    #[serde(default)]
+    /// Mirrored sampling (off by default): when the epoch has an odd number of observed
+    /// rollouts, the next exploration runs the last one's noise negated, `−ε`; otherwise
+    /// it draws anew (module docs).
     pub mirrored: bool,
 }
 
@@ -97,18 +101,24 @@ impl Default for Pi2CmaConfig {
             sigma: 52.0,
             gamma: 1.2,
             c: 10.0,
-            trials: 6,
+            trials: 7,
             adapt: true,
             adapt_rate: 0.6,
             sigma_min: 40.0,
             sigma_max: 53.0,
             reuse: 1,
-            mirrored: true,
+            mirrored: false,
         }
     }
 }
 
 impl Pi2CmaConfig {
+    /// The sample-efficient learner's setting: the defaults with 6 explorations per epoch
+    /// in 3 mirrored pairs (chosen on the combined task, README "Fewer pours").
+    pub fn mirrored_pairs() -> Self {
+        Self { trials: 6, mirrored: true, ..Self::default() }
+    }
+
     /// Checks every value against its stated range.
     pub fn validate(&self) -> Result<(), LearnError> {
         error::in_range("sigma", self.sigma, f64::MIN_POSITIVE, 1e4, "in (0, 1e4]")?;
@@ -506,11 +516,12 @@ mod tests {
         }
     }
 
-    /// Mirrored sampling by hand: a, −a, then a new draw; a rejected reading opens no pair;
-    /// a trial drawn again after a refusal is a new draw, not the mirror.
+    /// Mirrored sampling by hand: a, −a, then a new draw; a rejected first reading opens
+    /// no pair, a rejected mirror is run again; a trial drawn again after a refusal is a
+    /// new draw, not the mirror.
     #[test]
     fn mirrored_explorations_come_in_pairs_opened_by_observed_rollouts() {
-        let mut l = Pi2Cma::new(cfg(), vec![0.0; 3]).unwrap();
+        let mut l = Pi2Cma::new(Pi2CmaConfig { mirrored: true, ..cfg() }, vec![0.0; 3]).unwrap();
         let mut rng = crate::rng::seeded(3);
         let cost = CostTrace { per_step: vec![0.0; 4], terminal: 1.0 };
         let mut draw = |l: &mut Pi2Cma, again: bool| {
@@ -525,7 +536,6 @@ mod tests {
         // a refused mirror is replaced by a new draw
         let again = draw(&mut l, true);
         assert_ne!(again, neg(&a));
-        assert!(again.iter().all(|x| x.abs() > 0.0));
         l.observe_explore(&Perturbation::LeadingKernel(again.clone()), Some(&cost));
         let c = draw(&mut l, false);
         assert!(c != neg(&again) && c != a, "two observed: a new pair starts");
@@ -534,6 +544,9 @@ mod tests {
         assert_ne!(d, neg(&c), "a rejected reading opens no pair");
         l.observe_explore(&Perturbation::LeadingKernel(d.clone()), Some(&cost));
         assert_eq!(draw(&mut l, false), neg(&d));
+        // the mirror's reading rejected: the pair is still open, the mirror runs again
+        l.observe_explore(&Perturbation::LeadingKernel(neg(&d)), None);
+        assert_eq!(draw(&mut l, false), neg(&d));
         // without mirroring every draw is new
         let mut plain = Pi2Cma::new(Pi2CmaConfig { mirrored: false, ..cfg() }, vec![0.0; 3]).unwrap();
         let a = draw(&mut plain, false);
@@ -541,8 +554,9 @@ mod tests {
         assert_ne!(draw(&mut plain, false), neg(&a));
     }
 
-    /// A mirrored pair around θ moves θ towards the cheaper side: with the pair the only
-    /// rollouts and one-hot rows, `δθ_l = (P_+ − P_−) ε_l` with `P_+ = 1/(1+e^{−10})`.
+    /// What a mirrored pair does in PI²-CMA's (unchanged) update, by hand: it moves θ
+    /// towards the cheaper side; with the pair the only rollouts and one-hot rows,
+    /// `δθ_l = (P_+ − P_−) ε_l` with `P_+ = 1/(1+e^{−10})`.
     #[test]
     fn a_mirrored_pair_steps_towards_its_cheaper_side() {
         let b = tiny_basis();
@@ -561,7 +575,9 @@ mod tests {
     fn config_is_strict_and_ranged() {
         // a file written before mirroring existed reads with it off, as it ran
         let old: Pi2CmaConfig = ron::from_str("(sigma: 52, trials: 7)").unwrap();
-        assert!(!old.mirrored && Pi2CmaConfig::default().mirrored);
+        assert!(!old.mirrored && old == Pi2CmaConfig { sigma: 52.0, ..Pi2CmaConfig::default() });
+        let pairs = Pi2CmaConfig::mirrored_pairs();
+        assert!(pairs.mirrored && pairs.trials == 6 && pairs.validate().is_ok());
         assert!(ron::from_str::<Pi2CmaConfig>("(sigma: 20, reuse: 0, adapt: false)").is_ok());
         assert!(ron::from_str::<Pi2CmaConfig>("(h: 3)").is_err());
         for bad in [

@@ -82,8 +82,10 @@ impl ShapeConfig {
         }
     }
 
-    /// Trials of one of its epochs: the exploration trials and the test, or for NAC the
-    /// exploration trials and the probes.
+    /// Trials of one of its epochs that learn the shape: the exploration trials and the
+    /// test, or for NAC the exploration trials and the probes (the schedule's
+    /// [`Schedule::trials_in_epoch`] in those epochs; goal-only epochs have
+    /// `explore_trials` and a test).
     pub fn trials_per_epoch(&self) -> usize {
         match self {
             ShapeConfig::Pi2(c) => c.trials + 1,
@@ -997,12 +999,13 @@ mod tests {
 
     /// PI²-CMA's mirrored pairs through the schedule: the second exploration of an epoch
     /// runs the first one's noise negated, a regenerated attempt of it draws new noise (a
-    /// safety check refused the mirror), and the pairs start again in the next epoch.
+    /// safety check refused the mirror), and a pair left open at the end of an epoch (its
+    /// mirror's reading rejected) is not closed in the next.
     #[test]
     fn mirrored_pairs_reach_the_plans_and_a_regenerated_mirror_is_new() {
         let cfg = ScheduleConfig {
             epochs: 2,
-            shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::default()),
+            shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs()),
             ..ScheduleConfig::default()
         };
         let mut s = Schedule::new(cfg, 4, 0).unwrap();
@@ -1027,7 +1030,9 @@ mod tests {
             ev.evaluate(&plan.shape()).unwrap();
             let outcome =
                 TrialOutcome { cost: ev.cost().clone(), reward: ev.pour().total_target(), poured_per_step: None };
-            s.report(Some(&outcome)).unwrap();
+            // epoch 0's last mirror is rejected: the epoch ends with its last pair open
+            let rejected = plan.epoch == 0 && plan.stage == Stage::Explore(5);
+            s.report(if rejected { None } else { Some(&outcome) }).unwrap();
         }
         for e in &per_epoch {
             assert_eq!(e.len(), 6);
@@ -1036,7 +1041,26 @@ mod tests {
             }
             assert_ne!(e[2], neg(&e[1]), "a pair does not straddle two pairs");
         }
-        assert_ne!(per_epoch[1][0], neg(&per_epoch[0][5]));
+        assert_ne!(per_epoch[1][0], neg(&per_epoch[0][4]), "an open pair does not span two epochs");
+    }
+
+    /// The count a configuration states is the count its schedule runs, for every learner.
+    #[test]
+    fn trials_per_epoch_is_what_the_schedule_plans() {
+        for shape in [
+            ShapeConfig::Pi2(Pi2Config::default()),
+            ShapeConfig::Nac(NacConfig::default()),
+            ShapeConfig::Power(PowerConfig { trials: 5, ..PowerConfig::default() }),
+            ShapeConfig::PiBB(PiBBConfig::default()),
+            ShapeConfig::PiBBCma(PiBBCmaConfig::default()),
+            ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs()),
+        ] {
+            let want = shape.trials_per_epoch();
+            let s = Schedule::new(ScheduleConfig { shape: shape.clone(), ..ScheduleConfig::default() }, 1, 0).unwrap();
+            assert_eq!(s.trials_in_epoch(), want, "{shape:?}");
+            let ran = run(ScheduleConfig { shape: shape.clone(), epochs: 1, ..ScheduleConfig::default() }, 1);
+            assert_eq!(ran.history().len(), want, "{shape:?}");
+        }
     }
 
     #[test]

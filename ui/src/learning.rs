@@ -770,6 +770,7 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
             "power" => (COLORS[3], Mark::Line),
             "pibb" => (COLORS[4], Mark::Line),
             learning::EFFICIENT => (COLORS[5], Mark::Line),
+            "pi2-cma, no mirroring" => (COLORS[5], Mark::Dashed),
             "pi2-cma, no adaptation" => (COLORS[2], Mark::Dashed),
             "pi2-cma, no reuse" => (COLORS[3], Mark::Dashed),
             "pi2-cma, no restart" => (COLORS[4], Mark::Dashed),
