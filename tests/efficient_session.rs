@@ -132,3 +132,27 @@ fn a_file_without_mirrored_explores_unmirrored_and_the_shipped_one_in_pairs() {
     assert_eq!(shipped.len(), 6);
     assert!(shipped.chunks(2).all(|p| negated(&p[0], &p[1])), "the shipped learner explores in pairs");
 }
+
+/// The view's "current goal" is where goal exploration stands: shown while goals are
+/// learned, gone once goal learning has ended, when every trial runs at the best goal
+/// (with the restart, the best test's) — the view does not show a goal no trial will try.
+#[test]
+fn the_current_goal_is_shown_only_while_goals_are_learned() {
+    let mut cfg = config();
+    cfg.schedule.goal_epochs = 1;
+    let mut h = Harness::new(Session::new(cfg).unwrap(), pourlab::session::sim::headless_operator());
+    h.feed(pourlab::session::protocol::Event::Operator(pourlab::session::protocol::OperatorEvent::Start)).unwrap();
+    assert!(h.run_until(|s| !s.trials().is_empty()));
+    let during = h.session.view().learner;
+    assert!(h.session.schedule().goal_learning_active());
+    assert_eq!(during.current_goal.as_deref(), h.session.schedule().vfa().map(|v| v.current()));
+    assert!(h.run_until(|s| s.schedule().epoch() >= 1));
+    h.run(usize::MAX);
+    assert_eq!(h.session.state(), State::Finished);
+    let after = h.session.view().learner;
+    assert!(!h.session.schedule().goal_learning_active());
+    assert_eq!(after.current_goal, None);
+    // the trials after goal learning ran at the goal the view calls best
+    let last = h.session.trials().last().unwrap();
+    assert_eq!(last.goal, after.best_goal);
+}

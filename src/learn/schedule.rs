@@ -722,6 +722,12 @@ impl Schedule {
         g
     }
 
+    /// Whether the goal is still being learned: goals are learned (VFA or CMA) and the
+    /// epoch is before `goal_epochs`; afterwards every trial runs at the best goal.
+    pub fn goal_learning_active(&self) -> bool {
+        self.goal_active()
+    }
+
     fn goal_active(&self) -> bool {
         (self.vfa.is_some() || self.goal_search.is_some()) && self.epoch < self.cfg.goal_epochs
     }
