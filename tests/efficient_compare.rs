@@ -1,9 +1,9 @@
 //! The README's "Fewer pours" figures, pinned: `pourlab experiment compare --runs 20
 //! --seed 1` for the paper's PI² and for the sample-efficient learner (PI²-CMA with
 //! mirrored sampling, its goal learning and restart) — final median test cost, trials to a
-//! test cost ≤ 0.1 and runs reaching it — against the goal (median ≤ 24, 20 of 20 runs):
-//! on seed 1 the efficient learner reaches it in 20 of 20 runs but its median is 24.5, half
-//! a trial over.
+//! test cost ≤ 0.1 and runs reaching it — against the goal (median ≤ 24, 20 of 20 runs),
+//! which the efficient learner meets on seed 1 (22.5, 20 of 20) and on one of the four
+//! held-out seeds.
 
 use pourlab::experiments::learning::{self, RunResult};
 use pourlab::experiments::summary;
@@ -27,31 +27,33 @@ fn figures(runs: &[RunResult]) -> (f64, Option<f64>, usize) {
 }
 
 #[test]
-fn pi2_cma_reaches_the_cost_in_every_run_and_misses_the_median_by_half_a_trial() {
+fn pi2_cma_meets_the_goal_on_seed_1() {
     let (paper_final, paper_reach, paper_runs) = figures(&method("pi2"));
     let efficient = method(learning::EFFICIENT);
     let (final_cost, reach, runs) = figures(&efficient);
     assert_eq!((format!("{paper_final:.3}"), paper_reach, paper_runs), ("0.086".into(), Some(36.0), 15));
-    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.018".into(), Some(24.5), 20));
-    // the goal's 20 of 20 is met; its median of at most 24 is not: 10 runs get there
-    // within 21 trials (3 epochs of 7), the 11th within 28
+    assert_eq!((format!("{final_cost:.3}"), reach, runs), ("0.026".into(), Some(22.5), 20));
+    // the goal: a median of at most 24 trials to a test cost ≤ 0.1 and 20 of 20 runs; 11
+    // runs get there within 24 trials
     let by_24 = efficient.iter().filter(|r| summary::trials_to_reach(r, 0.1).is_some_and(|t| t <= 24)).count();
-    assert_eq!(by_24, 10);
-    // within the papers' budget of 72 trials
-    assert!(efficient.iter().all(|r| r.trials.len() == 70));
+    assert_eq!(by_24, 11);
+    // within the papers' budget of 72 trials; sequential selection ends some epochs early
+    assert!(efficient.iter().all(|r| r.trials.len() <= 70));
+    assert_eq!(efficient.iter().map(|r| r.trials.len()).min(), Some(58));
 }
 
 #[test]
 fn the_ablations_are_what_the_readme_says() {
     let rows = [
-        ("pi2-cma, no mirroring", "0.040", Some(24.5), 16),
-        ("pi2-cma, no adaptation", "0.027", Some(28.0), 19),
-        ("pi2-cma, no reuse", "0.035", Some(28.0), 20),
+        ("pi2-cma, no mirroring", "0.040", Some(27.0), 16),
+        ("pi2-cma, no sequential selection", "0.018", Some(24.5), 20),
+        ("pi2-cma, no adaptation", "0.034", Some(24.0), 18),
+        ("pi2-cma, no reuse", "0.038", Some(26.5), 20),
         ("pi2-cma, no restart", "0.033", Some(28.0), 19),
-        ("pi2-cma, the papers' goal learning", "0.017", Some(21.0), 15),
+        ("pi2-cma, the papers' goal learning", "0.031", Some(24.0), 14),
         ("pi2 with pi2-cma's goal learning and restart", "0.043", Some(32.0), 19),
         ("pibb-cma", "0.039", Some(40.0), 15),
-        ("pi2-cma, goal by cma", "0.030", Some(42.0), 13),
+        ("pi2-cma, goal by cma", "0.030", Some(43.0), 12),
     ];
     for (name, final_cost, reach, runs) in rows {
         let (f, m, n) = figures(&method(name));
@@ -64,9 +66,9 @@ fn the_ablations_are_what_the_readme_says() {
 type SeedFigures = ((f64, f64, f64), (Option<f64>, usize));
 
 /// The README's held-out table (`cargo run --release --example learner_seeds`): on seeds
-/// 2–5 the efficient learner needs fewer trials to 0.1 than PI², gets there in all 20 runs
-/// (PI²: 15 or 16), and ends lower (median and q3) on every seed; its median trials (28,
-/// 28, 31.5, 28) miss the goal's 24.
+/// 2–5 the efficient learner needs fewer trials to 0.1 than PI², gets there in more runs
+/// (20, 20, 20, 18 against 15 or 16), and ends lower (median and q3) on every seed; the
+/// goal (≤ 24 and 20 of 20) is met on seed 2 only.
 #[test]
 fn held_out_seeds_are_what_the_readme_says() {
     // every learner and seed run once: the final quartiles and the trials to 0.1 of each
@@ -82,7 +84,7 @@ fn held_out_seeds_are_what_the_readme_says() {
     };
     let (cma, paper) = (per_seed(learning::EFFICIENT), per_seed("pi2"));
     let reach = |v: &[SeedFigures]| v.iter().map(|x| x.1).collect::<Vec<_>>();
-    assert_eq!(reach(&cma), [(Some(28.0), 20), (Some(28.0), 20), (Some(31.5), 20), (Some(28.0), 20)]);
+    assert_eq!(reach(&cma), [(Some(24.0), 20), (Some(26.0), 20), (Some(33.0), 20), (Some(28.0), 18)]);
     assert_eq!(reach(&paper), [(Some(36.0), 15), (Some(32.0), 16), (Some(36.0), 15), (Some(48.0), 15)]);
     for (i, ((c, (cm, cn)), (p, (pm, pn)))) in cma.iter().zip(&paper).enumerate() {
         assert!(c.1 < p.1 && c.2 < p.2, "seed {}: PI²-CMA {c:?} vs PI² {p:?}", i + 2);
@@ -90,48 +92,52 @@ fn held_out_seeds_are_what_the_readme_says() {
     }
 }
 
-/// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): the
-/// efficient learner's last test within a third of the paper's 72 trials is after 21 trials
-/// (epoch 3 of 7 trials); its median there is within the scale's ±10 g of the paper's
-/// final one, but its runs are spread three times as far (mean |cost| 15 g against 5 g) —
-/// the goal of a third of the trials is not met. After 28 trials the spread is 6 g.
+/// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): per
+/// run, the efficient learner's last test within a third of the paper's 72 trials (the
+/// epochs are 7 trials or, ended early by sequential selection, fewer); over the runs its
+/// median (1 g) is within the scale's ±10 g of the paper's final one (−2 g) but above it,
+/// and its runs are spread three times as far — the goal of a third of the trials is not
+/// met.
 #[test]
 fn the_robot_goal_is_missed_as_the_readme_says() {
     use pourlab::experiments::robot::{self, is_gap};
-    let per_epoch = |panel: &robot::RobotPanel| -> Vec<(f64, f64)> {
-        let mut tests: Vec<Vec<f64>> = Vec::new();
-        for r in 0..RUNS {
-            let run = robot::run_panel(panel, SEED.wrapping_mul(7919).wrapping_add(r)).unwrap();
-            let t: Vec<Option<f64>> = run
-                .trials
-                .iter()
-                .filter(|t| t.stage.map(|s| s.kind()) == Some("test"))
-                .map(|t| if is_gap(t) { None } else { t.cost_g })
-                .collect();
-            for (e, c) in t.iter().enumerate() {
-                if tests.len() <= e {
-                    tests.push(Vec::new());
-                }
-                tests[e].extend(c);
-            }
-        }
-        tests
-            .iter()
-            .map(|c| (summary::quartiles(c).1, c.iter().map(|v| v.abs()).sum::<f64>() / c.len() as f64))
+    // per run: (trials used up to the test, its cost) of every test read
+    let tests = |panel: &robot::RobotPanel| -> Vec<Vec<(usize, f64)>> {
+        (0..RUNS)
+            .map(|r| {
+                let run = robot::run_panel(panel, SEED.wrapping_mul(7919).wrapping_add(r)).unwrap();
+                run.trials
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, t)| t.stage.map(|s| s.kind()) == Some("test") && !is_gap(t))
+                    .filter_map(|(i, t)| t.cost_g.map(|c| (i + 1, c)))
+                    .collect()
+            })
             .collect()
+    };
+    let median_and_spread = |c: &[f64]| {
+        (summary::quartiles(c).1.round(), (c.iter().map(|v| v.abs()).sum::<f64>() / c.len() as f64).round())
+    };
+    let last_within = |runs: &[Vec<(usize, f64)>], trials: usize| -> Vec<f64> {
+        runs.iter().filter_map(|r| r.iter().rev().find(|(t, _)| *t <= trials).map(|(_, c)| *c)).collect()
     };
     let panels = robot::fig7_efficient();
     let b = &panels[1].stages[0].schedule;
-    assert_eq!((b.epochs, b.shape.trials_per_epoch()), (10, 7), "B: 10 epochs of 7 trials");
-    let (paper, cma) = (per_epoch(&panels[0]), per_epoch(&panels[1]));
-    let r = |v: f64| v.round();
-    assert_eq!((r(paper[8].0), r(paper[8].1)), (-2.0, 5.0), "the paper's learner at the end");
-    assert_eq!((r(cma[1].0), r(cma[1].1)), (6.0, 24.0), "PI²-CMA after 14 trials");
-    assert_eq!((r(cma[2].0), r(cma[2].1)), (-1.0, 15.0), "PI²-CMA after 21 trials");
-    assert_eq!((r(cma[3].0), r(cma[3].1)), (5.0, 6.0), "PI²-CMA after 28 trials");
-    assert_eq!((r(cma[9].0), r(cma[9].1)), (1.0, 4.0), "PI²-CMA at the end (70 trials)");
-    assert!((cma[2].0 - paper[8].0).abs() <= 10.0, "medians within the scale's noise");
-    assert!(cma[2].1 > 2.0 * paper[8].1, "but the runs are spread far wider");
+    assert_eq!((b.epochs, b.shape.trials_per_epoch()), (10, 7), "B: 10 epochs of at most 7 trials");
+    let (paper, cma) = (tests(&panels[0]), tests(&panels[1]));
+    let paper_final = last_within(&paper, 72);
+    assert_eq!(median_and_spread(&paper_final), (-2.0, 5.0), "the paper's learner at the end");
+    let third = last_within(&cma, 24);
+    assert_eq!(third.len(), 20, "every run has a test read within 24 trials");
+    assert_eq!(median_and_spread(&third), (1.0, 16.0), "PI²-CMA within 24 trials");
+    assert_eq!(median_and_spread(&last_within(&cma, 36)), (2.0, 6.0), "PI²-CMA within 36 trials");
+    assert_eq!(median_and_spread(&last_within(&cma, 72)), (-1.0, 6.0), "PI²-CMA at the end");
+    assert_eq!(median_and_spread(&last_within(&cma, 28)), (4.0, 6.0), "PI²-CMA within 28 trials");
+    assert!(
+        (median_and_spread(&third).0 - median_and_spread(&paper_final).0).abs() <= 10.0,
+        "medians within the scale's noise"
+    );
+    assert!(median_and_spread(&third).1 > 2.0 * median_and_spread(&paper_final).1, "but three times the spread");
 }
 
 /// The README's "what makes the difference" (`cargo run --release --example learner_seeds
@@ -154,15 +160,16 @@ fn the_twenty_seed_study_is_what_the_readme_says() {
     };
     let rows = [
         ("pi2", 302, "42.0", "0.079"),
-        (learning::EFFICIENT, 382, "26.1", "0.023"),
-        ("pi2-cma, no mirroring", 361, "30.1", "0.027"),
-        ("pi2-cma, no adaptation", 378, "25.6", "0.032"),
-        ("pi2-cma, no reuse", 382, "27.1", "0.046"),
+        (learning::EFFICIENT, 382, "25.3", "0.025"),
+        ("pi2-cma, no mirroring", 354, "28.5", "0.030"),
+        ("pi2-cma, no sequential selection", 382, "26.1", "0.023"),
+        ("pi2-cma, no adaptation", 364, "25.2", "0.031"),
+        ("pi2-cma, no reuse", 380, "25.7", "0.046"),
         ("pi2-cma, no restart", 364, "26.6", "0.038"),
-        ("pi2-cma, the papers' goal learning", 334, "30.8", "0.024"),
+        ("pi2-cma, the papers' goal learning", 335, "28.2", "0.025"),
         ("pi2 with pi2-cma's goal learning and restart", 333, "37.8", "0.062"),
         ("pibb-cma", 275, "53.8", "0.041"),
-        ("pi2-cma, goal by cma", 315, "35.2", "0.024"),
+        ("pi2-cma, goal by cma", 305, "34.0", "0.031"),
     ];
     for (name, reached, trials, finals) in rows {
         assert_eq!(pooled(name), (reached, trials.to_string(), finals.to_string()), "{name}");

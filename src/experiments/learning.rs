@@ -162,8 +162,8 @@ pub fn efficient_vfa() -> VfaConfig {
 
 /// `base` made the sample-efficient learner: PI²-CMA (see [`crate::learn::pi2_cma`]) with
 /// [`Pi2CmaConfig::mirrored_pairs`] (6 mirrored explorations per epoch), goals by the VFA
-/// of [`efficient_vfa`] for 7 epochs instead of 6, and
-/// [`RestartFromBest::WeightsAndFinalGoal`]. The trial budget stays `base`'s when every
+/// of [`efficient_vfa`] for 7 epochs instead of 6, [`RestartFromBest::WeightsAndFinalGoal`]
+/// and sequential selection ([`SEQUENTIAL_RATIO`]). The trial budget stays `base`'s when every
 /// epoch of `base` learns a shape (Combined, ShapeOnly, Redundant: the modes without
 /// goal-only epochs): the epochs become the most whose trials fit in `base`'s, at least 1
 /// (the papers' 9 epochs of 8 trials = 72 become 10 of 7 = 70). The VFA and σ parameters
@@ -179,9 +179,16 @@ pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
         goal_epochs: 7,
         vfa: efficient_vfa(),
         restart: RestartFromBest::WeightsAndFinalGoal,
+        sequential_ratio: SEQUENTIAL_RATIO,
         ..base
     }
 }
+
+/// The sample-efficient learner's sequential selection
+/// ([`ScheduleConfig::sequential_ratio`]): an epoch's exploration ends after a mirrored
+/// pair whose cheaper rollout cost less than 0.4 × the best test's; chosen on the tuning
+/// seeds from 0.2–1.0 (README, "Fewer pours").
+pub const SEQUENTIAL_RATIO: f64 = 0.4;
 
 /// The sample-efficient learner on the combined task ([`efficient`] of the default).
 pub fn efficient_combined() -> ScheduleConfig {
@@ -189,9 +196,11 @@ pub fn efficient_combined() -> ScheduleConfig {
 }
 
 /// `compare`'s learners: the four of [`compare_methods`], then PI²-CMA and its ablations
-/// (mirroring off, noise adaptation off, reuse off, restart off, the papers' goal learning
-/// instead of its own), the paper's PI² with PI²-CMA's goal learning and restart, PI^BB-CMA
-/// (the black-box learner with a full covariance) and PI²-CMA with the goal learned by CMA
+/// (mirroring off, sequential selection off, noise adaptation off, reuse off, restart and
+/// with it sequential selection off, the papers' goal learning instead of its own), the
+/// paper's PI² with PI²-CMA's goal learning and restart, PI^BB-CMA (the black-box learner
+/// with a full covariance, the same goal learning and restart) and PI²-CMA with the goal
+/// learned by CMA
 /// instead of VFA; same seeds, every row but NAC's (6 epochs of 7 explorations and 10
 /// probes, 102 trials) within the papers' 72 trials.
 pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
@@ -200,11 +209,12 @@ pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
         f(&mut c);
         ScheduleConfig { shape: ShapeConfig::Pi2Cma(c), ..efficient_combined() }
     };
-    // another shape learner with the efficient learner's goal learning and restart, its
-    // epochs set to the papers' budget of trials
+    // another shape learner with the efficient learner's goal learning and restart (not its
+    // sequential selection), its epochs set to the papers' budget of trials
     let with_shape = |shape: ShapeConfig| {
         let budget = ScheduleConfig::default().epochs * ScheduleConfig::default().shape.trials_per_epoch();
-        ScheduleConfig { epochs: (budget / shape.trials_per_epoch()).max(1), shape, ..efficient_combined() }
+        let epochs = (budget / shape.trials_per_epoch()).max(1);
+        ScheduleConfig { epochs, shape, sequential_ratio: 0.0, ..efficient_combined() }
     };
     let trials = Pi2CmaConfig::mirrored_pairs().trials;
     let goal_cma =
@@ -213,9 +223,15 @@ pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     let mut methods = compare_methods();
     methods.push((EFFICIENT, efficient_combined()));
     methods.push(("pi2-cma, no mirroring", pi2_cma(|c| c.mirrored = false)));
+    methods
+        .push(("pi2-cma, no sequential selection", ScheduleConfig { sequential_ratio: 0.0, ..efficient_combined() }));
     methods.push(("pi2-cma, no adaptation", pi2_cma(|c| c.adapt = false)));
     methods.push(("pi2-cma, no reuse", pi2_cma(|c| c.reuse = 0)));
-    methods.push(("pi2-cma, no restart", ScheduleConfig { restart: RestartFromBest::Off, ..efficient_combined() }));
+    // sequential selection compares with the best test, which only the restart keeps
+    methods.push((
+        "pi2-cma, no restart",
+        ScheduleConfig { restart: RestartFromBest::Off, sequential_ratio: 0.0, ..efficient_combined() },
+    ));
     methods.push((
         "pi2-cma, the papers' goal learning",
         ScheduleConfig { vfa: papers.vfa.clone(), goal_epochs: papers.goal_epochs, ..efficient_combined() },

@@ -180,6 +180,18 @@ pub struct ScheduleConfig {
     /// Restart from the best test (default off, as the papers): see [`RestartFromBest`].
     #[serde(skip_serializing_if = "super::is_default")]
     pub restart: RestartFromBest,
+    /// Sequential selection, in [0, 1] (default 0 = off; needs the restart on): after
+    /// every complete pair of explorations (an even number of them in the epoch) whose
+    /// cheaper rollout cost less than `sequential_ratio` × the best test's cost, the
+    /// exploration stage ends and the update and test follow at once. As in Brockhoff et
+    /// al. 2010 ("Mirrored sampling and sequential selection for evolution strategies",
+    /// PPSN XI), where an iteration ends as soon as an offspring beats its parent; here the
+    /// parent is the best test and "beats" is "costs less than this fraction of it", so a
+    /// lucky reading within the noise does not end it. A best test that cost 0 or less
+    /// never ends an epoch early. Epochs so shortened leave trials of the run unused: the
+    /// run still ends after `epochs` epochs.
+    #[serde(skip_serializing_if = "super::is_default")]
+    pub sequential_ratio: f64,
 }
 
 /// Whether an epoch whose test is worse than the best test so far hands the next epoch
@@ -237,6 +249,7 @@ impl Default for ScheduleConfig {
             initial_weights: [vec![0.0; l], vec![0.0; l], vec![0.0; l]],
             goal_learning: GoalLearning::Vfa,
             restart: RestartFromBest::Off,
+            sequential_ratio: 0.0,
         }
     }
 }
@@ -589,6 +602,20 @@ impl Schedule {
                 }));
             }
         };
+        crate::error::in_range(
+            "sequential_ratio",
+            cfg.sequential_ratio,
+            0.0,
+            1.0,
+            "in [0, 1] (0 = off): the fraction of the best test's cost a pair must beat",
+        )?;
+        if cfg.sequential_ratio > 0.0 && cfg.restart == RestartFromBest::Off {
+            return Err(ScheduleError::Param(ParamError {
+                name: "sequential_ratio",
+                value: cfg.sequential_ratio,
+                expected: "0 unless restart is on (sequential selection compares with the best test, which only the restart keeps)",
+            }));
+        }
         if cfg.restart != RestartFromBest::Off && matches!(cfg.shape, ShapeConfig::Nac(_)) {
             return Err(ScheduleError::Param(ParamError {
                 name: "restart",
@@ -885,6 +912,9 @@ impl Schedule {
                     }
                 }
                 self.explored += 1;
+                if self.beats_the_best_test() {
+                    self.explored = layout.explore;
+                }
                 if self.explored == layout.explore
                     && self.goal_active()
                     && let Some(search) = &mut self.goal_search
@@ -959,6 +989,19 @@ impl Schedule {
             _ => self.best_test = Some(BestTest { cost, goal: plan.goal, weights: plan.weights.clone() }),
         }
         Ok(self.best_test.as_ref().map(|b| b.goal))
+    }
+
+    /// Sequential selection ([`ScheduleConfig::sequential_ratio`]): whether the pair of
+    /// explorations just completed ends the exploration stage.
+    fn beats_the_best_test(&self) -> bool {
+        let (ratio, layout) = (self.cfg.sequential_ratio, self.layout());
+        if ratio <= 0.0 || !self.shape_active() || !self.explored.is_multiple_of(2) || self.explored >= layout.explore {
+            return false;
+        }
+        let Some(best) = self.best_test.as_ref().filter(|b| b.cost > 0.0) else { return false };
+        // the last two trials are the pair: explorations of this epoch (explored ≥ 2)
+        let pair = self.history.iter().rev().take(2).filter_map(|r| r.cost).fold(f64::INFINITY, f64::min);
+        pair < ratio * best.cost
     }
 
     fn finish_epoch(&mut self, test: Option<f64>, rep: &mut Reported) {
@@ -1048,6 +1091,50 @@ mod tests {
             assert_ne!(e[2], neg(&e[1]), "a pair does not straddle two pairs");
         }
         assert_ne!(per_epoch[1][0], neg(&per_epoch[0][4]), "an open pair does not span two epochs");
+    }
+
+    /// Sequential selection by hand: after a full first epoch whose test cost 1.0, a pair
+    /// whose cheaper rollout costs 0.3 (< 0.4 × 1.0) ends epoch 1's exploration after 2
+    /// trials; in epoch 2 (best test 0.8) a pair at 0.5 does not (0.5 ≥ 0.32), nor does
+    /// any pair when the ratio is 0; a ratio without the restart is refused.
+    #[test]
+    fn a_pair_far_below_the_best_test_ends_the_exploration() {
+        let cfg = |ratio: f64| ScheduleConfig {
+            shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs()),
+            restart: RestartFromBest::WeightsAndFinalGoal,
+            sequential_ratio: ratio,
+            epochs: 3,
+            ..ScheduleConfig::default()
+        };
+        let steps = ScheduleConfig::default().task.dmp.steps;
+        let outcome =
+            |c: f64| TrialOutcome::new(CostTrace { per_step: vec![c / steps as f64; steps], terminal: 0.0 }, 1.0);
+        let run = |ratio: f64| {
+            let mut s = Schedule::new(cfg(ratio), 2, 0).unwrap();
+            let mut kinds = Vec::new();
+            while let Some(plan) = s.plan() {
+                let plan = plan.clone();
+                let cost = match (plan.epoch, plan.stage) {
+                    (0, _) => 1.0,
+                    (1, Stage::Explore(1)) => 0.3,
+                    (1, Stage::Test) => 0.8,
+                    (1, _) => 0.9,
+                    (2, Stage::Explore(0)) => 0.5,
+                    _ => 0.9,
+                };
+                kinds.push((plan.epoch, plan.stage.kind()));
+                s.report(Some(&outcome(cost))).unwrap();
+            }
+            let per_epoch = |e: usize| kinds.iter().filter(|k| k.0 == e && k.1 == "explore").count();
+            [per_epoch(0), per_epoch(1), per_epoch(2)]
+        };
+        assert_eq!(run(0.4), [6, 2, 6]);
+        assert_eq!(run(0.0), [6, 6, 6]);
+        assert_eq!(run(0.2), [6, 6, 6], "0.3 is not below 0.2 × 1.0");
+        let no_restart = ScheduleConfig { restart: RestartFromBest::Off, ..cfg(0.4) };
+        let Err(e) = Schedule::new(no_restart, 1, 0) else { panic!("sequential selection needs the restart") };
+        assert!(e.to_string().contains("sequential_ratio"), "{e}");
+        assert!(Schedule::new(cfg(1.5), 1, 0).is_err());
     }
 
     /// The count a configuration states is the count its schedule runs, for every learner.
