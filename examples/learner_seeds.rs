@@ -1,6 +1,7 @@
 //! Are the sample-efficient learner's parameters tuned to seed 1? Runs the combined task
 //! (goal y, z by VFA + shape φ, the `experiment compare` set-up) with the paper's PI²
-//! (σ 30, γ 10), the sample-efficient learner (PI²-CMA with its goal learning and restart)
+//! (σ 30, γ 10), the sample-efficient learner (mirrored PI²-CMA with its goal learning, restart and
+//! sequential selection)
 //! and the paper's PI² with that goal learning and restart under seeds 1–5, 20 runs each
 //! (seed 1 is among the seeds the parameters were chosen on, `examples/learner_search.rs`;
 //! 2–5 are held out), and prints per learner

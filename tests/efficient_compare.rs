@@ -1,6 +1,6 @@
 //! The README's "Fewer pours" figures, pinned: `pourlab experiment compare --runs 20
 //! --seed 1` for the paper's PI² and for the sample-efficient learner (PI²-CMA with
-//! mirrored sampling, its goal learning and restart) — final median test cost, trials to a
+//! mirrored sampling, its goal learning, restart and sequential selection) — final median test cost, trials to a
 //! test cost ≤ 0.1 and runs reaching it — against the goal (median ≤ 24, 20 of 20 runs),
 //! which the efficient learner meets on seed 1 (22.5, 20 of 20) and on one of the four
 //! held-out seeds.
@@ -95,7 +95,7 @@ fn held_out_seeds_are_what_the_readme_says() {
 /// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): per
 /// run, the efficient learner's last test within a third of the paper's 72 trials (the
 /// epochs are 7 trials or, ended early by sequential selection, fewer); over the runs its
-/// median (1 g) is within the scale's ±10 g of the paper's final one (−2 g) but above it,
+/// median (5 g) is within the scale's ±10 g of the paper's final one (−2 g) but above it,
 /// and its runs are spread three times as far — the goal of a third of the trials is not
 /// met.
 #[test]
@@ -129,10 +129,10 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     assert_eq!(median_and_spread(&paper_final), (-2.0, 5.0), "the paper's learner at the end");
     let third = last_within(&cma, 24);
     assert_eq!(third.len(), 20, "every run has a test read within 24 trials");
-    assert_eq!(median_and_spread(&third), (1.0, 16.0), "PI²-CMA within 24 trials");
-    assert_eq!(median_and_spread(&last_within(&cma, 36)), (2.0, 6.0), "PI²-CMA within 36 trials");
-    assert_eq!(median_and_spread(&last_within(&cma, 72)), (-1.0, 6.0), "PI²-CMA at the end");
-    assert_eq!(median_and_spread(&last_within(&cma, 28)), (4.0, 6.0), "PI²-CMA within 28 trials");
+    assert_eq!(median_and_spread(&third), (5.0, 15.0), "PI²-CMA within 24 trials");
+    assert_eq!(median_and_spread(&last_within(&cma, 36)), (0.0, 4.0), "PI²-CMA within 36 trials");
+    assert_eq!(median_and_spread(&last_within(&cma, 72)), (0.0, 5.0), "PI²-CMA at the end");
+    assert_eq!(median_and_spread(&last_within(&cma, 28)), (6.0, 7.0), "PI²-CMA within 28 trials");
     assert!(
         (median_and_spread(&third).0 - median_and_spread(&paper_final).0).abs() <= 10.0,
         "medians within the scale's noise"

@@ -73,6 +73,17 @@ fn a_pi2_cma_session_learns_with_pi2_cma_and_resumes_bit_exactly() {
         matches!(t.stage, Some(Stage::Explore(k)) if k % 2 == 1) && t.tilt_attempts.len() > 1
     };
     assert!(full.session.trials().iter().any(|t| refused_mirror(&t)), "a refused mirror was drawn again");
+    // sequential selection ended an epoch's exploration early: the resumes and the
+    // replay below make the same decision again
+    let explorations_of = |e: usize| {
+        full.session.trials().iter().filter(|t| t.epoch == e && matches!(t.stage, Some(Stage::Explore(_)))).count()
+    };
+    assert!(
+        (0..2).any(|e| explorations_of(e) < 6),
+        "an epoch ended early: {} and {}",
+        explorations_of(0),
+        explorations_of(1)
+    );
     // another learner, the same seed: another session
     let mut paper = config();
     paper.schedule.shape = ron::from_str::<SessionConfig>(PAPER).unwrap().schedule.shape;

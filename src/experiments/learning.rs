@@ -185,9 +185,9 @@ pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
 }
 
 /// The sample-efficient learner's sequential selection
-/// ([`ScheduleConfig::sequential_ratio`]): an epoch's exploration ends after a mirrored
-/// pair whose cheaper rollout cost less than 0.4 × the best test's; chosen on the tuning
-/// seeds from 0.2–1.0 (README, "Fewer pours").
+/// ([`ScheduleConfig::sequential_ratio`]): an epoch's exploration ends after a pair of
+/// observed explorations (in PI²-CMA a mirrored pair) whose cheaper rollout cost less than
+/// 0.4 × the best test's; chosen on the tuning seeds from 0.2–1.0 (README, "Fewer pours").
 pub const SEQUENTIAL_RATIO: f64 = 0.4;
 
 /// The sample-efficient learner on the combined task ([`efficient`] of the default).

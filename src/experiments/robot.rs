@@ -125,8 +125,8 @@ pub fn fig7() -> Vec<RobotPanel> {
 
 /// Fig. 7's set-up with the sample-efficient learner: A the paper's learner as fig7 A
 /// (PI², σ_P = 30, γ_P = 5), B the sample-efficient learner of [`super::learning::efficient`]
-/// (PI²-CMA, its goal learning and restart; chosen in the pouring model,
-/// not on the robot) on the same session seeds — the same scale, noise, false readings
+/// (mirrored PI²-CMA, its goal learning, restart and sequential selection; chosen in the
+/// pouring model, not on the robot) on the same session seeds — the same scale, noise, false readings
 /// and gaps.
 pub fn fig7_efficient() -> Vec<RobotPanel> {
     let mut b = robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9);
@@ -138,7 +138,12 @@ pub fn fig7_efficient() -> Vec<RobotPanel> {
             stages: vec![robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9)],
             chain: false,
         },
-        RobotPanel { panel: "B", label: "PI²-CMA (its goal learning, restart)".into(), stages: vec![b], chain: false },
+        RobotPanel {
+            panel: "B",
+            label: "PI²-CMA (mirrored; its goal learning, restart, sequential selection)".into(),
+            stages: vec![b],
+            chain: false,
+        },
     ]
 }
 

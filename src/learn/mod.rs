@@ -154,7 +154,8 @@ pub struct EpochLayout {
 /// One shape learner for the weights of one DMP.
 ///
 /// The protocol of an epoch: `explore` + `observe_explore` for each of the
-/// `layout().explore` trials; then `end_exploration` (PI²: the update; NAC: the natural
+/// `layout().explore` trials (or fewer, when the schedule's sequential selection ends the
+/// exploration early); then `end_exploration` (PI²: the update; NAC: the natural
 /// gradient); then, if `layout().probe > 0`, `probe_weights(d)` + `observe_probe` for each
 /// probing trial and `end_probing`; then `end_epoch` (annealing). A trial whose outcome
 /// is missing (a rejected reading) is observed as `None` and is left out of the update.

@@ -1,8 +1,9 @@
 //! The combined goal + shape learning procedure (RAS §2.4.3, Fig. 3) as a trial-by-trial
 //! state machine.
 //!
-//! An epoch is `K` exploration trials, then (PI², PoWER, PI^BB) the shape update and one
-//! noise-free test trial, or (NAC) the natural gradient and `D` learning-rate probing
+//! An epoch is `K` exploration trials (fewer when sequential selection,
+//! [`ScheduleConfig::sequential_ratio`], ends them early), then (PI², PoWER, PI^BB) the
+//! shape update and one noise-free test trial, or (NAC) the natural gradient and `D` learning-rate probing
 //! trials whose best stands as the test. In every exploration trial the goal comes from
 //! the VFA learner (updated after each trial) and the weights carry exploration noise;
 //! goal learning stops after `goal_epochs`, after which the goal stays at the best one.
@@ -142,7 +143,8 @@ pub enum GoalLearning {
     /// primitives for robust manipulation", IEEE T-RO 28(6): the goal's update uses the
     /// cost-to-go from the start, i.e. the total cost), with covariance
     /// adaptation and reuse ([`PiBBCma`], σ in metres, σ_max at most the workspace's
-    /// extent; `trials` must equal the epoch's exploration trials). Modes with a 2-D goal
+    /// extent; `trials` must equal the epoch's exploration trials, which sequential selection
+    /// can cut short: the update then uses the samples it has). Modes with a 2-D goal
     /// only. A sample clamped into the workspace is kept as the clamped goal, with the
     /// Gaussian's density there (an approximation once samples are clamped and reused).
     Cma(PiBBCmaConfig),
@@ -180,16 +182,20 @@ pub struct ScheduleConfig {
     /// Restart from the best test (default off, as the papers): see [`RestartFromBest`].
     #[serde(skip_serializing_if = "super::is_default")]
     pub restart: RestartFromBest,
-    /// Sequential selection, in [0, 1] (default 0 = off; needs the restart on): after
-    /// every complete pair of explorations (an even number of them in the epoch) whose
-    /// cheaper rollout cost less than `sequential_ratio` × the best test's cost, the
-    /// exploration stage ends and the update and test follow at once. As in Brockhoff et
-    /// al. 2010 ("Mirrored sampling and sequential selection for evolution strategies",
-    /// PPSN XI), where an iteration ends as soon as an offspring beats its parent; here the
-    /// parent is the best test and "beats" is "costs less than this fraction of it", so a
-    /// lucky reading within the noise does not end it. A best test that cost 0 or less
-    /// never ends an epoch early. Epochs so shortened leave trials of the run unused: the
-    /// run still ends after `epochs` epochs.
+    /// Sequential selection, in [0, 1] (default 0 = off; needs the restart on and a shape
+    /// learner, so not [`Mode::GoalOnly`]): whenever an observed exploration closes a pair
+    /// (the epoch's observed explorations are then even in number, as PI²-CMA's mirrored
+    /// pairs are counted) and the pair's cheaper rollout cost less than `sequential_ratio`
+    /// × the best test's cost, the exploration stage ends and the update and test follow
+    /// at once. As in Brockhoff et al. 2010 ("Mirrored sampling and sequential selection
+    /// for evolution strategies", PPSN XI), where an iteration ends as soon as an offspring
+    /// beats its parent; here the parent is the best test and "beats" is "costs less than
+    /// this fraction of it". In the pouring model that is far below; on the robot, with a
+    /// best test of a few grams and the scale's ±10 g, the threshold lies within the
+    /// reading noise, so a lucky reading can end an epoch, and a best test of 0 g or less
+    /// never lets one end early. In [`Mode::GoalThenShape`] it acts in the shape epochs.
+    /// Epochs so shortened leave trials of the run unused: the run still ends after
+    /// `epochs` epochs.
     #[serde(skip_serializing_if = "super::is_default")]
     pub sequential_ratio: f64,
 }
@@ -609,6 +615,13 @@ impl Schedule {
             1.0,
             "in [0, 1] (0 = off): the fraction of the best test's cost a pair must beat",
         )?;
+        if cfg.sequential_ratio > 0.0 && cfg.mode == Mode::GoalOnly {
+            return Err(ScheduleError::Param(ParamError {
+                name: "sequential_ratio",
+                value: cfg.sequential_ratio,
+                expected: "0 in mode GoalOnly (no shape learner: no pair of explorations to end an epoch on)",
+            }));
+        }
         if cfg.sequential_ratio > 0.0 && cfg.restart == RestartFromBest::Off {
             return Err(ScheduleError::Param(ParamError {
                 name: "sequential_ratio",
@@ -771,10 +784,14 @@ impl Schedule {
         }
     }
 
-    /// Trials in the current epoch (exploration, probes, test).
+    /// Trials in the current epoch (exploration, probes, test): the layout's, or once
+    /// sequential selection has ended the exploration early, the explorations it ran and
+    /// the rest.
     pub fn trials_in_epoch(&self) -> usize {
         let l = self.layout();
-        l.explore + l.probe + usize::from(l.test)
+        let ran = self.history.iter().filter(|r| r.epoch == self.epoch && matches!(r.stage, Stage::Explore(_))).count();
+        let explore = if self.explored >= l.explore { ran.min(l.explore) } else { l.explore };
+        explore + l.probe + usize::from(l.test)
     }
 
     /// The next trial to run (the same plan until it is reported), or `None` when done.
@@ -991,16 +1008,29 @@ impl Schedule {
         Ok(self.best_test.as_ref().map(|b| b.goal))
     }
 
-    /// Sequential selection ([`ScheduleConfig::sequential_ratio`]): whether the pair of
-    /// explorations just completed ends the exploration stage.
+    /// Sequential selection ([`ScheduleConfig::sequential_ratio`]): whether the exploration
+    /// just reported closed a pair that ends the exploration stage. Pairs are counted over
+    /// the epoch's observed explorations, as PI²-CMA's mirrored pairs are: a rejected
+    /// reading neither opens nor closes one.
     fn beats_the_best_test(&self) -> bool {
-        let (ratio, layout) = (self.cfg.sequential_ratio, self.layout());
-        if ratio <= 0.0 || !self.shape_active() || !self.explored.is_multiple_of(2) || self.explored >= layout.explore {
+        let ratio = self.cfg.sequential_ratio;
+        if ratio <= 0.0 || !self.shape_active() || self.explored >= self.layout().explore {
             return false;
         }
         let Some(best) = self.best_test.as_ref().filter(|b| b.cost > 0.0) else { return false };
-        // the last two trials are the pair: explorations of this epoch (explored ≥ 2)
-        let pair = self.history.iter().rev().take(2).filter_map(|r| r.cost).fold(f64::INFINITY, f64::min);
+        if self.history.last().is_none_or(|r| r.cost.is_none()) {
+            return false;
+        }
+        let observed: Vec<f64> = self
+            .history
+            .iter()
+            .filter(|r| r.epoch == self.epoch && matches!(r.stage, Stage::Explore(_)))
+            .filter_map(|r| r.cost)
+            .collect();
+        if observed.is_empty() || !observed.len().is_multiple_of(2) {
+            return false;
+        }
+        let pair = observed[observed.len() - 2..].iter().copied().fold(f64::INFINITY, f64::min);
         pair < ratio * best.cost
     }
 
@@ -1093,17 +1123,19 @@ mod tests {
         assert_ne!(per_epoch[1][0], neg(&per_epoch[0][4]), "an open pair does not span two epochs");
     }
 
-    /// Sequential selection by hand: after a full first epoch whose test cost 1.0, a pair
-    /// whose cheaper rollout costs 0.3 (< 0.4 × 1.0) ends epoch 1's exploration after 2
-    /// trials; in epoch 2 (best test 0.8) a pair at 0.5 does not (0.5 ≥ 0.32), nor does
-    /// any pair when the ratio is 0; a ratio without the restart is refused.
+    /// Sequential selection by hand (best test 1.0 after a full first epoch): in epoch 1
+    /// the first reading is rejected, so 0.3 and 0.9 are the first pair and it ends the
+    /// exploration after 3 trials (0.3 < 0.4 × 1.0); in epoch 2 (best 0.8) a cheap first
+    /// rollout (0.1) waits for its mirror, then the pair ends it after 2; in epoch 3 a pair
+    /// at 0.5 (≥ 0.32) does not. Off, nothing ends early; a ratio without the restart or
+    /// in goal-only learning is refused.
     #[test]
     fn a_pair_far_below_the_best_test_ends_the_exploration() {
         let cfg = |ratio: f64| ScheduleConfig {
             shape: ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs()),
             restart: RestartFromBest::WeightsAndFinalGoal,
             sequential_ratio: ratio,
-            epochs: 3,
+            epochs: 4,
             ..ScheduleConfig::default()
         };
         let steps = ScheduleConfig::default().task.dmp.steps;
@@ -1111,29 +1143,33 @@ mod tests {
             |c: f64| TrialOutcome::new(CostTrace { per_step: vec![c / steps as f64; steps], terminal: 0.0 }, 1.0);
         let run = |ratio: f64| {
             let mut s = Schedule::new(cfg(ratio), 2, 0).unwrap();
-            let mut kinds = Vec::new();
+            let mut explorations = [0; 4];
+            let mut test_epoch_lengths = Vec::new();
             while let Some(plan) = s.plan() {
                 let plan = plan.clone();
                 let cost = match (plan.epoch, plan.stage) {
-                    (0, _) => 1.0,
-                    (1, Stage::Explore(1)) => 0.3,
-                    (1, Stage::Test) => 0.8,
-                    (1, _) => 0.9,
-                    (2, Stage::Explore(0)) => 0.5,
-                    _ => 0.9,
+                    (0, _) => Some(1.0),
+                    (1, Stage::Explore(0)) => None,
+                    (1, Stage::Explore(1)) => Some(0.3),
+                    (1, Stage::Test) => Some(0.8),
+                    (2, Stage::Explore(0)) => Some(0.1),
+                    (3, Stage::Explore(0)) => Some(0.5),
+                    _ => Some(0.9),
                 };
-                kinds.push((plan.epoch, plan.stage.kind()));
-                s.report(Some(&outcome(cost))).unwrap();
+                match plan.stage {
+                    Stage::Explore(_) => explorations[plan.epoch] += 1,
+                    _ => test_epoch_lengths.push(s.trials_in_epoch()),
+                }
+                s.report(cost.map(outcome).as_ref()).unwrap();
             }
-            let per_epoch = |e: usize| kinds.iter().filter(|k| k.0 == e && k.1 == "explore").count();
-            [per_epoch(0), per_epoch(1), per_epoch(2)]
+            (explorations, test_epoch_lengths)
         };
-        assert_eq!(run(0.4), [6, 2, 6]);
-        assert_eq!(run(0.0), [6, 6, 6]);
-        assert_eq!(run(0.2), [6, 6, 6], "0.3 is not below 0.2 × 1.0");
+        assert_eq!(run(0.4), ([6, 3, 2, 6], vec![7, 4, 3, 7]), "explorations, and the epoch's trials at its test");
+        assert_eq!(run(0.0).0, [6, 6, 6, 6]);
         let no_restart = ScheduleConfig { restart: RestartFromBest::Off, ..cfg(0.4) };
         let Err(e) = Schedule::new(no_restart, 1, 0) else { panic!("sequential selection needs the restart") };
         assert!(e.to_string().contains("sequential_ratio"), "{e}");
+        assert!(Schedule::new(ScheduleConfig { mode: Mode::GoalOnly, ..cfg(0.4) }, 1, 0).is_err());
         assert!(Schedule::new(cfg(1.5), 1, 0).is_err());
     }
 

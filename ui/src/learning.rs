@@ -718,21 +718,28 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     let mut curves = Vec::new();
     for (mi, (name, _)) in methods.iter().enumerate() {
         let rs = &results[mi * runs..(mi + 1) * runs];
-        let mut by_epoch: Vec<(f64, Vec<f64>)> = Vec::new();
+        // per epoch: the trials each run had used up to its test (epochs that sequential
+        // selection ended early make them differ between runs), and the test costs
+        let mut by_epoch: Vec<(Vec<f64>, Vec<f64>)> = Vec::new();
         for (ri, res) in rs.iter().enumerate() {
             for (e, (trial, cost)) in summary::test_trials(res).into_iter().enumerate() {
                 w.write_record([name.to_string(), ri.to_string(), trial.to_string(), fmt(cost)])?;
                 if by_epoch.len() <= e {
-                    by_epoch.push((trial as f64, Vec::new()));
+                    by_epoch.push((Vec::new(), Vec::new()));
                 }
+                by_epoch[e].0.push(trial as f64);
                 if let Some(c) = cost {
                     by_epoch[e].1.push(c);
                 }
             }
         }
-        let curve: Vec<(f64, f64)> = by_epoch.iter().map(|(t, c)| (*t, summary::quartiles(c).1)).collect();
-        let last =
-            by_epoch.last().map(|(t, c)| (*t, summary::quartiles(c))).unwrap_or((0.0, (f64::NAN, f64::NAN, f64::NAN)));
+        // the curve at the median trials used up to each epoch's test
+        let curve: Vec<(f64, f64)> =
+            by_epoch.iter().map(|(t, c)| (summary::quartiles(t).1, summary::quartiles(c).1)).collect();
+        let used: Vec<usize> = rs.iter().map(|r| r.trials.len()).collect();
+        let (fewest, most) = (used.iter().min().copied().unwrap_or(0), used.iter().max().copied().unwrap_or(0));
+        let used_text = if fewest == most { format!("{most}") } else { format!("{fewest}–{most}") };
+        let last_costs = by_epoch.last().map(|(_, c)| summary::quartiles(c)).unwrap_or((f64::NAN, f64::NAN, f64::NAN));
         let (reach_median, reached) = summary::reach_over_runs(rs, REACH_COST);
         let reach_text = match reach_median {
             // a median of whole trials is whole or half (24.5 is not 24): never rounded
@@ -741,20 +748,20 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
         };
         writeln!(
             text,
-            "{name}: median test cost {:.3} [{:.3}, {:.3}] after {:.0} trials; trials to test cost ≤ {REACH_COST}: {reach_text} ({reached} of {} runs reach it)",
-            last.1.1,
-            last.1.0,
-            last.1.2,
-            last.0,
+            "{name}: median test cost {:.3} [{:.3}, {:.3}] after {used_text} trials; trials to test cost ≤ {REACH_COST}: {reach_text} ({reached} of {} runs reach it)",
+            last_costs.1,
+            last_costs.0,
+            last_costs.2,
             rs.len()
         )?;
         sw.write_record([
             name.to_string(),
             rs.len().to_string(),
-            format!("{:.0}", last.0),
-            format!("{:.6}", last.1.1),
-            format!("{:.6}", last.1.0),
-            format!("{:.6}", last.1.2),
+            // the most trials a run used (fewer when sequential selection ended epochs early)
+            most.to_string(),
+            format!("{:.6}", last_costs.1),
+            format!("{:.6}", last_costs.0),
+            format!("{:.6}", last_costs.2),
             reach_median.map_or_else(|| "never".into(), |m| format!("{m:.1}")),
             reached.to_string(),
         ])?;
@@ -771,6 +778,7 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
             "pibb" => (COLORS[4], Mark::Line),
             learning::EFFICIENT => (COLORS[5], Mark::Line),
             "pi2-cma, no mirroring" => (COLORS[5], Mark::Dashed),
+            "pi2-cma, no sequential selection" => (COLORS[1], Mark::Dots),
             "pi2-cma, no adaptation" => (COLORS[2], Mark::Dashed),
             "pi2-cma, no reuse" => (COLORS[3], Mark::Dashed),
             "pi2-cma, no restart" => (COLORS[4], Mark::Dashed),
@@ -864,6 +872,8 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
     let mut text = String::new();
     let mut curves: Vec<(String, Points, Points, usize, Points)> = Vec::new();
     let mut panel_tests: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
+    // per panel and epoch: the trials each run had used up to that test
+    let mut panel_test_trials: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
     for (i, res) in results.iter().enumerate() {
         let (p, r) = jobs[i];
         let panel = &panels[p];
@@ -894,10 +904,12 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
             epoch_offset += stage_trials.iter().map(|t| t.epoch + 1).max().unwrap_or(0);
             stage_start += len;
         }
-        for (e, (_, c)) in tests.iter().enumerate() {
+        for (e, (n, c)) in tests.iter().enumerate() {
             if panel_tests[p].len() <= e {
                 panel_tests[p].push(Vec::new());
+                panel_test_trials[p].push(Vec::new());
             }
+            panel_test_trials[p][e].push(*n);
             if c.is_finite() {
                 panel_tests[p][e].push(*c);
             }
@@ -949,15 +961,15 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
         }
     }
     // with more than one run, each panel also draws the median test over runs, at the
-    // test trials (every run's epochs have the same length)
-    let median_tests: Vec<Points> = curves
+    // median trials used up to it (sequential selection can end a run's epochs early)
+    let median_tests: Vec<Points> = panel_tests
         .iter()
-        .zip(&panel_tests)
-        .map(|((_, _, tests, _, _), per_epoch)| {
+        .zip(&panel_test_trials)
+        .map(|(per_epoch, trials)| {
             if runs < 2 {
                 return Vec::new();
             }
-            tests.iter().zip(per_epoch).map(|((x, _), c)| (*x, summary::quartiles(c).1)).collect()
+            trials.iter().zip(per_epoch).map(|(t, c)| (summary::quartiles(t).1, summary::quartiles(c).1)).collect()
         })
         .collect();
     let of_run = if runs > 1 { " of run 0" } else { "" };
