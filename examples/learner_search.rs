@@ -23,6 +23,10 @@
 //! The second search chose mirrored sampling with 6 explorations per epoch (the third of
 //! its hand-made lines: 193 of 200 runs reach 0.1, in 25.9 trials; the one candidate with
 //! more runs, 194, needs 31.5).
+//!
+//! The ratio of sequential selection was then chosen from that pick's line with
+//! `sequential_ratio:R` appended inside its outer parentheses, for R = 0, 0.2, 0.3, 0.4,
+//! 0.5, 0.6, 0.8 and 1.0 (README, "Fewer pours").
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
