@@ -172,9 +172,8 @@ pub fn efficient_vfa() -> VfaConfig {
 /// 2–5 are held out (`examples/learner_seeds.rs`). The task stays `base`'s.
 pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
     let shape = ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs());
-    let budget = base.epochs * base.shape.trials_per_epoch();
     ScheduleConfig {
-        epochs: (budget / shape.trials_per_epoch()).max(1),
+        epochs: epochs_within(&base, &shape),
         shape,
         goal_epochs: 7,
         vfa: efficient_vfa(),
@@ -182,6 +181,12 @@ pub fn efficient(base: ScheduleConfig) -> ScheduleConfig {
         sequential_ratio: SEQUENTIAL_RATIO,
         ..base
     }
+}
+
+/// The most epochs of `shape` whose trials fit in `base`'s (its epochs × its trials per
+/// epoch), at least 1.
+fn epochs_within(base: &ScheduleConfig, shape: &ShapeConfig) -> usize {
+    (base.epochs * base.shape.trials_per_epoch() / shape.trials_per_epoch()).max(1)
 }
 
 /// The sample-efficient learner's sequential selection
@@ -211,10 +216,11 @@ pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     };
     // another shape learner with the efficient learner's goal learning and restart (not its
     // sequential selection), its epochs set to the papers' budget of trials
-    let with_shape = |shape: ShapeConfig| {
-        let budget = ScheduleConfig::default().epochs * ScheduleConfig::default().shape.trials_per_epoch();
-        let epochs = (budget / shape.trials_per_epoch()).max(1);
-        ScheduleConfig { epochs, shape, sequential_ratio: 0.0, ..efficient_combined() }
+    let with_shape = |shape: ShapeConfig| ScheduleConfig {
+        epochs: epochs_within(&ScheduleConfig::default(), &shape),
+        shape,
+        sequential_ratio: 0.0,
+        ..efficient_combined()
     };
     let trials = Pi2CmaConfig::mirrored_pairs().trials;
     let goal_cma =

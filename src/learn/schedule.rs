@@ -789,7 +789,7 @@ impl Schedule {
     /// the rest.
     pub fn trials_in_epoch(&self) -> usize {
         let l = self.layout();
-        let ran = self.history.iter().filter(|r| r.epoch == self.epoch && matches!(r.stage, Stage::Explore(_))).count();
+        let ran = self.explorations_this_epoch().count();
         let explore = if self.explored >= l.explore { ran.min(l.explore) } else { l.explore };
         explore + l.probe + usize::from(l.test)
     }
@@ -1021,17 +1021,17 @@ impl Schedule {
         if self.history.last().is_none_or(|r| r.cost.is_none()) {
             return false;
         }
-        let observed: Vec<f64> = self
-            .history
-            .iter()
-            .filter(|r| r.epoch == self.epoch && matches!(r.stage, Stage::Explore(_)))
-            .filter_map(|r| r.cost)
-            .collect();
+        let observed: Vec<f64> = self.explorations_this_epoch().filter_map(|r| r.cost).collect();
         if observed.is_empty() || !observed.len().is_multiple_of(2) {
             return false;
         }
         let pair = observed[observed.len() - 2..].iter().copied().fold(f64::INFINITY, f64::min);
         pair < ratio * best.cost
+    }
+
+    /// The current epoch's exploration trials reported so far, rejected ones included.
+    fn explorations_this_epoch(&self) -> impl Iterator<Item = &TrialRecord> {
+        self.history.iter().filter(|r| r.epoch == self.epoch && matches!(r.stage, Stage::Explore(_)))
     }
 
     fn finish_epoch(&mut self, test: Option<f64>, rep: &mut Reported) {
