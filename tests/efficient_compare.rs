@@ -94,23 +94,29 @@ fn held_out_seeds_are_what_the_readme_says() {
 
 /// The README's robot table (`pourlab experiment fig7-efficient --runs 20 --seed 1`): per
 /// run, the efficient learner's last test within a third of the paper's 72 trials (the
-/// epochs are 7 trials or, ended early by sequential selection, fewer); over the runs its
-/// median (5 g) is within the scale's ±10 g of the paper's final one (−2 g) but above it,
-/// and its runs are spread three times as far — the goal of a third of the trials is not
-/// met.
+/// epochs are 7 trials or, ended early by sequential selection, fewer). As read by the
+/// scale, its median (5 g) is within the scale's ±10 g of the paper's final one (−2 g) but
+/// above it, and its runs are spread three times as far. In true spill (the simulated pour
+/// before the scale's noise, every test with a reading) the goal is missed too: a median
+/// of 1.8 g against the paper's final 1.1 g, a mean of 11.9 g against 1.7 g (3 of its 20
+/// runs above 15 g), and it ends at 1.5 g — it does not reach the paper's final median
+/// even in all 70 trials.
 #[test]
 fn the_robot_goal_is_missed_as_the_readme_says() {
     use pourlab::experiments::robot::{self, is_gap};
-    // per run: (trials used up to the test, its cost) of every test read
-    let tests = |panel: &robot::RobotPanel| -> Vec<Vec<(usize, f64)>> {
+    // per run: (trials used up to the test, its reading, its true spill) of every test with
+    // a reading; the reading is None where it was rejected
+    type Tests = Vec<Vec<(usize, Option<f64>, f64)>>;
+    let tests = |panel: &robot::RobotPanel| -> Tests {
         (0..RUNS)
             .map(|r| {
                 let run = robot::run_panel(panel, SEED.wrapping_mul(7919).wrapping_add(r)).unwrap();
                 run.trials
                     .iter()
+                    .zip(&run.true_cost_g)
                     .enumerate()
-                    .filter(|(_, t)| t.stage.map(|s| s.kind()) == Some("test") && !is_gap(t))
-                    .filter_map(|(i, t)| t.cost_g.map(|c| (i + 1, c)))
+                    .filter(|(_, (t, _))| t.stage.map(|s| s.kind()) == Some("test"))
+                    .filter_map(|(i, (t, truth))| truth.map(|c| (i + 1, t.cost_g.filter(|_| !is_gap(t)), c)))
                     .collect()
             })
             .collect()
@@ -118,26 +124,46 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     let median_and_spread = |c: &[f64]| {
         (summary::quartiles(c).1.round(), (c.iter().map(|v| v.abs()).sum::<f64>() / c.len() as f64).round())
     };
-    let last_within = |runs: &[Vec<(usize, f64)>], trials: usize| -> Vec<f64> {
-        runs.iter().filter_map(|r| r.iter().rev().find(|(t, _)| *t <= trials).map(|(_, c)| *c)).collect()
+    // as read: the last test whose reading was accepted
+    let last_read = |runs: &Tests, trials: usize| -> Vec<f64> {
+        runs.iter().filter_map(|r| r.iter().rev().filter(|x| x.0 <= trials).find_map(|x| x.1)).collect()
+    };
+    // truly: the last test poured, to a tenth of a gram
+    let last_true = |runs: &Tests, trials: usize| -> Vec<f64> {
+        runs.iter().filter_map(|r| r.iter().rev().find(|x| x.0 <= trials).map(|x| x.2)).collect()
+    };
+    let tenths = |c: &[f64]| {
+        let r = |v: f64| (v * 10.0).round() / 10.0;
+        (r(summary::quartiles(c).1), r(c.iter().sum::<f64>() / c.len() as f64), c.iter().filter(|v| **v > 15.0).count())
     };
     let panels = robot::fig7_efficient();
     let b = &panels[1].stages[0].schedule;
     assert_eq!((b.epochs, b.shape.trials_per_epoch()), (10, 7), "B: 10 epochs of at most 7 trials");
     let (paper, cma) = (tests(&panels[0]), tests(&panels[1]));
-    let paper_final = last_within(&paper, 72);
+    let paper_final = last_read(&paper, 72);
     assert_eq!(median_and_spread(&paper_final), (-2.0, 5.0), "the paper's learner at the end");
-    let third = last_within(&cma, 24);
+    let third = last_read(&cma, 24);
     assert_eq!(third.len(), 20, "every run has a test read within 24 trials");
     assert_eq!(median_and_spread(&third), (5.0, 15.0), "PI²-CMA within 24 trials");
-    assert_eq!(median_and_spread(&last_within(&cma, 36)), (0.0, 4.0), "PI²-CMA within 36 trials");
-    assert_eq!(median_and_spread(&last_within(&cma, 72)), (0.0, 5.0), "PI²-CMA at the end");
-    assert_eq!(median_and_spread(&last_within(&cma, 28)), (6.0, 7.0), "PI²-CMA within 28 trials");
+    assert_eq!(median_and_spread(&last_read(&cma, 36)), (0.0, 4.0), "PI²-CMA within 36 trials");
+    assert_eq!(median_and_spread(&last_read(&cma, 72)), (0.0, 5.0), "PI²-CMA at the end");
+    assert_eq!(median_and_spread(&last_read(&cma, 28)), (6.0, 7.0), "PI²-CMA within 28 trials");
     assert!(
         (median_and_spread(&third).0 - median_and_spread(&paper_final).0).abs() <= 10.0,
         "medians within the scale's noise"
     );
     assert!(median_and_spread(&third).1 > 2.0 * median_and_spread(&paper_final).1, "but three times the spread");
+    // the true spill: (median, mean, runs above 15 g)
+    let paper_true = tenths(&last_true(&paper, 72));
+    assert_eq!(paper_true, (1.1, 1.7, 0), "the paper's learner at the end, truly");
+    let third_true = tenths(&last_true(&cma, 24));
+    assert_eq!(third_true, (1.8, 11.9, 3), "PI²-CMA within 24 trials, truly");
+    assert_eq!(tenths(&last_true(&cma, 28)), (2.0, 3.4, 0), "PI²-CMA within 28 trials, truly");
+    assert_eq!(tenths(&last_true(&cma, 36)), (2.2, 3.0, 0), "PI²-CMA within 36 trials, truly");
+    let end_true = tenths(&last_true(&cma, 72));
+    assert_eq!(end_true, (1.5, 3.1, 1), "PI²-CMA at the end, truly");
+    assert!(third_true.0 > paper_true.0 && third_true.1 > 5.0 * paper_true.1, "the goal is missed in true spill");
+    assert!(end_true.0 > paper_true.0, "and not met at the end either");
 }
 
 /// The README's "what makes the difference" (`cargo run --release --example learner_seeds

@@ -34,12 +34,17 @@ pub struct PanelRun {
     pub trials: Vec<SessionTrial>,
     /// Number of trials of each stage.
     pub stage_lengths: Vec<usize>,
+    /// Per trial (as `trials`), the spill the simulated pour really produced (g): the fill
+    /// less the grams truly in the glass at its reading, before the scale's noise and false
+    /// zeros ([`crate::session::sim::SimDevices::in_glass_at_reading_g`]); `None` where no reading was taken.
+    pub true_cost_g: Vec<Option<f64>>,
 }
 
 /// Runs the stages of a panel with session seed `seed`.
 pub fn run_panel(panel: &RobotPanel, seed: u64) -> Result<PanelRun, SessionError> {
     let mut trials = Vec::new();
     let mut stage_lengths = Vec::new();
+    let mut true_cost_g = Vec::new();
     let mut carry: Option<([f64; DOFS], [Vec<f64>; DOFS])> = None;
     for stage in &panel.stages {
         let mut cfg = stage.clone();
@@ -63,9 +68,16 @@ pub fn run_panel(panel: &RobotPanel, seed: u64) -> Result<PanelRun, SessionError
         }
         carry = Some((h.session.schedule().best_goal(), h.session.schedule().weights()));
         stage_lengths.push(h.session.trials().len());
+        let fill_g = h.session.config().fill_g;
+        true_cost_g.extend(
+            h.session
+                .trials()
+                .iter()
+                .map(|t| h.devices.in_glass_at_reading_g(t.index).map(|g| crate::pouring::robot_cost_g(fill_g, g))),
+        );
         trials.extend(h.session.trials().iter().cloned());
     }
-    Ok(PanelRun { trials, stage_lengths })
+    Ok(PanelRun { trials, stage_lengths, true_cost_g })
 }
 
 /// A panel's session: headless, and a flagged reading is rejected at once, without the
@@ -206,5 +218,33 @@ mod tests {
             assert!(!t.readings[0].flags.is_empty(), "trial {}: rejected for a flag", t.index);
             assert_eq!(t.cost_g, None);
         }
+    }
+
+    /// The true spill is the simulated pour before the scale: an accepted reading differs
+    /// from it by the scale's noise (±10 g, rounded to 0.1 g) and somewhere by more than a
+    /// gram; a rejected false zero still has the pour's true spill, not the whole fill.
+    #[test]
+    fn the_true_spill_is_the_pour_before_the_scale() {
+        let panel = &fig6()[0];
+        let (fill_g, noise_g) = (panel.stages[0].fill_g, panel.stages[0].sim.noise_g);
+        let run = run_panel(panel, 1).unwrap();
+        assert_eq!(run.true_cost_g.len(), run.trials.len());
+        let mut off_by_more_than_a_gram = 0;
+        for (t, truth) in run.trials.iter().zip(&run.true_cost_g) {
+            let truth = truth.unwrap_or_else(|| panic!("trial {}: a reading was taken", t.index));
+            match t.cost_g {
+                Some(read) => {
+                    assert!((read - truth).abs() <= noise_g + 0.05, "trial {}: read {read}, truly {truth}", t.index);
+                    off_by_more_than_a_gram += usize::from((read - truth).abs() > 1.0);
+                }
+                None => assert!(
+                    truth < fill_g - 10.0,
+                    "trial {}: a false zero, the glass truly held {} g",
+                    t.index,
+                    fill_g - truth
+                ),
+            }
+        }
+        assert!(off_by_more_than_a_gram > 10, "the noise reaches the readings ({off_by_more_than_a_gram} trials)");
     }
 }

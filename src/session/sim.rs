@@ -56,6 +56,7 @@ pub struct SimDevices {
     reading_requests: BTreeMap<usize, u32>,
     last_trial: usize,
     trace: PourTrace,
+    in_glass_at_reading_g: BTreeMap<usize, f64>,
 }
 
 impl SimDevices {
@@ -77,6 +78,7 @@ impl SimDevices {
             motions: BTreeMap::new(),
             reading_requests: BTreeMap::new(),
             last_trial: 0,
+            in_glass_at_reading_g: BTreeMap::new(),
             trace: PourTrace::default(),
         }
     }
@@ -283,9 +285,18 @@ impl SimDevices {
                 let false_zero = self.cfg.sim.false_zero_one_in > 0
                     && rng::uniform(&mut r) < 1.0 / f64::from(self.cfg.sim.false_zero_one_in);
                 let grams = if false_zero { 0.0 } else { ((self.in_glass_g + noise).max(0.0) * 10.0).round() / 10.0 };
+                self.in_glass_at_reading_g.insert(trial, self.in_glass_g);
                 self.push(now_s + 1.0, Event::Scale(ScaleEvent::Reading { id: *id, grams, stable: true, mode: *mode }));
             }
         }
+    }
+
+    /// The grams truly in the glass when trial `trial`'s last reading was taken: what the
+    /// scale measured before its noise, rounding and false zeros (`None` if no reading was
+    /// taken). Only a simulator knows this; experiments use it to tell a learner's spill
+    /// from the scale's noise.
+    pub fn in_glass_at_reading_g(&self, trial: usize) -> Option<f64> {
+        self.in_glass_at_reading_g.get(&trial).copied()
     }
 
     /// Time of the next device event.

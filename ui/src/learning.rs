@@ -831,7 +831,11 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
 /// state machine. The text gives run 0's test costs per panel and, with more than one run,
 /// the median over runs of each epoch's test and the mean of its absolute value (how far
 /// the runs are from a pour that neither spills nor leaves liquid; rejected readings left
-/// out).
+/// out), and the median and mean of the tests' true spill: the simulated pour before the
+/// scale's ±10 g noise and false zeros, which no learner sees (rejected readings included:
+/// a pour that missed the glass reads as a false zero, but it spilled). The CSV has
+/// both for every trial (`cost_g` empty where the reading was rejected, `true_cost_g`
+/// empty where no reading was taken).
 pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<String> {
     use pourlab::experiments::robot::{self, RobotPanel};
     let panels: Vec<RobotPanel> = match name {
@@ -868,10 +872,12 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
     pb.finish_and_clear();
     let results = results?;
     let mut w = csv_writer(&out.join(format!("{name}.csv")))?;
-    w.write_record(["panel", "run", "trial", "epoch", "kind", "cost_g", "rejected"])?;
+    w.write_record(["panel", "run", "trial", "epoch", "kind", "cost_g", "rejected", "true_cost_g"])?;
     let mut text = String::new();
     let mut curves: Vec<(String, Points, Points, usize, Points)> = Vec::new();
     let mut panel_tests: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
+    // per panel and epoch: the true spill of each run's test, rejected readings included
+    let mut panel_true_tests: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
     // per panel and epoch: the trials each run had used up to that test
     let mut panel_test_trials: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
     for (i, res) in results.iter().enumerate() {
@@ -881,6 +887,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
         let mut stage_start = 0;
         let mut all = Vec::new();
         let mut tests = Vec::new();
+        let mut true_tests = Vec::new();
         for len in &res.stage_lengths {
             let stage_trials = &res.trials[stage_start..stage_start + len];
             for (k, t) in stage_trials.iter().enumerate() {
@@ -895,23 +902,29 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                     kind.to_string(),
                     fmt(cost),
                     robot::is_gap(t).to_string(),
+                    fmt(res.true_cost_g[stage_start + k]),
                 ])?;
                 all.push((n as f64, cost.unwrap_or(f64::NAN)));
                 if kind == "test" {
                     tests.push((n as f64, cost.unwrap_or(f64::NAN)));
+                    true_tests.push(res.true_cost_g[stage_start + k].unwrap_or(f64::NAN));
                 }
             }
             epoch_offset += stage_trials.iter().map(|t| t.epoch + 1).max().unwrap_or(0);
             stage_start += len;
         }
-        for (e, (n, c)) in tests.iter().enumerate() {
+        for (e, ((n, c), truth)) in tests.iter().zip(&true_tests).enumerate() {
             if panel_tests[p].len() <= e {
                 panel_tests[p].push(Vec::new());
+                panel_true_tests[p].push(Vec::new());
                 panel_test_trials[p].push(Vec::new());
             }
             panel_test_trials[p][e].push(*n);
             if c.is_finite() {
                 panel_tests[p][e].push(*c);
+            }
+            if truth.is_finite() {
+                panel_true_tests[p][e].push(*truth);
             }
         }
         if r == 0 {
@@ -944,19 +957,28 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
     }
     w.flush()?;
     if runs > 1 {
-        for (panel, tests) in panels.iter().zip(&panel_tests) {
+        let per_epoch = |tests: &[Vec<f64>], digits: usize| -> String {
             let medians: Vec<String> = tests
                 .iter()
                 .map(|c| {
                     let mean_abs = c.iter().map(|v| v.abs()).sum::<f64>() / c.len().max(1) as f64;
-                    format!("{:.0} ({mean_abs:.0})", summary::quartiles(c).1)
+                    format!("{:.digits$} ({mean_abs:.digits$})", summary::quartiles(c).1)
                 })
                 .collect();
+            medians.join(" ")
+        };
+        for ((panel, tests), truth) in panels.iter().zip(&panel_tests).zip(&panel_true_tests) {
             writeln!(
                 text,
                 "{name} {}: over {runs} runs, the test cost per epoch (g), median (mean of |cost|): {}",
                 panel.panel,
-                medians.join(" ")
+                per_epoch(tests, 0)
+            )?;
+            writeln!(
+                text,
+                "{name} {}: the tests' true spill (g; the simulated pour before the scale's noise, rejected readings included), median (mean): {}",
+                panel.panel,
+                per_epoch(truth, 1)
             )?;
         }
     }

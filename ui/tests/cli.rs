@@ -141,11 +141,16 @@ fn robot_figures_write_csv_with_gaps_and_png() {
         let o = pourlab(&["experiment", name, "--out", dir.path().to_str().unwrap()]);
         assert!(o.status.success(), "{}", stderr(&o));
         let csv = std::fs::read_to_string(dir.path().join(format!("{name}.csv"))).unwrap();
-        assert_eq!(csv.lines().next().unwrap(), "panel,run,trial,epoch,kind,cost_g,rejected");
+        assert_eq!(csv.lines().next().unwrap(), "panel,run,trial,epoch,kind,cost_g,rejected,true_cost_g");
         for line in csv.lines().skip(1) {
             let f: Vec<&str> = line.split(',').collect();
-            assert_eq!(f.len(), 7, "{line}");
+            assert_eq!(f.len(), 8, "{line}");
             assert_eq!(f[5].is_empty(), f[6] == "true", "a gap has no cost and vice versa: {line}");
+            // an accepted reading is the true grams give or take the scale's ±10 g (and 0.1 g rounding)
+            if !f[5].is_empty() {
+                let (read, truth): (f64, f64) = (f[5].parse().unwrap(), f[7].parse().unwrap());
+                assert!((read - truth).abs() <= 10.05, "{line}");
+            }
         }
         let png = std::fs::read(dir.path().join(format!("{name}.png"))).unwrap();
         assert_eq!(&png[1..4], b"PNG");

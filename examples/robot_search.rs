@@ -1,0 +1,181 @@
+//! How far the sample-efficient learner is from the robot goal, and whether other settings
+//! of it close the gap: fig7-efficient's set-up (the simulated PA-10 and scale through the
+//! session machine, grams, ±10 g noise, false zeros rejected as gaps) with B's settings
+//! changed, 20 runs per session seed. The measure is the true spill of each run's last
+//! test within a third of the paper's 72 trials (24; rejected readings included), from the simulator
+//! (`PanelRun::true_cost_g`: the pour before the scale's noise, which no learner sees).
+//!
+//! ```text
+//! cargo run --release --example robot_search -- random 200 7    # ≈ 5 min on 2 cores
+//! echo "sigma=58.9,gamma=1.05" | SEEDS=1,2,3,4,5 cargo run --release --example robot_search -- stdin
+//! ```
+//!
+//! `random N G`: N settings drawn with the core's seeded RNG (generator seed G; ranges in
+//! `random_setting`); `stdin`: one setting per line, `key=value` pairs joined by commas
+//! (keys in `apply`). The session seeds are 11–19 unless `SEEDS` says otherwise, so the
+//! figures' seed 1 and the held-out 2–5 stay out of a search. It first prints the paper's
+//! learner (A, fig7 A) and B as shipped, then one tab-separated line per setting: the runs
+//! whose true spill within 24 trials is above 15 g or that poured no test by then (every
+//! test refused by the tilt check), then within 24, 28, 36 and 72 trials the median (mean)
+//! true spill of the last test poured, then the setting.
+
+// an example of the core, not the core: it may read files, print and time (clippy.toml)
+#![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
+
+use pourlab::experiments::{robot, summary};
+use pourlab::learn::schedule::{RestartFromBest, ScheduleConfig, ShapeConfig};
+use pourlab::rng;
+use std::io::BufRead;
+
+const RUNS: u64 = 20;
+
+/// Per run: (trials used up to the test, its true spill) of every test with a reading,
+/// rejected ones included (a pour that missed the glass reads as a false zero and is
+/// rejected, but it spilled).
+type Tests = Vec<Vec<(usize, f64)>>;
+
+fn tests(panel: &robot::RobotPanel, seeds: &[u64]) -> Result<Tests, String> {
+    let one = |seed: u64, r: u64| -> Result<Vec<(usize, f64)>, String> {
+        let run = robot::run_panel(panel, seed.wrapping_mul(7919).wrapping_add(r)).map_err(|e| e.to_string())?;
+        Ok(run
+            .trials
+            .iter()
+            .zip(&run.true_cost_g)
+            .enumerate()
+            .filter(|(_, (t, _))| t.stage.map(|s| s.kind()) == Some("test"))
+            .filter_map(|(i, (_, truth))| truth.map(|c| (i + 1, c)))
+            .collect())
+    };
+    let jobs: Vec<(u64, u64)> = seeds.iter().flat_map(|&s| (0..RUNS).map(move |r| (s, r))).collect();
+    // two threads, one per core of the machine this was run on
+    let (first, second) = std::thread::scope(|s| {
+        let h = s.spawn(|| jobs.iter().skip(1).step_by(2).map(|&(a, b)| one(a, b)).collect::<Vec<_>>());
+        let mine: Vec<_> = jobs.iter().step_by(2).map(|&(a, b)| one(a, b)).collect();
+        (mine, h.join())
+    });
+    let second = second.map_err(|_| "a worker thread panicked".to_string())?;
+    let mut out = Vec::with_capacity(jobs.len());
+    let (mut a, mut b) = (first.into_iter(), second.into_iter());
+    for i in 0..jobs.len() {
+        let next = if i % 2 == 0 { a.next() } else { b.next() };
+        out.push(next.ok_or("a run went missing")??);
+    }
+    Ok(out)
+}
+
+fn last_within(runs: &Tests, trials: usize) -> Vec<f64> {
+    runs.iter().filter_map(|r| r.iter().rev().find(|(t, _)| *t <= trials).map(|(_, c)| *c)).collect()
+}
+
+fn median_mean(c: &[f64]) -> String {
+    format!("{:.1} ({:.1})", summary::quartiles(c).1, c.iter().sum::<f64>() / c.len().max(1) as f64)
+}
+
+fn line(runs: &Tests) -> String {
+    let within = last_within(runs, 24);
+    let big = within.iter().filter(|c| **c > 15.0).count() + runs.len() - within.len();
+    let cols: Vec<String> = [24, 28, 36, 72].iter().map(|n| median_mean(&last_within(runs, *n))).collect();
+    format!("{big}\t{}", cols.join("\t"))
+}
+
+/// Sets `key` of B's schedule to `value`.
+fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
+    match key {
+        "epochs" => b.epochs = value as usize,
+        "goal_epochs" => b.goal_epochs = value as usize,
+        "ratio" => b.sequential_ratio = value,
+        "restart" => b.restart = if value == 0.0 { RestartFromBest::Off } else { RestartFromBest::WeightsAndFinalGoal },
+        "step" => b.vfa.step_m = value,
+        "random_p" => b.vfa.random_p = value,
+        "mu" => b.vfa.mu = value,
+        "smoothing" => b.vfa.smoothing = value,
+        "step_decay" => b.vfa.step_decay = value,
+        "decay_after" => b.vfa.step_decay_after = value as usize,
+        "vsigma" => b.vfa.sigma_m = value,
+        _ => {
+            let ShapeConfig::Pi2Cma(c) = &mut b.shape else { return Err("B is not PI²-CMA".into()) };
+            match key {
+                "sigma" => c.sigma = value,
+                "gamma" => c.gamma = value,
+                "c" => c.c = value,
+                "smin" => c.sigma_min = value,
+                "smax" => c.sigma_max = value,
+                "rate" => c.adapt_rate = value,
+                "reuse" => c.reuse = value as usize,
+                "trials" => c.trials = value as usize,
+                "mirrored" => c.mirrored = value != 0.0,
+                _ => return Err(format!("unknown key `{key}`")),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One random setting: 2–8 explorations per epoch (mirrored or not), epochs filling the
+/// paper's 72 trials, σ 25–90 with its range, γ, c, reuse, the adaptation rate, the VFA's
+/// step, random-step probability, μ, smoothing, decay and kernel width, the goal epochs,
+/// the ratio of sequential selection.
+fn random_setting(r: &mut rng::Rng) -> String {
+    let mut u = |lo: f64, hi: f64| lo + (hi - lo) * rng::uniform(r);
+    let trials: f64 = [2.0, 4.0, 4.0, 6.0, 6.0, 8.0][u(0.0, 6.0) as usize % 6];
+    let mirrored = u(0.0, 1.0) < 2.0 / 3.0;
+    let epochs = (72.0 / (trials + 1.0)).floor();
+    let sigma = u(25.0, 90.0);
+    let (smin, smax) = (sigma * u(0.4, 1.0), sigma * u(1.0, 1.6));
+    let c = [5.0, 10.0, 15.0, 20.0][u(0.0, 4.0) as usize % 4];
+    let reuse = u(0.0, 4.0).floor().min(3.0);
+    let goal_epochs = u(2.0, epochs + 1.0).floor().min(epochs);
+    let ratio = [0.0, 0.0, 0.2, 0.4, 0.6][u(0.0, 5.0) as usize % 5];
+    format!(
+        "trials={trials},mirrored={},epochs={epochs},sigma={sigma:.1},smin={smin:.1},smax={smax:.1},gamma={:.2},c={c},\
+         reuse={reuse},rate={:.2},step={:.4},random_p={:.2},mu={:.2},smoothing={:.2},step_decay={:.2},decay_after={},\
+         vsigma={:.3},goal_epochs={goal_epochs},ratio={ratio}",
+        u8::from(mirrored),
+        u(0.6, 2.0),
+        u(0.2, 1.0),
+        u(0.004, 0.025),
+        u(0.0, 0.5),
+        u(0.4, 0.95),
+        u(0.5, 1.5),
+        u(0.7, 1.0),
+        u(0.0, 4.0).floor().min(3.0),
+        u(0.01, 0.04),
+    )
+}
+
+fn main() -> Result<(), String> {
+    let seeds: Vec<u64> = std::env::var("SEEDS")
+        .unwrap_or_else(|_| "11,12,13,14,15,16,17,18,19".into())
+        .split(',')
+        .map(|s| s.parse().map_err(|e| format!("SEEDS: {s}: {e}")))
+        .collect::<Result<_, _>>()?;
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let settings: Vec<String> = match args.first().map(String::as_str) {
+        Some("random") => {
+            let n: usize = args.get(1).and_then(|s| s.parse().ok()).ok_or("random N G: N")?;
+            let g: u64 = args.get(2).and_then(|s| s.parse().ok()).ok_or("random N G: G")?;
+            let mut r = rng::seeded(g);
+            (0..n).map(|_| random_setting(&mut r)).collect()
+        }
+        Some("stdin") => std::io::stdin().lock().lines().collect::<Result<_, _>>().map_err(|e| e.to_string())?,
+        _ => return Err("usage: robot_search random N G | stdin".into()),
+    };
+    let panels = robot::fig7_efficient();
+    println!("seeds {seeds:?}, {RUNS} runs each; true spill (g) of the last test within 24 / 28 / 36 / 72 trials");
+    println!("A (paper)\t{}", line(&tests(&panels[0], &seeds)?));
+    println!("B (shipped)\t{}", line(&tests(&panels[1], &seeds)?));
+    for s in settings {
+        let mut panel = panels[1].clone();
+        let b = &mut panel.stages[0].schedule;
+        for kv in s.split(',').filter(|kv| !kv.trim().is_empty()) {
+            let (k, v) = kv.split_once('=').ok_or(format!("`{kv}`: not key=value"))?;
+            let v: f64 = v.trim().parse().map_err(|e| format!("`{kv}`: {e}"))?;
+            apply(b, k.trim(), v)?;
+        }
+        match tests(&panel, &seeds) {
+            Ok(t) => println!("{}\t{s}", line(&t)),
+            Err(e) => println!("refused\t{e}\t{s}"),
+        }
+    }
+    Ok(())
+}
