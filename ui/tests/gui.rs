@@ -308,3 +308,29 @@ fn the_hardware_panel_shows_the_joints_against_their_limits() {
     h.get_by_label_contains("closest to a limit:");
     assert_eq!(h.query_all_by_label_contains("° to a limit").count(), 7, "one row per joint");
 }
+
+/// The value-function legend lists a current goal only while goals are learned: once goal
+/// learning has ended every trial runs at the best goal, and no "current goal" is drawn.
+#[test]
+fn the_value_function_legend_lists_a_current_goal_only_while_goals_are_learned() {
+    let mut cfg: SessionConfig = ron::from_str(include_str!("../../sessions/sim-robot-pi2-cma.ron")).unwrap();
+    cfg.policy = Policy::headless();
+    cfg.schedule.epochs = 3;
+    cfg.schedule.goal_epochs = 2;
+    let h = pourlab::session::sim::Harness::headless_to_end(Session::new(cfg).unwrap()).unwrap();
+    assert_eq!(h.session.state(), State::Finished);
+    let file = h.session.to_file(h.now_s);
+    let app = GuiApp::replay(Replay::new(file, "goal learning ends".into()).unwrap());
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1500.0, 950.0))
+        .build_ui_state(|ui, app: &mut GuiApp| app.frame(ui), app);
+    h.step();
+    assert!(h.state().view().unwrap().learner.current_goal.is_none(), "after the goal epochs");
+    assert!(h.query_by_label("• current goal").is_none(), "no current goal in the legend after goal learning");
+    h.get_by_label("• best goal");
+    h.key_press(egui::Key::Home);
+    h.step();
+    h.step();
+    assert!(h.state().view().unwrap().learner.current_goal.is_some(), "at the start goals are learned");
+    h.get_by_label("• current goal");
+}

@@ -210,13 +210,16 @@ pub fn value_field_plot(ui: &mut Ui, view: &SessionView, height: f32) {
     };
     let path: Vec<[f64; 2]> = view.goals.iter().map(|g| [g.goal[0], g.goal[1]]).collect();
     let current = view.learner.current_goal.clone();
-    let items = [
-        // the arrows' navy is unreadable as text on the dark panel: a lighter blue
+    // the arrows' navy is unreadable as text on the dark panel: a lighter blue
+    let mut items = vec![
         (Color32::from_rgb(120, 150, 220), "— grad V (dark arrows)".to_string()),
         (ORANGE, "— goals tried".into()),
-        (RED, "• current goal".into()),
-        (GREEN, "• best goal".into()),
     ];
+    // once goal learning has ended there is no current goal, only the best one every trial runs at
+    if current.is_some() {
+        items.push((RED, "• current goal".into()));
+    }
+    items.push((GREEN, "• best goal".into()));
     let height = height - legend_above(ui, &items) - 4.0;
     Plot::new("field").height(height).data_aspect(1.0).x_axis_label(field.x_label).y_axis_label(field.y_label).show(
         ui,
