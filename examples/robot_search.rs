@@ -14,7 +14,8 @@
 //! `random_setting`); `stdin`: one setting per line, `key=value` pairs joined by commas
 //! (keys in `apply`). The session seeds are 11–19 unless `SEEDS` says otherwise, so the
 //! figures' seed 1 and the held-out 2–5 stay out of a search. It first prints the paper's
-//! learner (A, fig7 A) and B as shipped, then one tab-separated line per setting: the runs
+//! learner (A, fig7 A) and B as shipped with the verdict on the goal
+//! (`robot::RobotGoal`), then one tab-separated line per setting: the runs
 //! whose true spill within 24 trials is above 15 g or that poured no test by then (every
 //! test refused by the tilt check), then within 24, 28, 36 and 72 trials the median (mean)
 //! true spill of the last test poured, then the setting.
@@ -29,23 +30,9 @@ use std::io::BufRead;
 
 const RUNS: u64 = 20;
 
-/// Per run: (trials used up to the test, its true spill) of every test with a reading,
-/// rejected ones included (a pour that missed the glass reads as a false zero and is
-/// rejected, but it spilled).
-type Tests = Vec<Vec<(usize, f64)>>;
-
-fn tests(panel: &robot::RobotPanel, seeds: &[u64]) -> Result<Tests, String> {
-    let one = |seed: u64, r: u64| -> Result<Vec<(usize, f64)>, String> {
-        let run = robot::run_panel(panel, seed.wrapping_mul(7919).wrapping_add(r)).map_err(|e| e.to_string())?;
-        Ok(run
-            .trials
-            .iter()
-            .zip(&run.true_cost_g)
-            .enumerate()
-            .filter(|(_, (t, _))| t.stage.map(|s| s.kind()) == Some("test"))
-            .filter_map(|(i, (_, truth))| truth.map(|c| (i + 1, c)))
-            .collect())
-    };
+fn tests(panel: &robot::RobotPanel, seeds: &[u64]) -> Result<Vec<robot::PanelRun>, String> {
+    let one =
+        |seed: u64, r: u64| robot::run_panel(panel, seed.wrapping_mul(7919).wrapping_add(r)).map_err(|e| e.to_string());
     let jobs: Vec<(u64, u64)> = seeds.iter().flat_map(|&s| (0..RUNS).map(move |r| (s, r))).collect();
     // two threads, one per core of the machine this was run on
     let (first, second) = std::thread::scope(|s| {
@@ -63,15 +50,16 @@ fn tests(panel: &robot::RobotPanel, seeds: &[u64]) -> Result<Tests, String> {
     Ok(out)
 }
 
-fn last_within(runs: &Tests, trials: usize) -> Vec<f64> {
-    runs.iter().filter_map(|r| r.iter().rev().find(|(t, _)| *t <= trials).map(|(_, c)| *c)).collect()
+/// The true spill of each run's last test poured within `trials` (runs without one left out).
+fn last_within(runs: &[robot::PanelRun], trials: usize) -> Vec<f64> {
+    runs.iter().filter_map(|r| r.last_true_test_within(trials)).collect()
 }
 
 fn median_mean(c: &[f64]) -> String {
     format!("{:.1} ({:.1})", summary::quartiles(c).1, c.iter().sum::<f64>() / c.len().max(1) as f64)
 }
 
-fn line(runs: &Tests) -> String {
+fn line(runs: &[robot::PanelRun]) -> String {
     let within = last_within(runs, 24);
     let big = within.iter().filter(|c| **c > 15.0).count() + runs.len() - within.len();
     let cols: Vec<String> = [24, 28, 36, 72].iter().map(|n| median_mean(&last_within(runs, *n))).collect();
@@ -162,8 +150,10 @@ fn main() -> Result<(), String> {
     };
     let panels = robot::fig7_efficient();
     println!("seeds {seeds:?}, {RUNS} runs each; true spill (g) of the last test within 24 / 28 / 36 / 72 trials");
-    println!("A (paper)\t{}", line(&tests(&panels[0], &seeds)?));
-    println!("B (shipped)\t{}", line(&tests(&panels[1], &seeds)?));
+    let (a, b) = (tests(&panels[0], &seeds)?, tests(&panels[1], &seeds)?);
+    println!("A (paper)\t{}", line(&a));
+    println!("B (shipped)\t{}", line(&b));
+    println!("{}", robot::RobotGoal::measure(&a, &b).sentence());
     for s in settings {
         let mut panel = panels[1].clone();
         let b = &mut panel.stages[0].schedule;

@@ -103,43 +103,31 @@ fn held_out_seeds_are_what_the_readme_says() {
 /// even in all 70 trials.
 #[test]
 fn the_robot_goal_is_missed_as_the_readme_says() {
-    use pourlab::experiments::robot::{self, is_gap};
-    // per run: (trials used up to the test, its reading, its true spill) of every test with
-    // a reading; the reading is None where it was rejected
-    type Tests = Vec<Vec<(usize, Option<f64>, f64)>>;
-    let tests = |panel: &robot::RobotPanel| -> Tests {
-        (0..RUNS)
-            .map(|r| {
-                let run = robot::run_panel(panel, SEED.wrapping_mul(7919).wrapping_add(r)).unwrap();
-                run.trials
-                    .iter()
-                    .zip(&run.true_cost_g)
-                    .enumerate()
-                    .filter(|(_, (t, _))| t.stage.map(|s| s.kind()) == Some("test"))
-                    .filter_map(|(i, (t, truth))| truth.map(|c| (i + 1, t.cost_g.filter(|_| !is_gap(t)), c)))
-                    .collect()
-            })
-            .collect()
+    use pourlab::experiments::robot::{self, PanelRun, RobotGoal};
+    let runs = |panel: &robot::RobotPanel| -> Vec<PanelRun> {
+        (0..RUNS).map(|r| robot::run_panel(panel, SEED.wrapping_mul(7919).wrapping_add(r)).unwrap()).collect()
     };
     let median_and_spread = |c: &[f64]| {
         (summary::quartiles(c).1.round(), (c.iter().map(|v| v.abs()).sum::<f64>() / c.len() as f64).round())
     };
     // as read: the last test whose reading was accepted
-    let last_read = |runs: &Tests, trials: usize| -> Vec<f64> {
-        runs.iter().filter_map(|r| r.iter().rev().filter(|x| x.0 <= trials).find_map(|x| x.1)).collect()
+    let last_read = |runs: &[PanelRun], trials: usize| -> Vec<f64> {
+        runs.iter().filter_map(|r| r.last_read_test_within(trials)).collect()
     };
-    // truly: the last test poured, to a tenth of a gram
-    let last_true = |runs: &Tests, trials: usize| -> Vec<f64> {
-        runs.iter().filter_map(|r| r.iter().rev().find(|x| x.0 <= trials).map(|x| x.2)).collect()
-    };
-    let tenths = |c: &[f64]| {
+    // truly: (median, mean, runs above 15 g) of the last test poured, to a tenth of a gram
+    let last_true = |runs: &[PanelRun], trials: usize| {
+        let c: Vec<f64> = runs.iter().filter_map(|r| r.last_true_test_within(trials)).collect();
         let r = |v: f64| (v * 10.0).round() / 10.0;
-        (r(summary::quartiles(c).1), r(c.iter().sum::<f64>() / c.len() as f64), c.iter().filter(|v| **v > 15.0).count())
+        (
+            r(summary::quartiles(&c).1),
+            r(c.iter().sum::<f64>() / c.len() as f64),
+            c.iter().filter(|v| **v > 15.0).count(),
+        )
     };
     let panels = robot::fig7_efficient();
     let b = &panels[1].stages[0].schedule;
     assert_eq!((b.epochs, b.shape.trials_per_epoch()), (10, 7), "B: 10 epochs of at most 7 trials");
-    let (paper, cma) = (tests(&panels[0]), tests(&panels[1]));
+    let (paper, cma) = (runs(&panels[0]), runs(&panels[1]));
     let paper_final = last_read(&paper, 72);
     assert_eq!(median_and_spread(&paper_final), (-2.0, 5.0), "the paper's learner at the end");
     let third = last_read(&cma, 24);
@@ -153,17 +141,17 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
         "medians within the scale's noise"
     );
     assert!(median_and_spread(&third).1 > 2.0 * median_and_spread(&paper_final).1, "but three times the spread");
-    // the true spill: (median, mean, runs above 15 g)
-    let paper_true = tenths(&last_true(&paper, 72));
-    assert_eq!(paper_true, (1.1, 1.7, 0), "the paper's learner at the end, truly");
-    let third_true = tenths(&last_true(&cma, 24));
-    assert_eq!(third_true, (1.8, 11.9, 3), "PI²-CMA within 24 trials, truly");
-    assert_eq!(tenths(&last_true(&cma, 28)), (2.0, 3.4, 0), "PI²-CMA within 28 trials, truly");
-    assert_eq!(tenths(&last_true(&cma, 36)), (2.2, 3.0, 0), "PI²-CMA within 36 trials, truly");
-    let end_true = tenths(&last_true(&cma, 72));
-    assert_eq!(end_true, (1.5, 3.1, 1), "PI²-CMA at the end, truly");
-    assert!(third_true.0 > paper_true.0 && third_true.1 > 5.0 * paper_true.1, "the goal is missed in true spill");
-    assert!(end_true.0 > paper_true.0, "and not met at the end either");
+    // the true spill
+    assert_eq!(last_true(&paper, 72), (1.1, 1.7, 0), "the paper's learner at the end, truly");
+    assert_eq!(last_true(&cma, 24), (1.8, 11.9, 3), "PI²-CMA within 24 trials, truly");
+    assert_eq!(last_true(&cma, 28), (2.0, 3.4, 0), "PI²-CMA within 28 trials, truly");
+    assert_eq!(last_true(&cma, 36), (2.2, 3.0, 0), "PI²-CMA within 36 trials, truly");
+    assert_eq!(last_true(&cma, 72), (1.5, 3.1, 1), "PI²-CMA at the end, truly");
+    // the verdict `experiment fig7-efficient` prints
+    let goal = RobotGoal::measure(&paper, &cma);
+    assert_eq!((goal.paper_trials, goal.third, goal.efficient_missing), (72, 24, 0));
+    assert!(!goal.met(), "{}", goal.sentence());
+    assert!(goal.sentence().contains("missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g)"), "{}", goal.sentence());
 }
 
 /// The README's "what makes the difference" (`cargo run --release --example learner_seeds

@@ -201,6 +201,95 @@ pub fn is_gap(t: &SessionTrial) -> bool {
     t.status != TrialStatus::Accepted
 }
 
+impl PanelRun {
+    /// The tests among the first `trials` trials: (trials used up to it, the cost the scale
+    /// read — `None` where the reading was rejected — and its true spill), for every test
+    /// with a reading.
+    pub fn tests_within(&self, trials: usize) -> impl Iterator<Item = (usize, Option<f64>, f64)> + '_ {
+        self.trials.iter().zip(&self.true_cost_g).enumerate().take(trials).filter_map(|(i, (t, truth))| {
+            let test = t.stage.map(|s| s.kind()) == Some("test");
+            truth.filter(|_| test).map(|c| (i + 1, t.cost_g.filter(|_| !is_gap(t)), c))
+        })
+    }
+
+    /// The cost the scale read for the last test within the first `trials` trials whose
+    /// reading was accepted.
+    pub fn last_read_test_within(&self, trials: usize) -> Option<f64> {
+        self.tests_within(trials).filter_map(|t| t.1).last()
+    }
+
+    /// The true spill of the last test poured within the first `trials` trials (its
+    /// reading accepted or not).
+    pub fn last_true_test_within(&self, trials: usize) -> Option<f64> {
+        self.tests_within(trials).map(|t| t.2).last()
+    }
+}
+
+/// The robot goal of the sample-efficient learner, in true spill: within a third of the
+/// paper's learner's trials, its last test spills at most what the paper's learner's last
+/// test spills at the end — the median and the mean over runs both. True spill, because
+/// readings with the scale's ±10 g cannot settle a difference of a few grams.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotGoal {
+    /// Trials of the paper's learner's runs (the most any run used).
+    pub paper_trials: usize,
+    /// A third of them, rounded down: where the efficient learner is measured.
+    pub third: usize,
+    /// Median and mean true spill (g) of the paper's learner's last test.
+    pub paper_final_g: (f64, f64),
+    /// Median and mean true spill (g) of the efficient learner's last test within `third`.
+    pub efficient_g: (f64, f64),
+    /// Runs of the efficient learner with no test poured within `third` (every one of
+    /// them refused); they count as not meeting the goal.
+    pub efficient_missing: usize,
+}
+
+impl RobotGoal {
+    /// Measures `efficient` against `paper` (runs of the same session seeds).
+    pub fn measure(paper: &[PanelRun], efficient: &[PanelRun]) -> Self {
+        let paper_trials = paper.iter().map(|r| r.trials.len()).max().unwrap_or(0);
+        let third = paper_trials / 3;
+        let median_mean = |v: &[f64]| (super::summary::quartiles(v).1, v.iter().sum::<f64>() / v.len().max(1) as f64);
+        let finals: Vec<f64> = paper.iter().filter_map(|r| r.last_true_test_within(usize::MAX)).collect();
+        let within: Vec<f64> = efficient.iter().filter_map(|r| r.last_true_test_within(third)).collect();
+        Self {
+            paper_trials,
+            third,
+            paper_final_g: median_mean(&finals),
+            efficient_g: median_mean(&within),
+            efficient_missing: efficient.len() - within.len(),
+        }
+    }
+
+    /// Whether the goal is met: no run without a test, and the median and the mean at or
+    /// below the paper's learner's.
+    pub fn met(&self) -> bool {
+        self.efficient_missing == 0
+            && self.efficient_g.0 <= self.paper_final_g.0
+            && self.efficient_g.1 <= self.paper_final_g.1
+    }
+
+    /// The verdict in words, with the numbers it rests on.
+    pub fn sentence(&self) -> String {
+        let missing = if self.efficient_missing > 0 {
+            format!("; runs without a test poured by then: {}", self.efficient_missing)
+        } else {
+            String::new()
+        };
+        format!(
+            "the goal (B's true spill within a third of A's {} trials, {}, at or below A's final, median and mean): {} — \
+             B {:.1} g (mean {:.1} g{missing}), A {:.1} g (mean {:.1} g)",
+            self.paper_trials,
+            self.third,
+            if self.met() { "met" } else { "missed" },
+            self.efficient_g.0,
+            self.efficient_g.1,
+            self.paper_final_g.0,
+            self.paper_final_g.1,
+        )
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -246,5 +335,45 @@ mod tests {
             }
         }
         assert!(off_by_more_than_a_gram > 10, "the noise reaches the readings ({off_by_more_than_a_gram} trials)");
+    }
+
+    /// The goal's arithmetic by hand: a third of the paper's trials, the last test within
+    /// it, median and mean both at or below the paper's final, a run without a test missing.
+    #[test]
+    fn the_robot_goal_compares_the_last_tests_true_spill() {
+        use crate::learn::schedule::Stage;
+        let trial = |stage: Stage, cost: f64| SessionTrial {
+            stage: Some(stage),
+            cost_g: Some(cost),
+            status: TrialStatus::Accepted,
+            ..SessionTrial::default()
+        };
+        // explore, test, explore, test, …: the true spill of trial i is `truth[i]`
+        let run = |truth: &[f64]| PanelRun {
+            trials: truth
+                .iter()
+                .enumerate()
+                .map(|(i, c)| trial(if i % 2 == 1 { Stage::Test } else { Stage::Explore(0) }, *c + 1.0))
+                .collect(),
+            stage_lengths: vec![truth.len()],
+            true_cost_g: truth.iter().map(|c| Some(*c)).collect(),
+        };
+        let paper = [run(&[9.0, 9.0, 9.0, 9.0, 9.0, 2.0]), run(&[9.0, 9.0, 9.0, 9.0, 9.0, 4.0])];
+        // within 6 / 3 = 2 trials the efficient runs' last tests spill 1 and 3 g
+        let efficient = [run(&[50.0, 1.0, 50.0, 0.0]), run(&[50.0, 3.0, 50.0, 0.0])];
+        let g = RobotGoal::measure(&paper, &efficient);
+        assert_eq!((g.paper_trials, g.third), (6, 2));
+        assert_eq!((g.paper_final_g, g.efficient_g, g.efficient_missing), ((3.0, 3.0), (2.0, 2.0), 0));
+        assert!(g.met(), "{}", g.sentence());
+        assert_eq!(efficient[0].last_read_test_within(2), Some(2.0), "the reading, not the truth");
+        // a mean above the paper's misses it, though the median is below
+        let worse = [run(&[50.0, 0.0, 0.0, 0.0]), run(&[50.0, 0.5, 0.0, 0.0]), run(&[50.0, 20.0, 0.0, 0.0])];
+        let g = RobotGoal::measure(&paper, &worse);
+        assert!(g.efficient_g.0 < g.paper_final_g.0 && !g.met(), "{}", g.sentence());
+        // a run with no test by then misses it
+        let late = [run(&[0.0, 0.0]), run(&[0.0])];
+        let g = RobotGoal::measure(&paper, &late);
+        assert_eq!(g.efficient_missing, 1);
+        assert!(!g.met() && g.sentence().contains("runs without a test poured by then: 1"), "{}", g.sentence());
     }
 }

@@ -981,6 +981,12 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                 per_epoch(truth, 1)
             )?;
         }
+        if name == "fig7-efficient" {
+            let of_panel = |p: usize| -> Vec<robot::PanelRun> {
+                jobs.iter().zip(&results).filter(|((q, _), _)| *q == p).map(|(_, r)| r.clone()).collect()
+            };
+            writeln!(text, "{name}: {}", robot::RobotGoal::measure(&of_panel(0), &of_panel(1)).sentence())?;
+        }
     }
     // with more than one run, each panel also draws the median test over runs, at the
     // median trials used up to it (sequential selection can end a run's epochs early)

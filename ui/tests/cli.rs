@@ -133,6 +133,27 @@ fn corrupt_dmp_file_names_line_and_column() {
     assert!(err.contains("bad.ron:3:3:") && err.contains("unknown field `dofs`"), "{err}");
 }
 
+/// `experiment fig7-efficient` prints, beside the readings, the tests' true spill and the
+/// verdict on the robot goal computed from it (the README's figures).
+#[test]
+fn fig7_efficient_prints_the_true_spill_and_the_verdict() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = pourlab(&[
+        "experiment",
+        "fig7-efficient",
+        "--runs",
+        "20",
+        "--seed",
+        "1",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("fig7-efficient B: the tests' true spill (g;"), "{out}");
+    assert!(out.contains("): missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g)"), "{out}");
+}
+
 /// fig6–fig8 run through the session state machine; their CSV marks rejected readings.
 #[test]
 fn robot_figures_write_csv_with_gaps_and_png() {
