@@ -18,7 +18,8 @@
 //! (`robot::RobotGoal`), then one tab-separated line per setting: the runs
 //! whose true spill within 24 trials is above 15 g or that poured no test by then (every
 //! test refused by the tilt check), then within 24, 28, 36 and 72 trials the median (mean)
-//! true spill of the last test poured, then the setting.
+//! true spill of the last test poured, the median trials (every pour counted) to the first
+//! test that truly spills at most 5 g and the runs that get there, then the setting.
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
@@ -63,7 +64,16 @@ fn line(runs: &[robot::PanelRun]) -> String {
     let within = last_within(runs, 24);
     let big = within.iter().filter(|c| **c > 15.0).count() + runs.len() - within.len();
     let cols: Vec<String> = [24, 28, 36, 72].iter().map(|n| median_mean(&last_within(runs, *n))).collect();
-    format!("{big}\t{}", cols.join("\t"))
+    // the operator's count: pours (every trial) until the first test that truly spills at most 5 g
+    let first: Vec<f64> =
+        runs.iter().map(|r| r.trials_to_true_test_at_most(5.0).map_or(f64::INFINITY, |n| n as f64)).collect();
+    let reaching = first.iter().filter(|n| n.is_finite()).count();
+    format!(
+        "{big}\t{}\t≤ 5 g after {} trials ({reaching}/{})",
+        cols.join("\t"),
+        summary::quartiles(&first).1,
+        runs.len()
+    )
 }
 
 /// Sets `key` of B's schedule to `value`.

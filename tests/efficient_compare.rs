@@ -147,6 +147,13 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     assert_eq!(last_true(&cma, 28), (2.0, 3.4, 0), "PI²-CMA within 28 trials, truly");
     assert_eq!(last_true(&cma, 36), (2.2, 3.0, 0), "PI²-CMA within 36 trials, truly");
     assert_eq!(last_true(&cma, 72), (1.5, 3.1, 1), "PI²-CMA at the end, truly");
+    // the operator's count: every pour until the first test that truly spills at most 5 g
+    let to_five = |runs: &[PanelRun]| {
+        let n: Vec<f64> =
+            runs.iter().map(|r| r.trials_to_true_test_at_most(5.0).map_or(f64::INFINITY, |n| n as f64)).collect();
+        (summary::quartiles(&n).1, n.iter().filter(|v| v.is_finite()).count())
+    };
+    assert_eq!((to_five(&paper), to_five(&cma)), ((32.0, 19), (13.5, 20)), "trials to a test truly ≤ 5 g");
     // the verdict `experiment fig7-efficient` prints
     let goal = RobotGoal::measure(&paper, &cma);
     assert_eq!((goal.paper_trials, goal.third, goal.efficient_missing), (72, 24, 0));

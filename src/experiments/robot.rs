@@ -223,6 +223,12 @@ impl PanelRun {
     pub fn last_true_test_within(&self, trials: usize) -> Option<f64> {
         self.tests_within(trials).map(|t| t.2).last()
     }
+
+    /// The trials used (every pour counted) up to the first test that truly spills at most
+    /// `spill_g` grams, if any does.
+    pub fn trials_to_true_test_at_most(&self, spill_g: f64) -> Option<usize> {
+        self.tests_within(usize::MAX).find(|t| t.2 <= spill_g).map(|t| t.0)
+    }
 }
 
 /// The robot goal of the sample-efficient learner, in true spill: within a third of the
@@ -366,6 +372,8 @@ mod tests {
         assert_eq!((g.paper_final_g, g.efficient_g, g.efficient_missing), ((3.0, 3.0), (2.0, 2.0), 0));
         assert!(g.met(), "{}", g.sentence());
         assert_eq!(efficient[0].last_read_test_within(2), Some(2.0), "the reading, not the truth");
+        assert_eq!(efficient[1].trials_to_true_test_at_most(2.0), Some(4), "the test at trial 4 spills 0 g");
+        assert_eq!(paper[1].trials_to_true_test_at_most(2.0), None);
         // a mean above the paper's misses it, though the median is below
         let worse = [run(&[50.0, 0.0, 0.0, 0.0]), run(&[50.0, 0.5, 0.0, 0.0]), run(&[50.0, 20.0, 0.0, 0.0])];
         let g = RobotGoal::measure(&paper, &worse);
