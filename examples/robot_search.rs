@@ -1,9 +1,11 @@
 //! How far the sample-efficient learner is from the robot goal, and whether other settings
 //! of it close the gap: fig7-efficient's set-up (the simulated PA-10 and scale through the
 //! session machine, grams, ±10 g noise, false zeros rejected as gaps) with B's settings
-//! changed, 20 runs per session seed. The measure is the true spill of each run's last
-//! test within a third of the paper's 72 trials (24; rejected readings included), from the simulator
-//! (`PanelRun::true_cost_g`: the pour before the scale's noise, which no learner sees).
+//! changed, 20 runs per session seed. The measure is the true cost of each run's last test
+//! within a third of the paper's 72 trials (24): the grams that truly did not reach the
+//! glass (spilled or left in the bottle), before the scale's noise, from the simulator
+//! (`PanelRun::true_cost_g`; no learner sees it), rejected readings included (the pour
+//! happened whatever the scale reported).
 //!
 //! ```text
 //! cargo run --release --example robot_search -- random 200 7    # ≈ 5 min on 2 cores
@@ -14,12 +16,13 @@
 //! `random_setting`); `stdin`: one setting per line, `key=value` pairs joined by commas
 //! (keys in `apply`). The session seeds are 11–19 unless `SEEDS` says otherwise, so the
 //! figures' seed 1 and the held-out 2–5 stay out of a search. It first prints the paper's
-//! learner (A, fig7 A) and B as shipped with the verdict on the goal
-//! (`robot::RobotGoal`), then one tab-separated line per setting: the runs
-//! whose true spill within 24 trials is above 15 g or that poured no test by then (every
-//! test refused by the tilt check), then within 24, 28, 36 and 72 trials the median (mean)
-//! true spill of the last test poured, the median trials (every pour counted) to the first
-//! test that truly spills at most 5 g and the runs that get there, then the setting.
+//! learner (A, fig7 A) and B as shipped with the verdict on the goal (`robot::RobotGoal`),
+//! then one tab-separated line per setting. Each line: the runs whose last test within 24
+//! trials truly costs more than 15 g, the runs with no test poured by then (every one
+//! refused by the safety checks); within 24, 28, 36 and 72 trials the median (mean) true
+//! cost of the last test poured; the runs above 15 g at the end; the median trials (every
+//! pour counted) to the first test that truly costs at most 5 g, and the runs that get
+//! there; then the setting.
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
@@ -35,42 +38,47 @@ fn tests(panel: &robot::RobotPanel, seeds: &[u64]) -> Result<Vec<robot::PanelRun
     let one =
         |seed: u64, r: u64| robot::run_panel(panel, seed.wrapping_mul(7919).wrapping_add(r)).map_err(|e| e.to_string());
     let jobs: Vec<(u64, u64)> = seeds.iter().flat_map(|&s| (0..RUNS).map(move |r| (s, r))).collect();
-    // two threads, one per core of the machine this was run on
-    let (first, second) = std::thread::scope(|s| {
-        let h = s.spawn(|| jobs.iter().skip(1).step_by(2).map(|&(a, b)| one(a, b)).collect::<Vec<_>>());
-        let mine: Vec<_> = jobs.iter().step_by(2).map(|&(a, b)| one(a, b)).collect();
-        (mine, h.join())
+    // contiguous chunks, one per available core, joined in order
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let chunk = jobs.len().div_ceil(threads).max(1);
+    let parts: Vec<Result<Vec<robot::PanelRun>, String>> = std::thread::scope(|s| {
+        let handles: Vec<_> = jobs
+            .chunks(chunk)
+            .map(|part| s.spawn(move || part.iter().map(|&(a, b)| one(a, b)).collect::<Result<Vec<_>, _>>()))
+            .collect();
+        handles.into_iter().map(|h| h.join().map_err(|_| "a worker thread panicked".to_string())?).collect()
     });
-    let second = second.map_err(|_| "a worker thread panicked".to_string())?;
     let mut out = Vec::with_capacity(jobs.len());
-    let (mut a, mut b) = (first.into_iter(), second.into_iter());
-    for i in 0..jobs.len() {
-        let next = if i % 2 == 0 { a.next() } else { b.next() };
-        out.push(next.ok_or("a run went missing")??);
+    for part in parts {
+        out.extend(part?);
     }
     Ok(out)
 }
 
-/// The true spill of each run's last test poured within `trials` (runs without one left out).
+/// The true cost of each run's last test poured within `trials` (runs without one left out).
 fn last_within(runs: &[robot::PanelRun], trials: usize) -> Vec<f64> {
     runs.iter().filter_map(|r| r.last_true_test_within(trials)).collect()
 }
 
 fn median_mean(c: &[f64]) -> String {
-    format!("{:.1} ({:.1})", summary::quartiles(c).1, c.iter().sum::<f64>() / c.len().max(1) as f64)
+    let mean = if c.is_empty() { f64::NAN } else { c.iter().sum::<f64>() / c.len() as f64 };
+    format!("{:.1} ({mean:.1})", summary::quartiles(c).1)
 }
 
 fn line(runs: &[robot::PanelRun]) -> String {
     let within = last_within(runs, 24);
-    let big = within.iter().filter(|c| **c > 15.0).count() + runs.len() - within.len();
+    let above = |c: &[f64]| c.iter().filter(|c| **c > 15.0).count();
     let cols: Vec<String> = [24, 28, 36, 72].iter().map(|n| median_mean(&last_within(runs, *n))).collect();
-    // the operator's count: pours (every trial) until the first test that truly spills at most 5 g
+    // the operator's count: pours (every trial) until the first test that truly costs at most 5 g
     let first: Vec<f64> =
         runs.iter().map(|r| r.trials_to_true_test_at_most(5.0).map_or(f64::INFINITY, |n| n as f64)).collect();
     let reaching = first.iter().filter(|n| n.is_finite()).count();
     format!(
-        "{big}\t{}\t≤ 5 g after {} trials ({reaching}/{})",
+        "{}\t{}\t{}\t{}\t≤ 5 g after {} trials ({reaching}/{})",
+        above(&within),
+        runs.len() - within.len(),
         cols.join("\t"),
+        above(&last_within(runs, usize::MAX)),
         summary::quartiles(&first).1,
         runs.len()
     )
@@ -159,7 +167,10 @@ fn main() -> Result<(), String> {
         _ => return Err("usage: robot_search random N G | stdin".into()),
     };
     let panels = robot::fig7_efficient();
-    println!("seeds {seeds:?}, {RUNS} runs each; true spill (g) of the last test within 24 / 28 / 36 / 72 trials");
+    println!(
+        "seeds {seeds:?}, {RUNS} runs each; runs above 15 g and without a test within 24 trials; true cost (g) \
+         of the last test within 24 / 28 / 36 / 72 trials; runs above 15 g at the end; trials to a test ≤ 5 g"
+    );
     let (a, b) = (tests(&panels[0], &seeds)?, tests(&panels[1], &seeds)?);
     println!("A (paper)\t{}", line(&a));
     println!("B (shipped)\t{}", line(&b));

@@ -96,11 +96,13 @@ fn held_out_seeds_are_what_the_readme_says() {
 /// run, the efficient learner's last test within a third of the paper's 72 trials (the
 /// epochs are 7 trials or, ended early by sequential selection, fewer). As read by the
 /// scale, its median (5 g) is within the scale's ±10 g of the paper's final one (−2 g) but
-/// above it, and its runs are spread three times as far. In true spill (the simulated pour
-/// before the scale's noise, every test with a reading) the goal is missed too: a median
+/// above it, and its runs are spread three times as far. In true cost (the grams truly not
+/// in the glass, before the scale's noise; every test with a reading) the goal is missed
+/// too: a median
 /// of 1.8 g against the paper's final 1.1 g, a mean of 11.9 g against 1.7 g (3 of its 20
 /// runs above 15 g), and it ends at 1.5 g — it does not reach the paper's final median
-/// even in all 70 trials.
+/// even in all 70 trials. In the operator's count B is faster to a first good pour: a test
+/// truly at most 5 g after 13.5 trials against the paper's 32.
 #[test]
 fn the_robot_goal_is_missed_as_the_readme_says() {
     use pourlab::experiments::robot::{self, PanelRun, RobotGoal};
@@ -141,13 +143,13 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
         "medians within the scale's noise"
     );
     assert!(median_and_spread(&third).1 > 2.0 * median_and_spread(&paper_final).1, "but three times the spread");
-    // the true spill
+    // the true cost
     assert_eq!(last_true(&paper, 72), (1.1, 1.7, 0), "the paper's learner at the end, truly");
     assert_eq!(last_true(&cma, 24), (1.8, 11.9, 3), "PI²-CMA within 24 trials, truly");
     assert_eq!(last_true(&cma, 28), (2.0, 3.4, 0), "PI²-CMA within 28 trials, truly");
     assert_eq!(last_true(&cma, 36), (2.2, 3.0, 0), "PI²-CMA within 36 trials, truly");
     assert_eq!(last_true(&cma, 72), (1.5, 3.1, 1), "PI²-CMA at the end, truly");
-    // the operator's count: every pour until the first test that truly spills at most 5 g
+    // the operator's count: every pour until the first test that truly costs at most 5 g
     let to_five = |runs: &[PanelRun]| {
         let n: Vec<f64> =
             runs.iter().map(|r| r.trials_to_true_test_at_most(5.0).map_or(f64::INFINITY, |n| n as f64)).collect();

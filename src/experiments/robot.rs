@@ -34,9 +34,11 @@ pub struct PanelRun {
     pub trials: Vec<SessionTrial>,
     /// Number of trials of each stage.
     pub stage_lengths: Vec<usize>,
-    /// Per trial (as `trials`), the spill the simulated pour really produced (g): the fill
-    /// less the grams truly in the glass at its reading, before the scale's noise and false
-    /// zeros ([`crate::session::sim::SimDevices::in_glass_at_reading_g`]); `None` where no reading was taken.
+    /// Per trial (as `trials`), the true cost (g): the fill less the grams truly in the
+    /// glass at its reading (RAS eq. 14 before the scale's noise, rounding and false zeros:
+    /// what was spilled or left in the bottle;
+    /// [`crate::session::sim::SimDevices::in_glass_at_reading_g`]); `None` where no reading
+    /// was taken. Only a simulator knows it; no learner sees it.
     pub true_cost_g: Vec<Option<f64>>,
 }
 
@@ -201,52 +203,69 @@ pub fn is_gap(t: &SessionTrial) -> bool {
     t.status != TrialStatus::Accepted
 }
 
+/// A test trial of a panel run, as [`PanelRun::tests_within`] gives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TestPour {
+    /// Trials used up to and including it, every pour counted (1 for a run's first trial).
+    pub trials_used: usize,
+    /// Its cost as the scale read it (g); `None` where the reading was rejected or none
+    /// was taken.
+    pub read_cost_g: Option<f64>,
+    /// Its true cost (g), [`PanelRun::true_cost_g`]; `None` where no reading was taken.
+    pub true_cost_g: Option<f64>,
+}
+
 impl PanelRun {
-    /// The tests among the first `trials` trials: (trials used up to it, the cost the scale
-    /// read — `None` where the reading was rejected — and its true spill), for every test
-    /// with a reading.
-    pub fn tests_within(&self, trials: usize) -> impl Iterator<Item = (usize, Option<f64>, f64)> + '_ {
-        self.trials.iter().zip(&self.true_cost_g).enumerate().take(trials).filter_map(|(i, (t, truth))| {
-            let test = t.stage.map(|s| s.kind()) == Some("test");
-            truth.filter(|_| test).map(|c| (i + 1, t.cost_g.filter(|_| !is_gap(t)), c))
-        })
+    /// The test trials among the first `trials` trials, in order.
+    pub fn tests_within(&self, trials: usize) -> impl Iterator<Item = TestPour> + '_ {
+        self.trials.iter().enumerate().take(trials).filter(|(_, t)| t.stage.map(|s| s.kind()) == Some("test")).map(
+            |(i, t)| TestPour {
+                trials_used: i + 1,
+                read_cost_g: t.cost_g.filter(|_| !is_gap(t)),
+                true_cost_g: self.true_cost_g.get(i).copied().flatten(),
+            },
+        )
     }
 
     /// The cost the scale read for the last test within the first `trials` trials whose
     /// reading was accepted.
     pub fn last_read_test_within(&self, trials: usize) -> Option<f64> {
-        self.tests_within(trials).filter_map(|t| t.1).last()
+        self.tests_within(trials).filter_map(|t| t.read_cost_g).last()
     }
 
-    /// The true spill of the last test poured within the first `trials` trials (its
-    /// reading accepted or not).
+    /// The true cost of the last test poured within the first `trials` trials (its reading
+    /// accepted or not: the pour happened whatever the scale reported).
     pub fn last_true_test_within(&self, trials: usize) -> Option<f64> {
-        self.tests_within(trials).map(|t| t.2).last()
+        self.tests_within(trials).filter_map(|t| t.true_cost_g).last()
     }
 
-    /// The trials used (every pour counted) up to the first test that truly spills at most
-    /// `spill_g` grams, if any does.
-    pub fn trials_to_true_test_at_most(&self, spill_g: f64) -> Option<usize> {
-        self.tests_within(usize::MAX).find(|t| t.2 <= spill_g).map(|t| t.0)
+    /// The trials used (every pour counted) up to the first test whose true cost is at
+    /// most `cost_g`, if any is.
+    pub fn trials_to_true_test_at_most(&self, cost_g: f64) -> Option<usize> {
+        self.tests_within(usize::MAX).find(|t| t.true_cost_g.is_some_and(|c| c <= cost_g)).map(|t| t.trials_used)
     }
 }
 
-/// The robot goal of the sample-efficient learner, in true spill: within a third of the
-/// paper's learner's trials, its last test spills at most what the paper's learner's last
-/// test spills at the end — the median and the mean over runs both. True spill, because
-/// readings with the scale's ±10 g cannot settle a difference of a few grams.
+/// The robot goal of the sample-efficient learner, in true cost (the grams that truly did
+/// not reach the glass): within a third of the paper's learner's trials, its last test
+/// costs at most what the paper's learner's last test costs at the end — the median and
+/// the mean over runs both. True cost, because readings with the scale's ±10 g cannot
+/// settle a difference of a few grams.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobotGoal {
     /// Trials of the paper's learner's runs (the most any run used).
     pub paper_trials: usize,
     /// A third of them, rounded down: where the efficient learner is measured.
     pub third: usize,
-    /// Median and mean true spill (g) of the paper's learner's last test.
+    /// Median and mean true cost (g) of the paper's learner's last test (NaN without one).
     pub paper_final_g: (f64, f64),
-    /// Median and mean true spill (g) of the efficient learner's last test within `third`.
+    /// Median and mean true cost (g) of the efficient learner's last test within `third`
+    /// (NaN without one).
     pub efficient_g: (f64, f64),
-    /// Runs of the efficient learner with no test poured within `third` (every one of
-    /// them refused); they count as not meeting the goal.
+    /// Runs of the paper's learner with no test poured at all (left out of its figures).
+    pub paper_missing: usize,
+    /// Runs of the efficient learner with no test poured within `third` (every one refused
+    /// by the safety checks); they count as not meeting the goal.
     pub efficient_missing: usize,
 }
 
@@ -255,7 +274,10 @@ impl RobotGoal {
     pub fn measure(paper: &[PanelRun], efficient: &[PanelRun]) -> Self {
         let paper_trials = paper.iter().map(|r| r.trials.len()).max().unwrap_or(0);
         let third = paper_trials / 3;
-        let median_mean = |v: &[f64]| (super::summary::quartiles(v).1, v.iter().sum::<f64>() / v.len().max(1) as f64);
+        let median_mean = |v: &[f64]| {
+            let mean = if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+            (super::summary::quartiles(v).1, mean)
+        };
         let finals: Vec<f64> = paper.iter().filter_map(|r| r.last_true_test_within(usize::MAX)).collect();
         let within: Vec<f64> = efficient.iter().filter_map(|r| r.last_true_test_within(third)).collect();
         Self {
@@ -263,12 +285,13 @@ impl RobotGoal {
             third,
             paper_final_g: median_mean(&finals),
             efficient_g: median_mean(&within),
+            paper_missing: paper.len() - finals.len(),
             efficient_missing: efficient.len() - within.len(),
         }
     }
 
     /// Whether the goal is met: no run without a test, and the median and the mean at or
-    /// below the paper's learner's.
+    /// below the paper's learner's (a NaN never compares as met).
     pub fn met(&self) -> bool {
         self.efficient_missing == 0
             && self.efficient_g.0 <= self.paper_final_g.0
@@ -277,21 +300,19 @@ impl RobotGoal {
 
     /// The verdict in words, with the numbers it rests on.
     pub fn sentence(&self) -> String {
-        let missing = if self.efficient_missing > 0 {
-            format!("; runs without a test poured by then: {}", self.efficient_missing)
-        } else {
-            String::new()
-        };
+        let missing = |n: usize| if n > 0 { format!("; runs without a test poured: {n}") } else { String::new() };
         format!(
-            "the goal (B's true spill within a third of A's {} trials, {}, at or below A's final, median and mean): {} — \
-             B {:.1} g (mean {:.1} g{missing}), A {:.1} g (mean {:.1} g)",
+            "the goal (B's true cost within a third of A's {} trials, {}, at or below A's final, median and mean): {} — \
+             B {:.1} g (mean {:.1} g{}), A {:.1} g (mean {:.1} g{})",
             self.paper_trials,
             self.third,
             if self.met() { "met" } else { "missed" },
             self.efficient_g.0,
             self.efficient_g.1,
+            missing(self.efficient_missing),
             self.paper_final_g.0,
             self.paper_final_g.1,
+            missing(self.paper_missing),
         )
     }
 }
@@ -315,11 +336,11 @@ mod tests {
         }
     }
 
-    /// The true spill is the simulated pour before the scale: an accepted reading differs
+    /// The true cost is the simulated pour before the scale: an accepted reading differs
     /// from it by the scale's noise (±10 g, rounded to 0.1 g) and somewhere by more than a
-    /// gram; a rejected false zero still has the pour's true spill, not the whole fill.
+    /// gram; a rejected false zero still has the pour's true cost, not the whole fill.
     #[test]
-    fn the_true_spill_is_the_pour_before_the_scale() {
+    fn the_true_cost_is_the_pour_before_the_scale() {
         let panel = &fig6()[0];
         let (fill_g, noise_g) = (panel.stages[0].fill_g, panel.stages[0].sim.noise_g);
         let run = run_panel(panel, 1).unwrap();
@@ -344,44 +365,49 @@ mod tests {
     }
 
     /// The goal's arithmetic by hand: a third of the paper's trials, the last test within
-    /// it, median and mean both at or below the paper's final, a run without a test missing.
+    /// it (not one just after), median and mean both at or below the paper's final, a run
+    /// without a test missing, readings kept apart from the truth.
     #[test]
-    fn the_robot_goal_compares_the_last_tests_true_spill() {
+    fn the_robot_goal_compares_the_last_tests_true_cost() {
         use crate::learn::schedule::Stage;
-        let trial = |stage: Stage, cost: f64| SessionTrial {
-            stage: Some(stage),
-            cost_g: Some(cost),
-            status: TrialStatus::Accepted,
-            ..SessionTrial::default()
-        };
-        // explore, test, explore, test, …: the true spill of trial i is `truth[i]`
-        let run = |truth: &[f64]| PanelRun {
-            trials: truth
+        // one trial per entry: (a test?, its true cost); the scale reads 1 g more
+        let run = |trials: &[(bool, f64)]| PanelRun {
+            trials: trials
                 .iter()
-                .enumerate()
-                .map(|(i, c)| trial(if i % 2 == 1 { Stage::Test } else { Stage::Explore(0) }, *c + 1.0))
+                .map(|(test, c)| SessionTrial {
+                    stage: Some(if *test { Stage::Test } else { Stage::Explore(0) }),
+                    cost_g: Some(c + 1.0),
+                    status: TrialStatus::Accepted,
+                    ..SessionTrial::default()
+                })
                 .collect(),
-            stage_lengths: vec![truth.len()],
-            true_cost_g: truth.iter().map(|c| Some(*c)).collect(),
+            stage_lengths: vec![trials.len()],
+            true_cost_g: trials.iter().map(|(_, c)| Some(*c)).collect(),
         };
-        let paper = [run(&[9.0, 9.0, 9.0, 9.0, 9.0, 2.0]), run(&[9.0, 9.0, 9.0, 9.0, 9.0, 4.0])];
-        // within 6 / 3 = 2 trials the efficient runs' last tests spill 1 and 3 g
-        let efficient = [run(&[50.0, 1.0, 50.0, 0.0]), run(&[50.0, 3.0, 50.0, 0.0])];
+        let (x, t) = (false, true);
+        let paper = [run(&[(x, 9.0), (t, 9.0), (x, 9.0), (t, 9.0), (x, 9.0), (t, 2.0)]), run(&[(x, 9.0), (t, 4.0)])];
+        // within 6 / 3 = 2 trials the efficient runs' last tests cost 1 and 3 g; the tests
+        // at trial 3 (0 g) come after the third
+        let efficient = [run(&[(x, 50.0), (t, 1.0), (t, 0.0)]), run(&[(x, 50.0), (t, 3.0), (t, 0.0)])];
         let g = RobotGoal::measure(&paper, &efficient);
         assert_eq!((g.paper_trials, g.third), (6, 2));
-        assert_eq!((g.paper_final_g, g.efficient_g, g.efficient_missing), ((3.0, 3.0), (2.0, 2.0), 0));
+        assert_eq!((g.paper_final_g, g.efficient_g), ((3.0, 3.0), (2.0, 2.0)));
+        assert_eq!((g.paper_missing, g.efficient_missing), (0, 0));
         assert!(g.met(), "{}", g.sentence());
         assert_eq!(efficient[0].last_read_test_within(2), Some(2.0), "the reading, not the truth");
-        assert_eq!(efficient[1].trials_to_true_test_at_most(2.0), Some(4), "the test at trial 4 spills 0 g");
+        assert_eq!(efficient[0].last_true_test_within(3), Some(0.0));
+        assert_eq!(efficient[1].trials_to_true_test_at_most(2.0), Some(3), "the test at trial 3 costs 0 g");
         assert_eq!(paper[1].trials_to_true_test_at_most(2.0), None);
         // a mean above the paper's misses it, though the median is below
-        let worse = [run(&[50.0, 0.0, 0.0, 0.0]), run(&[50.0, 0.5, 0.0, 0.0]), run(&[50.0, 20.0, 0.0, 0.0])];
+        let worse = [run(&[(x, 50.0), (t, 0.0)]), run(&[(x, 50.0), (t, 0.5)]), run(&[(x, 50.0), (t, 20.0)])];
         let g = RobotGoal::measure(&paper, &worse);
         assert!(g.efficient_g.0 < g.paper_final_g.0 && !g.met(), "{}", g.sentence());
-        // a run with no test by then misses it
-        let late = [run(&[0.0, 0.0]), run(&[0.0])];
+        // a run with no test by then misses it, and an empty set has no mean
+        let late = [run(&[(x, 0.0), (t, 0.0)]), run(&[(x, 0.0), (x, 0.0), (t, 0.0)])];
         let g = RobotGoal::measure(&paper, &late);
         assert_eq!(g.efficient_missing, 1);
-        assert!(!g.met() && g.sentence().contains("runs without a test poured by then: 1"), "{}", g.sentence());
+        assert!(!g.met() && g.sentence().contains("runs without a test poured: 1"), "{}", g.sentence());
+        let none = RobotGoal::measure(&paper, &[run(&[(x, 0.0), (x, 0.0)])]);
+        assert!(none.efficient_g.1.is_nan() && !none.met(), "{}", none.sentence());
     }
 }

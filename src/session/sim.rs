@@ -293,7 +293,7 @@ impl SimDevices {
 
     /// The grams truly in the glass when trial `trial`'s last reading was taken: what the
     /// scale measured before its noise, rounding and false zeros (`None` if no reading was
-    /// taken). Only a simulator knows this; experiments use it to tell a learner's spill
+    /// taken). Only a simulator knows this; experiments use it to tell a learner's cost
     /// from the scale's noise.
     pub fn in_glass_at_reading_g(&self, trial: usize) -> Option<f64> {
         self.in_glass_at_reading_g.get(&trial).copied()

@@ -831,9 +831,11 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
 /// state machine. The text gives run 0's test costs per panel and, with more than one run,
 /// the median over runs of each epoch's test and the mean of its absolute value (how far
 /// the runs are from a pour that neither spills nor leaves liquid; rejected readings left
-/// out), and the median and mean of the tests' true spill: the simulated pour before the
-/// scale's ±10 g noise and false zeros, which no learner sees (rejected readings included:
-/// a pour that missed the glass reads as a false zero, but it spilled). The CSV has
+/// out), and the median and mean of the tests' true cost: the grams that truly did not
+/// reach the glass (spilled or left in the bottle) before the scale's ±10 g noise and false
+/// zeros, which only the simulator knows and no learner sees (rejected readings included:
+/// the pour happened whatever the scale reported). With fig7-efficient, also the verdict on
+/// the robot goal ([`pourlab::experiments::robot::RobotGoal`], with `--runs` above 1). The CSV has
 /// both for every trial (`cost_g` empty where the reading was rejected, `true_cost_g`
 /// empty where no reading was taken).
 pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<String> {
@@ -876,7 +878,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
     let mut text = String::new();
     let mut curves: Vec<(String, Points, Points, usize, Points)> = Vec::new();
     let mut panel_tests: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
-    // per panel and epoch: the true spill of each run's test, rejected readings included
+    // per panel and epoch: the true cost of each run's test, rejected readings included
     let mut panel_true_tests: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
     // per panel and epoch: the trials each run had used up to that test
     let mut panel_test_trials: Vec<Vec<Vec<f64>>> = vec![Vec::new(); panels.len()];
@@ -902,12 +904,12 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                     kind.to_string(),
                     fmt(cost),
                     robot::is_gap(t).to_string(),
-                    fmt(res.true_cost_g[stage_start + k]),
+                    fmt(res.true_cost_g.get(stage_start + k).copied().flatten()),
                 ])?;
                 all.push((n as f64, cost.unwrap_or(f64::NAN)));
                 if kind == "test" {
                     tests.push((n as f64, cost.unwrap_or(f64::NAN)));
-                    true_tests.push(res.true_cost_g[stage_start + k].unwrap_or(f64::NAN));
+                    true_tests.push(res.true_cost_g.get(stage_start + k).copied().flatten().unwrap_or(f64::NAN));
                 }
             }
             epoch_offset += stage_trials.iter().map(|t| t.epoch + 1).max().unwrap_or(0);
@@ -976,7 +978,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
             )?;
             writeln!(
                 text,
-                "{name} {}: the tests' true spill (g; the simulated pour before the scale's noise, rejected readings included), median (mean): {}",
+                "{name} {}: the tests' true cost (g not in the glass, before the scale's noise; rejected readings included), median (mean): {}",
                 panel.panel,
                 per_epoch(truth, 1)
             )?;

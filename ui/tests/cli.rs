@@ -133,7 +133,7 @@ fn corrupt_dmp_file_names_line_and_column() {
     assert!(err.contains("bad.ron:3:3:") && err.contains("unknown field `dofs`"), "{err}");
 }
 
-/// `experiment fig7-efficient` prints, beside the readings, the tests' true spill and the
+/// `experiment fig7-efficient` prints, beside the readings, the tests' true cost and the
 /// verdict on the robot goal computed from it (the README's figures).
 #[test]
 fn fig7_efficient_prints_the_true_spill_and_the_verdict() {
@@ -150,7 +150,7 @@ fn fig7_efficient_prints_the_true_spill_and_the_verdict() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = stdout(&o);
-    assert!(out.contains("fig7-efficient B: the tests' true spill (g;"), "{out}");
+    assert!(out.contains("fig7-efficient B: the tests' true cost (g not in the glass"), "{out}");
     assert!(out.contains("): missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g)"), "{out}");
 }
 

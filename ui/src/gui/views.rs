@@ -209,7 +209,7 @@ pub fn value_field_plot(ui: &mut Ui, view: &SessionView, height: f32) {
         return;
     };
     let path: Vec<[f64; 2]> = view.goals.iter().map(|g| [g.goal[0], g.goal[1]]).collect();
-    let current = view.learner.current_goal.clone();
+    let current = view.learner.current_goal.clone().filter(|c| c.len() >= 2);
     // the arrows' navy is unreadable as text on the dark panel: a lighter blue
     let mut items = vec![
         (Color32::from_rgb(120, 150, 220), "— grad V (dark arrows)".to_string()),
@@ -231,7 +231,7 @@ pub fn value_field_plot(ui: &mut Ui, view: &SessionView, height: f32) {
                 p.line(Line::new("goals tried", path.clone()).color(ORANGE));
             }
             p.points(Points::new("goals tried", path.clone()).color(ORANGE).radius(2.0));
-            if let Some(c) = current.as_ref().filter(|c| c.len() >= 2) {
+            if let Some(c) = current.as_ref() {
                 p.points(
                     Points::new("current goal", vec![[c[0], c[1]]]).color(RED).radius(6.0).shape(MarkerShape::Diamond),
                 );
