@@ -98,6 +98,12 @@ fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
         "step_decay" => b.vfa.step_decay = value,
         "decay_after" => b.vfa.step_decay_after = value as usize,
         "vsigma" => b.vfa.sigma_m = value,
+        // the papers' goal learning (RAS Table 1's VFA for 6 epochs) instead of the learner's own
+        "papers_goal" if value != 0.0 => {
+            b.vfa = pourlab::learn::vfa::VfaConfig::default();
+            b.goal_epochs = 6;
+        }
+        "papers_goal" => {}
         _ => {
             let ShapeConfig::Pi2Cma(c) = &mut b.shape else { return Err("B is not PI²-CMA".into()) };
             match key {

@@ -156,6 +156,16 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
         (summary::quartiles(&n).1, n.iter().filter(|v| v.is_finite()).count())
     };
     assert_eq!((to_five(&paper), to_five(&cma)), ((32.0, 19), (13.5, 20)), "trials to a test truly ≤ 5 g");
+    // the efficient learner with the papers' goal learning (RAS Table 1's VFA, 6 epochs)
+    let mut papers_goal = panels[1].clone();
+    papers_goal.stages[0].schedule.vfa = pourlab::learn::vfa::VfaConfig::default();
+    papers_goal.stages[0].schedule.goal_epochs = 6;
+    let p = runs(&papers_goal);
+    assert_eq!(
+        (last_true(&p, 24), last_true(&p, 72)),
+        ((1.5, 11.5, 4), (0.9, 2.0, 1)),
+        "with the papers' goal learning"
+    );
     // the verdict `experiment fig7-efficient` prints
     let goal = RobotGoal::measure(&paper, &cma);
     assert_eq!((goal.paper_trials, goal.third, goal.efficient_missing), (72, 24, 0));
@@ -197,4 +207,48 @@ fn the_twenty_seed_study_is_what_the_readme_says() {
     for (name, reached, trials, finals) in rows {
         assert_eq!(pooled(name), (reached, trials.to_string(), finals.to_string()), "{name}");
     }
+}
+
+/// The README's true-cost rows on other session seeds (`cargo run --release --example
+/// robot_search -- stdin`, seeds 11–19 and, with `SEEDS=2,3,4,5`, the held-out ones; and
+/// `papers_goal=1` for the efficient learner with the papers' goal learning): per seed
+/// set, the paper's learner at the end and the efficient learner within 24 trials and at
+/// the end, (median, mean) true cost with the runs above 15 g, and the verdict.
+#[test]
+fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
+    use pourlab::experiments::robot::{self, PanelRun, RobotGoal};
+    let runs = |panel: &robot::RobotPanel, seeds: &[u64]| -> Vec<PanelRun> {
+        seeds
+            .iter()
+            .flat_map(|s| (0..RUNS).map(move |r| (*s, r)))
+            .map(|(s, r)| robot::run_panel(panel, s.wrapping_mul(7919).wrapping_add(r)).unwrap())
+            .collect()
+    };
+    let tenths = |v: f64| (v * 10.0).round() / 10.0;
+    let at = |runs: &[PanelRun], trials: usize| {
+        let c: Vec<f64> = runs.iter().filter_map(|r| r.last_true_test_within(trials)).collect();
+        let mean = c.iter().sum::<f64>() / c.len() as f64;
+        (tenths(summary::quartiles(&c).1), tenths(mean), c.iter().filter(|v| **v > 15.0).count())
+    };
+    let panels = robot::fig7_efficient();
+    let mut papers_goal = panels[1].clone();
+    papers_goal.stages[0].schedule.vfa = pourlab::learn::vfa::VfaConfig::default();
+    papers_goal.stages[0].schedule.goal_epochs = 6;
+    type Row = ((f64, f64, usize), (f64, f64, usize), (f64, f64, usize), (f64, f64, usize), (f64, f64, usize));
+    let row = |seeds: &[u64]| -> (Row, bool) {
+        let (a, b, p) = (runs(&panels[0], seeds), runs(&panels[1], seeds), runs(&papers_goal, seeds));
+        let goal = RobotGoal::measure(&a, &b);
+        ((at(&a, 72), at(&b, 24), at(&b, 72), at(&p, 24), at(&p, 72)), goal.met())
+    };
+    let tuning: Vec<u64> = (11..20).collect();
+    assert_eq!(
+        row(&tuning),
+        (((0.0, 2.7, 4), (1.5, 12.5, 30), (1.3, 4.2, 12), (1.0, 11.3, 29), (0.5, 3.0, 6)), false),
+        "seeds 11–19"
+    );
+    assert_eq!(
+        row(&[2, 3, 4, 5]),
+        (((0.3, 3.3, 2), (1.6, 12.5, 15), (1.1, 4.0, 3), (0.8, 14.7, 17), (0.2, 1.6, 1)), false),
+        "seeds 2–5"
+    );
 }
