@@ -28,7 +28,8 @@
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
 
 use pourlab::experiments::{robot, summary};
-use pourlab::learn::schedule::{RestartFromBest, ScheduleConfig, ShapeConfig};
+use pourlab::learn::pibb_cma::PiBBCmaConfig;
+use pourlab::learn::schedule::{GoalLearning, RestartFromBest, ScheduleConfig, ShapeConfig};
 use pourlab::rng;
 use std::io::BufRead;
 
@@ -104,6 +105,31 @@ fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
             b.goal_epochs = 6;
         }
         "papers_goal" => {}
+        // the goal by CMA (compare's "goal by cma" row) with this initial σ (m)
+        "goal_cma" => {
+            let trials = b.shape.trials_per_epoch() - 1;
+            b.goal_learning = GoalLearning::Cma(PiBBCmaConfig {
+                sigma: value,
+                sigma_min: 0.002,
+                sigma_max: 0.05_f64.max(value),
+                reuse: 0,
+                trials,
+                ..PiBBCmaConfig::default()
+            });
+        }
+        // this many goal-only epochs (6 explorations and a test each, no shape noise) first
+        "goal_first" => {
+            b.mode = pourlab::learn::schedule::Mode::GoalThenShape;
+            let n = value as usize;
+            b.goal_epochs = n;
+            b.explore_trials = 6;
+            b.epochs = n + (70 - 7 * n) / 7;
+        }
+        // no goal learning: the shape alone, at a goal given by hand (m)
+        "fixed_goal_y" | "fixed_goal_z" => {
+            b.mode = pourlab::learn::schedule::Mode::ShapeOnly;
+            b.task.initial_goal[usize::from(key == "fixed_goal_z")] = value;
+        }
         _ => {
             let ShapeConfig::Pi2Cma(c) = &mut b.shape else { return Err("B is not PI²-CMA".into()) };
             match key {

@@ -166,6 +166,24 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
         ((1.5, 11.5, 4), (0.9, 2.0, 1)),
         "with the papers' goal learning"
     );
+    // no goal learning: the shape alone at a goal given by hand, (−0.27, −0.06) m
+    let mut fixed = panels[1].clone();
+    let s = &mut fixed.stages[0].schedule;
+    s.mode = pourlab::learn::schedule::Mode::ShapeOnly;
+    s.task.initial_goal[..2].copy_from_slice(&[-0.27, -0.06]);
+    assert_eq!(last_true(&runs(&fixed), 24), (0.0, 1.5, 1), "the shape alone at a good goal");
+    // the goal by CMA (compare's "pi2-cma, goal by cma" row) meets the robot goal on this
+    // seed, where it misses the combined task's (43 trials, 12 of 20 runs)
+    let (_, goal_by_cma) =
+        learning::efficient_methods().into_iter().find(|(n, _)| *n == "pi2-cma, goal by cma").expect("a compare row");
+    let mut by_cma = panels[1].clone();
+    by_cma.stages[0].schedule.goal_learning = goal_by_cma.goal_learning;
+    let c = runs(&by_cma);
+    assert_eq!(last_true(&c, 24), (0.0, 0.6, 0), "PI²-CMA with the goal by CMA within 24 trials");
+    let with_cma = RobotGoal::measure(&paper, &c);
+    assert!(with_cma.met(), "{}", with_cma.sentence());
+    let model = figures(&method("pi2-cma, goal by cma"));
+    assert_eq!((model.1, model.2), (Some(43.0), 12), "and on the combined task it misses that goal");
     // the verdict `experiment fig7-efficient` prints
     let goal = RobotGoal::measure(&paper, &cma);
     assert_eq!((goal.paper_trials, goal.third, goal.efficient_missing), (72, 24, 0));
@@ -211,9 +229,12 @@ fn the_twenty_seed_study_is_what_the_readme_says() {
 
 /// The README's true-cost rows on other session seeds (`cargo run --release --example
 /// robot_search -- stdin`, seeds 11–19 and, with `SEEDS=2,3,4,5`, the held-out ones; and
-/// `papers_goal=1` for the efficient learner with the papers' goal learning): per seed
-/// set, the paper's learner at the end and the efficient learner within 24 trials and at
-/// the end, (median, mean) true cost with the runs above 15 g, and the verdict.
+/// `papers_goal=1` for the efficient learner with the papers' goal learning,
+/// `fixed_goal_y=-0.27,fixed_goal_z=-0.06` for its shape alone at a goal given by hand):
+/// per seed set, the paper's learner at the end, the efficient learner within 24 trials
+/// and at the end, the same with the papers' goal learning, the shape alone within 24
+/// trials, and the efficient learner with the goal by CMA (`goal_cma=0.02`) within 24
+/// trials — (median, mean) true cost with the runs above 15 g — and the verdicts.
 #[test]
 fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
     use pourlab::experiments::robot::{self, PanelRun, RobotGoal};
@@ -234,21 +255,59 @@ fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
     let mut papers_goal = panels[1].clone();
     papers_goal.stages[0].schedule.vfa = pourlab::learn::vfa::VfaConfig::default();
     papers_goal.stages[0].schedule.goal_epochs = 6;
-    type Row = ((f64, f64, usize), (f64, f64, usize), (f64, f64, usize), (f64, f64, usize), (f64, f64, usize));
-    let row = |seeds: &[u64]| -> (Row, bool) {
+    let mut fixed = panels[1].clone();
+    fixed.stages[0].schedule.mode = pourlab::learn::schedule::Mode::ShapeOnly;
+    fixed.stages[0].schedule.task.initial_goal[..2].copy_from_slice(&[-0.27, -0.06]);
+    type Three = (f64, f64, usize);
+    let (_, goal_by_cma) =
+        learning::efficient_methods().into_iter().find(|(n, _)| *n == "pi2-cma, goal by cma").expect("a compare row");
+    let mut by_cma = panels[1].clone();
+    by_cma.stages[0].schedule.goal_learning = goal_by_cma.goal_learning;
+    type Row = (Three, Three, Three, Three, Three, Three, Three);
+    // the row, and whether the shipped learner and the one with the goal by CMA meet the goal
+    let row = |seeds: &[u64]| -> (Row, bool, bool) {
         let (a, b, p) = (runs(&panels[0], seeds), runs(&panels[1], seeds), runs(&papers_goal, seeds));
-        let goal = RobotGoal::measure(&a, &b);
-        ((at(&a, 72), at(&b, 24), at(&b, 72), at(&p, 24), at(&p, 72)), goal.met())
+        let c = runs(&by_cma, seeds);
+        let (goal, goal_c) = (RobotGoal::measure(&a, &b), RobotGoal::measure(&a, &c));
+        (
+            (at(&a, 72), at(&b, 24), at(&b, 72), at(&p, 24), at(&p, 72), at(&runs(&fixed, seeds), 24), at(&c, 24)),
+            goal.met(),
+            goal_c.met(),
+        )
     };
     let tuning: Vec<u64> = (11..20).collect();
     assert_eq!(
         row(&tuning),
-        (((0.0, 2.7, 4), (1.5, 12.5, 30), (1.3, 4.2, 12), (1.0, 11.3, 29), (0.5, 3.0, 6)), false),
+        (
+            (
+                (0.0, 2.7, 4),
+                (1.5, 12.5, 30),
+                (1.3, 4.2, 12),
+                (1.0, 11.3, 29),
+                (0.5, 3.0, 6),
+                (0.4, 1.3, 3),
+                (0.8, 11.3, 34)
+            ),
+            false,
+            false
+        ),
         "seeds 11–19"
     );
     assert_eq!(
         row(&[2, 3, 4, 5]),
-        (((0.3, 3.3, 2), (1.6, 12.5, 15), (1.1, 4.0, 3), (0.8, 14.7, 17), (0.2, 1.6, 1)), false),
+        (
+            (
+                (0.3, 3.3, 2),
+                (1.6, 12.5, 15),
+                (1.1, 4.0, 3),
+                (0.8, 14.7, 17),
+                (0.2, 1.6, 1),
+                (0.7, 2.9, 4),
+                (0.0, 7.0, 11)
+            ),
+            false,
+            false
+        ),
         "seeds 2–5"
     );
 }
