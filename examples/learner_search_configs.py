@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Random candidates for examples/learner_search.rs: one ScheduleConfig in RON per line.
 
-    python3 examples/learner_search_configs.py broad|focused|mirrored|five SEED COUNT
+    python3 examples/learner_search_configs.py broad|focused|mirrored|five|goalcma SEED COUNT
 
 broad: PI²-CMA with 5, 7, 8 or 11 trials per epoch (72 trials in all), σ 20-90, its
 range, γ, c, adaptation, reuse; the VFA's step, random-step probability, μ, smoothing and
@@ -13,6 +13,11 @@ with 4, 6, 7 or 8 trials per epoch (`mirrored 5 150` made the README's). five: m
 5 trials per epoch and 12 epochs, ranges around the mirrored pick (`five 6 240`, the
 alternative the README describes and does not keep). Python's `random` with a seed gives
 the same candidates on every machine (uniform and choice are stable).
+
+goalcma: the efficient learner with the goal by CMA (the compare row as it is, then COUNT
+random settings of its σ, range, h, γ, covariance rate, floor, reuse and goal epochs);
+each line is the RON for learner_search, a tab, and the same setting for robot_search
+(`cut -f1` / `cut -f2`; `goalcma 3 150` made the README's).
 """
 import random
 import sys
@@ -93,12 +98,37 @@ def five():
                         random.uniform(0.93, 0.975))
 
 
+def goalcma_cfg(s, mx, mn, h, g, rate, fl, re, ge):
+    """The efficient learner with the goal by CMA: its RON for learner_search (the combined
+    task), a tab, and the same as key=value pairs for robot_search (the robot)."""
+    pick = ("(shape:Pi2Cma((sigma:52.0,gamma:1.2,c:10.0,trials:6,adapt:true,adapt_rate:0.6,sigma_min:40.0,"
+            "sigma_max:53.0,reuse:1,mirrored:true)),epochs:10,restart:WeightsAndFinalGoal,sequential_ratio:0.4,")
+    ron = (pick + f"goal_epochs:{ge},goal_learning:Cma((sigma:{s},trials:6,h:{h}.0,gamma:{g},covariance:Full,"
+           f"covariance_rate:{rate},sigma_min:{mn},sigma_max:{mx},relative_floor:{fl},reuse:{re},"
+           f"exploration:Weights)))")
+    kv = (f"goal_cma={s},gc_h={h},gc_gamma={g},gc_rate={rate},gc_min={mn},gc_max={mx},gc_floor={fl},"
+          f"gc_reuse={re},goal_epochs={ge}")
+    return ron + "\t" + kv
+
+
+def goalcma():
+    s = random.choice([0.005, 0.01, 0.015, 0.02, 0.025, 0.03, 0.04])
+    mx = max(s, random.choice([0.02, 0.03, 0.05, 0.08]))
+    mn = random.choice([0.001, 0.002, 0.004])
+    return goalcma_cfg(s, mx, mn, random.choice([5, 10, 20, 40, 80]), random.choice([0.6, 0.8, 1.0, 1.0, 1.2]),
+                       random.choice([0.3, 0.5, 0.8, 1.0]), random.choice([0.0, 0.05, 0.2]),
+                       random.choice([0, 0, 1, 2, 3]), random.choice([4, 5, 6, 7, 8, 10]))
+
+
 if __name__ == "__main__":
     kind, seed, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     random.seed(seed)
-    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five}[kind]
+    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma}[kind]
     if kind == "mirrored":
         for line in mirrored_by_hand():
             print(line)
+    if kind == "goalcma":
+        # compare's "pi2-cma, goal by cma" row as it is
+        print(goalcma_cfg(0.02, 0.05, 0.002, 40, 1.0, 1.0, 0.05, 0, 7))
     for _ in range(count):
         print(make())

@@ -117,6 +117,21 @@ fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
                 ..PiBBCmaConfig::default()
             });
         }
+        // the goal by CMA's other settings (after `goal_cma`)
+        "gc_h" | "gc_gamma" | "gc_rate" | "gc_min" | "gc_max" | "gc_floor" | "gc_reuse" => {
+            let GoalLearning::Cma(c) = &mut b.goal_learning else {
+                return Err(format!("`{key}` needs goal_cma first"));
+            };
+            match key {
+                "gc_h" => c.h = value,
+                "gc_gamma" => c.gamma = value,
+                "gc_rate" => c.covariance_rate = value,
+                "gc_min" => c.sigma_min = value,
+                "gc_max" => c.sigma_max = value,
+                "gc_floor" => c.relative_floor = value,
+                _ => c.reuse = value as usize,
+            }
+        }
         // this many goal-only epochs (6 explorations and a test each, no shape noise) first
         "goal_first" => {
             b.mode = pourlab::learn::schedule::Mode::GoalThenShape;
