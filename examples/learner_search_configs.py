@@ -100,10 +100,12 @@ def five():
 
 def goalcma_cfg(s, mx, mn, h, g, rate, fl, re, ge):
     """The efficient learner with the goal by CMA: its RON for learner_search (the combined
-    task), a tab, and the same as key=value pairs for robot_search (the robot)."""
+    task), a tab, and the same as key=value pairs for robot_search (the robot). The shape
+    and schedule are written out as experiments::learning::efficient sets them (with the
+    goal by CMA the schedule builds no VFA, so its settings do not matter)."""
     pick = ("(shape:Pi2Cma((sigma:52.0,gamma:1.2,c:10.0,trials:6,adapt:true,adapt_rate:0.6,sigma_min:40.0,"
             "sigma_max:53.0,reuse:1,mirrored:true)),epochs:10,restart:WeightsAndFinalGoal,sequential_ratio:0.4,")
-    ron = (pick + f"goal_epochs:{ge},goal_learning:Cma((sigma:{s},trials:6,h:{h}.0,gamma:{g},covariance:Full,"
+    ron = (pick + f"goal_epochs:{ge},goal_learning:Cma((sigma:{s},trials:6,h:{float(h)},gamma:{g},covariance:Full,"
            f"covariance_rate:{rate},sigma_min:{mn},sigma_max:{mx},relative_floor:{fl},reuse:{re},"
            f"exploration:Weights)))")
     kv = (f"goal_cma={s},gc_h={h},gc_gamma={g},gc_rate={rate},gc_min={mn},gc_max={mx},gc_floor={fl},"

@@ -14,14 +14,15 @@
 //!
 //! `random N G`: N settings drawn with the core's seeded RNG (generator seed G; ranges in
 //! `random_setting`); `stdin`: one setting per line, `key=value` pairs joined by commas
-//! (keys in `apply`). The session seeds are 11–19 unless `SEEDS` says otherwise, so the
+//! (keys in `apply`, applied in order: a later key that sets the same field wins, and
+//! `gc_*` need `goal_cma` before them). The session seeds are 11–19 unless `SEEDS` says otherwise, so the
 //! figures' seed 1 and the held-out 2–5 stay out of a search. It first prints the paper's
 //! learner (A, fig7 A) and B as shipped with the verdict on the goal (`robot::RobotGoal`),
 //! then one tab-separated line per setting. Each line: the runs whose last test within 24
 //! trials truly costs more than 15 g, the runs with no test poured by then (every one
 //! refused by the safety checks); within 24, 28, 36 and 72 trials the median (mean) true
 //! cost of the last test poured; the runs above 15 g at the end; the median trials (every
-//! pour counted) to the first test that truly costs at most 5 g, and the runs that get
+//! trial counted) to the first test that truly costs at most 5 g, and the runs that get
 //! there; then the setting.
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
@@ -105,7 +106,8 @@ fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
             b.goal_epochs = 6;
         }
         "papers_goal" => {}
-        // the goal by CMA (compare's "goal by cma" row) with this initial σ (m)
+        // the goal by CMA with this initial σ (m): compare's "pi2-cma, goal by cma" row for
+        // σ 0.02 with B's 6 explorations per epoch
         "goal_cma" => {
             let trials = b.shape.trials_per_epoch() - 1;
             b.goal_learning = GoalLearning::Cma(PiBBCmaConfig {
@@ -132,13 +134,17 @@ fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
                 _ => c.reuse = value as usize,
             }
         }
-        // this many goal-only epochs (6 explorations and a test each, no shape noise) first
+        // the first this many epochs learn the goal alone (the shape's explorations and a
+        // test each, no shape noise); from then on the goal stays where they left it and
+        // only the shape is learned, for the rest of B's epochs
         "goal_first" => {
-            b.mode = pourlab::learn::schedule::Mode::GoalThenShape;
             let n = value as usize;
+            if n == 0 || n >= b.epochs {
+                return Err(format!("goal_first={value}: in [1, {}) (B's epochs)", b.epochs));
+            }
+            b.mode = pourlab::learn::schedule::Mode::GoalThenShape;
             b.goal_epochs = n;
-            b.explore_trials = 6;
-            b.epochs = n + (70 - 7 * n) / 7;
+            b.explore_trials = b.shape.trials_per_epoch() - 1;
         }
         // no goal learning: the shape alone, at a goal given by hand (m)
         "fixed_goal_y" | "fixed_goal_z" => {

@@ -149,7 +149,7 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     assert_eq!(last_true(&cma, 28), (2.0, 3.4, 0), "PI²-CMA within 28 trials, truly");
     assert_eq!(last_true(&cma, 36), (2.2, 3.0, 0), "PI²-CMA within 36 trials, truly");
     assert_eq!(last_true(&cma, 72), (1.5, 3.1, 1), "PI²-CMA at the end, truly");
-    // the operator's count: every pour until the first test that truly costs at most 5 g
+    // the operator's count: every trial until the first test that truly costs at most 5 g
     let to_five = |runs: &[PanelRun]| {
         let n: Vec<f64> =
             runs.iter().map(|r| r.trials_to_true_test_at_most(5.0).map_or(f64::INFINITY, |n| n as f64)).collect();
@@ -264,15 +264,16 @@ fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
     let mut by_cma = panels[1].clone();
     by_cma.stages[0].schedule.goal_learning = goal_by_cma.goal_learning;
     type Row = (Three, Three, Three, Three, Three, Three, Three);
-    // the row, and whether the shipped learner and the one with the goal by CMA meet the goal
-    let row = |seeds: &[u64]| -> (Row, bool, bool) {
+    // the row, whether the shipped learner meets the goal, and whether the one with the goal
+    // by CMA does, with its runs that poured no test within 24 trials
+    let row = |seeds: &[u64]| -> (Row, bool, (bool, usize)) {
         let (a, b, p) = (runs(&panels[0], seeds), runs(&panels[1], seeds), runs(&papers_goal, seeds));
         let c = runs(&by_cma, seeds);
         let (goal, goal_c) = (RobotGoal::measure(&a, &b), RobotGoal::measure(&a, &c));
         (
             (at(&a, 72), at(&b, 24), at(&b, 72), at(&p, 24), at(&p, 72), at(&runs(&fixed, seeds), 24), at(&c, 24)),
             goal.met(),
-            goal_c.met(),
+            (goal_c.met(), goal_c.efficient_missing),
         )
     };
     let tuning: Vec<u64> = (11..20).collect();
@@ -289,7 +290,7 @@ fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
                 (0.8, 11.3, 34)
             ),
             false,
-            false
+            (false, 2)
         ),
         "seeds 11–19"
     );
@@ -306,7 +307,7 @@ fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
                 (0.0, 7.0, 11)
             ),
             false,
-            false
+            (false, 0)
         ),
         "seeds 2–5"
     );

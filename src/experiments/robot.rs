@@ -206,7 +206,8 @@ pub fn is_gap(t: &SessionTrial) -> bool {
 /// A test trial of a panel run, as [`PanelRun::tests_within`] gives it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TestPour {
-    /// Trials used up to and including it, every pour counted (1 for a run's first trial).
+    /// Trials used up to and including it, every trial counted (1 for a run's first trial;
+    /// a trial the tilt check gave up on counts too, though nothing was poured).
     pub trials_used: usize,
     /// Its cost as the scale read it (g); `None` where the reading was rejected or none
     /// was taken.
@@ -239,7 +240,7 @@ impl PanelRun {
         self.tests_within(trials).filter_map(|t| t.true_cost_g).last()
     }
 
-    /// The trials used (every pour counted) up to the first test whose true cost is at
+    /// The trials used (every trial counted) up to the first test whose true cost is at
     /// most `cost_g`, if any is.
     pub fn trials_to_true_test_at_most(&self, cost_g: f64) -> Option<usize> {
         self.tests_within(usize::MAX).find(|t| t.true_cost_g.is_some_and(|c| c <= cost_g)).map(|t| t.trials_used)

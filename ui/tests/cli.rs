@@ -136,7 +136,7 @@ fn corrupt_dmp_file_names_line_and_column() {
 /// `experiment fig7-efficient` prints, beside the readings, the tests' true cost and the
 /// verdict on the robot goal computed from it (the README's figures).
 #[test]
-fn fig7_efficient_prints_the_true_spill_and_the_verdict() {
+fn fig7_efficient_prints_the_true_cost_and_the_verdict() {
     let dir = tempfile::tempdir().unwrap();
     let o = pourlab(&[
         "experiment",
