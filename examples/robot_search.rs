@@ -63,8 +63,8 @@ fn last_within(runs: &[robot::PanelRun], trials: usize) -> Vec<f64> {
 }
 
 fn median_mean(c: &[f64]) -> String {
-    let mean = if c.is_empty() { f64::NAN } else { c.iter().sum::<f64>() / c.len() as f64 };
-    format!("{:.1} ({mean:.1})", summary::quartiles(c).1)
+    let (median, mean) = summary::median_and_mean(c);
+    format!("{median:.1} ({mean:.1})")
 }
 
 fn line(runs: &[robot::PanelRun]) -> String {

@@ -6,6 +6,7 @@
 //! held-out seeds.
 
 use pourlab::experiments::learning::{self, RunResult};
+use pourlab::experiments::robot::{self, PanelRun, RobotGoal, RobotPanel};
 use pourlab::experiments::summary;
 
 const RUNS: u64 = 20;
@@ -16,7 +17,7 @@ fn method(name: &str) -> Vec<RunResult> {
 }
 
 fn method_with_seed(name: &str, seed: u64) -> Vec<RunResult> {
-    let (_, cfg) = learning::efficient_methods().into_iter().find(|(n, _)| *n == name).expect("a compare row");
+    let cfg = compare_row(name);
     (0..RUNS).map(|r| learning::run(&cfg, seed, r).unwrap()).collect()
 }
 
@@ -24,6 +25,56 @@ fn figures(runs: &[RunResult]) -> (f64, Option<f64>, usize) {
     let last: Vec<f64> = runs.iter().filter_map(|r| r.epoch_tests.last().copied().flatten()).collect();
     let (reach, reached) = summary::reach_over_runs(runs, 0.1);
     (summary::quartiles(&last).1, reach, reached)
+}
+
+fn compare_row(name: &str) -> pourlab::learn::schedule::ScheduleConfig {
+    learning::efficient_methods().into_iter().find(|(n, _)| *n == name).expect("a compare row").1
+}
+
+/// `panel`'s runs on every session seed of `seeds`, 20 each, seeded as the robot figure.
+fn robot_runs(panel: &RobotPanel, seeds: &[u64]) -> Vec<PanelRun> {
+    seeds
+        .iter()
+        .flat_map(|s| (0..RUNS).map(move |r| (*s, r)))
+        .map(|(s, r)| robot::run_panel(panel, s.wrapping_mul(7919).wrapping_add(r)).unwrap())
+        .collect()
+}
+
+/// (median, mean, runs above 15 g) of the true cost of each run's last test poured within
+/// `trials`, to a tenth of a gram.
+fn true_figures(runs: &[PanelRun], trials: usize) -> (f64, f64, usize) {
+    let c: Vec<f64> = runs.iter().filter_map(|r| r.last_true_test_within(trials)).collect();
+    let tenths = |v: f64| (v * 10.0).round() / 10.0;
+    let (median, mean) = summary::median_and_mean(&c);
+    (tenths(median), tenths(mean), c.iter().filter(|v| **v > 15.0).count())
+}
+
+/// fig7-efficient's B changed as `change` says.
+fn efficient_robot_panel(change: impl FnOnce(&mut pourlab::learn::schedule::ScheduleConfig)) -> RobotPanel {
+    let mut panel = robot::fig7_efficient()[1].clone();
+    change(&mut panel.stages[0].schedule);
+    panel
+}
+
+/// B with the papers' goal learning (RAS Table 1's VFA for 6 epochs; `papers_goal=1`).
+fn with_papers_goal() -> RobotPanel {
+    efficient_robot_panel(|s| {
+        s.vfa = pourlab::learn::vfa::VfaConfig::default();
+        s.goal_epochs = 6;
+    })
+}
+
+/// B's shape alone at a goal given by hand, (−0.27, −0.06) m (`fixed_goal_y/z`).
+fn shape_alone_at_a_good_goal() -> RobotPanel {
+    efficient_robot_panel(|s| {
+        s.mode = pourlab::learn::schedule::Mode::ShapeOnly;
+        s.task.initial_goal[..2].copy_from_slice(&[-0.27, -0.06]);
+    })
+}
+
+/// B with the goal by CMA of compare's "pi2-cma, goal by cma" row (`goal_cma=0.02`).
+fn with_goal_by_cma() -> RobotPanel {
+    efficient_robot_panel(|s| s.goal_learning = compare_row("pi2-cma, goal by cma").goal_learning)
 }
 
 #[test]
@@ -105,10 +156,7 @@ fn held_out_seeds_are_what_the_readme_says() {
 /// truly at most 5 g after 13.5 trials against the paper's 32.
 #[test]
 fn the_robot_goal_is_missed_as_the_readme_says() {
-    use pourlab::experiments::robot::{self, PanelRun, RobotGoal};
-    let runs = |panel: &robot::RobotPanel| -> Vec<PanelRun> {
-        (0..RUNS).map(|r| robot::run_panel(panel, SEED.wrapping_mul(7919).wrapping_add(r)).unwrap()).collect()
-    };
+    let runs = |panel: &RobotPanel| robot_runs(panel, &[SEED]);
     let median_and_spread = |c: &[f64]| {
         (summary::quartiles(c).1.round(), (c.iter().map(|v| v.abs()).sum::<f64>() / c.len() as f64).round())
     };
@@ -116,16 +164,7 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     let last_read = |runs: &[PanelRun], trials: usize| -> Vec<f64> {
         runs.iter().filter_map(|r| r.last_read_test_within(trials)).collect()
     };
-    // truly: (median, mean, runs above 15 g) of the last test poured, to a tenth of a gram
-    let last_true = |runs: &[PanelRun], trials: usize| {
-        let c: Vec<f64> = runs.iter().filter_map(|r| r.last_true_test_within(trials)).collect();
-        let r = |v: f64| (v * 10.0).round() / 10.0;
-        (
-            r(summary::quartiles(&c).1),
-            r(c.iter().sum::<f64>() / c.len() as f64),
-            c.iter().filter(|v| **v > 15.0).count(),
-        )
-    };
+    let last_true = true_figures;
     let panels = robot::fig7_efficient();
     let b = &panels[1].stages[0].schedule;
     assert_eq!((b.epochs, b.shape.trials_per_epoch()), (10, 7), "B: 10 epochs of at most 7 trials");
@@ -156,29 +195,18 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
         (summary::quartiles(&n).1, n.iter().filter(|v| v.is_finite()).count())
     };
     assert_eq!((to_five(&paper), to_five(&cma)), ((32.0, 19), (13.5, 20)), "trials to a test truly ≤ 5 g");
-    // the efficient learner with the papers' goal learning (RAS Table 1's VFA, 6 epochs)
-    let mut papers_goal = panels[1].clone();
-    papers_goal.stages[0].schedule.vfa = pourlab::learn::vfa::VfaConfig::default();
-    papers_goal.stages[0].schedule.goal_epochs = 6;
-    let p = runs(&papers_goal);
+    // the efficient learner with the papers' goal learning
+    let p = runs(&with_papers_goal());
     assert_eq!(
         (last_true(&p, 24), last_true(&p, 72)),
         ((1.5, 11.5, 4), (0.9, 2.0, 1)),
         "with the papers' goal learning"
     );
-    // no goal learning: the shape alone at a goal given by hand, (−0.27, −0.06) m
-    let mut fixed = panels[1].clone();
-    let s = &mut fixed.stages[0].schedule;
-    s.mode = pourlab::learn::schedule::Mode::ShapeOnly;
-    s.task.initial_goal[..2].copy_from_slice(&[-0.27, -0.06]);
-    assert_eq!(last_true(&runs(&fixed), 24), (0.0, 1.5, 1), "the shape alone at a good goal");
+    // no goal learning: the shape alone at a goal given by hand
+    assert_eq!(last_true(&runs(&shape_alone_at_a_good_goal()), 24), (0.0, 1.5, 1), "the shape alone at a good goal");
     // the goal by CMA (compare's "pi2-cma, goal by cma" row) meets the robot goal on this
     // seed, where it misses the combined task's (43 trials, 12 of 20 runs)
-    let (_, goal_by_cma) =
-        learning::efficient_methods().into_iter().find(|(n, _)| *n == "pi2-cma, goal by cma").expect("a compare row");
-    let mut by_cma = panels[1].clone();
-    by_cma.stages[0].schedule.goal_learning = goal_by_cma.goal_learning;
-    let c = runs(&by_cma);
+    let c = runs(&with_goal_by_cma());
     assert_eq!(last_true(&c, 24), (0.0, 0.6, 0), "PI²-CMA with the goal by CMA within 24 trials");
     let with_cma = RobotGoal::measure(&paper, &c);
     assert!(with_cma.met(), "{}", with_cma.sentence());
@@ -237,32 +265,10 @@ fn the_twenty_seed_study_is_what_the_readme_says() {
 /// trials — (median, mean) true cost with the runs above 15 g — and the verdicts.
 #[test]
 fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
-    use pourlab::experiments::robot::{self, PanelRun, RobotGoal};
-    let runs = |panel: &robot::RobotPanel, seeds: &[u64]| -> Vec<PanelRun> {
-        seeds
-            .iter()
-            .flat_map(|s| (0..RUNS).map(move |r| (*s, r)))
-            .map(|(s, r)| robot::run_panel(panel, s.wrapping_mul(7919).wrapping_add(r)).unwrap())
-            .collect()
-    };
-    let tenths = |v: f64| (v * 10.0).round() / 10.0;
-    let at = |runs: &[PanelRun], trials: usize| {
-        let c: Vec<f64> = runs.iter().filter_map(|r| r.last_true_test_within(trials)).collect();
-        let mean = c.iter().sum::<f64>() / c.len() as f64;
-        (tenths(summary::quartiles(&c).1), tenths(mean), c.iter().filter(|v| **v > 15.0).count())
-    };
+    let (runs, at) = (robot_runs, true_figures);
     let panels = robot::fig7_efficient();
-    let mut papers_goal = panels[1].clone();
-    papers_goal.stages[0].schedule.vfa = pourlab::learn::vfa::VfaConfig::default();
-    papers_goal.stages[0].schedule.goal_epochs = 6;
-    let mut fixed = panels[1].clone();
-    fixed.stages[0].schedule.mode = pourlab::learn::schedule::Mode::ShapeOnly;
-    fixed.stages[0].schedule.task.initial_goal[..2].copy_from_slice(&[-0.27, -0.06]);
+    let (papers_goal, fixed, by_cma) = (with_papers_goal(), shape_alone_at_a_good_goal(), with_goal_by_cma());
     type Three = (f64, f64, usize);
-    let (_, goal_by_cma) =
-        learning::efficient_methods().into_iter().find(|(n, _)| *n == "pi2-cma, goal by cma").expect("a compare row");
-    let mut by_cma = panels[1].clone();
-    by_cma.stages[0].schedule.goal_learning = goal_by_cma.goal_learning;
     type Row = (Three, Three, Three, Three, Three, Three, Three);
     // the row, whether the shipped learner meets the goal, and whether the one with the goal
     // by CMA does, with its runs that poured no test within 24 trials

@@ -275,17 +275,13 @@ impl RobotGoal {
     pub fn measure(paper: &[PanelRun], efficient: &[PanelRun]) -> Self {
         let paper_trials = paper.iter().map(|r| r.trials.len()).max().unwrap_or(0);
         let third = paper_trials / 3;
-        let median_mean = |v: &[f64]| {
-            let mean = if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
-            (super::summary::quartiles(v).1, mean)
-        };
         let finals: Vec<f64> = paper.iter().filter_map(|r| r.last_true_test_within(usize::MAX)).collect();
         let within: Vec<f64> = efficient.iter().filter_map(|r| r.last_true_test_within(third)).collect();
         Self {
             paper_trials,
             third,
-            paper_final_g: median_mean(&finals),
-            efficient_g: median_mean(&within),
+            paper_final_g: super::summary::median_and_mean(&finals),
+            efficient_g: super::summary::median_and_mean(&within),
             paper_missing: paper.len() - finals.len(),
             efficient_missing: efficient.len() - within.len(),
         }

@@ -21,6 +21,13 @@ pub fn quartiles(values: &[f64]) -> (f64, f64, f64) {
     (q(0.25), q(0.5), q(0.75))
 }
 
+/// `(median, mean)` of `values` (the median of the finite ones, as [`quartiles`]); both
+/// NaN when empty.
+pub fn median_and_mean(values: &[f64]) -> (f64, f64) {
+    let mean = if values.is_empty() { f64::NAN } else { values.iter().sum::<f64>() / values.len() as f64 };
+    (quartiles(values).1, mean)
+}
+
 /// Quartiles of `values` padded with +∞ up to `total` entries (runs that never got there).
 pub fn quartiles_padded(values: &[f64], total: usize) -> (f64, f64, f64) {
     let mut v = values.to_vec();

@@ -896,6 +896,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                 let n = stage_start + k + 1;
                 let kind = if t.stage.map(|s| s.kind()) == Some("test") { "test" } else { "explore" };
                 let cost = if robot::is_gap(t) { None } else { t.cost_g };
+                let true_cost = res.true_cost_g.get(stage_start + k).copied().flatten();
                 w.write_record([
                     panel.panel.to_string(),
                     r.to_string(),
@@ -904,12 +905,12 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                     kind.to_string(),
                     fmt(cost),
                     robot::is_gap(t).to_string(),
-                    fmt(res.true_cost_g.get(stage_start + k).copied().flatten()),
+                    fmt(true_cost),
                 ])?;
                 all.push((n as f64, cost.unwrap_or(f64::NAN)));
                 if kind == "test" {
                     tests.push((n as f64, cost.unwrap_or(f64::NAN)));
-                    true_tests.push(res.true_cost_g.get(stage_start + k).copied().flatten().unwrap_or(f64::NAN));
+                    true_tests.push(true_cost.unwrap_or(f64::NAN));
                 }
             }
             epoch_offset += stage_trials.iter().map(|t| t.epoch + 1).max().unwrap_or(0);
