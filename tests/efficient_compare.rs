@@ -64,12 +64,17 @@ fn with_papers_goal() -> RobotPanel {
     })
 }
 
-/// B's shape alone at a goal given by hand, (−0.27, −0.06) m (`fixed_goal_y/z`).
-fn shape_alone_at_a_good_goal() -> RobotPanel {
+/// B's shape alone at a goal given by hand, `(y, z)` m (`fixed_goal_y/z`).
+fn shape_alone_at(goal: [f64; 2]) -> RobotPanel {
     efficient_robot_panel(|s| {
         s.mode = pourlab::learn::schedule::Mode::ShapeOnly;
-        s.task.initial_goal[..2].copy_from_slice(&[-0.27, -0.06]);
+        s.task.initial_goal[..2].copy_from_slice(&goal);
     })
+}
+
+/// B's shape alone at (−0.27, −0.06) m, near the goals the runs' tests use.
+fn shape_alone_at_a_good_goal() -> RobotPanel {
+    shape_alone_at([-0.27, -0.06])
 }
 
 /// B with the goal by CMA of compare's "pi2-cma, goal by cma" row (`goal_cma=0.02`).
@@ -317,4 +322,26 @@ fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
         ),
         "seeds 2–5"
     );
+}
+
+/// The README's "one centimetre nearer the glass": B's shape alone at (−0.26, −0.06) m
+/// (`fixed_goal_y=-0.26,fixed_goal_z=-0.06`; a goal given by hand after looking at the true
+/// cost over goals, so a diagnostic, not a learner) meets the robot goal on seed 1, on
+/// 11–19 and on the held-out 2–5: (median, mean, runs above 15 g) of the last test's true
+/// cost within 24 trials against the paper's learner's at the end.
+#[test]
+fn with_the_goal_known_the_shape_alone_meets_the_robot_goal() {
+    let paper = &robot::fig7_efficient()[0];
+    let nearer = shape_alone_at([-0.26, -0.06]);
+    let tuning: Vec<u64> = (11..20).collect();
+    for (seeds, want_paper, want_nearer) in [
+        (&[SEED][..], (1.1, 1.7, 0), (0.0, 0.1, 0)),
+        (&tuning[..], (0.0, 2.7, 4), (0.0, 0.4, 1)),
+        (&[2, 3, 4, 5][..], (0.3, 3.3, 2), (0.0, 0.8, 1)),
+    ] {
+        let (a, b) = (robot_runs(paper, seeds), robot_runs(&nearer, seeds));
+        assert_eq!((true_figures(&a, 72), true_figures(&b, 24)), (want_paper, want_nearer), "seeds {seeds:?}");
+        let goal = RobotGoal::measure(&a, &b);
+        assert!(goal.met() && goal.efficient_missing == 0, "seeds {seeds:?}: {}", goal.sentence());
+    }
 }
