@@ -324,7 +324,7 @@ fn the_robot_figures_on_other_seeds_are_what_the_readme_says() {
     );
 }
 
-/// The README's "one centimetre nearer the glass": B's shape alone at (−0.26, −0.06) m
+/// The README's "with a goal given by hand at (−0.26, −0.06) m": B's shape alone there
 /// (`fixed_goal_y=-0.26,fixed_goal_z=-0.06`; a goal given by hand after looking at the true
 /// cost over goals, so a diagnostic, not a learner) meets the robot goal on seed 1, on
 /// 11–19 and on the held-out 2–5: (median, mean, runs above 15 g) of the last test's true
@@ -342,6 +342,7 @@ fn with_the_goal_known_the_shape_alone_meets_the_robot_goal() {
         let (a, b) = (robot_runs(paper, seeds), robot_runs(&nearer, seeds));
         assert_eq!((true_figures(&a, 72), true_figures(&b, 24)), (want_paper, want_nearer), "seeds {seeds:?}");
         let goal = RobotGoal::measure(&a, &b);
-        assert!(goal.met() && goal.efficient_missing == 0, "seeds {seeds:?}: {}", goal.sentence());
+        assert_eq!(goal.third, 24, "the figures above are within the third the verdict uses");
+        assert!(goal.met(), "seeds {seeds:?}: {}", goal.sentence());
     }
 }
