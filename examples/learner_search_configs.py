@@ -122,15 +122,38 @@ def goalcma():
                        random.choice([0, 0, 1, 2, 3]), random.choice([4, 5, 6, 7, 8, 10]))
 
 
+def gp_cfg(ls, rho, noise, beta, bd, radius, ge):
+    """The efficient learner with the goal by the GP model: RON for learner_search, a tab,
+    and the same for robot_search (the shape and schedule as experiments::learning::efficient
+    sets them; with the GP the schedule builds no VFA)."""
+    pick = ("(shape:Pi2Cma((sigma:52.0,gamma:1.2,c:10.0,trials:6,adapt:true,adapt_rate:0.6,sigma_min:40.0,"
+            "sigma_max:53.0,reuse:1,mirrored:true)),epochs:10,restart:WeightsAndFinalGoal,sequential_ratio:0.4,")
+    ron = (pick + f"goal_epochs:{ge},goal_learning:Gp((length_m:{ls},forget:{rho},noise:{noise},beta:{beta},"
+           f"beta_decay:{bd},radius_m:{radius},grid_m:0.002)))")
+    kv = (f"gp=1,gp_ls={ls},gp_rho={rho},gp_noise={noise},gp_beta={beta},gp_bdecay={bd},gp_radius={radius},"
+          f"goal_epochs={ge}")
+    return ron + "\t" + kv
+
+
+def gp():
+    return gp_cfg(random.choice([0.008, 0.01, 0.015, 0.02, 0.03]), random.choice([0.5, 0.7, 0.8, 0.9, 1.0]),
+                  random.choice([0.05, 0.1, 0.3, 0.6, 1.0]), random.choice([0.0, 0.5, 1.0, 2.0, 3.0]),
+                  random.choice([0.5, 0.7, 0.85, 1.0]), random.choice([0.01, 0.015, 0.02, 0.03, 0.04]),
+                  random.choice([4, 5, 6, 7, 8, 10]))
+
+
 if __name__ == "__main__":
     kind, seed, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     random.seed(seed)
-    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma}[kind]
+    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma, "gp": gp}[kind]
     if kind == "mirrored":
         for line in mirrored_by_hand():
             print(line)
     if kind == "goalcma":
         # compare's "pi2-cma, goal by cma" row as it is
         print(goalcma_cfg(0.02, 0.05, 0.002, 40, 1.0, 1.0, 0.05, 0, 7))
+    if kind == "gp":
+        # GpGoalConfig's defaults with the VFA pick's 7 goal epochs
+        print(gp_cfg(0.015, 0.8, 0.3, 1.0, 0.7, 0.02, 7))
     for _ in range(count):
         print(make())

@@ -29,6 +29,7 @@
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
 
 use pourlab::experiments::{robot, summary};
+use pourlab::learn::gp_goal::GpGoalConfig;
 use pourlab::learn::pibb_cma::PiBBCmaConfig;
 use pourlab::learn::schedule::{GoalLearning, RestartFromBest, ScheduleConfig, ShapeConfig};
 use pourlab::rng;
@@ -132,6 +133,23 @@ fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
                 "gc_max" => c.sigma_max = value,
                 "gc_floor" => c.relative_floor = value,
                 _ => c.reuse = value as usize,
+            }
+        }
+        // the goal by the GP model (`gp=1`), then its settings
+        "gp" if value != 0.0 => b.goal_learning = GoalLearning::Gp(GpGoalConfig::default()),
+        "gp" => {}
+        "gp_ls" | "gp_rho" | "gp_noise" | "gp_beta" | "gp_bdecay" | "gp_radius" | "gp_grid" => {
+            let GoalLearning::Gp(c) = &mut b.goal_learning else {
+                return Err(format!("`{key}` needs gp=1 first"));
+            };
+            match key {
+                "gp_ls" => c.length_m = value,
+                "gp_rho" => c.forget = value,
+                "gp_noise" => c.noise = value,
+                "gp_beta" => c.beta = value,
+                "gp_bdecay" => c.beta_decay = value,
+                "gp_radius" => c.radius_m = value,
+                _ => c.grid_m = value,
             }
         }
         // the first this many epochs learn the goal alone (the shape's explorations and a

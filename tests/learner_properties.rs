@@ -2,6 +2,7 @@
 //! infinity and all-equal), single trials, zero noise (singular Fisher matrix).
 
 use pourlab::dmp::{Basis, DmpParams};
+use pourlab::learn::gp_goal::{GpGoal, GpGoalConfig};
 use pourlab::learn::nac::{Nac, NacConfig};
 use pourlab::learn::pi2::{Pi2, Pi2Config};
 use pourlab::learn::pi2_cma::{Pi2Cma, Pi2CmaConfig};
@@ -102,7 +103,7 @@ proptest! {
         outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..60),
         method in 0usize..7,
         mode in 0usize..5,
-        goal_by_cma in any::<bool>(),
+        goal_learner in 0usize..3,
     ) {
         let shape = match method {
             0 => ShapeConfig::Pi2(Pi2Config::default()),
@@ -114,15 +115,15 @@ proptest! {
             _ => ShapeConfig::Pi2Cma(Pi2CmaConfig::mirrored_pairs()),
         };
         let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
-        // the 2-D goal by CMA instead of the VFA where the mode has one
+        // the 2-D goal by CMA or by the GP model instead of the VFA where the mode has one
         let two_d = matches!(mode, Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly);
         // every epoch explores as many trials as the shape learner does (goal-only ones too),
         // so that the goal by CMA can learn from all of them
         let explore_trials = match &shape { ShapeConfig::Nac(n) => n.trials, s => s.trials_per_epoch() - 1 };
-        let goal_learning = if goal_by_cma && two_d {
-            GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials: explore_trials, ..PiBBCmaConfig::default() })
-        } else {
-            GoalLearning::Vfa
+        let goal_learning = match goal_learner {
+            1 if two_d => GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials: explore_trials, ..PiBBCmaConfig::default() }),
+            2 if two_d => GoalLearning::Gp(GpGoalConfig::default()),
+            _ => GoalLearning::Vfa,
         };
         let cfg = ScheduleConfig { shape, mode, epochs: 3, explore_trials, goal_learning, ..ScheduleConfig::default() };
         let mut s = Schedule::new(cfg, 1, 0).unwrap();
@@ -139,16 +140,46 @@ proptest! {
         }
     }
 
+    /// The GP goal learner, whatever the rewards (equal, huge, repeated at one goal) and
+    /// epochs: its goals stay in the box, the next one within the trust radius of the best,
+    /// the best one of the goals it saw, and the posterior finite with σ in [0, 1].
+    #[test]
+    fn gp_goals_stay_in_the_box_and_the_trust_region(
+        trials in proptest::collection::vec((0.0f64..1.0, 0.0f64..1.0, prop_oneof![Just(1.0), -1e6f64..1e6], any::<bool>()), 1..40),
+        radius in 0.005f64..0.05,
+        forget in 0.05f64..1.0,
+    ) {
+        let ranges = [pourlab::task::Range::new(-0.30, -0.26), pourlab::task::Range::new(-0.08, -0.03)];
+        let cfg = GpGoalConfig { radius_m: radius, forget, ..GpGoalConfig::default() };
+        let mut gp = GpGoal::new(cfg, ranges, [-0.28, -0.05]).unwrap();
+        for (u, v, reward, end) in trials {
+            let goal = [-0.30 + 0.04 * u, -0.08 + 0.05 * v];
+            gp.observe(goal, reward).unwrap();
+            if end {
+                gp.end_epoch().unwrap();
+            }
+            let (next, best) = (gp.current(), gp.best());
+            for g in [next, best] {
+                prop_assert!(ranges[0].contains(g[0]) && ranges[1].contains(g[1]), "{g:?}");
+            }
+            prop_assert!(gp.observations().iter().any(|o| o.goal == best));
+            let d = ((next[0] - best[0]).powi(2) + (next[1] - best[1]).powi(2)).sqrt();
+            prop_assert!(d <= radius * (1.0 + 1e-6), "{d} > {radius}");
+            let (m, sd) = gp.predict(next).unwrap();
+            prop_assert!(m.is_finite() && (0.0..=1.0).contains(&sd), "{m} {sd}");
+        }
+    }
+
     /// With restart on, after every epoch whose test was read the weights are the best
     /// test's, its cost is the lowest test so far, and once goal learning has ended the
     /// goal is the best test's: whatever the outcomes (rejected, NaN, ties), the mode, the
-    /// shape learner and the goal learner (VFA or CMA).
+    /// shape learner and the goal learner (VFA, CMA or GP).
     #[test]
     fn restart_always_leaves_the_best_tests_weights(
         outcomes in proptest::collection::vec(prop_oneof![Just(None), cost_value().prop_map(Some)], 1..80),
         method in 0usize..3,
         mode in 0usize..5,
-        goal_by_cma in any::<bool>(),
+        goal_learner in 0usize..3,
     ) {
         let shape = match method {
             0 => ShapeConfig::Pi2(Pi2Config::default()),
@@ -157,10 +188,10 @@ proptest! {
         };
         let mode = [Mode::Combined, Mode::GoalThenShape, Mode::ShapeOnly, Mode::GoalOnly, Mode::Redundant][mode];
         let two_d = matches!(mode, Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly);
-        let goal_learning = if goal_by_cma && two_d {
-            GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials: 7, ..PiBBCmaConfig::default() })
-        } else {
-            GoalLearning::Vfa
+        let goal_learning = match goal_learner {
+            1 if two_d => GoalLearning::Cma(PiBBCmaConfig { sigma: 0.02, sigma_min: 0.002, sigma_max: 0.05, trials: 7, ..PiBBCmaConfig::default() }),
+            2 if two_d => GoalLearning::Gp(GpGoalConfig::default()),
+            _ => GoalLearning::Vfa,
         };
         let cfg = ScheduleConfig {
             shape, mode, epochs: 6, goal_epochs: 3, goal_learning, restart: RestartFromBest::WeightsAndFinalGoal, ..ScheduleConfig::default()

@@ -45,6 +45,7 @@ macro_rules! shape_learner_basics {
     };
 }
 
+pub mod gp_goal;
 pub mod nac;
 pub mod pi2;
 pub mod pi2_cma;

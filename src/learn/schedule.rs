@@ -17,6 +17,7 @@
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use super::gp_goal::{GpGoal, GpGoalConfig};
 use super::nac::{Nac, NacConfig, NacReward};
 use super::pi2::{Pi2, Pi2Config};
 use super::pi2_cma::{Pi2Cma, Pi2CmaConfig};
@@ -148,6 +149,10 @@ pub enum GoalLearning {
     /// only. A sample clamped into the workspace is kept as the clamped goal, with the
     /// Gaussian's density there (an approximation once samples are clamped and reused).
     Cma(PiBBCmaConfig),
+    /// A Gaussian-process model of the reward over the goal, forgetting older epochs, and
+    /// the next goal by its upper confidence bound in a trust region around the best
+    /// observed goal ([`GpGoal`]; not a learner of the papers). Modes with a 2-D goal only.
+    Gp(GpGoalConfig),
 }
 
 /// Everything that defines one learning run.
@@ -523,6 +528,9 @@ pub struct Schedule {
     /// The black-box goal learner of y, z ([`GoalLearning::Cma`]), in place of the VFA.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     goal_search: Option<PiBBCma>,
+    /// The GP goal learner of y, z ([`GoalLearning::Gp`]), in place of the VFA.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    goal_model: Option<GpGoal>,
     /// A learner per shaped DOF (0 = y, 1 = z, 2 = φ): φ; y, z, φ in Redundant; none in GoalOnly.
     shape: Vec<(usize, AnyShapeLearner)>,
     /// Weights of DOFs without a shape learner.
@@ -566,8 +574,19 @@ impl Schedule {
         let ws = cfg.task.workspace;
         let goal0 = ws.clamp(cfg.task.initial_goal);
         let two_d = matches!(cfg.mode, Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly);
+        let goal_model = match &cfg.goal_learning {
+            GoalLearning::Gp(c) if two_d => Some(GpGoal::new(c.clone(), [ws.y_m, ws.z_m], [goal0[0], goal0[1]])?),
+            GoalLearning::Gp(_) => {
+                return Err(ScheduleError::Param(ParamError {
+                    name: "goal_learning",
+                    value: f64::NAN,
+                    expected: "Vfa in modes ShapeOnly and Redundant (Gp learns the 2-D goal of Combined, GoalThenShape, GoalOnly)",
+                }));
+            }
+            _ => None,
+        };
         let goal_search = match &cfg.goal_learning {
-            GoalLearning::Vfa => None,
+            GoalLearning::Vfa | GoalLearning::Gp(_) => None,
             GoalLearning::Cma(c) if c.exploration != Exploration::Weights => {
                 return Err(ScheduleError::Param(ParamError {
                     name: "goal_learning",
@@ -637,7 +656,7 @@ impl Schedule {
             }));
         }
         let vfa = match cfg.mode {
-            _ if goal_search.is_some() => None,
+            _ if goal_search.is_some() || goal_model.is_some() => None,
             Mode::Combined | Mode::GoalThenShape | Mode::GoalOnly => Some(Vfa::new(
                 cfg.vfa.clone(),
                 vec![GoalDim { range: ws.y_m, scale: 1.0 }, GoalDim { range: ws.z_m, scale: 1.0 }],
@@ -676,6 +695,7 @@ impl Schedule {
             run,
             vfa,
             goal_search,
+            goal_model,
             shape,
             epoch: 0,
             explored: 0,
@@ -731,6 +751,11 @@ impl Schedule {
         self.goal_search.as_ref()
     }
 
+    /// The GP goal learner, when goals are learned by [`GoalLearning::Gp`].
+    pub fn goal_model(&self) -> Option<&GpGoal> {
+        self.goal_model.as_ref()
+    }
+
     /// The shape learners with the DOF each one shapes.
     pub fn shape_learners(&self) -> &[(usize, AnyShapeLearner)] {
         &self.shape
@@ -753,6 +778,11 @@ impl Schedule {
             return self.cfg.task.workspace.clamp(g);
         }
         if self.goal_active()
+            && let Some(m) = &self.goal_model
+        {
+            g[..2].copy_from_slice(&m.best());
+        }
+        if self.goal_active()
             && let Some(v) = &self.vfa
         {
             for (gi, b) in g.iter_mut().zip(v.best()) {
@@ -769,7 +799,8 @@ impl Schedule {
     }
 
     fn goal_active(&self) -> bool {
-        (self.vfa.is_some() || self.goal_search.is_some()) && self.epoch < self.cfg.goal_epochs
+        (self.vfa.is_some() || self.goal_search.is_some() || self.goal_model.is_some())
+            && self.epoch < self.cfg.goal_epochs
     }
 
     fn shape_active(&self) -> bool {
@@ -861,6 +892,9 @@ impl Schedule {
                         *gi = *c;
                     }
                 }
+                if let Some(m) = &self.goal_model {
+                    g[..2].copy_from_slice(&m.current());
+                }
                 g
             }
             _ => self.best_goal(),
@@ -914,6 +948,12 @@ impl Schedule {
                     let dims = v.dims().len();
                     let mut rng = rng::stream(self.seed ^ 0x5646_4100, self.run, plan.index as u64);
                     v.observe(&plan.goal[..dims], o.reward, &mut rng);
+                }
+                if self.goal_active()
+                    && let (Some(m), Some(o)) = (&mut self.goal_model, outcome)
+                    && let Err(e) = m.observe([plan.goal[0], plan.goal[1]], o.reward)
+                {
+                    rep.skipped.push(e);
                 }
                 if self.goal_active()
                     && let Some(search) = &mut self.goal_search
@@ -1045,6 +1085,13 @@ impl Schedule {
             v.end_epoch();
             for (g, c) in self.fixed_goal.iter_mut().zip(v.current()) {
                 *g = *c;
+            }
+        }
+        if was_goal_active && let Some(m) = &mut self.goal_model {
+            // the goal a test would use: once goal learning ends, every trial runs there
+            self.fixed_goal[..2].copy_from_slice(&m.best());
+            if let Err(e) = m.end_epoch() {
+                rep.skipped.push(e);
             }
         }
         self.epoch_tests.push(test);
