@@ -14,6 +14,11 @@ with 4, 6, 7 or 8 trials per epoch (`mirrored 5 150` made the README's). five: m
 alternative the README describes and does not keep). Python's `random` with a seed gives
 the same candidates on every machine (uniform and choice are stable).
 
+gp: the efficient learner with the goal by the GP model (GpGoalConfig's defaults with 7
+goal epochs, then COUNT random settings of ℓ, ρ, η, β, its decay, the trust radius and
+the goal epochs; two columns as goalcma's; `gp 8 150` made the README's); gplocal: COUNT
+random settings near the best of those on the robot (`gplocal 9 60`).
+
 goalcma: the efficient learner with the goal by CMA (the compare row as it is, then COUNT
 random settings of its σ, range, h, γ, covariance rate, floor, reuse and goal epochs);
 each line is the RON for learner_search, a tab, and the same setting for robot_search
@@ -142,10 +147,17 @@ def gp():
                   random.choice([4, 5, 6, 7, 8, 10]))
 
 
+def gplocal():
+    return gp_cfg(random.choice([0.007, 0.008, 0.01, 0.012]), random.choice([0.9, 0.95, 1.0, 1.0]),
+                  random.choice([0.05, 0.1, 0.1, 0.2, 0.4]), random.choice([0.0, 0.5, 1.0, 1.0, 1.5]),
+                  random.choice([0.3, 0.5, 0.5, 0.7]), random.choice([0.025, 0.03, 0.03, 0.04]),
+                  random.choice([3, 4, 4, 5, 6]))
+
+
 if __name__ == "__main__":
     kind, seed, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     random.seed(seed)
-    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma, "gp": gp}[kind]
+    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma, "gp": gp, "gplocal": gplocal}[kind]
     if kind == "mirrored":
         for line in mirrored_by_hand():
             print(line)

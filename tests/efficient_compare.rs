@@ -110,6 +110,7 @@ fn the_ablations_are_what_the_readme_says() {
         ("pi2 with pi2-cma's goal learning and restart", "0.043", Some(32.0), 19),
         ("pibb-cma", "0.039", Some(40.0), 15),
         ("pi2-cma, goal by cma", "0.030", Some(43.0), 12),
+        (learning::GOAL_BY_GP, "0.022", Some(18.0), 20),
     ];
     for (name, final_cost, reach, runs) in rows {
         let (f, m, n) = figures(&method(name));
@@ -344,5 +345,32 @@ fn with_the_goal_known_the_shape_alone_meets_the_robot_goal() {
         let goal = RobotGoal::measure(&a, &b);
         assert_eq!(goal.third, 24, "the figures above are within the third the verdict uses");
         assert!(goal.met(), "seeds {seeds:?}: {}", goal.sentence());
+    }
+}
+
+/// The README's "goal by the GP model" (compare's "pi2-cma, goal by gp" row; on the robot
+/// `gp=1,goal_epochs=4`): on seed 1 it meets the combined task's goal (18 trials, 20 of 20
+/// runs); on the robot it meets the robot goal on the session seeds it was chosen on
+/// (11–19) and misses it on seed 1 and, in the mean, on the held-out 2–5; and on the
+/// held-out seeds of the combined task fewer of its runs reach 0.1 than the VFA pick's
+/// (59 of 80 against 78).
+#[test]
+fn the_goal_by_gp_meets_the_combined_goal_on_seed_1_and_the_robot_goal_on_its_tuning_seeds() {
+    let (f, m, n) = figures(&method(learning::GOAL_BY_GP));
+    assert_eq!((format!("{f:.3}"), m, n), ("0.022".into(), Some(18.0), 20), "the combined task, seed 1");
+    let held_out: usize = [2, 3, 4, 5].iter().map(|s| figures(&method_with_seed(learning::GOAL_BY_GP, *s)).2).sum();
+    assert_eq!(held_out, 59, "runs of seeds 2–5 reaching 0.1");
+    let paper = &robot::fig7_efficient()[0];
+    let by_gp = efficient_robot_panel(|s| *s = learning::efficient_goal_by_gp(s.clone()));
+    let tuning: Vec<u64> = (11..20).collect();
+    for (seeds, want_paper, want_gp, met) in [
+        (&[SEED][..], (1.1, 1.7, 0), (1.5, 7.0, 1), false),
+        (&tuning[..], (0.0, 2.7, 4), (0.0, 1.9, 6), true),
+        (&[2, 3, 4, 5][..], (0.3, 3.3, 2), (0.0, 4.1, 8), false),
+    ] {
+        let (a, g) = (robot_runs(paper, seeds), robot_runs(&by_gp, seeds));
+        assert_eq!((true_figures(&a, 72), true_figures(&g, 24)), (want_paper, want_gp), "seeds {seeds:?}");
+        let goal = RobotGoal::measure(&a, &g);
+        assert_eq!((goal.third, goal.met()), (24, met), "seeds {seeds:?}: {}", goal.sentence());
     }
 }

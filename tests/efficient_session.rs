@@ -167,3 +167,39 @@ fn the_current_goal_is_shown_only_while_goals_are_learned() {
     let last = h.session.trials().last().unwrap();
     assert_eq!(last.goal, after.best_goal);
 }
+
+/// The goal by the GP model in a robot session: its goals are the model's (the next one
+/// shown while goals are learned), and a recorded file resumes from any autosave and
+/// replays to the same learner, bit for bit, faults and re-reads included.
+#[test]
+fn a_session_with_the_goal_by_gp_resumes_and_replays_bit_exactly() {
+    use pourlab::learn::gp_goal::GpGoalConfig;
+    use pourlab::learn::schedule::GoalLearning;
+    let mut cfg = config();
+    cfg.schedule.goal_learning = GoalLearning::Gp(GpGoalConfig::default());
+    let text = ron::to_string(&cfg).unwrap();
+    assert!(text.contains("goal_learning:Gp("), "the file says which goal learner ran");
+    let cfg: SessionConfig = ron::from_str(&text).unwrap();
+    let full = run_to_end(Session::new(cfg.clone()).unwrap());
+    let model = full.session.schedule().goal_model().expect("the GP model learns the goal");
+    assert!(full.session.schedule().vfa().is_none());
+    let explored = full.session.trials().iter().filter(|t| matches!(t.stage, Some(Stage::Explore(_)))).count();
+    assert!(model.observations().len() >= explored - 2, "{} of {explored}", model.observations().len());
+    let goals: std::collections::BTreeSet<String> =
+        full.session.trials().iter().map(|t| format!("{:.4} {:.4}", t.goal[0], t.goal[1])).collect();
+    assert!(goals.len() > 3, "the model moved the goal: {goals:?}");
+    // another goal learner, the same seed: another session
+    let mut vfa = cfg.clone();
+    vfa.schedule.goal_learning = GoalLearning::Vfa;
+    assert_ne!(run_to_end(Session::new(vfa).unwrap()).session.digest(), full.session.digest());
+    let digest = full.session.digest();
+    for (_, file) in full.saves.iter().step_by(3) {
+        let resumed = run_to_end(SessionFile::from_ron(&file.to_ron().unwrap()).unwrap().restore().unwrap());
+        assert_eq!(resumed.session.digest(), digest, "resumed after {} trials diverged", file.record.trials.len());
+        assert_eq!(resumed.session.schedule().goal_model(), Some(model));
+    }
+    let file = SessionFile::from_ron(&full.session.to_file(0.0).to_ron().unwrap()).unwrap();
+    let last = Timeline::new(file).unwrap().view(usize::MAX).unwrap();
+    assert_eq!(last.learner.weights, full.session.schedule().weights());
+    assert_eq!(last.learner.best_goal, full.session.schedule().best_goal());
+}

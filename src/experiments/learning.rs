@@ -5,6 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::dmp::Track;
+use crate::learn::gp_goal::GpGoalConfig;
 use crate::learn::nac::NacConfig;
 use crate::learn::pi2::Pi2Config;
 use crate::learn::pi2_cma::Pi2CmaConfig;
@@ -206,7 +207,7 @@ pub fn efficient_combined() -> ScheduleConfig {
 /// paper's PI² with PI²-CMA's goal learning and restart, PI^BB-CMA (the black-box learner
 /// with a full covariance, the same goal learning and restart) and PI²-CMA with the goal
 /// learned by CMA
-/// instead of VFA; same seeds, every row but NAC's (6 epochs of 7 explorations and 10
+/// instead of VFA, and with the goal by the GP model ([`efficient_goal_by_gp`]); same seeds, every row but NAC's (6 epochs of 7 explorations and 10
 /// probes, 102 trials) within the papers' 72 trials.
 pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
     let pi2_cma = |f: fn(&mut Pi2CmaConfig)| {
@@ -248,5 +249,17 @@ pub fn efficient_methods() -> Vec<(&'static str, ScheduleConfig)> {
         "pi2-cma, goal by cma",
         ScheduleConfig { goal_learning: GoalLearning::Cma(goal_cma), ..efficient_combined() },
     ));
+    methods.push((GOAL_BY_GP, efficient_goal_by_gp(ScheduleConfig::default())));
     methods
+}
+
+/// `compare`'s row of the sample-efficient learner with the goal by the GP model.
+pub const GOAL_BY_GP: &str = "pi2-cma, goal by gp";
+
+/// [`efficient`] of `base` with the goal learned by the GP model ([`GpGoalConfig`]'s
+/// defaults) for 4 epochs instead of the VFA for 7: chosen by a random search on the
+/// simulated robot (session seeds 11–19) among settings also run on the combined task's
+/// tuning seeds (README, "Fewer pours"; `examples/learner_search_configs.py gp`).
+pub fn efficient_goal_by_gp(base: ScheduleConfig) -> ScheduleConfig {
+    ScheduleConfig { goal_learning: GoalLearning::Gp(GpGoalConfig::default()), goal_epochs: 4, ..efficient(base) }
 }

@@ -40,22 +40,25 @@ use crate::error::{self, ParamError};
 use crate::learn::LearnError;
 use crate::task::Range;
 
-/// Parameters of the GP goal learner; every field has its range in its documentation.
+/// Parameters of the GP goal learner; every field has its range in its documentation. The
+/// defaults are those chosen for the sample-efficient learner by a random search on the
+/// simulated robot (session seeds 11–19) and the combined task (its tuning seeds), README
+/// "Fewer pours".
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GpGoalConfig {
-    /// Length scale ℓ of the kernel over the goal (m), in (0, 1]; default 0.015.
+    /// Length scale ℓ of the kernel over the goal (m), in (0, 1]; default 0.01.
     pub length_m: f64,
-    /// Forgetting per epoch ρ, in (0, 1] (1: the reward does not drift); default 0.8.
+    /// Forgetting per epoch ρ, in (0, 1] (1: the reward does not drift); default 1.
     pub forget: f64,
     /// Observation noise η, as a fraction of the standardised rewards' variance, in
-    /// (0, 10]; default 0.3.
+    /// (0, 10]; default 0.1.
     pub noise: f64,
     /// β of the upper confidence bound in the first epoch, in [0, 10]; default 1.0.
     pub beta: f64,
-    /// Factor on β after every epoch, in [0, 1]; default 0.7.
+    /// Factor on β after every epoch, in [0, 1]; default 0.5.
     pub beta_decay: f64,
-    /// Radius of the trust region around the best goal (m), in (0, 1]; default 0.02.
+    /// Radius of the trust region around the best goal (m), in (0, 1]; default 0.03.
     pub radius_m: f64,
     /// Spacing of the candidate grid (m), in [0.0005, `radius_m`]; default 0.002.
     pub grid_m: f64,
@@ -63,7 +66,7 @@ pub struct GpGoalConfig {
 
 impl Default for GpGoalConfig {
     fn default() -> Self {
-        Self { length_m: 0.015, forget: 0.8, noise: 0.3, beta: 1.0, beta_decay: 0.7, radius_m: 0.02, grid_m: 0.002 }
+        Self { length_m: 0.01, forget: 1.0, noise: 0.1, beta: 1.0, beta_decay: 0.5, radius_m: 0.03, grid_m: 0.002 }
     }
 }
 
@@ -295,7 +298,7 @@ mod tests {
     /// standardises to 0 (its own mean), so the mean is 0 and only the variance speaks.
     #[test]
     fn one_observation_by_hand() {
-        let cfg = GpGoalConfig { length_m: 0.01, noise: 0.25, ..GpGoalConfig::default() };
+        let cfg = GpGoalConfig { length_m: 0.01, noise: 0.25, forget: 0.8, ..GpGoalConfig::default() };
         let mut gp = GpGoal::new(cfg, boxed(), [-0.28, -0.05]).unwrap();
         assert!(gp.observe([-0.28, -0.05], 100.0).unwrap());
         let (m, s) = gp.predict([-0.27, -0.05]).unwrap();
@@ -336,7 +339,7 @@ mod tests {
     /// and the candidates never leave the box.
     #[test]
     fn optimism_explores_and_stays_in_the_box() {
-        let cfg = GpGoalConfig { beta: 5.0, ..GpGoalConfig::default() };
+        let cfg = GpGoalConfig { beta: 5.0, radius_m: 0.02, ..GpGoalConfig::default() };
         let mut gp = GpGoal::new(cfg, boxed(), [-0.11, 0.04]).unwrap();
         gp.observe([-0.11, 0.04], 1.0).unwrap();
         let next = gp.current();

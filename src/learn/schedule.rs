@@ -756,6 +756,19 @@ impl Schedule {
         self.goal_model.as_ref()
     }
 
+    /// The goal the goal learner would try next (the VFA's or the GP model's current
+    /// goal) while goals are learned; `None` otherwise and for the goal by CMA, whose next
+    /// goal is a random draw.
+    pub fn next_goal(&self) -> Option<Vec<f64>> {
+        if !self.goal_active() {
+            return None;
+        }
+        if let Some(m) = &self.goal_model {
+            return Some(m.current().to_vec());
+        }
+        self.vfa.as_ref().map(|v| v.current().to_vec())
+    }
+
     /// The shape learners with the DOF each one shapes.
     pub fn shape_learners(&self) -> &[(usize, AnyShapeLearner)] {
         &self.shape

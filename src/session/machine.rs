@@ -1982,8 +1982,9 @@ impl Session {
         self.current.as_ref().map(|c| c.index).unwrap_or(self.record.trials.len())
     }
 
-    /// A stable 64-bit digest of the learner state (weights, VFA θ, best goal, epoch
-    /// test costs and every outcome): equal digests ⇔ bit-identical learners.
+    /// A stable 64-bit digest of the learner state (weights, VFA θ, the GP model's next
+    /// goal, best goal, epoch test costs and every outcome): equal digests ⇔ bit-identical
+    /// learners.
     pub fn digest(&self) -> u64 {
         let mut h = Fnv::new();
         for w in self.schedule.weights().iter().flatten() {
@@ -1995,6 +1996,11 @@ impl Session {
             }
             for c in v.current() {
                 h.f64(*c);
+            }
+        }
+        if let Some(m) = self.schedule.goal_model() {
+            for c in m.current() {
+                h.f64(c);
             }
         }
         for g in self.schedule.best_goal() {

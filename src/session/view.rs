@@ -282,8 +282,9 @@ pub struct ReferenceTrajectory {
 pub struct LearnerView {
     /// Weights of every DOF.
     pub weights: [Vec<f64>; DOFS],
-    /// The VFA's current goal (where exploration stands) while goals are learned; `None`
-    /// once goal learning has ended (every trial then runs at `best_goal`, with a restart
+    /// The goal learner's next goal (the VFA's or the GP model's: where exploration
+    /// stands) while goals are learned; `None` for the goal by CMA (a random draw), once
+    /// goal learning has ended (every trial then runs at `best_goal`, with a restart
     /// from the best test at that test's goal) and when goals are not learned.
     pub current_goal: Option<Vec<f64>>,
     /// Best goal so far.

@@ -210,8 +210,8 @@ impl Session {
         let field = vfa.map(|v| cache.get(v, self.schedule.history().len(), opts.field_slice_phi_rad));
         LearnerView {
             weights: self.schedule.weights(),
-            // once goal learning has ended the VFA's next goal is never tried
-            current_goal: vfa.filter(|_| self.schedule.goal_learning_active()).map(|v| v.current().to_vec()),
+            // once goal learning has ended the goal learner's next goal is never tried
+            current_goal: self.schedule.next_goal(),
             best_goal: self.schedule.best_goal(),
             noise: self
                 .schedule
