@@ -1,7 +1,9 @@
 //! Learners: value-function goal learning and shape learning of DMP weights.
 //!
 //! * [`vfa`] — goal learning with value-function approximation (RAS §2.4.1,
-//!   Humanoids §III.B–D), in 2-D or 3-D goal spaces.
+//!   Humanoids §III.B–D), in 2-D or 3-D goal spaces; [`gp_goal`] — goal learning of the
+//!   2-D goal with a Gaussian-process model and an upper confidence bound (not the
+//!   papers': GP-UCB in a trust region, for fewer trials).
 //! * Shape learners behind one interface, [`ShapeLearner`], all fed the same
 //!   [`CostTrace`] of a trial: [`pi2`] (RAS Appendix), [`nac`] (episodic NAC with a
 //!   time-variant baseline and learning-rate probing), [`power`] (PoWER, Kober & Peters
