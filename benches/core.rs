@@ -101,20 +101,21 @@ fn pi2_update(c: &mut Criterion) {
         b.iter(|| black_box(PiBBCma::update(&bb, &w, &cov, &new, &old).unwrap()))
     });
 
-    // the GP goal model's update: its 28th observation (4 goal epochs of up to 7 trials),
-    // the posterior at the goals tried and at the trust region's candidate grid (709 goals)
+    // the GP goal model's update: its 24th observation (4 goal epochs of 6 explorations,
+    // the efficient learner's), the posterior at the goals tried and at the trust region's
+    // candidate grid (709 goals)
     use pourlab::learn::gp_goal::{GpGoal, GpGoalConfig};
     use pourlab::task::Range;
     let ranges = [Range::new(-0.40, -0.10), Range::new(-0.15, 0.05)];
     let mut gp = GpGoal::new(GpGoalConfig::default(), ranges, [-0.28, -0.05]).unwrap();
-    for k in 0..27 {
+    for k in 0..23 {
         let goal = [-0.28 + 0.002 * (k % 7) as f64, -0.05 - 0.003 * (k % 5) as f64];
         gp.observe(goal, 100.0 + ((k * 37) % 29) as f64).unwrap();
-        if k % 7 == 6 {
+        if k % 6 == 5 {
             gp.end_epoch().unwrap();
         }
     }
-    c.bench_function("gp_goal_observe_n28", |b| {
+    c.bench_function("gp_goal_observe_n24", |b| {
         b.iter(|| {
             let mut g = gp.clone();
             black_box(g.observe([-0.27, -0.06], 120.0).unwrap())

@@ -14,8 +14,8 @@ with 4, 6, 7 or 8 trials per epoch (`mirrored 5 150` made the README's). five: m
 alternative the README describes and does not keep). Python's `random` with a seed gives
 the same candidates on every machine (uniform and choice are stable).
 
-gp: the efficient learner with the goal by the GP model (GpGoalConfig's defaults with 7
-goal epochs, then COUNT random settings of ℓ, ρ, η, β, its decay, the trust radius and
+gp: the efficient learner with the goal by the GP model (a first setting by hand, then
+COUNT random settings of ℓ, ρ, η, β, its decay, the trust radius and
 the goal epochs; two columns as goalcma's; `gp 8 150` made the README's); gplocal: COUNT
 random settings near the best of those on the robot (`gplocal 9 60`).
 
@@ -165,7 +165,8 @@ if __name__ == "__main__":
         # compare's "pi2-cma, goal by cma" row as it is
         print(goalcma_cfg(0.02, 0.05, 0.002, 40, 1.0, 1.0, 0.05, 0, 7))
     if kind == "gp":
-        # GpGoalConfig's defaults with the VFA pick's 7 goal epochs
+        # a first setting by hand (ℓ 1.5 cm, ρ 0.8, η 0.3, β 1 decaying by 0.7, 2 cm, and the
+        # VFA pick's 7 goal epochs), then the random ones
         print(gp_cfg(0.015, 0.8, 0.3, 1.0, 0.7, 0.02, 7))
     for _ in range(count):
         print(make())

@@ -15,7 +15,7 @@
 //! `random N G`: N settings drawn with the core's seeded RNG (generator seed G; ranges in
 //! `random_setting`); `stdin`: one setting per line, `key=value` pairs joined by commas
 //! (keys in `apply`, applied in order: a later key that sets the same field wins, and
-//! `gc_*` need `goal_cma` before them). The session seeds are 11–19 unless `SEEDS` says otherwise, so the
+//! `gc_*` need `goal_cma` before them, `gp_*` need `gp=1`). The session seeds are 11–19 unless `SEEDS` says otherwise, so the
 //! figures' seed 1 and the held-out 2–5 stay out of a search. It first prints the paper's
 //! learner (A, fig7 A) and B as shipped with the verdict on the goal (`robot::RobotGoal`),
 //! then one tab-separated line per setting. Each line: the runs whose last test within 24

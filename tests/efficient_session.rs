@@ -183,8 +183,13 @@ fn a_session_with_the_goal_by_gp_resumes_and_replays_bit_exactly() {
     let full = run_to_end(Session::new(cfg.clone()).unwrap());
     let model = full.session.schedule().goal_model().expect("the GP model learns the goal");
     assert!(full.session.schedule().vfa().is_none());
-    let explored = full.session.trials().iter().filter(|t| matches!(t.stage, Some(Stage::Explore(_)))).count();
-    assert!(model.observations().len() >= explored - 2, "{} of {explored}", model.observations().len());
+    // every exploration whose reading was accepted, and nothing else (no test trial)
+    let read =
+        full.session.schedule().history().iter().filter(|r| matches!(r.stage, Stage::Explore(_)) && r.reward.is_some());
+    assert_eq!(model.observations().len(), read.count());
+    // the 2 epochs are within its goal epochs: the view shows the model's next goal
+    assert!(full.session.schedule().goal_learning_active());
+    assert_eq!(full.session.view().learner.current_goal, Some(model.current().to_vec()));
     let goals: std::collections::BTreeSet<String> =
         full.session.trials().iter().map(|t| format!("{:.4} {:.4}", t.goal[0], t.goal[1])).collect();
     assert!(goals.len() > 3, "the model moved the goal: {goals:?}");

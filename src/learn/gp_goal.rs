@@ -20,10 +20,11 @@
 //!
 //! * **The goal of the next exploration** maximises the upper confidence bound
 //!   `μ + β σ` (GP-UCB, Srinivas, Krause, Kakade & Seeger 2010, "Gaussian process
-//!   optimization in the bandit setting", ICML, eq. 6) over a grid of candidates with
-//!   spacing `grid_m`, within `radius_m` of the best goal and inside the workspace (a
-//!   trust region, as TuRBO keeps one, Eriksson et al. 2019, NeurIPS). `β` falls by
-//!   `beta_decay` per epoch.
+//!   optimization in the bandit setting", ICML, eq. 6, but with `β` falling by
+//!   `beta_decay` per epoch, not growing as theirs does, so their regret bounds do not
+//!   apply) over a grid of candidates with spacing `grid_m`, within `radius_m` of the best
+//!   goal and inside the workspace (a trust region of fixed radius, where TuRBO, Eriksson
+//!   et al. 2019, NeurIPS, adapts its size).
 //! * **The best goal** (what a test trial uses) is the observed goal with the highest
 //!   posterior mean now: the denoised best of what has been tried, never a goal the model
 //!   has only imagined.
@@ -47,18 +48,19 @@ use crate::task::Range;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GpGoalConfig {
-    /// Length scale ℓ of the kernel over the goal (m), in (0, 1]; default 0.01.
+    /// Length scale ℓ of the kernel over the goal (m), in [0.0001, 1]; default 0.01.
     pub length_m: f64,
     /// Forgetting per epoch ρ, in (0, 1] (1: the reward does not drift); default 1.
     pub forget: f64,
     /// Observation noise η, as a fraction of the standardised rewards' variance, in
-    /// (0, 10]; default 0.1.
+    /// [0.000001, 10] (at least a little: a goal tried twice must not make the model
+    /// singular); default 0.1.
     pub noise: f64,
     /// β of the upper confidence bound in the first epoch, in [0, 10]; default 1.0.
     pub beta: f64,
     /// Factor on β after every epoch, in [0, 1]; default 0.5.
     pub beta_decay: f64,
-    /// Radius of the trust region around the best goal (m), in (0, 1]; default 0.03.
+    /// Radius of the trust region around the best goal (m), in [0.001, 1]; default 0.03.
     pub radius_m: f64,
     /// Spacing of the candidate grid (m), in [0.0005, `radius_m`]; default 0.002.
     pub grid_m: f64,
@@ -73,13 +75,13 @@ impl Default for GpGoalConfig {
 impl GpGoalConfig {
     /// Checks every field against the range its documentation states; returns the first failure.
     pub fn validate(&self) -> Result<(), ParamError> {
-        error::in_range("length_m", self.length_m, f64::MIN_POSITIVE, 1.0, "in (0, 1] m")?;
+        error::in_range("length_m", self.length_m, 1e-4, 1.0, "in [0.0001, 1] m")?;
         error::in_range("forget", self.forget, f64::MIN_POSITIVE, 1.0, "in (0, 1]")?;
-        error::in_range("noise", self.noise, f64::MIN_POSITIVE, 10.0, "in (0, 10]")?;
+        error::in_range("noise", self.noise, 1e-6, 10.0, "in [0.000001, 10]")?;
         error::in_range("beta", self.beta, 0.0, 10.0, "in [0, 10]")?;
         error::in_range("beta_decay", self.beta_decay, 0.0, 1.0, "in [0, 1]")?;
-        error::in_range("radius_m", self.radius_m, f64::MIN_POSITIVE, 1.0, "in (0, 1] m")?;
-        error::in_range("grid_m", self.grid_m, 0.0005, self.radius_m.max(0.0005), "in [0.0005, radius_m] m")?;
+        error::in_range("radius_m", self.radius_m, 0.001, 1.0, "in [0.001, 1] m")?;
+        error::in_range("grid_m", self.grid_m, 0.0005, self.radius_m, "in [0.0005, radius_m] m")?;
         Ok(())
     }
 }
@@ -96,7 +98,7 @@ pub struct GoalObservation {
     pub epoch: usize,
 }
 
-/// The GP goal learner's complete state (serialisable for session snapshots).
+/// The GP goal learner's complete state (serialisable, as the schedule that holds it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GpGoal {
@@ -260,8 +262,8 @@ impl GpGoal {
         Ok(())
     }
 
-    /// The grid points within the trust radius of `centre` and inside the box, the centre
-    /// itself always among them.
+    /// The grid points within the trust radius of `centre` and inside the box (the centre
+    /// among them when it lies in the box; the centre alone when no point does).
     fn candidates(&self, centre: [f64; 2]) -> Vec<[f64; 2]> {
         let (r, h) = (self.cfg.radius_m, self.cfg.grid_m);
         let steps = (r / h).floor() as i64;
@@ -328,8 +330,9 @@ mod tests {
         let (m0, _) = gp.predict([-0.28, -0.05]).unwrap();
         assert!((m0 + expect).abs() < 1e-12);
         assert_eq!(gp.best(), [-0.27, -0.05]);
-        // with β = 0 the next goal is the mean's maximum within 2 cm: beyond the better
-        // point, away from the worse (the mean keeps rising past it, then falls back)
+        // with β = 0 the next goal is the mean's maximum within the trust radius (3 cm):
+        // beyond the better point, away from the worse (the mean keeps rising past it,
+        // then falls back)
         let next = gp.current();
         assert!(next[0] > -0.27 && next[0] <= -0.25 + 1e-12, "{next:?}");
         assert!((next[1] + 0.05).abs() < 1e-9, "{next:?}");
@@ -354,6 +357,14 @@ mod tests {
         assert_eq!(GpGoal::new(bad, boxed(), [0.0, 0.0]).unwrap_err().name, "forget");
         let bad = GpGoalConfig { grid_m: 0.05, ..GpGoalConfig::default() };
         assert_eq!(GpGoal::new(bad, boxed(), [0.0, 0.0]).unwrap_err().name, "grid_m");
+        let bad = GpGoalConfig { noise: 1e-9, ..GpGoalConfig::default() };
+        assert_eq!(GpGoal::new(bad, boxed(), [0.0, 0.0]).unwrap_err().name, "noise");
+        // the smallest noise allowed, the same goal observed again and again: no singular model
+        let tiny = GpGoalConfig { noise: 1e-6, beta: 0.0, ..GpGoalConfig::default() };
+        let mut gp = GpGoal::new(tiny, boxed(), [-0.28, -0.05]).unwrap();
+        for k in 0..20 {
+            gp.observe([-0.28, -0.05], f64::from(k % 3)).unwrap();
+        }
         let mut gp = GpGoal::new(GpGoalConfig::default(), boxed(), [-0.28, -0.05]).unwrap();
         assert!(!gp.observe([-0.28, -0.05], f64::NAN).unwrap());
         assert!(!gp.observe([f64::INFINITY, -0.05], 1.0).unwrap());

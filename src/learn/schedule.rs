@@ -149,7 +149,8 @@ pub enum GoalLearning {
     /// only. A sample clamped into the workspace is kept as the clamped goal, with the
     /// Gaussian's density there (an approximation once samples are clamped and reused).
     Cma(PiBBCmaConfig),
-    /// A Gaussian-process model of the reward over the goal, forgetting older epochs, and
+    /// A Gaussian-process model of the reward over the goal, forgetting older epochs by a
+    /// factor ρ per epoch (by default 1: none), and
     /// the next goal by its upper confidence bound in a trust region around the best
     /// observed goal ([`GpGoal`]; not a learner of the papers). Modes with a 2-D goal only.
     Gp(GpGoalConfig),
@@ -805,7 +806,7 @@ impl Schedule {
         g
     }
 
-    /// Whether the goal is still being learned: goals are learned (VFA or CMA) and the
+    /// Whether the goal is still being learned: goals are learned (VFA, CMA or GP) and the
     /// epoch is before `goal_epochs`; afterwards every trial runs at the best goal.
     pub fn goal_learning_active(&self) -> bool {
         self.goal_active()
@@ -1102,6 +1103,7 @@ impl Schedule {
         }
         if was_goal_active && let Some(m) = &mut self.goal_model {
             // the goal a test would use: once goal learning ends, every trial runs there
+            // (with restart on, the best test's goal replaces it after the test)
             self.fixed_goal[..2].copy_from_slice(&m.best());
             if let Err(e) = m.end_epoch() {
                 rep.skipped.push(e);
