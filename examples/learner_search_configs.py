@@ -17,7 +17,8 @@ the same candidates on every machine (uniform and choice are stable).
 gp: the efficient learner with the goal by the GP model (a first setting by hand, then
 COUNT random settings of ℓ, ρ, η, β, its decay, the trust radius and
 the goal epochs; two columns as goalcma's; `gp 8 150` made the README's); gplocal: COUNT
-random settings near the best of those on the robot (`gplocal 9 60`).
+random settings near the best of those on the robot (`gplocal 9 60`); gpjoint: COUNT
+more near the one chosen (`gpjoint 10 90`).
 
 goalcma: the efficient learner with the goal by CMA (the compare row as it is, then COUNT
 random settings of its σ, range, h, γ, covariance rate, floor, reuse and goal epochs);
@@ -154,10 +155,17 @@ def gplocal():
                   random.choice([3, 4, 4, 5, 6]))
 
 
+def gpjoint():
+    return gp_cfg(random.choice([0.008, 0.01, 0.012]), random.choice([0.8, 0.9, 1.0]),
+                  random.choice([0.05, 0.1, 0.2, 0.4]), random.choice([0.5, 1.0, 1.5]),
+                  random.choice([0.3, 0.5, 0.7]), random.choice([0.025, 0.03, 0.04]),
+                  random.choice([3, 4, 5]))
+
+
 if __name__ == "__main__":
     kind, seed, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     random.seed(seed)
-    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma, "gp": gp, "gplocal": gplocal}[kind]
+    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma, "gp": gp, "gplocal": gplocal, "gpjoint": gpjoint}[kind]
     if kind == "mirrored":
         for line in mirrored_by_hand():
             print(line)
