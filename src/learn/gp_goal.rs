@@ -110,6 +110,12 @@ pub struct GpGoal {
     best: [f64; 2],
 }
 
+/// The Cholesky factor of `K + ηI` and `α = (K + ηI)⁻¹ y`.
+struct Fit {
+    chol: nalgebra::Cholesky<f64, nalgebra::Dyn>,
+    alpha: DVector<f64>,
+}
+
 /// The posterior at some goals: mean and standard deviation of the standardised reward.
 struct Posterior {
     mean: Vec<f64>,
@@ -187,7 +193,7 @@ impl GpGoal {
     /// The posterior mean and standard deviation of the standardised reward at `goal`
     /// now (0 and 1 before any observation).
     pub fn predict(&self, goal: [f64; 2]) -> Result<(f64, f64), LearnError> {
-        let p = self.posterior(&[goal])?;
+        let p = self.posterior(self.fit()?.as_ref(), &[goal])?;
         Ok((p.mean[0], p.sd[0]))
     }
 
@@ -197,11 +203,12 @@ impl GpGoal {
         (-d2 / (2.0 * self.cfg.length_m * self.cfg.length_m)).exp() * self.cfg.forget.powi(dt)
     }
 
-    /// Rasmussen & Williams Algorithm 2.1 at the current epoch.
-    fn posterior(&self, at: &[[f64; 2]]) -> Result<Posterior, LearnError> {
+    /// The factorised model of Rasmussen & Williams Algorithm 2.1 (`None` before any
+    /// observation): computed once per choice, then read at any number of goals.
+    fn fit(&self) -> Result<Option<Fit>, LearnError> {
         let n = self.observations.len();
         if n == 0 {
-            return Ok(Posterior { mean: vec![0.0; at.len()], sd: vec![1.0; at.len()] });
+            return Ok(None);
         }
         let rewards: Vec<f64> = self.observations.iter().map(|o| o.reward).collect();
         let mean_r = rewards.iter().sum::<f64>() / n as f64;
@@ -214,15 +221,36 @@ impl GpGoal {
         });
         let chol = k.cholesky().ok_or(LearnError::Singular("GP goal model"))?;
         let alpha = chol.solve(&y);
+        Ok(Some(Fit { chol, alpha }))
+    }
+
+    /// `k*`: the covariance of a goal now with every observation.
+    fn k_star(&self, g: [f64; 2]) -> DVector<f64> {
+        DVector::from_iterator(
+            self.observations.len(),
+            self.observations.iter().map(|o| self.kernel(g, self.epoch, o.goal, o.epoch)),
+        )
+    }
+
+    /// The posterior mean `k*ᵀ α` at each goal of `at` (0 before any observation).
+    fn means(&self, fit: Option<&Fit>, at: &[[f64; 2]]) -> Result<Vec<f64>, LearnError> {
+        let Some(fit) = fit else { return Ok(vec![0.0; at.len()]) };
+        let mean: Vec<f64> = at.iter().map(|g| self.k_star(*g).dot(&fit.alpha)).collect();
+        if mean.iter().any(|v| !v.is_finite()) {
+            return Err(LearnError::NonFiniteUpdate);
+        }
+        Ok(mean)
+    }
+
+    /// The posterior mean and standard deviation at each goal of `at`.
+    fn posterior(&self, fit: Option<&Fit>, at: &[[f64; 2]]) -> Result<Posterior, LearnError> {
+        let Some(fit) = fit else { return Ok(Posterior { mean: vec![0.0; at.len()], sd: vec![1.0; at.len()] }) };
         let mut mean = Vec::with_capacity(at.len());
         let mut sd = Vec::with_capacity(at.len());
         for &g in at {
-            let ks = DVector::from_iterator(
-                n,
-                self.observations.iter().map(|o| self.kernel(g, self.epoch, o.goal, o.epoch)),
-            );
-            mean.push(ks.dot(&alpha));
-            let v = chol.l().solve_lower_triangular(&ks).ok_or(LearnError::Singular("GP goal model"))?;
+            let ks = self.k_star(g);
+            mean.push(ks.dot(&fit.alpha));
+            let v = fit.chol.l().solve_lower_triangular(&ks).ok_or(LearnError::Singular("GP goal model"))?;
             sd.push((1.0 - v.norm_squared()).max(0.0).sqrt());
         }
         if mean.iter().chain(&sd).any(|v| !v.is_finite()) {
@@ -236,17 +264,18 @@ impl GpGoal {
         if self.observations.is_empty() {
             return Ok(());
         }
+        let fit = self.fit()?;
         let tried: Vec<[f64; 2]> = self.observations.iter().map(|o| o.goal).collect();
-        let at_tried = self.posterior(&tried)?;
+        let at_tried = self.means(fit.as_ref(), &tried)?;
         let mut best = 0;
-        for (i, m) in at_tried.mean.iter().enumerate() {
-            if *m > at_tried.mean[best] {
+        for (i, m) in at_tried.iter().enumerate() {
+            if *m > at_tried[best] {
                 best = i;
             }
         }
         let centre = tried[best];
         let candidates = self.candidates(centre);
-        let p = self.posterior(&candidates)?;
+        let p = self.posterior(fit.as_ref(), &candidates)?;
         let beta = self.beta();
         let mut pick = 0;
         let mut pick_ucb = f64::NEG_INFINITY;
