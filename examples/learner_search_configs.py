@@ -18,7 +18,11 @@ gp: the efficient learner with the goal by the GP model (a first setting by hand
 COUNT random settings of ℓ, ρ, η, β, its decay, the trust radius and
 the goal epochs; two columns as goalcma's; `gp 8 150` made the README's); gplocal: COUNT
 random settings near the best of those on the robot (`gplocal 9 60`); gpjoint: COUNT
-more near the one chosen (`gpjoint 10 90`).
+more near the one chosen (`gpjoint 10 90`); gpshape: the goal by GP with the shape's
+settings varied too (explorations per epoch 3, 5, 7 or 4, 6 mirrored, the epochs filling
+72 trials, σ 30-70 and its range, γ, c, rate, reuse, sequential selection, and the GP's):
+compare's row and the same with 7 explorations by hand, then COUNT random ones
+(`gpshape 11 150`).
 
 goalcma: the efficient learner with the goal by CMA (the compare row as it is, then COUNT
 random settings of its σ, range, h, γ, covariance rate, floor, reuse and goal epochs);
@@ -162,10 +166,37 @@ def gpjoint():
                   random.choice([3, 4, 5]))
 
 
+def gpshape_cfg(sig, smin, smax, g, c, tr, mir, rate, re, ratio, ls, rho, noise, beta, bd, radius, ge):
+    """The goal by the GP model with the shape's settings varied too: RON for learner_search,
+    a tab, and the same for robot_search. The epochs are the most whose trials fit in the
+    papers' 72."""
+    ep = 72 // (tr + 1)
+    ron = (f"(shape:Pi2Cma((sigma:{sig},gamma:{g},c:{float(c)},trials:{tr},adapt:true,adapt_rate:{rate},"
+           f"sigma_min:{smin},sigma_max:{smax},reuse:{re},mirrored:{mir})),epochs:{ep},restart:WeightsAndFinalGoal,"
+           f"sequential_ratio:{ratio},goal_epochs:{ge},goal_learning:Gp((length_m:{ls},forget:{rho},noise:{noise},"
+           f"beta:{beta},beta_decay:{bd},radius_m:{radius},grid_m:0.002)))")
+    kv = (f"trials={tr},mirrored={1 if mir == 'true' else 0},epochs={ep},sigma={sig},smin={smin},smax={smax},"
+          f"gamma={g},c={c},rate={rate},reuse={re},ratio={ratio},gp=1,gp_ls={ls},gp_rho={rho},gp_noise={noise},"
+          f"gp_beta={beta},gp_bdecay={bd},gp_radius={radius},goal_epochs={ge}")
+    return ron + "\t" + kv
+
+
+def gpshape():
+    tr, mir = random.choice([(3, 'false'), (5, 'false'), (7, 'false'), (7, 'false'), (4, 'true'), (6, 'true')])
+    sig = round(random.uniform(30.0, 70.0), 1)
+    ge = max(2, min(72 // (tr + 1), round(random.uniform(20.0, 36.0) / (tr + 1))))
+    return gpshape_cfg(sig, round(sig * random.uniform(0.6, 1.0), 1), round(sig * random.uniform(1.0, 1.3), 1),
+                       round(random.uniform(0.8, 1.6), 2), random.choice([5, 10, 15]), tr, mir,
+                       round(random.uniform(0.4, 1.0), 2), random.choice([0, 1, 2]), random.choice([0.0, 0.2, 0.4]),
+                       random.choice([0.008, 0.01, 0.012, 0.015]), random.choice([0.9, 1.0]),
+                       random.choice([0.05, 0.1, 0.2, 0.4]), random.choice([0.5, 1.0, 1.5]),
+                       random.choice([0.3, 0.5, 0.7]), random.choice([0.025, 0.03, 0.04]), ge)
+
+
 if __name__ == "__main__":
     kind, seed, count = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
     random.seed(seed)
-    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma, "gp": gp, "gplocal": gplocal, "gpjoint": gpjoint}[kind]
+    make = {"broad": broad, "focused": focused, "mirrored": mirrored, "five": five, "goalcma": goalcma, "gp": gp, "gplocal": gplocal, "gpjoint": gpjoint, "gpshape": gpshape}[kind]
     if kind == "mirrored":
         for line in mirrored_by_hand():
             print(line)
@@ -176,5 +207,9 @@ if __name__ == "__main__":
         # a first setting by hand (ℓ 1.5 cm, ρ 0.8, η 0.3, β 1 decaying by 0.7, 2 cm, and the
         # VFA pick's 7 goal epochs), then the random ones
         print(gp_cfg(0.015, 0.8, 0.3, 1.0, 0.7, 0.02, 7))
+    if kind == "gpshape":
+        # the goal by GP as compare runs it, then with 7 explorations (8 trials an epoch)
+        print(gpshape_cfg(52.0, 40.0, 53.0, 1.2, 10, 6, 'true', 0.6, 1, 0.4, 0.01, 1.0, 0.1, 1.0, 0.5, 0.03, 4))
+        print(gpshape_cfg(52.0, 40.0, 53.0, 1.2, 10, 7, 'false', 0.6, 1, 0.4, 0.01, 1.0, 0.1, 1.0, 0.5, 0.03, 3))
     for _ in range(count):
         print(make())

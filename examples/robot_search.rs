@@ -23,7 +23,10 @@
 //! refused by the safety checks); within 24, 28, 36 and 72 trials the median (mean) true
 //! cost of the last test poured; the runs above 15 g at the end; the median trials (every
 //! trial counted) to the first test that truly costs at most 5 g, and the runs that get
-//! there; then the setting.
+//! there; then the setting. With `PER_RUN` set, each setting's line is followed by the
+//! true cost of every run's last test within 24 trials, and by what replaying the trial
+//! with the lowest |reading| among the first 23 would pour; with `TRACE=R`, by run R's
+//! first 28 trials (epoch, kind, goal, reading, true cost).
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
@@ -255,7 +258,42 @@ fn main() -> Result<(), String> {
             apply(b, k.trim(), v)?;
         }
         match tests(&panel, &seeds) {
-            Ok(t) => println!("{}\t{s}", line(&t)),
+            Ok(t) => {
+                println!("{}\t{s}", line(&t));
+                if std::env::var_os("PER_RUN").is_some() {
+                    let c: Vec<String> = last_within(&t, 24).iter().map(|c| format!("{c:.1}")).collect();
+                    println!("  per run, within 24: {}", c.join(" "));
+                    // the true cost of the accepted trial whose reading is lowest in |cost| among the first 23
+                    let best: Vec<f64> = t
+                        .iter()
+                        .filter_map(|run| {
+                            run.trials
+                                .iter()
+                                .zip(&run.true_cost_g)
+                                .take(23)
+                                .filter(|(tr, _)| !robot::is_gap(tr))
+                                .filter_map(|(tr, c)| Some((tr.cost_g?.abs(), (*c)?)))
+                                .min_by(|a, b| a.0.total_cmp(&b.0))
+                                .map(|x| x.1)
+                        })
+                        .collect();
+                    let c: Vec<String> = best.iter().map(|c| format!("{c:.1}")).collect();
+                    println!("  best-read replayed: {} per run {}", median_mean(&best), c.join(" "));
+                }
+                if let Some(r) = std::env::var("TRACE").ok().and_then(|v| v.parse::<usize>().ok()) {
+                    for (i, tr) in t[r].trials.iter().enumerate().take(28) {
+                        println!(
+                            "  {i:2} e{} {:>8} goal ({:+.4}, {:+.4}) read {:?} true {:.1}",
+                            tr.epoch,
+                            tr.stage.map_or("-", |s| s.kind()),
+                            tr.goal[0],
+                            tr.goal[1],
+                            tr.cost_g.filter(|_| !robot::is_gap(tr)).map(|c| (c * 10.0).round() / 10.0),
+                            t[r].true_cost_g[i].unwrap_or(f64::NAN)
+                        );
+                    }
+                }
+            }
             Err(e) => println!("refused\t{e}\t{s}"),
         }
     }
