@@ -24,9 +24,9 @@
 //! cost of the last test poured; the runs above 15 g at the end; the median trials (every
 //! trial counted) to the first test that truly costs at most 5 g, and the runs that get
 //! there; then the setting. With `PER_RUN` set, each setting's line is followed by the
-//! true cost of every run's last test within 24 trials, and by what replaying the trial
-//! with the lowest |reading| among the first 23 would pour; with `TRACE=R`, by run R's
-//! first 28 trials (epoch, kind, goal, reading, true cost).
+//! true cost of every run's last test within 24 trials with the goal it poured at, and by
+//! what replaying the trial with the lowest |reading| among the first 23 would pour; with
+//! `TRACE=R`, by run R's first 28 trials (epoch, kind, goal, reading, true cost).
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
@@ -261,8 +261,22 @@ fn main() -> Result<(), String> {
             Ok(t) => {
                 println!("{}\t{s}", line(&t));
                 if std::env::var_os("PER_RUN").is_some() {
-                    let c: Vec<String> = last_within(&t, 24).iter().map(|c| format!("{c:.1}")).collect();
-                    println!("  per run, within 24: {}", c.join(" "));
+                    let c: Vec<String> = t
+                        .iter()
+                        .filter_map(|run| {
+                            let (i, c) = run
+                                .trials
+                                .iter()
+                                .enumerate()
+                                .take(24)
+                                .filter(|(_, tr)| tr.stage.map(|s| s.kind()) == Some("test"))
+                                .filter_map(|(i, _)| Some((i, run.true_cost_g.get(i).copied().flatten()?)))
+                                .next_back()?;
+                            let g = run.trials[i].goal;
+                            Some(format!("{c:.1}@({:.3},{:.3})", g[0], g[1]))
+                        })
+                        .collect();
+                    println!("  per run, the last test within 24 (g, at goal y, z in m): {}", c.join(" "));
                     // the true cost of the accepted trial whose reading is lowest in |cost| among the first 23
                     let best: Vec<f64> = t
                         .iter()
