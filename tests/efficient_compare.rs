@@ -360,15 +360,17 @@ fn the_goal_by_gp_meets_the_combined_goal_on_seed_1_and_the_robot_goal_on_its_tu
     assert_eq!((format!("{f:.3}"), m, n), ("0.022".into(), Some(18.0), 20), "the combined task, seed 1");
     let held_out: usize = [2, 3, 4, 5].iter().map(|s| figures(&method_with_seed(learning::GOAL_BY_GP, *s)).2).sum();
     assert_eq!(held_out, 59, "runs of seeds 2–5 reaching 0.1");
-    let paper = &robot::fig7_efficient()[0];
-    let by_gp = efficient_robot_panel(|s| *s = learning::efficient_goal_by_gp(s.clone()));
+    // `experiment fig7-efficient-gp`'s panels
+    let panels = robot::fig7_efficient_goal_by_gp();
+    let (paper, by_gp) = (&panels[0], &panels[1]);
+    assert_eq!(paper.stages, robot::fig7_efficient()[0].stages, "A is fig7-efficient's A");
     let tuning: Vec<u64> = (11..20).collect();
     for (seeds, want_paper, want_gp, met) in [
         (&[SEED][..], (1.1, 1.7, 0), (1.5, 7.0, 1), false),
         (&tuning[..], (0.0, 2.7, 4), (0.0, 1.9, 6), true),
         (&[2, 3, 4, 5][..], (0.3, 3.3, 2), (0.0, 4.1, 8), false),
     ] {
-        let (a, g) = (robot_runs(paper, seeds), robot_runs(&by_gp, seeds));
+        let (a, g) = (robot_runs(paper, seeds), robot_runs(by_gp, seeds));
         assert_eq!((true_figures(&a, 72), true_figures(&g, 24)), (want_paper, want_gp), "seeds {seeds:?}");
         let goal = RobotGoal::measure(&a, &g);
         assert_eq!((goal.third, goal.met()), (24, met), "seeds {seeds:?}: {}", goal.sentence());

@@ -143,8 +143,31 @@ pub fn fig7() -> Vec<RobotPanel> {
 /// pouring model, not on the robot) on the same session seeds — the same scale, noise, false readings
 /// and gaps.
 pub fn fig7_efficient() -> Vec<RobotPanel> {
+    beside_the_papers(
+        super::learning::efficient,
+        "PI²-CMA (mirrored; its goal learning, restart, sequential selection)",
+    )
+}
+
+/// [`fig7_efficient`] with B's goal learned by the GP model instead of the VFA
+/// ([`super::learning::efficient_goal_by_gp`], compare's row
+/// [`super::learning::GOAL_BY_GP`]; its settings chosen on the robot's session seeds 11–19,
+/// README "Fewer pours"), A the same.
+pub fn fig7_efficient_goal_by_gp() -> Vec<RobotPanel> {
+    beside_the_papers(
+        super::learning::efficient_goal_by_gp,
+        "PI²-CMA with the goal by GP (mirrored; restart, sequential selection)",
+    )
+}
+
+/// Panel A, fig7 A's paper's learner, and panel B, fig7 A's schedule made the learner
+/// `learner` makes of it, labelled `label`.
+fn beside_the_papers(
+    learner: fn(crate::learn::schedule::ScheduleConfig) -> crate::learn::schedule::ScheduleConfig,
+    label: &str,
+) -> Vec<RobotPanel> {
     let mut b = robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9);
-    b.schedule = super::learning::efficient(b.schedule);
+    b.schedule = learner(b.schedule);
     vec![
         RobotPanel {
             panel: "A",
@@ -152,12 +175,7 @@ pub fn fig7_efficient() -> Vec<RobotPanel> {
             stages: vec![robot_cfg(Mode::Combined, 30.0, 5.0, 1.0, 1.0, 9)],
             chain: false,
         },
-        RobotPanel {
-            panel: "B",
-            label: "PI²-CMA (mirrored; its goal learning, restart, sequential selection)".into(),
-            stages: vec![b],
-            chain: false,
-        },
+        RobotPanel { panel: "B", label: label.into(), stages: vec![b], chain: false },
     ]
 }
 

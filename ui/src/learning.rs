@@ -827,14 +827,14 @@ pub fn compare(out: &Path, runs: usize, seed: u64) -> Result<String> {
     Ok(text)
 }
 
-/// `fig6` / `fig7` / `fig8` / `fig7-efficient`: the robot experiments through the session
+/// `fig6` / `fig7` / `fig8` / `fig7-efficient` / `fig7-efficient-gp`: the robot experiments through the session
 /// state machine. The text gives run 0's test costs per panel and, with more than one run,
 /// the median over runs of each epoch's test and the mean of its absolute value (how far
 /// the runs are from a pour that neither spills nor leaves liquid; rejected readings left
 /// out), and the median and mean of the tests' true cost: the grams that truly did not
 /// reach the glass (spilled or left in the bottle) before the scale's ±10 g noise and false
 /// zeros, which only the simulator knows and no learner sees (rejected readings included:
-/// the pour happened whatever the scale reported). With fig7-efficient, also the verdict on
+/// the pour happened whatever the scale reported). With fig7-efficient(-gp), also the verdict on
 /// the robot goal ([`pourlab::experiments::robot::RobotGoal`], with `--runs` above 1). The CSV has
 /// both for every trial (`cost_g` empty where the reading was rejected, `true_cost_g`
 /// empty where no reading was taken).
@@ -844,6 +844,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
         "fig6" => robot::fig6(),
         "fig7" => robot::fig7(),
         "fig7-efficient" => robot::fig7_efficient(),
+        "fig7-efficient-gp" => robot::fig7_efficient_goal_by_gp(),
         _ => {
             let demo_path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../sessions/demo-human.csv");
             let demo = crate::demo::read_demo(&demo_path)
@@ -984,7 +985,7 @@ pub fn robot_figure(out: &Path, name: &str, runs: usize, seed: u64) -> Result<St
                 per_epoch(truth, 1)
             )?;
         }
-        if name == "fig7-efficient" {
+        if name.starts_with("fig7-efficient") {
             let of_panel = |p: usize| -> Vec<robot::PanelRun> {
                 jobs.iter().zip(&results).filter(|((q, _), _)| *q == p).map(|(_, r)| r.clone()).collect()
             };

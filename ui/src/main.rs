@@ -265,6 +265,9 @@ enum ExperimentName {
     /// Fig. 7's set-up with the sample-efficient learner (PI²-CMA) beside the paper's PI².
     #[value(name = "fig7-efficient")]
     Fig7Efficient,
+    /// fig7-efficient with B's goal learned by the GP model instead of the VFA.
+    #[value(name = "fig7-efficient-gp")]
+    Fig7EfficientGp,
     /// Humanoids goal-only learning on the HOAP-3 plane (eq. 13).
     Hoap3,
     /// Every shape learner on the combined task, same seeds.
@@ -516,11 +519,16 @@ fn run_experiment(name: ExperimentName, runs: Option<usize>, seed: u64, out: Pat
             print!("{}", learning::fig5(&out, runs.unwrap_or(20), seed)?);
             println!("wrote {0}/fig5.csv and {0}/fig5.png", out.display());
         }
-        ExperimentName::Fig6 | ExperimentName::Fig7 | ExperimentName::Fig8 | ExperimentName::Fig7Efficient => {
+        ExperimentName::Fig6
+        | ExperimentName::Fig7
+        | ExperimentName::Fig8
+        | ExperimentName::Fig7Efficient
+        | ExperimentName::Fig7EfficientGp => {
             let n = match name {
                 ExperimentName::Fig6 => "fig6",
                 ExperimentName::Fig7 => "fig7",
                 ExperimentName::Fig7Efficient => "fig7-efficient",
+                ExperimentName::Fig7EfficientGp => "fig7-efficient-gp",
                 _ => "fig8",
             };
             print!("{}", learning::robot_figure(&out, n, runs.unwrap_or(1), seed)?);

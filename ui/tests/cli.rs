@@ -133,25 +133,35 @@ fn corrupt_dmp_file_names_line_and_column() {
     assert!(err.contains("bad.ron:3:3:") && err.contains("unknown field `dofs`"), "{err}");
 }
 
+/// `pourlab experiment NAME --runs 20 --seed 1` (the README's robot figures): its
+/// standard output, after checking it succeeded and wrote `NAME.csv` and `NAME.png`.
+fn robot_figure_of_20_runs(name: &str) -> String {
+    let dir = tempfile::tempdir().unwrap();
+    let o = pourlab(&["experiment", name, "--runs", "20", "--seed", "1", "--out", dir.path().to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in [format!("{name}.csv"), format!("{name}.png")] {
+        assert!(dir.path().join(&f).exists(), "{f}");
+    }
+    stdout(&o)
+}
+
 /// `experiment fig7-efficient` prints, beside the readings, the tests' true cost and the
 /// verdict on the robot goal computed from it (the README's figures).
 #[test]
 fn fig7_efficient_prints_the_true_cost_and_the_verdict() {
-    let dir = tempfile::tempdir().unwrap();
-    let o = pourlab(&[
-        "experiment",
-        "fig7-efficient",
-        "--runs",
-        "20",
-        "--seed",
-        "1",
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let out = stdout(&o);
+    let out = robot_figure_of_20_runs("fig7-efficient");
     assert!(out.contains("fig7-efficient B: the tests' true cost (g not in the glass"), "{out}");
     assert!(out.contains("): missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g)"), "{out}");
+}
+
+/// `experiment fig7-efficient-gp` is fig7-efficient with B's goal by the GP model: B's
+/// label and the README's verdict for it (also pinned, with other seeds, in
+/// `tests/efficient_compare.rs` on the same panels).
+#[test]
+fn fig7_efficient_gp_runs_the_goal_by_gp_beside_the_papers_learner() {
+    let out = robot_figure_of_20_runs("fig7-efficient-gp");
+    assert!(out.contains("fig7-efficient-gp B: PI²-CMA with the goal by GP"), "{out}");
+    assert!(out.contains("): missed — B 1.5 g (mean 7.0 g), A 1.1 g (mean 1.7 g)"), "{out}");
 }
 
 /// fig6–fig8 run through the session state machine; their CSV marks rejected readings.
