@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Random candidates for examples/learner_search.rs: one ScheduleConfig in RON per line.
 
-    python3 examples/learner_search_configs.py broad|focused|mirrored|five|goalcma SEED COUNT
+    python3 examples/learner_search_configs.py broad|focused|mirrored|five|goalcma|gp|gplocal|gpjoint|gpshape SEED COUNT
 
 broad: PI²-CMA with 5, 7, 8 or 11 trials per epoch (72 trials in all), σ 20-90, its
 range, γ, c, adaptation, reuse; the VFA's step, random-step probability, μ, smoothing and
@@ -21,7 +21,7 @@ random settings near the best of those on the robot (`gplocal 9 60`); gpjoint: C
 more near the one chosen (`gpjoint 10 90`); gpshape: the goal by GP with the shape's
 settings varied too (explorations per epoch 3, 5, 7 or 4, 6 mirrored, the epochs filling
 72 trials, σ 30-70 and its range, γ, c, rate, reuse, sequential selection, and the GP's):
-compare's row and the same with 7 explorations by hand, then COUNT random ones
+compare's row and, by hand, 7 explorations with 3 goal epochs, then COUNT random ones
 (`gpshape 11 150`).
 
 goalcma: the efficient learner with the goal by CMA (the compare row as it is, then COUNT
@@ -208,7 +208,8 @@ if __name__ == "__main__":
         # VFA pick's 7 goal epochs), then the random ones
         print(gp_cfg(0.015, 0.8, 0.3, 1.0, 0.7, 0.02, 7))
     if kind == "gpshape":
-        # the goal by GP as compare runs it, then with 7 explorations (8 trials an epoch)
+        # the goal by GP as compare runs it, then 7 explorations (8 trials an epoch) with 3
+        # goal epochs
         print(gpshape_cfg(52.0, 40.0, 53.0, 1.2, 10, 6, 'true', 0.6, 1, 0.4, 0.01, 1.0, 0.1, 1.0, 0.5, 0.03, 4))
         print(gpshape_cfg(52.0, 40.0, 53.0, 1.2, 10, 7, 'false', 0.6, 1, 0.4, 0.01, 1.0, 0.1, 1.0, 0.5, 0.03, 3))
     for _ in range(count):

@@ -25,8 +25,11 @@
 //! trial counted) to the first test that truly costs at most 5 g, and the runs that get
 //! there; then the setting. With `PER_RUN` set, each setting's line is followed by the
 //! true cost of every run's last test within 24 trials with the goal it poured at, and by
-//! what replaying the trial with the lowest |reading| among the first 23 would pour; with
-//! `TRACE=R`, by run R's first 28 trials (epoch, kind, goal, reading, true cost).
+//! what replaying the trial with the lowest |reading| among the first 23 would pour (`-`
+//! for a run without one; runs in the order of `SEEDS`, 20 per seed); with `TRACE=R`, by
+//! run R's first 28 trials (R counts from 0 in that order, so with `SEEDS=2,3,4,5` run 34
+//! is seed 3's run 14; each line: the trial and epoch, both from 0, its kind, goal,
+//! reading and true cost).
 
 // an example of the core, not the core: it may read files, print and time (clippy.toml)
 #![allow(clippy::disallowed_methods, clippy::disallowed_types, clippy::disallowed_macros)]
@@ -90,13 +93,55 @@ fn line(runs: &[robot::PanelRun]) -> String {
     )
 }
 
+/// Per run, in order, the true cost of its last test within 24 trials and the goal it
+/// poured at (`-` for a run with none).
+fn per_run(runs: &[robot::PanelRun]) -> String {
+    let one = |run: &robot::PanelRun| -> Option<String> {
+        let (i, c) = run
+            .trials
+            .iter()
+            .enumerate()
+            .take(24)
+            .filter(|(_, tr)| tr.stage.map(|s| s.kind()) == Some("test"))
+            .filter_map(|(i, _)| Some((i, run.true_cost_g.get(i).copied().flatten()?)))
+            .next_back()?;
+        let g = run.trials[i].goal;
+        Some(format!("{c:.1}@({:.3},{:.3})", g[0], g[1]))
+    };
+    runs.iter().map(|r| one(r).unwrap_or_else(|| "-".into())).collect::<Vec<_>>().join(" ")
+}
+
+/// The median (mean) over runs, then per run in order, of the true cost of the trial among
+/// its first 23 whose accepted reading is the lowest in |cost|: what replaying it as the
+/// 24th would pour (`-` for a run without an accepted reading).
+fn best_read(runs: &[robot::PanelRun]) -> String {
+    let best: Vec<Option<f64>> = runs
+        .iter()
+        .map(|run| {
+            run.trials
+                .iter()
+                .zip(&run.true_cost_g)
+                .take(23)
+                .filter(|(tr, _)| !robot::is_gap(tr))
+                .filter_map(|(tr, c)| Some((tr.cost_g?.abs(), (*c)?)))
+                .min_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|x| x.1)
+        })
+        .collect();
+    let found: Vec<f64> = best.iter().flatten().copied().collect();
+    let each: Vec<String> = best.iter().map(|c| c.map_or("-".into(), |c| format!("{c:.1}"))).collect();
+    format!("{} per run {}", median_mean(&found), each.join(" "))
+}
+
 /// Sets `key` of B's schedule to `value`.
 fn apply(b: &mut ScheduleConfig, key: &str, value: f64) -> Result<(), String> {
     match key {
         "epochs" => b.epochs = value as usize,
         "goal_epochs" => b.goal_epochs = value as usize,
         "ratio" => b.sequential_ratio = value,
-        "restart" => b.restart = if value == 0.0 { RestartFromBest::Off } else { RestartFromBest::WeightsAndFinalGoal },
+        "restart" if value == 0.0 => b.restart = RestartFromBest::Off,
+        "restart" if value == 1.0 => b.restart = RestartFromBest::WeightsAndFinalGoal,
+        "restart" => return Err(format!("restart={value}: 0 (off) or 1 (from the best test)")),
         "step" => b.vfa.step_m = value,
         "random_p" => b.vfa.random_p = value,
         "mu" => b.vfa.mu = value,
@@ -240,6 +285,10 @@ fn main() -> Result<(), String> {
         Some("stdin") => std::io::stdin().lock().lines().collect::<Result<_, _>>().map_err(|e| e.to_string())?,
         _ => return Err("usage: robot_search random N G | stdin".into()),
     };
+    let trace: Option<usize> = match std::env::var("TRACE") {
+        Ok(v) => Some(v.parse().map_err(|e| format!("TRACE={v}: {e}"))?),
+        Err(_) => None,
+    };
     let panels = robot::fig7_efficient();
     println!(
         "seeds {seeds:?}, {RUNS} runs each; runs above 15 g and without a test within 24 trials; true cost (g) \
@@ -261,41 +310,12 @@ fn main() -> Result<(), String> {
             Ok(t) => {
                 println!("{}\t{s}", line(&t));
                 if std::env::var_os("PER_RUN").is_some() {
-                    let c: Vec<String> = t
-                        .iter()
-                        .filter_map(|run| {
-                            let (i, c) = run
-                                .trials
-                                .iter()
-                                .enumerate()
-                                .take(24)
-                                .filter(|(_, tr)| tr.stage.map(|s| s.kind()) == Some("test"))
-                                .filter_map(|(i, _)| Some((i, run.true_cost_g.get(i).copied().flatten()?)))
-                                .next_back()?;
-                            let g = run.trials[i].goal;
-                            Some(format!("{c:.1}@({:.3},{:.3})", g[0], g[1]))
-                        })
-                        .collect();
-                    println!("  per run, the last test within 24 (g, at goal y, z in m): {}", c.join(" "));
-                    // the true cost of the accepted trial whose reading is lowest in |cost| among the first 23
-                    let best: Vec<f64> = t
-                        .iter()
-                        .filter_map(|run| {
-                            run.trials
-                                .iter()
-                                .zip(&run.true_cost_g)
-                                .take(23)
-                                .filter(|(tr, _)| !robot::is_gap(tr))
-                                .filter_map(|(tr, c)| Some((tr.cost_g?.abs(), (*c)?)))
-                                .min_by(|a, b| a.0.total_cmp(&b.0))
-                                .map(|x| x.1)
-                        })
-                        .collect();
-                    let c: Vec<String> = best.iter().map(|c| format!("{c:.1}")).collect();
-                    println!("  best-read replayed: {} per run {}", median_mean(&best), c.join(" "));
+                    println!("  per run, the last test within 24 (g at goal y, z in m; `-`: none): {}", per_run(&t));
+                    println!("  best-read replayed (g; `-`: no accepted reading): {}", best_read(&t));
                 }
-                if let Some(r) = std::env::var("TRACE").ok().and_then(|v| v.parse::<usize>().ok()) {
-                    for (i, tr) in t[r].trials.iter().enumerate().take(28) {
+                if let Some(r) = trace {
+                    let run = t.get(r).ok_or(format!("TRACE={r}: only {} runs (0-based)", t.len()))?;
+                    for (i, tr) in run.trials.iter().enumerate().take(28) {
                         println!(
                             "  {i:2} e{} {:>8} goal ({:+.4}, {:+.4}) read {:?} true {:.1}",
                             tr.epoch,
@@ -303,7 +323,7 @@ fn main() -> Result<(), String> {
                             tr.goal[0],
                             tr.goal[1],
                             tr.cost_g.filter(|_| !robot::is_gap(tr)).map(|c| (c * 10.0).round() / 10.0),
-                            t[r].true_cost_g[i].unwrap_or(f64::NAN)
+                            run.true_cost_g[i].unwrap_or(f64::NAN)
                         );
                     }
                 }

@@ -363,7 +363,11 @@ fn the_goal_by_gp_meets_the_combined_goal_on_seed_1_and_the_robot_goal_on_its_tu
     // `experiment fig7-efficient-gp`'s panels
     let panels = robot::fig7_efficient_goal_by_gp();
     let (paper, by_gp) = (&panels[0], &panels[1]);
-    assert_eq!(paper.stages, robot::fig7_efficient()[0].stages, "A is fig7-efficient's A");
+    assert_eq!(
+        by_gp.stages[0].schedule,
+        learning::efficient_goal_by_gp(robot::fig7_efficient()[1].stages[0].schedule.clone()),
+        "B is fig7-efficient's B with the goal by GP"
+    );
     let tuning: Vec<u64> = (11..20).collect();
     for (seeds, want_paper, want_gp, met) in [
         (&[SEED][..], (1.1, 1.7, 0), (1.5, 7.0, 1), false),
