@@ -24,6 +24,7 @@
 //! cost of the last test poured; the runs above 15 g at the end; the median trials (every
 //! trial counted) to the first test that truly costs at most 5 g, and the runs that get
 //! there; then the setting. With `PER_RUN` set, each setting's line is followed by the
+//! verdict on the robot goal against A (`RobotGoal`'s sentence), the
 //! true cost of every run's last test within 24 trials with the goal it poured at, and by
 //! what replaying the trial with the lowest |reading| among the first 23 would pour (`-`
 //! for a run without one; runs in the order of `SEEDS`, 20 per seed); with `TRACE=R`, by
@@ -310,6 +311,7 @@ fn main() -> Result<(), String> {
             Ok(t) => {
                 println!("{}\t{s}", line(&t));
                 if std::env::var_os("PER_RUN").is_some() {
+                    println!("  {}", robot::RobotGoal::measure(&a, &t).sentence());
                     println!("  per run, the last test within 24 (g at goal y, z in m; `-`: none): {}", per_run(&t));
                     println!("  best-read replayed (g; `-`: no accepted reading): {}", best_read(&t));
                 }

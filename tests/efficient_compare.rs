@@ -223,6 +223,9 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     assert_eq!((goal.paper_trials, goal.third, goal.efficient_missing), (72, 24, 0));
     assert!(!goal.met(), "{}", goal.sentence());
     assert!(goal.sentence().contains("missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g)"), "{}", goal.sentence());
+    // and the mean's miss is beyond what the runs' spread explains
+    let tail = "B's mean less A's +10.2 g, 95 % bootstrap interval over runs [+1.4, +21.3] g: beyond the runs' spread";
+    assert!(goal.sentence().ends_with(tail), "{}", goal.sentence());
 }
 
 /// The README's "what makes the difference" (`cargo run --release --example learner_seeds
@@ -369,14 +372,20 @@ fn the_goal_by_gp_meets_the_combined_goal_on_seed_1_and_the_robot_goal_on_its_tu
         "B is fig7-efficient's B with the goal by GP"
     );
     let tuning: Vec<u64> = (11..20).collect();
-    for (seeds, want_paper, want_gp, met) in [
-        (&[SEED][..], (1.1, 1.7, 0), (1.5, 7.0, 1), false),
-        (&tuning[..], (0.0, 2.7, 4), (0.0, 1.9, 6), true),
-        (&[2, 3, 4, 5][..], (0.3, 3.3, 2), (0.0, 4.1, 8), false),
+    // with the 95 % bootstrap interval of B's mean less A's: the verdict on every seed set,
+    // met or missed, is within the runs' spread
+    for (seeds, want_paper, want_gp, met, interval) in [
+        (&[SEED][..], (1.1, 1.7, 0), (1.5, 7.0, 1), false, (-0.1, 13.9)),
+        (&tuning[..], (0.0, 2.7, 4), (0.0, 1.9, 6), true, (-3.1, 1.1)),
+        (&[2, 3, 4, 5][..], (0.3, 3.3, 2), (0.0, 4.1, 8), false, (-4.0, 4.9)),
     ] {
         let (a, g) = (robot_runs(paper, seeds), robot_runs(by_gp, seeds));
         assert_eq!((true_figures(&a, 72), true_figures(&g, 24)), (want_paper, want_gp), "seeds {seeds:?}");
         let goal = RobotGoal::measure(&a, &g);
         assert_eq!((goal.third, goal.met()), (24, met), "seeds {seeds:?}: {}", goal.sentence());
+        let tenths = |v: f64| (v * 10.0).round() / 10.0;
+        let got = goal.mean_difference_interval_g.map(|(lo, hi)| (tenths(lo), tenths(hi)));
+        assert_eq!(got, Some(interval), "seeds {seeds:?}: {}", goal.sentence());
+        assert!(goal.sentence().ends_with("within the runs' spread"), "{}", goal.sentence());
     }
 }

@@ -286,7 +286,18 @@ pub struct RobotGoal {
     /// Runs of the efficient learner with no test poured within `third` (every one refused
     /// by the safety checks); they count as not meeting the goal.
     pub efficient_missing: usize,
+    /// The 95 % bootstrap interval (g) of the efficient learner's mean less the paper's,
+    /// over runs ([`super::summary::bootstrap_mean_difference`], [`BOOTSTRAP_RESAMPLES`]
+    /// resamples, seed [`BOOTSTRAP_SEED`]); `None` without tests on either side. It says
+    /// how far the runs' own spread could move the comparison of the means; the verdict
+    /// itself compares the means as measured.
+    pub mean_difference_interval_g: Option<(f64, f64)>,
 }
+
+/// Resamples of [`RobotGoal::mean_difference_interval_g`].
+pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
+/// Seed of [`RobotGoal::mean_difference_interval_g`]'s resampling.
+pub const BOOTSTRAP_SEED: u64 = 1;
 
 impl RobotGoal {
     /// Measures `efficient` against `paper` (runs of the same session seeds).
@@ -302,6 +313,12 @@ impl RobotGoal {
             efficient_g: super::summary::median_and_mean(&within),
             paper_missing: paper.len() - finals.len(),
             efficient_missing: efficient.len() - within.len(),
+            mean_difference_interval_g: super::summary::bootstrap_mean_difference(
+                &finals,
+                &within,
+                BOOTSTRAP_RESAMPLES,
+                BOOTSTRAP_SEED,
+            ),
         }
     }
 
@@ -313,12 +330,22 @@ impl RobotGoal {
             && self.efficient_g.1 <= self.paper_final_g.1
     }
 
-    /// The verdict in words, with the numbers it rests on.
+    /// The verdict in words, with the numbers it rests on, then the difference of the means
+    /// with its bootstrap interval: "within the runs' spread" when the interval holds 0,
+    /// "beyond" it when it does not.
     pub fn sentence(&self) -> String {
         let missing = |n: usize| if n > 0 { format!("; runs without a test poured: {n}") } else { String::new() };
+        let spread = match self.mean_difference_interval_g {
+            Some((lo, hi)) => format!(
+                "; B's mean less A's {:+.1} g, 95 % bootstrap interval over runs [{lo:+.1}, {hi:+.1}] g: {} the runs' spread",
+                self.efficient_g.1 - self.paper_final_g.1,
+                if lo <= 0.0 && 0.0 <= hi { "within" } else { "beyond" }
+            ),
+            None => String::new(),
+        };
         format!(
             "the goal (B's true cost within a third of A's {} trials, {}, at or below A's final, median and mean): {} — \
-             B {:.1} g (mean {:.1} g{}), A {:.1} g (mean {:.1} g{})",
+             B {:.1} g (mean {:.1} g{}), A {:.1} g (mean {:.1} g{}){spread}",
             self.paper_trials,
             self.third,
             if self.met() { "met" } else { "missed" },
@@ -424,5 +451,17 @@ mod tests {
         assert!(!g.met() && g.sentence().contains("runs without a test poured: 1"), "{}", g.sentence());
         let none = RobotGoal::measure(&paper, &[run(&[(x, 0.0), (x, 0.0)])]);
         assert!(none.efficient_g.1.is_nan() && !none.met(), "{}", none.sentence());
+        assert_eq!(none.mean_difference_interval_g, None);
+        // the means' difference with its bootstrap interval: the paper's 2 and 4 g against
+        // 0, 0.5 and 20 g can come out either way in a resample, against 3 runs at 50 g not
+        let g = RobotGoal::measure(&paper, &worse);
+        assert!(g.mean_difference_interval_g.is_some_and(|(lo, hi)| lo < 0.0 && hi > 0.0), "{}", g.sentence());
+        let tail =
+            "B's mean less A's +3.8 g, 95 % bootstrap interval over runs [-3.8, +17.0] g: within the runs' spread";
+        assert!(g.sentence().ends_with(tail), "{}", g.sentence());
+        let far = [run(&[(t, 50.0)]), run(&[(t, 50.0)]), run(&[(t, 50.0)])];
+        let g = RobotGoal::measure(&paper, &far);
+        assert_eq!(g.mean_difference_interval_g, Some((46.0, 48.0)));
+        assert!(g.sentence().ends_with("[+46.0, +48.0] g: beyond the runs' spread"), "{}", g.sentence());
     }
 }

@@ -9,16 +9,19 @@ pub fn quartiles(values: &[f64]) -> (f64, f64, f64) {
         return (f64::NAN, f64::NAN, f64::NAN);
     }
     v.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let pos = p * (v.len() - 1) as f64;
-        let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-        if lo == hi || v[hi] == v[lo] || v[hi].is_infinite() {
-            if pos - lo as f64 > 0.0 { v[hi] } else { v[lo] }
-        } else {
-            v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
-        }
-    };
-    (q(0.25), q(0.5), q(0.75))
+    (percentile_of_sorted(&v, 0.25), percentile_of_sorted(&v, 0.5), percentile_of_sorted(&v, 0.75))
+}
+
+/// The `p`-quantile, `p` in [0, 1], of non-empty `sorted` values by linear interpolation
+/// between neighbours (between an infinite value and a finite one: the nearer side's).
+fn percentile_of_sorted(v: &[f64], p: f64) -> f64 {
+    let pos = p * (v.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    if lo == hi || v[hi] == v[lo] || v[hi].is_infinite() {
+        if pos - lo as f64 > 0.0 { v[hi] } else { v[lo] }
+    } else {
+        v[lo] + (v[hi] - v[lo]) * (pos - lo as f64)
+    }
 }
 
 /// `(median, mean)` of `values` (the median of the finite ones, as [`quartiles`]); both
@@ -67,9 +70,50 @@ fn summary_median_padded(values: &[f64], total: usize) -> Option<f64> {
     m.is_finite().then_some(m)
 }
 
+/// The 95 % percentile bootstrap interval of `mean(b) − mean(a)` (Efron & Tibshirani 1993,
+/// *An Introduction to the Bootstrap*, §13.3): `resamples` times, each sample resampled
+/// with replacement to its own size, the difference of the two means; then the 2.5th and
+/// 97.5th percentiles of those differences (as [`quartiles`] interpolates). The resampling
+/// draws from the core's generator seeded with `seed`, so the interval is the same on every
+/// machine. `None` when either sample is empty or `resamples` is 0. The samples are
+/// resampled apart, not in pairs.
+pub fn bootstrap_mean_difference(a: &[f64], b: &[f64], resamples: usize, seed: u64) -> Option<(f64, f64)> {
+    if a.is_empty() || b.is_empty() || resamples == 0 {
+        return None;
+    }
+    let mut r = crate::rng::seeded(seed);
+    let mut mean_of_resample = |v: &[f64]| {
+        let n = v.len();
+        (0..n).map(|_| v[((crate::rng::uniform(&mut r) * n as f64) as usize).min(n - 1)]).sum::<f64>() / n as f64
+    };
+    let mut d: Vec<f64> = (0..resamples).map(|_| -mean_of_resample(a) + mean_of_resample(b)).collect();
+    d.sort_by(f64::total_cmp);
+    Some((percentile_of_sorted(&d, 0.025), percentile_of_sorted(&d, 0.975)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Equal samples give the difference itself; one run of 78 g among 20 at 0 g gives
+    /// [0, 11.7] g: a resample leaves that run out with probability (19/20)²⁰ = 0.36 (so
+    /// the 2.5th percentile is 0), and holds it 3 times or more with 0.075 but 4 times or
+    /// more with only 0.016 (so the 97.5th is 3 × 78 / 20). The same seed, the same interval.
+    #[test]
+    fn the_bootstrap_interval_by_hand() {
+        assert_eq!(bootstrap_mean_difference(&[1.0; 5], &[3.0; 7], 100, 1), Some((2.0, 2.0)));
+        let mut one_bad = vec![0.0; 19];
+        one_bad.push(78.0);
+        let (lo, hi) = bootstrap_mean_difference(&[0.0; 20], &one_bad, 10_000, 7).unwrap();
+        assert_eq!(lo, 0.0);
+        assert!((hi - 11.7).abs() < 1e-9, "{hi}");
+        assert_eq!(
+            bootstrap_mean_difference(&[0.0, 1.0, 5.0], &one_bad, 1000, 3),
+            bootstrap_mean_difference(&[0.0, 1.0, 5.0], &one_bad, 1000, 3)
+        );
+        assert_eq!(bootstrap_mean_difference(&[], &one_bad, 100, 1), None);
+        assert_eq!(bootstrap_mean_difference(&one_bad, &one_bad, 0, 1), None);
+    }
 
     #[test]
     fn quartiles_of_known_values() {
