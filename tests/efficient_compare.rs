@@ -223,8 +223,8 @@ fn the_robot_goal_is_missed_as_the_readme_says() {
     assert_eq!((goal.paper_trials, goal.third, goal.efficient_missing), (72, 24, 0));
     assert!(!goal.met(), "{}", goal.sentence());
     assert!(goal.sentence().contains("missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g)"), "{}", goal.sentence());
-    // and the mean's miss is beyond what the runs' spread explains
-    let tail = "B's mean less A's +10.2 g, 95 % bootstrap interval over runs [+1.4, +21.3] g: beyond the runs' spread";
+    // and these runs settle the mean's miss: its paired bootstrap interval excludes 0
+    let tail = "B's mean less A's +10.2 g, 95 % paired bootstrap interval over runs [+1.3, +21.5] g: excludes 0";
     assert!(goal.sentence().ends_with(tail), "{}", goal.sentence());
 }
 
@@ -372,12 +372,12 @@ fn the_goal_by_gp_meets_the_combined_goal_on_seed_1_and_the_robot_goal_on_its_tu
         "B is fig7-efficient's B with the goal by GP"
     );
     let tuning: Vec<u64> = (11..20).collect();
-    // with the 95 % bootstrap interval of B's mean less A's: the verdict on every seed set,
-    // met or missed, is within the runs' spread
+    // with the 95 % paired bootstrap interval of B's mean less A's: on no seed set do these
+    // runs settle the comparison of the means (seed 1's lower end, −0.1 g, only just)
     for (seeds, want_paper, want_gp, met, interval) in [
-        (&[SEED][..], (1.1, 1.7, 0), (1.5, 7.0, 1), false, (-0.1, 13.9)),
-        (&tuning[..], (0.0, 2.7, 4), (0.0, 1.9, 6), true, (-3.1, 1.1)),
-        (&[2, 3, 4, 5][..], (0.3, 3.3, 2), (0.0, 4.1, 8), false, (-4.0, 4.9)),
+        (&[SEED][..], (1.1, 1.7, 0), (1.5, 7.0, 1), false, (-0.1, 13.8)),
+        (&tuning[..], (0.0, 2.7, 4), (0.0, 1.9, 6), true, (-3.2, 1.1)),
+        (&[2, 3, 4, 5][..], (0.3, 3.3, 2), (0.0, 4.1, 8), false, (-4.2, 5.1)),
     ] {
         let (a, g) = (robot_runs(paper, seeds), robot_runs(by_gp, seeds));
         assert_eq!((true_figures(&a, 72), true_figures(&g, 24)), (want_paper, want_gp), "seeds {seeds:?}");
@@ -386,6 +386,6 @@ fn the_goal_by_gp_meets_the_combined_goal_on_seed_1_and_the_robot_goal_on_its_tu
         let tenths = |v: f64| (v * 10.0).round() / 10.0;
         let got = goal.mean_difference_interval_g.map(|(lo, hi)| (tenths(lo), tenths(hi)));
         assert_eq!(got, Some(interval), "seeds {seeds:?}: {}", goal.sentence());
-        assert!(goal.sentence().ends_with("within the runs' spread"), "{}", goal.sentence());
+        assert!(goal.sentence().ends_with("holds 0, not settled by these runs"), "{}", goal.sentence());
     }
 }

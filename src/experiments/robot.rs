@@ -286,26 +286,35 @@ pub struct RobotGoal {
     /// Runs of the efficient learner with no test poured within `third` (every one refused
     /// by the safety checks); they count as not meeting the goal.
     pub efficient_missing: usize,
-    /// The 95 % bootstrap interval (g) of the efficient learner's mean less the paper's,
-    /// over runs ([`super::summary::bootstrap_mean_difference`], [`BOOTSTRAP_RESAMPLES`]
-    /// resamples, seed [`BOOTSTRAP_SEED`]); `None` without tests on either side. It says
-    /// how far the runs' own spread could move the comparison of the means; the verdict
-    /// itself compares the means as measured.
+    /// The 95 % paired bootstrap interval (g) of the efficient learner's mean less the
+    /// paper's ([`super::summary::bootstrap_paired_mean_difference`] over the runs with a
+    /// test on both sides, run `i` of one paired with run `i` of the other: they ran with
+    /// the same session seed, so the same scale noise and false readings;
+    /// [`BOOTSTRAP_RESAMPLES`] resamples, seed [`BOOTSTRAP_SEED`]); `None` without such a
+    /// pair. It says whether these runs settle the comparison of the means (the interval
+    /// excludes 0) or not (it holds 0); the verdict itself compares the medians and means as
+    /// measured.
     pub mean_difference_interval_g: Option<(f64, f64)>,
 }
 
 /// Resamples of [`RobotGoal::mean_difference_interval_g`].
-pub const BOOTSTRAP_RESAMPLES: usize = 10_000;
+pub const BOOTSTRAP_RESAMPLES: usize = 100_000;
 /// Seed of [`RobotGoal::mean_difference_interval_g`]'s resampling.
 pub const BOOTSTRAP_SEED: u64 = 1;
 
 impl RobotGoal {
-    /// Measures `efficient` against `paper` (runs of the same session seeds).
+    /// Measures `efficient` against `paper`: runs of the same session seeds, run `i` of
+    /// each with the same one.
     pub fn measure(paper: &[PanelRun], efficient: &[PanelRun]) -> Self {
         let paper_trials = paper.iter().map(|r| r.trials.len()).max().unwrap_or(0);
         let third = paper_trials / 3;
         let finals: Vec<f64> = paper.iter().filter_map(|r| r.last_true_test_within(usize::MAX)).collect();
         let within: Vec<f64> = efficient.iter().filter_map(|r| r.last_true_test_within(third)).collect();
+        let pairs: Vec<(f64, f64)> = paper
+            .iter()
+            .zip(efficient)
+            .filter_map(|(p, e)| Some((p.last_true_test_within(usize::MAX)?, e.last_true_test_within(third)?)))
+            .collect();
         Self {
             paper_trials,
             third,
@@ -313,9 +322,8 @@ impl RobotGoal {
             efficient_g: super::summary::median_and_mean(&within),
             paper_missing: paper.len() - finals.len(),
             efficient_missing: efficient.len() - within.len(),
-            mean_difference_interval_g: super::summary::bootstrap_mean_difference(
-                &finals,
-                &within,
+            mean_difference_interval_g: super::summary::bootstrap_paired_mean_difference(
+                &pairs,
                 BOOTSTRAP_RESAMPLES,
                 BOOTSTRAP_SEED,
             ),
@@ -331,15 +339,15 @@ impl RobotGoal {
     }
 
     /// The verdict in words, with the numbers it rests on, then the difference of the means
-    /// with its bootstrap interval: "within the runs' spread" when the interval holds 0,
-    /// "beyond" it when it does not.
+    /// with its paired bootstrap interval and whether it holds 0 (these runs do not settle
+    /// the comparison of the means) or excludes it.
     pub fn sentence(&self) -> String {
         let missing = |n: usize| if n > 0 { format!("; runs without a test poured: {n}") } else { String::new() };
         let spread = match self.mean_difference_interval_g {
             Some((lo, hi)) => format!(
-                "; B's mean less A's {:+.1} g, 95 % bootstrap interval over runs [{lo:+.1}, {hi:+.1}] g: {} the runs' spread",
+                "; B's mean less A's {:+.1} g, 95 % paired bootstrap interval over runs [{lo:+.1}, {hi:+.1}] g: {}",
                 self.efficient_g.1 - self.paper_final_g.1,
-                if lo <= 0.0 && 0.0 <= hi { "within" } else { "beyond" }
+                if lo <= 0.0 && 0.0 <= hi { "holds 0, not settled by these runs" } else { "excludes 0" }
             ),
             None => String::new(),
         };
@@ -452,16 +460,23 @@ mod tests {
         let none = RobotGoal::measure(&paper, &[run(&[(x, 0.0), (x, 0.0)])]);
         assert!(none.efficient_g.1.is_nan() && !none.met(), "{}", none.sentence());
         assert_eq!(none.mean_difference_interval_g, None);
-        // the means' difference with its bootstrap interval: the paper's 2 and 4 g against
-        // 0, 0.5 and 20 g can come out either way in a resample, against 3 runs at 50 g not
-        let g = RobotGoal::measure(&paper, &worse);
-        assert!(g.mean_difference_interval_g.is_some_and(|(lo, hi)| lo < 0.0 && hi > 0.0), "{}", g.sentence());
-        let tail =
-            "B's mean less A's +3.8 g, 95 % bootstrap interval over runs [-3.8, +17.0] g: within the runs' spread";
+        // the means' difference with its paired bootstrap interval, run i with run i: against
+        // the paper's 2 and 4 g, runs at 0 and 20 g differ by −2 and +16 g, so a resample's
+        // mean is −2, +7 or +16 g (probabilities ¼, ½, ¼) and the interval [−2, +16] holds 0;
+        // runs at 50 g differ by +48 and +46 g: [+46, +48], which excludes it
+        let mixed = [run(&[(x, 50.0), (t, 0.0)]), run(&[(x, 50.0), (t, 20.0)])];
+        let g = RobotGoal::measure(&paper, &mixed);
+        assert_eq!(g.mean_difference_interval_g, Some((-2.0, 16.0)));
+        let tail = "B's mean less A's +7.0 g, 95 % paired bootstrap interval over runs [-2.0, +16.0] g: holds 0, \
+                    not settled by these runs";
         assert!(g.sentence().ends_with(tail), "{}", g.sentence());
-        let far = [run(&[(t, 50.0)]), run(&[(t, 50.0)]), run(&[(t, 50.0)])];
+        let far = [run(&[(t, 50.0)]), run(&[(t, 50.0)])];
         let g = RobotGoal::measure(&paper, &far);
         assert_eq!(g.mean_difference_interval_g, Some((46.0, 48.0)));
-        assert!(g.sentence().ends_with("[+46.0, +48.0] g: beyond the runs' spread"), "{}", g.sentence());
+        assert!(
+            g.sentence().ends_with("+47.0 g, 95 % paired bootstrap interval over runs [+46.0, +48.0] g: excludes 0"),
+            "{}",
+            g.sentence()
+        );
     }
 }

@@ -12,8 +12,9 @@ pub fn quartiles(values: &[f64]) -> (f64, f64, f64) {
     (percentile_of_sorted(&v, 0.25), percentile_of_sorted(&v, 0.5), percentile_of_sorted(&v, 0.75))
 }
 
-/// The `p`-quantile, `p` in [0, 1], of non-empty `sorted` values by linear interpolation
-/// between neighbours (between an infinite value and a finite one: the nearer side's).
+/// The `p`-quantile, `p` in [0, 1], of non-empty sorted values by linear interpolation
+/// between the neighbours of position `p (n − 1)`; when the upper neighbour is infinite, it,
+/// whenever the position lies past the lower one.
 fn percentile_of_sorted(v: &[f64], p: f64) -> f64 {
     let pos = p * (v.len() - 1) as f64;
     let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
@@ -70,23 +71,32 @@ fn summary_median_padded(values: &[f64], total: usize) -> Option<f64> {
     m.is_finite().then_some(m)
 }
 
-/// The 95 % percentile bootstrap interval of `mean(b) − mean(a)` (Efron & Tibshirani 1993,
-/// *An Introduction to the Bootstrap*, §13.3): `resamples` times, each sample resampled
-/// with replacement to its own size, the difference of the two means; then the 2.5th and
-/// 97.5th percentiles of those differences (as [`quartiles`] interpolates). The resampling
-/// draws from the core's generator seeded with `seed`, so the interval is the same on every
-/// machine. `None` when either sample is empty or `resamples` is 0. The samples are
-/// resampled apart, not in pairs.
-pub fn bootstrap_mean_difference(a: &[f64], b: &[f64], resamples: usize, seed: u64) -> Option<(f64, f64)> {
-    if a.is_empty() || b.is_empty() || resamples == 0 {
+/// The 95 % percentile bootstrap interval of the mean of `b − a` over paired samples
+/// `pairs` = `(a, b)` (Efron & Tibshirani 1993, *An Introduction to the Bootstrap*, §13.3
+/// for the percentile interval, §14.4 for paired data): `resamples` times, the pairs
+/// resampled with replacement to their number, the mean of their differences; then the
+/// 2.5th and 97.5th percentiles of those means (as [`quartiles`] interpolates). The
+/// resampling draws from the core's generator seeded with `seed`, so the interval is the
+/// same on every machine. `None` without pairs or with `resamples` 0. With few, skewed
+/// samples the percentile interval is only approximate (their BCa interval, ch. 14,
+/// corrects for that; it is not done here).
+pub fn bootstrap_paired_mean_difference(pairs: &[(f64, f64)], resamples: usize, seed: u64) -> Option<(f64, f64)> {
+    if pairs.is_empty() || resamples == 0 {
         return None;
     }
+    let n = pairs.len();
     let mut r = crate::rng::seeded(seed);
-    let mut mean_of_resample = |v: &[f64]| {
-        let n = v.len();
-        (0..n).map(|_| v[((crate::rng::uniform(&mut r) * n as f64) as usize).min(n - 1)]).sum::<f64>() / n as f64
-    };
-    let mut d: Vec<f64> = (0..resamples).map(|_| -mean_of_resample(a) + mean_of_resample(b)).collect();
+    let mut d: Vec<f64> = (0..resamples)
+        .map(|_| {
+            (0..n)
+                .map(|_| {
+                    let (a, b) = pairs[((crate::rng::uniform(&mut r) * n as f64) as usize).min(n - 1)];
+                    b - a
+                })
+                .sum::<f64>()
+                / n as f64
+        })
+        .collect();
     d.sort_by(f64::total_cmp);
     Some((percentile_of_sorted(&d, 0.025), percentile_of_sorted(&d, 0.975)))
 }
@@ -95,24 +105,27 @@ pub fn bootstrap_mean_difference(a: &[f64], b: &[f64], resamples: usize, seed: u
 mod tests {
     use super::*;
 
-    /// Equal samples give the difference itself; one run of 78 g among 20 at 0 g gives
-    /// [0, 11.7] g: a resample leaves that run out with probability (19/20)²⁰ = 0.36 (so
-    /// the 2.5th percentile is 0), and holds it 3 times or more with 0.075 but 4 times or
-    /// more with only 0.016 (so the 97.5th is 3 × 78 / 20). The same seed, the same interval.
+    /// Pairs that all differ by 2 give 2 at both ends; one pair of 20 differing by 78 g, the
+    /// others by 0, gives [0, 11.7] g: a resample leaves that pair out with probability
+    /// (19/20)²⁰ = 0.36 (so the 2.5th percentile is 0), and holds it 3 times or more with
+    /// 0.075 but 4 times or more with only 0.016 (so the 97.5th is 3 × 78 / 20) — whatever
+    /// the pairs' own levels, which a paired resampling cancels. The same seed, the same
+    /// interval.
     #[test]
-    fn the_bootstrap_interval_by_hand() {
-        assert_eq!(bootstrap_mean_difference(&[1.0; 5], &[3.0; 7], 100, 1), Some((2.0, 2.0)));
-        let mut one_bad = vec![0.0; 19];
-        one_bad.push(78.0);
-        let (lo, hi) = bootstrap_mean_difference(&[0.0; 20], &one_bad, 10_000, 7).unwrap();
-        assert_eq!(lo, 0.0);
+    fn the_paired_bootstrap_interval_by_hand() {
+        let shifted: Vec<(f64, f64)> = (0..7).map(|i| (i as f64, i as f64 + 2.0)).collect();
+        assert_eq!(bootstrap_paired_mean_difference(&shifted, 100, 1), Some((2.0, 2.0)));
+        let mut one_bad: Vec<(f64, f64)> = (0..19).map(|i| (i as f64, i as f64)).collect();
+        one_bad.push((5.0, 83.0));
+        let (lo, hi) = bootstrap_paired_mean_difference(&one_bad, 10_000, 7).unwrap();
+        assert!(lo.abs() < 1e-9, "{lo}");
         assert!((hi - 11.7).abs() < 1e-9, "{hi}");
         assert_eq!(
-            bootstrap_mean_difference(&[0.0, 1.0, 5.0], &one_bad, 1000, 3),
-            bootstrap_mean_difference(&[0.0, 1.0, 5.0], &one_bad, 1000, 3)
+            bootstrap_paired_mean_difference(&one_bad, 1000, 3),
+            bootstrap_paired_mean_difference(&one_bad, 1000, 3)
         );
-        assert_eq!(bootstrap_mean_difference(&[], &one_bad, 100, 1), None);
-        assert_eq!(bootstrap_mean_difference(&one_bad, &one_bad, 0, 1), None);
+        assert_eq!(bootstrap_paired_mean_difference(&[], 100, 1), None);
+        assert_eq!(bootstrap_paired_mean_difference(&one_bad, 0, 1), None);
     }
 
     #[test]

@@ -151,7 +151,7 @@ fn robot_figure_of_20_runs(name: &str) -> String {
 fn fig7_efficient_prints_the_true_cost_and_the_verdict() {
     let out = robot_figure_of_20_runs("fig7-efficient");
     assert!(out.contains("fig7-efficient B: the tests' true cost (g not in the glass"), "{out}");
-    assert!(out.contains("): missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g); B's mean less A's +10.2 g, 95 % bootstrap interval over runs [+1.4, +21.3] g: beyond the runs' spread"), "{out}");
+    assert!(out.contains("): missed — B 1.8 g (mean 11.9 g), A 1.1 g (mean 1.7 g); B's mean less A's +10.2 g, 95 % paired bootstrap interval over runs [+1.3, +21.5] g: excludes 0"), "{out}");
 }
 
 /// `experiment fig7-efficient-gp` is fig7-efficient with B's goal by the GP model: B's
@@ -161,7 +161,7 @@ fn fig7_efficient_prints_the_true_cost_and_the_verdict() {
 fn fig7_efficient_gp_runs_the_goal_by_gp_beside_the_papers_learner() {
     let out = robot_figure_of_20_runs("fig7-efficient-gp");
     assert!(out.contains("fig7-efficient-gp B: PI²-CMA with the goal by GP"), "{out}");
-    assert!(out.contains("): missed — B 1.5 g (mean 7.0 g), A 1.1 g (mean 1.7 g); B's mean less A's +5.2 g, 95 % bootstrap interval over runs [-0.1, +13.9] g: within the runs' spread"), "{out}");
+    assert!(out.contains("): missed — B 1.5 g (mean 7.0 g), A 1.1 g (mean 1.7 g); B's mean less A's +5.2 g, 95 % paired bootstrap interval over runs [-0.1, +13.8] g: holds 0, not settled by these runs"), "{out}");
 }
 
 /// fig6–fig8 run through the session state machine; their CSV marks rejected readings.
