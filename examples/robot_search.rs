@@ -98,16 +98,9 @@ fn line(runs: &[robot::PanelRun]) -> String {
 /// poured at (`-` for a run with none).
 fn per_run(runs: &[robot::PanelRun]) -> String {
     let one = |run: &robot::PanelRun| -> Option<String> {
-        let (i, c) = run
-            .trials
-            .iter()
-            .enumerate()
-            .take(24)
-            .filter(|(_, tr)| tr.stage.map(|s| s.kind()) == Some("test"))
-            .filter_map(|(i, _)| Some((i, run.true_cost_g.get(i).copied().flatten()?)))
-            .next_back()?;
-        let g = run.trials[i].goal;
-        Some(format!("{c:.1}@({:.3},{:.3})", g[0], g[1]))
+        let test = run.tests_within(24).filter(|t| t.true_cost_g.is_some()).last()?;
+        let g = run.trials[test.trials_used - 1].goal;
+        Some(format!("{:.1}@({:.3},{:.3})", test.true_cost_g?, g[0], g[1]))
     };
     runs.iter().map(|r| one(r).unwrap_or_else(|| "-".into())).collect::<Vec<_>>().join(" ")
 }

@@ -308,13 +308,12 @@ impl RobotGoal {
     pub fn measure(paper: &[PanelRun], efficient: &[PanelRun]) -> Self {
         let paper_trials = paper.iter().map(|r| r.trials.len()).max().unwrap_or(0);
         let third = paper_trials / 3;
-        let finals: Vec<f64> = paper.iter().filter_map(|r| r.last_true_test_within(usize::MAX)).collect();
-        let within: Vec<f64> = efficient.iter().filter_map(|r| r.last_true_test_within(third)).collect();
-        let pairs: Vec<(f64, f64)> = paper
-            .iter()
-            .zip(efficient)
-            .filter_map(|(p, e)| Some((p.last_true_test_within(usize::MAX)?, e.last_true_test_within(third)?)))
-            .collect();
+        let per_paper: Vec<Option<f64>> = paper.iter().map(|r| r.last_true_test_within(usize::MAX)).collect();
+        let per_efficient: Vec<Option<f64>> = efficient.iter().map(|r| r.last_true_test_within(third)).collect();
+        let finals: Vec<f64> = per_paper.iter().flatten().copied().collect();
+        let within: Vec<f64> = per_efficient.iter().flatten().copied().collect();
+        let pairs: Vec<(f64, f64)> =
+            per_paper.iter().zip(&per_efficient).filter_map(|(p, e)| Some(((*p)?, (*e)?))).collect();
         Self {
             paper_trials,
             third,
